@@ -1,0 +1,112 @@
+"""Core request/result types shared by the planner, the CLI and the ROS shell (no ROS import).
+
+Everything a user sees is in the ROS map frame: metres, z up, x forward, y left, yaw about z
+(REP-103).  The numbers of :class:`Status` are the ones in ``srv/GenerateMotion.srv`` and
+``action/GenerateMotion.action``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Optional
+
+import numpy as np
+
+FPS = 20  # HumanML3D frame rate; every time in seconds becomes a frame index once, here.
+
+
+class Status(IntEnum):
+    """Result codes, in the spirit of Nav2's ComputePathToPose error codes."""
+
+    OK = 0
+    UNKNOWN = 1
+    INVALID_REQUEST = 2
+    NO_MAP = 3
+    START_OUTSIDE_MAP = 4
+    GOAL_OUTSIDE_MAP = 5
+    START_OCCUPIED = 6
+    GOAL_OCCUPIED = 7
+    NO_VALID_PLAN = 8  # every candidate collides or misses the goal
+    TIMEOUT = 9
+    CANCELED = 10
+    BUSY = 11
+    MODEL_ERROR = 12
+
+
+class PlanningError(Exception):
+    """An error with a :class:`Status` code; the ROS shell turns it into a response."""
+
+    def __init__(self, status: Status, message: str):
+        super().__init__(message)
+        self.status = Status(status)
+        self.message = message
+
+
+def _check_finite(name: str, *values: float) -> None:
+    for v in values:
+        if not math.isfinite(v):
+            raise PlanningError(Status.INVALID_REQUEST, f"{name} must be finite, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """A planar pose: position in metres and yaw in radians (about z, counter-clockwise)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+    def __post_init__(self):
+        _check_finite("pose", self.x, self.y, self.yaw)
+
+
+@dataclass(frozen=True)
+class Keyframe:
+    """A location (map frame) to reach at time ``t`` seconds after the start; optional heading."""
+
+    t: float
+    x: float
+    y: float
+    yaw: Optional[float] = None
+
+    def __post_init__(self):
+        _check_finite("keyframe", self.t, self.x, self.y)
+        if self.yaw is not None:
+            _check_finite("keyframe yaw", self.yaw)
+
+    def frame(self, fps: int = FPS) -> int:
+        """Frame index of this keyframe (the one place seconds become frames)."""
+        return int(round(self.t * fps))
+
+
+@dataclass(frozen=True)
+class MotionRequest:
+    text: str = "a person walks forward"
+    start: Pose2D = field(default_factory=Pose2D)
+    goal: Optional[Pose2D] = None  # reached at the end of the motion; its yaw is the goal heading
+    keyframes: tuple[Keyframe, ...] = ()
+    duration: float = 6.0  # seconds
+    num_candidates: int = 1
+    seed: Optional[int] = None
+    use_goal_heading: bool = True
+
+    @property
+    def num_frames(self) -> int:
+        return int(round(self.duration * FPS))
+
+
+@dataclass
+class MotionResult:
+    status: Status
+    message: str
+    joints: np.ndarray = field(default_factory=lambda: np.zeros((0, 22, 3), np.float32))  # map frame, z up
+    root: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))  # x, y, yaw (map frame)
+    features: np.ndarray = field(default_factory=lambda: np.zeros((0, 263), np.float32))  # model frame
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    costs: dict[str, float] = field(default_factory=dict)  # goal terms of the chosen candidate
+    text: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == Status.OK
