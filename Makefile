@@ -1,0 +1,17 @@
+# The two commands a new user needs (README.md):
+#   make demo   set up (once) and run the whole pipeline on the embedded default models
+#   make test   set up (once) and run the test suite
+SHELL := /bin/bash
+.PHONY: setup demo test build clean
+
+setup:
+	scripts/setup.sh
+
+demo: setup
+	. ./env.sh && python scripts/demo.py $(DEMO_ARGS)
+
+test: setup
+	. ./env.sh && GMD_ROS_REQUIRE_ROS=1 python -m pytest -q $(PYTEST_ARGS)
+
+clean:
+	rm -rf build install env.sh

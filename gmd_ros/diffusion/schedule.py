@@ -1,0 +1,359 @@
+"""Gaussian diffusion schedule: cosine betas, forward noising, posterior, respacing, DDPM/DDIM steps.
+
+Notation follows the GMD paper (``gmd-paper.md`` section 3.1).  The paper writes ``alpha_t`` for
+the *cumulative* product; here that is ``alphas_cumprod`` (``abar``) and ``alpha_t = 1 - beta_t``
+is the per-step factor.
+
+* forward noising  ``q(x_t | x_0) = N(sqrt(abar_t) x_0, (1 - abar_t) I)``           (:meth:`q_sample`)
+* posterior mean   ``mu_t = sqrt(abar_{t-1}) beta_t / (1-abar_t) x_0
+                            + sqrt(alpha_t) (1-abar_{t-1}) / (1-abar_t) x_t``       (Eq. 1)
+* fixed-small variance ``Sigma_t = (1-abar_{t-1}) / (1-abar_t) beta_t``              (Eq. 1, [20])
+* ``x_0 = (x_t - sqrt(1-abar_t) eps) / sqrt(abar_t)``                                 (section 3.1)
+* classifier-free guidance ``w * cond + (1 - w) * uncond``                           (section 3.1)
+
+A model trained with ``T = 1000`` samples with few steps through :meth:`NoiseSchedule.respace`:
+the respaced chain keeps a subset ``S`` of the original steps and gets its own betas,
+``beta_i = 1 - abar[S_i] / abar[S_{i-1}]`` ("spaced diffusion").  Chain index ``i`` runs
+``0 .. n-1`` from the *least* noisy kept step to the most noisy one; ``timestep_map[i]`` is the
+original ``t`` the network is called with.  ``timesteps`` lists the original steps in sampling
+(descending) order and ``indices`` the chain indices in the same order, so a sampler loops::
+
+    for i in respaced.indices:          # n-1, ..., 0
+        t = respaced.t_batch(i, batch)  # original timesteps for the network
+        x0 = model.predict_x0(x, t, text_emb)
+        x = respaced.step(x0, x, i, generator=g)
+
+Everything is plain torch; the chain constants are float64 and cast to the input's dtype.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Iterable, Optional, Sequence, Union
+
+import torch
+
+Index = Union[int, torch.Tensor]
+
+__all__ = [
+    "cosine_alphas_cumprod",
+    "linear_alphas_cumprod",
+    "space_timesteps",
+    "Chain",
+    "NoiseSchedule",
+    "Respaced",
+    "StepOutput",
+    "GMDScheduler",
+    "cfg_combine",
+    "cfg_forward",
+    "sample",
+]
+
+
+# --------------------------------------------------------------------------- schedules
+def cosine_alphas_cumprod(T: int = 1000, s: float = 0.008, max_beta: float = 0.999) -> torch.Tensor:
+    """Cosine schedule (Nichol & Dhariwal): ``abar(t) = cos^2(((t/T)+s)/(1+s) * pi/2)``.
+
+    Returns ``abar`` of shape (T,) in float64, built from betas clipped at ``max_beta`` like the
+    published implementation (``beta_t = min(1 - abar(t+1)/abar(t), max_beta)``).
+    """
+    def f(u: float) -> float:
+        return math.cos((u + s) / (1 + s) * math.pi / 2) ** 2
+
+    betas = torch.tensor([min(1 - f((i + 1) / T) / f(i / T), max_beta) for i in range(T)],
+                         dtype=torch.float64)
+    return torch.cumprod(1.0 - betas, 0)
+
+
+def linear_alphas_cumprod(T: int = 1000) -> torch.Tensor:
+    """DDPM linear betas scaled to T (``1e-4 .. 0.02`` at T=1000), as float64 ``abar``."""
+    scale = 1000.0 / T
+    betas = torch.linspace(scale * 1e-4, scale * 0.02, T, dtype=torch.float64)
+    return torch.cumprod(1.0 - betas, 0)
+
+
+def space_timesteps(T: int, steps: Union[int, Iterable[int], str]) -> list:
+    """Which original steps a respaced chain keeps, ascending.
+
+    ``steps`` an int ``n``: ``n`` evenly spaced steps from 0 to ``T-1`` inclusive
+    (``round(k (T-1)/(n-1))``); ``"ddimN"``: the DDIM stride ``range(0, T, T//N)``; an iterable:
+    exactly those original steps.
+    """
+    if isinstance(steps, str):
+        if steps.startswith("ddim"):
+            n = int(steps[4:])
+            stride = max(T // n, 1)
+            return list(range(0, T, stride))[:n]
+        steps = int(steps)
+    if isinstance(steps, int):
+        n = steps
+        if not 1 <= n <= T:
+            raise ValueError(f"cannot respace {T} steps to {n}")
+        if n == 1:
+            return [T - 1]
+        stride = (T - 1) / (n - 1)
+        kept = sorted({int(round(k * stride)) for k in range(n)})
+        if len(kept) != n:  # cannot happen for n <= T, but be explicit
+            raise ValueError(f"respacing {T} -> {n} produced duplicates")
+        return kept
+    kept = sorted({int(s) for s in steps})
+    if not kept or kept[0] < 0 or kept[-1] >= T:
+        raise ValueError(f"respaced steps must lie in [0, {T - 1}], got {kept[:3]}..{kept[-3:]}")
+    return kept
+
+
+def _extract(arr: torch.Tensor, i: Index, x: torch.Tensor) -> torch.Tensor:
+    """``arr[i]`` broadcast to ``x``'s shape: scalar for an int, (B, 1, ..., 1) for a (B,) tensor."""
+    if isinstance(i, torch.Tensor) and i.ndim > 0:
+        v = arr.to(x.device)[i.to(x.device).long()]
+        return v.to(x.dtype).reshape(-1, *([1] * (x.ndim - 1)))
+    return arr[int(i)].to(device=x.device, dtype=x.dtype)
+
+
+# --------------------------------------------------------------------------- the chain
+class Chain:
+    """A diffusion chain given by its cumulative products ``abar`` (float64, ascending noise).
+
+    Holds every derived constant of Eq. 1 and implements the per-step maths.  Both the full
+    schedule (:class:`NoiseSchedule`) and a respaced one (:class:`Respaced`) are chains.
+    """
+
+    def __init__(self, alphas_cumprod: torch.Tensor, timestep_map: Sequence[int]):
+        ab = alphas_cumprod.to(torch.float64)
+        self.num_steps = int(ab.shape[0])
+        self.timestep_map = torch.as_tensor(list(timestep_map), dtype=torch.long)
+        self.alphas_cumprod = ab
+        self.alphas_cumprod_prev = torch.cat([ab.new_ones(1), ab[:-1]])
+        self.betas = 1.0 - ab / self.alphas_cumprod_prev
+        self.alphas = 1.0 - self.betas
+        self.sqrt_alphas_cumprod = ab.sqrt()
+        self.sqrt_one_minus_alphas_cumprod = (1.0 - ab).sqrt()
+        self.sqrt_recip_alphas_cumprod = (1.0 / ab).sqrt()
+        self.sqrt_recipm1_alphas_cumprod = (1.0 / ab - 1.0).sqrt()
+        # Eq. 1 (fixed-small variance, "Sigma_t = (1-abar_{t-1})/(1-abar_t) beta_t")
+        self.posterior_variance = self.betas * (1.0 - self.alphas_cumprod_prev) / (1.0 - ab)
+        pv = self.posterior_variance
+        # log variance clipped at i=0 (variance 0 there), as in improved/guided diffusion
+        self.posterior_log_variance_clipped = torch.log(
+            torch.cat([pv[1:2] if pv.numel() > 1 else pv.new_ones(1), pv[1:]]))
+        self.posterior_mean_coef1 = self.betas * self.alphas_cumprod_prev.sqrt() / (1.0 - ab)
+        self.posterior_mean_coef2 = (1.0 - self.alphas_cumprod_prev) * self.alphas.sqrt() / (1.0 - ab)
+
+    # ---- ordering helpers
+    def __len__(self) -> int:
+        return self.num_steps
+
+    @property
+    def timesteps(self) -> torch.Tensor:
+        """Original timesteps in sampling order (descending)."""
+        return self.timestep_map.flip(0)
+
+    @property
+    def indices(self) -> list:
+        """Chain indices in sampling order: ``[n-1, ..., 0]``."""
+        return list(range(self.num_steps - 1, -1, -1))
+
+    def t_batch(self, i: int, batch: int, device=None) -> torch.Tensor:
+        """Original timestep of chain index ``i`` as a (batch,) long tensor (network input)."""
+        return self.timestep_map[int(i)].repeat(batch).to(device or "cpu")
+
+    def original_t(self, i: Index) -> torch.Tensor:
+        """Original timestep(s) for chain index(es) ``i``."""
+        return self.timestep_map[torch.as_tensor(i).long()]
+
+    # ---- forward process
+    def q_sample(self, x0: torch.Tensor, i: Index, noise: Optional[torch.Tensor] = None,
+                 generator: Optional[torch.Generator] = None) -> torch.Tensor:
+        """Sample ``x_i ~ q(x_i | x_0) = N(sqrt(abar_i) x_0, (1 - abar_i) I)``."""
+        if noise is None:
+            noise = torch.randn(x0.shape, generator=generator, dtype=x0.dtype, device=x0.device)
+        return _extract(self.sqrt_alphas_cumprod, i, x0) * x0 + \
+            _extract(self.sqrt_one_minus_alphas_cumprod, i, x0) * noise
+
+    # ---- conversions (section 3.1)
+    def eps_to_x0(self, x_t: torch.Tensor, eps: torch.Tensor, i: Index) -> torch.Tensor:
+        """``x_0 = (x_t - sqrt(1 - abar_i) eps) / sqrt(abar_i)``."""
+        return _extract(self.sqrt_recip_alphas_cumprod, i, x_t) * x_t - \
+            _extract(self.sqrt_recipm1_alphas_cumprod, i, x_t) * eps
+
+    def x0_to_eps(self, x_t: torch.Tensor, x0: torch.Tensor, i: Index) -> torch.Tensor:
+        """``eps = (x_t - sqrt(abar_i) x_0) / sqrt(1 - abar_i)``."""
+        return (_extract(self.sqrt_recip_alphas_cumprod, i, x_t) * x_t - x0) / \
+            _extract(self.sqrt_recipm1_alphas_cumprod, i, x_t)
+
+    # ---- reverse process
+    def posterior_mean(self, x0: torch.Tensor, x_t: torch.Tensor, i: Index) -> torch.Tensor:
+        """Mean of ``q(x_{i-1} | x_i, x_0)`` (Eq. 1)."""
+        return _extract(self.posterior_mean_coef1, i, x_t) * x0 + \
+            _extract(self.posterior_mean_coef2, i, x_t) * x_t
+
+    def variance(self, i: Index, like: torch.Tensor) -> torch.Tensor:
+        """Fixed-small posterior variance ``Sigma_i`` (Eq. 1), broadcast like ``like``."""
+        return _extract(self.posterior_variance, i, like)
+
+    def step(self, x0: torch.Tensor, x_t: torch.Tensor, i: Index,
+             noise: Optional[torch.Tensor] = None,
+             generator: Optional[torch.Generator] = None) -> torch.Tensor:
+        """One DDPM ancestral step: ``x_{i-1} = mu_i(x_0, x_i) + sqrt(Sigma_i) z`` (no noise at i=0)."""
+        mean = self.posterior_mean(x0, x_t, i)
+        if noise is None:
+            noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype, device=x_t.device)
+        std = (0.5 * _extract(self.posterior_log_variance_clipped, i, x_t)).exp()
+        nonzero = (torch.as_tensor(i, device=x_t.device) != 0).to(x_t.dtype)
+        if nonzero.ndim > 0:
+            nonzero = nonzero.reshape(-1, *([1] * (x_t.ndim - 1)))
+        return mean + nonzero * std * noise
+
+    def ddim_step(self, x0: torch.Tensor, x_t: torch.Tensor, i: Index, eta: float = 0.0,
+                  noise: Optional[torch.Tensor] = None,
+                  generator: Optional[torch.Generator] = None) -> torch.Tensor:
+        """One DDIM step (Song et al. Eq. 12); ``eta=0`` is deterministic, ``eta=1`` ~ DDPM."""
+        eps = self.x0_to_eps(x_t, x0, i)
+        ab = _extract(self.alphas_cumprod, i, x_t)
+        ab_prev = _extract(self.alphas_cumprod_prev, i, x_t)
+        sigma = eta * ((1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)).clamp(min=0).sqrt()
+        out = ab_prev.sqrt() * x0 + (1 - ab_prev - sigma ** 2).clamp(min=0).sqrt() * eps
+        if eta > 0:
+            if noise is None:
+                noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype, device=x_t.device)
+            out = out + sigma * noise
+        return out
+
+
+class Respaced(Chain):
+    """A chain over a subset of the original steps (see module docstring)."""
+
+    def __init__(self, base_alphas_cumprod: torch.Tensor, kept: Sequence[int]):
+        kept = list(kept)
+        super().__init__(base_alphas_cumprod[torch.as_tensor(kept)], kept)
+        self.original_num_steps = int(base_alphas_cumprod.shape[0])
+
+    def __repr__(self) -> str:
+        return f"Respaced({self.num_steps} of {self.original_num_steps} steps)"
+
+
+class NoiseSchedule(Chain):
+    """The full T-step schedule (``kind`` "cosine", as GMD, or "linear")."""
+
+    def __init__(self, T: int = 1000, kind: str = "cosine"):
+        if kind == "cosine":
+            ab = cosine_alphas_cumprod(T)
+        elif kind == "linear":
+            ab = linear_alphas_cumprod(T)
+        else:
+            raise ValueError(f"unknown noise schedule kind {kind!r} (cosine|linear)")
+        super().__init__(ab, range(T))
+        self.T = T
+        self.kind = kind
+
+    def respace(self, steps: Union[int, Iterable[int], str]) -> Respaced:
+        """Chain over ``space_timesteps(T, steps)``; ``respace(T)`` equals the full chain."""
+        return Respaced(self.alphas_cumprod, space_timesteps(self.T, steps))
+
+    def __repr__(self) -> str:
+        return f"NoiseSchedule(T={self.T}, kind={self.kind!r})"
+
+
+# --------------------------------------------------------------------------- diffusers-style
+@dataclass
+class StepOutput:
+    prev_sample: torch.Tensor
+    pred_original_sample: torch.Tensor
+
+
+class GMDScheduler:
+    """Diffusers-style wrapper: ``for i in sched.indices: out = sched.step(model_out, i, x)``.
+
+    ``prediction_type`` says what ``model_output`` is ("x0" or "epsilon"); ``method`` is "ddpm"
+    (ancestral, fixed-small variance) or "ddim" (with ``eta``).  ``clip_x0`` clamps x0 if set.
+    """
+
+    def __init__(self, chain: Chain, prediction_type: str = "x0", method: str = "ddpm",
+                 eta: float = 0.0, clip_x0: Optional[float] = None):
+        if prediction_type not in ("x0", "epsilon"):
+            raise ValueError(f"prediction_type must be x0|epsilon, got {prediction_type!r}")
+        if method not in ("ddpm", "ddim"):
+            raise ValueError(f"method must be ddpm|ddim, got {method!r}")
+        self.chain, self.prediction_type, self.method = chain, prediction_type, method
+        self.eta, self.clip_x0 = eta, clip_x0
+
+    @property
+    def timesteps(self) -> torch.Tensor:
+        return self.chain.timesteps
+
+    @property
+    def indices(self) -> list:
+        return self.chain.indices
+
+    def step(self, model_output: torch.Tensor, i: Index, sample: torch.Tensor,
+             generator: Optional[torch.Generator] = None,
+             noise: Optional[torch.Tensor] = None) -> StepOutput:
+        x0 = model_output if self.prediction_type == "x0" else \
+            self.chain.eps_to_x0(sample, model_output, i)
+        if self.clip_x0 is not None:
+            x0 = x0.clamp(-self.clip_x0, self.clip_x0)
+        if self.method == "ddpm":
+            prev = self.chain.step(x0, sample, i, noise=noise, generator=generator)
+        else:
+            prev = self.chain.ddim_step(x0, sample, i, eta=self.eta, noise=noise, generator=generator)
+        return StepOutput(prev, x0)
+
+
+# --------------------------------------------------------------------------- CFG + sampling
+def cfg_combine(cond: torch.Tensor, uncond: torch.Tensor, w: float) -> torch.Tensor:
+    """Classifier-free guidance ``w * cond + (1 - w) * uncond = uncond + w (cond - uncond)``."""
+    return uncond + w * (cond - uncond)
+
+
+def cfg_forward(net: Callable, x: torch.Tensor, t: torch.Tensor,
+                text_emb: Optional[torch.Tensor], guidance: Optional[float] = 2.5,
+                force_batched: bool = False) -> torch.Tensor:
+    """Network output under classifier-free guidance, in ONE batched forward.
+
+    ``net(x, t, text_emb, cond_mask)`` is a :class:`~gmd_ros.models.unet.TemporalUNet`-like
+    callable.  ``text_emb is None`` or ``guidance is None``: a single forward (unconditional,
+    resp. conditional).  ``guidance == 1`` is exactly the conditional output (one forward unless
+    ``force_batched``).  Otherwise conditional and unconditional halves run as one batch of 2B.
+    """
+    B = x.shape[0]
+    if text_emb is None:
+        return net(x, t, None, None)
+    if guidance is None or (guidance == 1.0 and not force_batched):
+        return net(x, t, text_emb, None)
+    mask = torch.cat([torch.ones(B, dtype=torch.bool, device=x.device),
+                      torch.zeros(B, dtype=torch.bool, device=x.device)])
+    out = net(torch.cat([x, x]), torch.cat([t, t]), torch.cat([text_emb, text_emb]), mask)
+    return cfg_combine(out[:B], out[B:], float(guidance))
+
+
+@torch.no_grad()
+def sample(model, respaced: Chain, shape: Sequence[int], text_emb: Optional[torch.Tensor] = None,
+           guidance: Optional[float] = 2.5, generator: Optional[torch.Generator] = None,
+           method: str = "ddpm", eta: float = 0.0, device=None, dtype=torch.float32,
+           return_x0: bool = False) -> torch.Tensor:
+    """Plain unguided ancestral sampling (for tests and benchmarks).
+
+    ``model`` is a :class:`~gmd_ros.models.checkpoint.GMDModel` (anything with
+    ``predict_x0(x_t, t, text_emb, guidance)``) or a callable ``f(x_t, t) -> x0``.
+    Starts from ``x_T ~ N(0, I)`` of ``shape`` and runs the respaced chain down to ``x_0``.
+    """
+    if device is None:
+        try:
+            device = next(model.parameters()).device
+        except (AttributeError, StopIteration):
+            device = torch.device("cpu")
+    x = torch.randn(tuple(shape), generator=generator, dtype=dtype, device="cpu").to(device)
+    B = x.shape[0]
+    x0 = x
+    for i in respaced.indices:
+        t = respaced.t_batch(i, B, device)
+        if hasattr(model, "predict_x0"):
+            x0 = model.predict_x0(x, t, text_emb, guidance)
+        else:
+            x0 = model(x, t)
+        noise = torch.randn(x.shape, generator=generator, dtype=dtype, device="cpu").to(device)
+        if method == "ddim":
+            x = respaced.ddim_step(x0, x, i, eta=eta, noise=noise)
+        else:
+            x = respaced.step(x0, x, i, noise=noise)
+    return (x, x0) if return_x0 else x

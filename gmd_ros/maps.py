@@ -1,0 +1,380 @@
+"""Occupancy grids (``nav_msgs/OccupancyGrid`` semantics) and their signed distance fields.
+
+No ROS import: :class:`OccupancyGrid` mirrors the message so the ROS shell converts it 1:1
+(``info.width``, ``info.height``, ``info.resolution``, ``info.origin`` and ``data``).
+
+Conventions
+-----------
+* ``data`` is row-major, starting at the origin cell: ``data[j * width + i]`` is the cell whose
+  lower-left corner is ``origin + R(yaw) @ (i * res, j * res)``.  Values 0..100 (occupancy
+  probability in percent), -1 unknown.
+* The SDF is sampled at cell centres.  Its zero level set is the boundary between occupied and
+  free cells (cell edges): a free cell next to an obstacle is ``+res/2``, an occupied cell next to
+  free space ``-res/2``.  So a 1 m square obstacle is -0.5 m at its centre (up to half a cell on the
+  ridge, where bilinear interpolation flattens the peak) and +0.5 m half a metre from its edge.
+* Inflation: the stored field is ``sdf - inflation`` (a robot body of radius ``inflation`` is in
+  collision exactly where the stored value is <= 0).
+* Points outside the map (``outside="obstacle"``, the default): the map rectangle acts as a wall;
+  the value is ``min(sdf(clamped point), signed distance to the rectangle) - inflation``, so it is
+  continuous, negative outside and keeps growing more negative (gradient pointing back inside)
+  with distance from the map.  ``outside="clamp"`` just uses the value at the nearest border cell.
+* Frames: every map-frame conversion goes through :mod:`gmd_ros.frames`.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Optional, Union
+
+import numpy as np
+import torch
+
+from . import frames
+from .types import PlanningError, Pose2D, Status
+
+UNKNOWN = -1
+
+
+class MapError(PlanningError, ValueError):
+    """An invalid map (a :class:`PlanningError` with ``Status.NO_MAP`` and a ``ValueError``)."""
+
+    def __init__(self, message: str, status: Status = Status.NO_MAP):
+        PlanningError.__init__(self, status, message)
+
+
+# ----------------------------------------------------------------------------------------------
+# OccupancyGrid
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class OccupancyGrid:
+    """ROS-free mirror of ``nav_msgs/OccupancyGrid`` (row-major data from the origin cell)."""
+
+    width: int
+    height: int
+    resolution: float
+    origin: Pose2D = field(default_factory=Pose2D)
+    data: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+    frame_id: str = "map"
+
+    def __post_init__(self):
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or int(v) <= 0:
+                raise MapError(f"map {name} must be a positive integer, got {v!r}")
+            setattr(self, name, int(v))
+        res = float(self.resolution)
+        if not math.isfinite(res) or res <= 0.0:
+            raise MapError(f"map resolution must be > 0 m/cell, got {self.resolution!r}")
+        self.resolution = res
+        if not isinstance(self.origin, Pose2D):
+            try:
+                self.origin = Pose2D(*self.origin)
+            except Exception as e:  # noqa: BLE001
+                raise MapError(f"map origin must be a Pose2D or (x, y, yaw), got {self.origin!r}") from e
+        data = np.asarray(self.data)
+        if data.size != self.width * self.height:
+            raise MapError(
+                f"map data has {data.size} values but width*height = {self.width}*{self.height} "
+                f"= {self.width * self.height}")
+        if data.size and (data.min() < -1 or data.max() > 100):
+            raise MapError(f"map values must be in -1..100, got range {data.min()}..{data.max()}")
+        self.data = data.reshape(-1).astype(np.int8, copy=False)
+
+    # -- views ---------------------------------------------------------------------------------
+    def as_array(self) -> np.ndarray:
+        """(height, width) int8 view; row 0 is the origin row (lowest y in the grid frame)."""
+        return self.data.reshape(self.height, self.width)
+
+    @classmethod
+    def from_array(cls, array: np.ndarray, resolution: float, origin: Pose2D = Pose2D(),
+                   frame_id: str = "map") -> "OccupancyGrid":
+        """From a (height, width) array whose row 0 is the origin row."""
+        a = np.asarray(array)
+        if a.ndim != 2:
+            raise MapError(f"occupancy array must be 2-D (height, width), got shape {a.shape}")
+        return cls(a.shape[1], a.shape[0], resolution, origin, a.reshape(-1), frame_id)
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        return self.width * self.resolution, self.height * self.resolution
+
+    def cell_of(self, xy) -> np.ndarray:
+        """(..., 2) map-frame points -> (..., 2) integer (i col, j row) indices (may be outside)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        local = frames.map_to_local(xy, self.origin.x, self.origin.y, self.origin.yaw)
+        return np.floor(local / self.resolution).astype(np.int64)
+
+    def contains(self, xy) -> np.ndarray:
+        """Whether map-frame points (..., 2) lie inside the grid rectangle."""
+        ij = self.cell_of(xy)
+        return (ij[..., 0] >= 0) & (ij[..., 0] < self.width) & (ij[..., 1] >= 0) & (ij[..., 1] < self.height)
+
+    def value_at(self, xy) -> np.ndarray:
+        """Cell values at map-frame points (-1 where unknown *or* outside the map)."""
+        ij = self.cell_of(xy)
+        inside = self.contains(xy)
+        i = np.clip(ij[..., 0], 0, self.width - 1)
+        j = np.clip(ij[..., 1], 0, self.height - 1)
+        return np.where(inside, self.as_array()[j, i], UNKNOWN)
+
+
+# ----------------------------------------------------------------------------------------------
+# map_server loader
+# ----------------------------------------------------------------------------------------------
+def _read_pnm(path: str) -> np.ndarray:
+    """Read a binary/ASCII PGM or PPM (P2, P3, P5, P6) as a (rows, cols[, 3]) array, top row first."""
+    with open(path, "rb") as f:
+        raw = f.read()
+    tokens: list[bytes] = []
+    pos = 0
+    n = len(raw)
+    while len(tokens) < 4 and pos < n:  # magic, width, height, maxval (comments start with '#')
+        c = raw[pos:pos + 1]
+        if c == b"#":
+            while pos < n and raw[pos:pos + 1] not in (b"\n", b"\r"):
+                pos += 1
+        elif c.isspace():
+            pos += 1
+        else:
+            start = pos
+            while pos < n and not raw[pos:pos + 1].isspace() and raw[pos:pos + 1] != b"#":
+                pos += 1
+            tokens.append(raw[start:pos])
+    if len(tokens) < 4 or tokens[0] not in (b"P2", b"P3", b"P5", b"P6"):
+        raise MapError(f"{path}: not a PGM/PPM image")
+    magic = tokens[0]
+    w, h, maxval = int(tokens[1]), int(tokens[2]), int(tokens[3])
+    channels = 3 if magic in (b"P3", b"P6") else 1
+    count = w * h * channels
+    if magic in (b"P5", b"P6"):
+        pos += 1  # exactly one whitespace after maxval
+        dtype = np.uint8 if maxval < 256 else np.dtype(">u2")
+        arr = np.frombuffer(raw, dtype=dtype, count=count, offset=pos)
+    else:
+        arr = np.array(raw[pos:].split()[:count], dtype=np.int64)
+    if arr.size != count:
+        raise MapError(f"{path}: truncated image ({arr.size} of {count} values)")
+    arr = arr.astype(np.float64) * (255.0 / maxval)
+    return arr.reshape(h, w, channels) if channels == 3 else arr.reshape(h, w)
+
+
+def _read_image(path: str) -> np.ndarray:
+    ext = os.path.splitext(path)[1].lower()
+    if ext in (".pgm", ".ppm", ".pnm"):
+        return _read_pnm(path)
+    try:
+        from PIL import Image
+    except ImportError as e:  # pragma: no cover
+        raise MapError(f"{path}: reading {ext} images needs Pillow (PGM works without)") from e
+    img = Image.open(path)
+    if img.mode not in ("L", "RGB"):
+        img = img.convert("RGB" if "A" not in img.mode and img.mode != "P" else "L")
+    return np.asarray(img, dtype=np.float64)
+
+
+def image_to_occupancy(pixels: np.ndarray, mode: str = "trinary", negate: bool = False,
+                       occupied_thresh: float = 0.65, free_thresh: float = 0.196) -> np.ndarray:
+    """map_server's pixel -> occupancy rule; returns (rows, cols) int8 with the *image* row order."""
+    px = np.asarray(pixels, dtype=np.float64)
+    if px.ndim == 3:
+        px = px.mean(axis=2)
+    if mode == "raw":
+        return np.clip(np.rint(px), -1, 100).astype(np.int8)  # raw values are the occupancy
+    p = px / 255.0 if negate else (255.0 - px) / 255.0  # probability of being occupied
+    out = np.full(px.shape, UNKNOWN, np.int8)
+    occ = p > occupied_thresh
+    free = p < free_thresh
+    out[occ] = 100
+    out[free] = 0
+    if mode == "scale":
+        mid = ~(occ | free)
+        span = max(occupied_thresh - free_thresh, 1e-9)
+        out[mid] = np.rint(99.0 * (p[mid] - free_thresh) / span).astype(np.int8)
+    elif mode != "trinary":
+        raise MapError(f"unknown map mode {mode!r} (trinary, scale or raw)")
+    return out
+
+
+def load_map(yaml_path: str) -> OccupancyGrid:
+    """Load a map_server map (``.yaml`` + image): trinary/scale/raw, negate, thresholds, origin yaw."""
+    import yaml
+
+    if not os.path.isfile(yaml_path):
+        raise MapError(f"map file {yaml_path!r} does not exist")
+    with open(yaml_path) as f:
+        meta = yaml.safe_load(f) or {}
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise MapError(f"{yaml_path}: missing '{key}'")
+    image = str(meta["image"])
+    if not os.path.isabs(image):
+        image = os.path.join(os.path.dirname(os.path.abspath(yaml_path)), image)
+    if not os.path.isfile(image):
+        raise MapError(f"{yaml_path}: image {image!r} does not exist")
+    origin = list(meta["origin"]) + [0.0] * 3
+    occ = image_to_occupancy(
+        _read_image(image), mode=str(meta.get("mode", "trinary")), negate=bool(int(meta.get("negate", 0))),
+        occupied_thresh=float(meta.get("occupied_thresh", 0.65)), free_thresh=float(meta.get("free_thresh", 0.196)))
+    # image row 0 is the top (largest y); OccupancyGrid row 0 is the origin row.
+    return OccupancyGrid.from_array(occ[::-1], float(meta["resolution"]),
+                                    Pose2D(float(origin[0]), float(origin[1]), float(origin[2])))
+
+
+# ----------------------------------------------------------------------------------------------
+# Signed distance field
+# ----------------------------------------------------------------------------------------------
+class SignedDistanceField:
+    """Signed Euclidean distance (metres, map frame) to the occupied cells, minus an inflation radius.
+
+    Positive outside obstacles, negative inside; ``query`` is a differentiable bilinear lookup.
+    """
+
+    OUTSIDE_POLICIES = ("obstacle", "clamp")
+
+    def __init__(self, values: np.ndarray, resolution: float, origin: Pose2D = Pose2D(),
+                 inflation: float = 0.0, outside: str = "obstacle", frame_id: str = "map"):
+        v = np.asarray(values, dtype=np.float32)
+        if v.ndim != 2 or v.shape[0] < 1 or v.shape[1] < 1:
+            raise MapError(f"SDF values must be a non-empty (height, width) array, got shape {v.shape}")
+        if not math.isfinite(resolution) or resolution <= 0:
+            raise MapError(f"SDF resolution must be > 0, got {resolution!r}")
+        if outside not in self.OUTSIDE_POLICIES:
+            raise MapError(f"outside policy must be one of {self.OUTSIDE_POLICIES}, got {outside!r}")
+        if not math.isfinite(inflation) or inflation < 0:
+            raise MapError(f"inflation must be >= 0, got {inflation!r}")
+        self.values = np.ascontiguousarray(v)  # already inflated (sdf - inflation)
+        self.height, self.width = v.shape
+        self.resolution = float(resolution)
+        self.origin = origin
+        self.inflation = float(inflation)
+        self.outside = outside
+        self.frame_id = frame_id
+        self._tensor = torch.from_numpy(self.values)  # shares memory
+        self._cache: dict = {}
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def from_grid(cls, grid: OccupancyGrid, occupied_threshold: int = 65, unknown: str = "obstacle",
+                  inflation: float = 0.0, outside: str = "obstacle") -> "SignedDistanceField":
+        """Two-sided Euclidean distance transform of ``grid`` (cells >= threshold are obstacles).
+
+        ``unknown``: 'obstacle' (default, safe) or 'free' for cells with value -1.
+        """
+        from scipy import ndimage
+
+        if unknown not in ("obstacle", "free"):
+            raise MapError(f"unknown policy must be 'obstacle' or 'free', got {unknown!r}")
+        if not 0 <= occupied_threshold <= 100:
+            raise MapError(f"occupied_threshold must be in 0..100, got {occupied_threshold!r}")
+        a = grid.as_array()
+        occ = a >= occupied_threshold
+        if unknown == "obstacle":
+            occ |= a < 0
+        res = grid.resolution
+        n_occ = int(occ.sum())
+        big = float(math.hypot(grid.width, grid.height) * res + 1.0)
+        if n_occ == 0:
+            sdf = np.full(a.shape, big, np.float32)
+        elif n_occ == occ.size:
+            sdf = np.full(a.shape, -big, np.float32)
+        else:
+            # distance_transform_edt: distance of each non-zero cell to the nearest zero cell
+            # (cell centre to cell centre); subtract half a cell so the zero level is the cell edge.
+            outside_d = ndimage.distance_transform_edt(~occ).astype(np.float32)
+            inside_d = ndimage.distance_transform_edt(occ).astype(np.float32)
+            sdf = np.where(occ, -(inside_d - 0.5), outside_d - 0.5)
+            sdf *= np.float32(res)
+        sdf -= np.float32(inflation)
+        return cls(sdf, res, grid.origin, inflation=inflation, outside=outside, frame_id=grid.frame_id)
+
+    # -- geometry ------------------------------------------------------------------------------
+    @property
+    def size_m(self) -> tuple[float, float]:
+        return self.width * self.resolution, self.height * self.resolution
+
+    def _table(self, device, dtype):
+        key = (str(device), dtype)
+        t = self._cache.get(key)
+        if t is None:
+            t = self._tensor.to(device=device, dtype=dtype)
+            self._cache[key] = t
+        return t
+
+    def query(self, xy_map) -> torch.Tensor:
+        """Bilinear SDF lookup at map-frame points ``(..., 2)`` -> ``(...)`` metres (differentiable).
+
+        Accepts numpy or torch; returns torch (same dtype/device for torch input, float32 otherwise).
+        """
+        if not isinstance(xy_map, torch.Tensor):
+            xy_map = torch.as_tensor(np.asarray(xy_map), dtype=torch.float32)
+        if not xy_map.is_floating_point():
+            xy_map = xy_map.float()
+        if xy_map.shape[-1] != 2:
+            raise ValueError(f"query points must have shape (..., 2), got {tuple(xy_map.shape)}")
+        table = self._table(xy_map.device, xy_map.dtype)
+        local = frames.map_to_local(xy_map, self.origin.x, self.origin.y, self.origin.yaw)
+        # continuous cell coordinates of cell centres: centre of cell (i, j) at (i, j)
+        u = local[..., 0] / self.resolution - 0.5
+        v = local[..., 1] / self.resolution - 0.5
+        uc = u.clamp(0.0, self.width - 1.0)
+        vc = v.clamp(0.0, self.height - 1.0)
+        i0 = torch.floor(uc).clamp(max=max(self.width - 2, 0)).long()
+        j0 = torch.floor(vc).clamp(max=max(self.height - 2, 0)).long()
+        i1 = (i0 + 1).clamp(max=self.width - 1)
+        j1 = (j0 + 1).clamp(max=self.height - 1)
+        fu = uc - i0.to(uc.dtype)
+        fv = vc - j0.to(vc.dtype)
+        flat = table.reshape(-1)
+        w = self.width
+
+        def g(j, i):
+            return flat[(j * w + i).reshape(-1)].reshape(i.shape)
+
+        val = (g(j0, i0) * (1 - fu) * (1 - fv) + g(j0, i1) * fu * (1 - fv)
+               + g(j1, i0) * (1 - fu) * fv + g(j1, i1) * fu * fv)
+        if self.outside == "obstacle":
+            # signed distance to the map rectangle (positive inside), a wall around the map
+            wx, wy = self.size_m
+            lx, ly = local[..., 0], local[..., 1]
+            dx = torch.maximum(-lx, lx - wx)  # > 0 outside in x
+            dy = torch.maximum(-ly, ly - wy)
+            out = torch.sqrt(dx.clamp(min=0) ** 2 + dy.clamp(min=0) ** 2 + 1e-12)
+            box = torch.where((dx > 0) | (dy > 0), -out, -torch.maximum(dx, dy))
+            val = torch.minimum(val, box - self.inflation)
+        return val
+
+    def __call__(self, xy_map) -> torch.Tensor:
+        return self.query(xy_map)
+
+    def query_np(self, xy_map) -> np.ndarray:
+        with torch.no_grad():
+            return self.query(torch.as_tensor(np.asarray(xy_map, dtype=np.float64))).numpy()
+
+    def contains(self, xy_map) -> np.ndarray:
+        """Whether map-frame points (..., 2) lie inside the field's rectangle."""
+        xy = np.asarray(xy_map, dtype=np.float64)
+        local = frames.map_to_local(xy, self.origin.x, self.origin.y, self.origin.yaw)
+        wx, wy = self.size_m
+        return (local[..., 0] >= 0) & (local[..., 0] < wx) & (local[..., 1] >= 0) & (local[..., 1] < wy)
+
+    def is_free(self, xy_map, margin: float = 0.0) -> np.ndarray:
+        """Inside the map and (inflated) distance > margin."""
+        return self.contains(xy_map) & (self.query_np(xy_map) > margin)
+
+    def to_grid(self, max_distance: float = 2.0) -> OccupancyGrid:
+        """An OccupancyGrid for rviz: 100 where the inflated SDF <= 0, fading to 0 at max_distance."""
+        if max_distance <= 0:
+            raise ValueError(f"max_distance must be > 0, got {max_distance}")
+        d = np.clip(self.values / max_distance, 0.0, 1.0)
+        vis = np.where(self.values <= 0, 100, np.rint(99.0 * (1.0 - d))).astype(np.int8)
+        return OccupancyGrid.from_array(vis, self.resolution, self.origin, self.frame_id)
+
+
+def sdf_from_grid(grid: OccupancyGrid, **kw) -> SignedDistanceField:
+    return SignedDistanceField.from_grid(grid, **kw)
+
+
+ArrayLike = Union[np.ndarray, torch.Tensor]
+__all__ = ["OccupancyGrid", "SignedDistanceField", "MapError", "load_map", "image_to_occupancy",
+           "sdf_from_grid", "UNKNOWN"]

@@ -1,0 +1,49 @@
+"""Shared test setup.
+
+ROS tests need the built interfaces (scripts/setup.sh, then `. ./env.sh`). Under `make test`
+(GMD_ROS_REQUIRE_ROS=1) a missing build is an error; elsewhere those tests skip with the reason,
+so the core library can be tested in a pure-Python environment.
+"""
+import os
+import random
+
+import pytest
+
+# Keep this test session's DDS traffic to itself and to this machine.
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+
+def _ros_import_error():
+    try:
+        import rclpy  # noqa: F401
+        from gmd_ros.srv import GenerateMotion  # noqa: F401
+    except Exception as exc:  # ImportError, or a missing typesupport library
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+ROS_ERROR = _ros_import_error()
+
+
+def pytest_collection_modifyitems(config, items):
+    if ROS_ERROR is None:
+        return
+    if os.environ.get("GMD_ROS_REQUIRE_ROS") == "1":
+        raise pytest.UsageError(f"the ROS interfaces are required but do not import: {ROS_ERROR}")
+    skip = pytest.mark.skip(reason=f"ROS interfaces not built ({ROS_ERROR}); run scripts/setup.sh")
+    for item in items:
+        if "ros" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture
+def ros_context():
+    """A private rclpy context, shut down after the test."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()

@@ -1,0 +1,189 @@
+"""OccupancyGrid semantics, the map_server loader and the signed distance field."""
+import math
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from gmd_ros import frames
+from gmd_ros.maps import MapError, OccupancyGrid, SignedDistanceField, image_to_occupancy, load_map
+from gmd_ros.types import PlanningError, Pose2D, Status
+
+SHARED_MAP = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "maps", "tb3_sandbox.yaml")
+if not os.path.exists(SHARED_MAP):
+    SHARED_MAP = "/work/shared/maps/tb3_sandbox.yaml"
+
+RES = 0.02
+
+
+def square_grid(origin=Pose2D(), size_m=5.0, sq_lo=2.0, sq_hi=3.0):
+    """A free size_m x size_m map (grid frame) with a 1 m square obstacle [sq_lo, sq_hi]^2."""
+    n = int(round(size_m / RES))
+    a = np.zeros((n, n), np.int8)
+    lo, hi = int(round(sq_lo / RES)), int(round(sq_hi / RES))
+    a[lo:hi, lo:hi] = 100
+    return OccupancyGrid.from_array(a, RES, origin)
+
+
+def grid_to_map(origin, xy_grid):
+    return frames.local_to_map(np.asarray(xy_grid, float), origin.x, origin.y, origin.yaw)
+
+
+@pytest.mark.parametrize("origin", [Pose2D(0, 0, 0), Pose2D(-3.0, 1.5, 0.7), Pose2D(2.0, -1.0, -2.5)])
+def test_square_obstacle_sign_and_distance(origin):
+    sdf = SignedDistanceField.from_grid(square_grid(origin), outside="clamp")
+    q = lambda p: float(sdf.query(torch.tensor(grid_to_map(origin, p))))
+    # centre of the 1 m square: -0.5 m (bilinear flattens the ridge by at most half a cell)
+    assert q([2.5, 2.5]) == pytest.approx(-0.5, abs=RES / 2 + 1e-6)
+    # half a metre from each edge, outside: +0.5 m
+    for p in ([3.5, 2.5], [1.5, 2.5], [2.5, 3.5], [2.5, 1.5]):
+        assert q(p) == pytest.approx(0.5, abs=1e-4)
+    # on the edge: 0; just inside negative, just outside positive
+    assert q([3.0, 2.5]) == pytest.approx(0.0, abs=1e-4)
+    assert q([2.95, 2.5]) < 0 < q([3.05, 2.5])
+    # diagonal from a corner: Euclidean, not Manhattan
+    d = 0.3
+    assert q([3.0 + d, 3.0 + d]) == pytest.approx(math.hypot(d, d), abs=RES)
+
+
+def test_rotated_origin_lookup_matches_cells():
+    origin = Pose2D(1.0, 2.0, math.pi / 2)  # grid x axis along map +y
+    sdf = SignedDistanceField.from_grid(square_grid(origin), outside="clamp")
+    # grid point (2.5, 2.5) -> map (1 - 2.5, 2 + 2.5) = (-1.5, 4.5)
+    assert float(sdf.query(torch.tensor([-1.5, 4.5]))) < -0.4
+    assert float(sdf.query(torch.tensor([2.5, 4.5]))) > 0  # not rotated this would be inside
+    grid = square_grid(origin)
+    assert grid.value_at([-1.5, 4.5]) == 100 and grid.value_at([-1.5, 2.5]) == 0
+    assert grid.contains(np.array([-1.5, 4.5])) and not grid.contains(np.array([2.5, 4.5]))
+
+
+def test_inflation_and_threshold_and_unknown_policy():
+    a = np.zeros((50, 50), np.int8)
+    a[20:30, 20:30] = 60  # below the default threshold 65
+    a[0:5, :] = -1
+    g = OccupancyGrid.from_array(a, 0.1)
+    free_pt = torch.tensor([[2.5, 2.5]])
+    assert float(SignedDistanceField.from_grid(g, unknown="free", outside="clamp").query(free_pt)) > 1.0
+    assert float(SignedDistanceField.from_grid(g, occupied_threshold=50, outside="clamp").query(free_pt)) < 0
+    s0 = SignedDistanceField.from_grid(g, unknown="obstacle", outside="clamp")
+    s1 = SignedDistanceField.from_grid(g, unknown="obstacle", inflation=0.3, outside="clamp")
+    p = torch.tensor([2.5, 1.5])  # 1.0 m above the unknown band (which ends at y = 0.5)
+    assert float(s0.query(p)) == pytest.approx(1.0, abs=1e-4)
+    assert float(s1.query(p)) == pytest.approx(0.7, abs=1e-4)
+    assert float(SignedDistanceField.from_grid(g, unknown="free", outside="clamp").query(p)) > 1.5
+
+
+def test_query_is_differentiable_and_points_away_from_obstacle():
+    sdf = SignedDistanceField.from_grid(square_grid())
+    p = torch.tensor([[3.4, 2.6], [2.6, 1.7]], requires_grad=True)
+    sdf.query(p).sum().backward()
+    g = p.grad.numpy()
+    assert g[0, 0] > 0.9 and abs(g[0, 1]) < 0.1  # right of the square: gradient +x
+    assert g[1, 1] < -0.9  # below: gradient -y
+
+
+def test_outside_policies():
+    g = square_grid()
+    wall = SignedDistanceField.from_grid(g, outside="obstacle")
+    clamp = SignedDistanceField.from_grid(g, outside="clamp")
+    pts = torch.tensor([[-1.0, 2.5], [-2.0, 2.5], [0.5, 2.5]])
+    v = wall.query(pts).numpy()
+    assert v[0] == pytest.approx(-1.0, abs=1e-4) and v[1] == pytest.approx(-2.0, abs=1e-4)
+    assert v[2] == pytest.approx(0.5, abs=1e-4)  # inside the map: distance to the map edge wall
+    c = clamp.query(pts).numpy()
+    assert c[0] == pytest.approx(c[1]) and c[0] > 1.5
+    p = torch.tensor([-1.0, 2.5], requires_grad=True)
+    wall.query(p).backward()
+    assert p.grad[0] > 0.9  # points back into the map
+    assert not wall.contains(np.array([-1.0, 2.5])) and wall.contains(np.array([0.5, 2.5]))
+
+
+def test_empty_and_full_maps():
+    free = SignedDistanceField.from_grid(OccupancyGrid.from_array(np.zeros((10, 10), np.int8), 0.1), outside="clamp")
+    assert float(free.query(torch.tensor([0.5, 0.5]))) > 1.0
+    full = SignedDistanceField.from_grid(OccupancyGrid.from_array(np.full((10, 10), 100, np.int8), 0.1))
+    assert float(full.query(torch.tensor([0.5, 0.5]))) < 0
+
+
+def test_to_grid_visualisation():
+    sdf = SignedDistanceField.from_grid(square_grid(), inflation=0.2)
+    vis = sdf.to_grid(max_distance=1.0)
+    assert vis.width == sdf.width and vis.height == sdf.height
+    a = vis.as_array()
+    assert a.min() >= 0 and a.max() == 100
+    assert a[125, 125] == 100  # centre of the obstacle
+    assert a[125, 155] == 100  # 0.11 m outside, within the inflation
+    assert a[125, 200] < a[125, 170]  # fades with distance
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(width=3, height=3, resolution=0.1, data=np.zeros(8)), "width\\*height"),
+    (dict(width=3, height=3, resolution=0.0, data=np.zeros(9)), "resolution"),
+    (dict(width=3, height=3, resolution=-1.0, data=np.zeros(9)), "resolution"),
+    (dict(width=0, height=3, resolution=0.1, data=np.zeros(0)), "width"),
+    (dict(width=3, height=3, resolution=0.1, data=np.full(9, 101)), "-1..100"),
+])
+def test_grid_validation(kw, msg):
+    with pytest.raises(MapError, match=msg) as e:
+        OccupancyGrid(**kw)
+    assert isinstance(e.value, ValueError) and isinstance(e.value, PlanningError)
+    assert e.value.status == Status.NO_MAP
+
+
+def test_bad_policies():
+    g = square_grid()
+    with pytest.raises(ValueError):
+        SignedDistanceField.from_grid(g, unknown="maybe")
+    with pytest.raises(ValueError):
+        SignedDistanceField.from_grid(g, outside="wrap")
+    with pytest.raises(ValueError):
+        SignedDistanceField.from_grid(g, inflation=-1)
+
+
+def test_map_server_rules():
+    px = np.array([[0, 254, 205, 255, 128]], float)
+    assert image_to_occupancy(px).tolist() == [[100, 0, -1, 0, -1]]
+    assert image_to_occupancy(px, negate=True).tolist() == [[0, 100, 100, 100, -1]]
+    sc = image_to_occupancy(px, mode="scale")
+    assert sc[0, 0] == 100 and sc[0, 1] == 0 and 0 < sc[0, 4] < 100
+
+
+def test_load_pgm_row_order(tmp_path):
+    # 3 x 2 image: top row black (occupied), bottom row white (free)
+    img = bytes([0, 0, 0, 255, 255, 255])
+    (tmp_path / "m.pgm").write_bytes(b"P5\n# c\n3 2\n255\n" + img)
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.3]\n"
+                                     "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    g = load_map(str(tmp_path / "m.yaml"))
+    assert (g.width, g.height, g.resolution) == (3, 2, 0.5)
+    assert g.origin == Pose2D(1.0, 2.0, 0.3)
+    assert g.as_array()[0].tolist() == [0, 0, 0]  # origin row = bottom of the image
+    assert g.as_array()[1].tolist() == [100, 100, 100]
+    with pytest.raises(MapError):
+        load_map(str(tmp_path / "missing.yaml"))
+
+
+def test_tb3_sandbox_map():
+    g = load_map(SHARED_MAP)
+    assert (g.width, g.height, g.resolution) == (384, 384, 0.05)
+    assert g.origin == Pose2D(-10.0, -10.0, 0.0)
+    vals = set(np.unique(g.data).tolist())
+    assert vals <= {-1, 0, 100} and {0, 100} <= vals
+    free_share = float((g.data == 0).mean())
+    assert 0.02 < free_share < 0.2
+    sdf = SignedDistanceField.from_grid(g, inflation=0.2)
+    # some free points exist with clearance and the map centre region is known
+    assert float(sdf.values.max()) > 0.3
+
+
+def test_large_map_is_fast_enough():
+    import time
+    a = np.zeros((2000, 2000), np.int8)
+    a[::97, :] = 100
+    t0 = time.perf_counter()
+    sdf = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.05))
+    assert sdf.values.dtype == np.float32
+    pts = torch.rand(64, 200, 2) * 100
+    sdf.query(pts)
+    assert time.perf_counter() - t0 < 20.0
