@@ -36,7 +36,7 @@ install(DIRECTORY "${GMD_SRC}/"
 install(PROGRAMS "${GMD_TOP}/scripts/gmd_planner" "${GMD_TOP}/scripts/map_publisher"
   DESTINATION lib/${PROJECT_NAME})
 
-install(DIRECTORY "${GMD_TOP}/launch" "${GMD_TOP}/config" "${GMD_TOP}/models"
+install(DIRECTORY "${GMD_TOP}/launch" "${GMD_TOP}/config" "${GMD_TOP}/models" "${GMD_TOP}/maps"
   DESTINATION share/${PROJECT_NAME})
 
 ament_export_dependencies(rosidl_default_runtime)

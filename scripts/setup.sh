@@ -69,7 +69,7 @@ fi
 # from a staging tree of symlinks under build/ instead of the checkout itself.
 STAGE=$TOP/build/src
 mkdir -p "$STAGE"
-for f in CMakeLists.txt package.xml msg srv action gmd_ros launch config models scripts; do
+for f in CMakeLists.txt package.xml msg srv action gmd_ros launch config models maps scripts; do
   ln -sfn "$TOP/$f" "$STAGE/$f"
 done
 export PATH="$VENV/bin:$PATH" CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"

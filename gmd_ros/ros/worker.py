@@ -1,0 +1,97 @@
+"""A single planning thread with a bounded queue (ROS-free, so it is testable on its own).
+
+The node's callbacks hand plans to :class:`PlanWorker`; a full queue is refused at once
+(``Busy``) instead of making a client wait forever. Every accepted job is answered: its
+result, or the exception it raised, is delivered to whoever waits on it.
+"""
+from __future__ import annotations
+
+import queue
+import threading
+from typing import Any, Callable, Optional
+
+
+class Busy(Exception):
+    """The queue is full."""
+
+
+class Job:
+    def __init__(self, fn: Callable[["Job"], Any]):
+        self._fn = fn
+        self._done = threading.Event()
+        self._result: Any = None
+        self._error: Optional[BaseException] = None
+        self.cancel_requested = threading.Event()
+
+    def run(self) -> None:
+        try:
+            self._result = self._fn(self)
+        except BaseException as exc:  # delivered to the waiter, never lost
+            self._error = exc
+        finally:
+            self._done.set()
+
+    def wait(self, timeout: Optional[float] = None) -> Any:
+        """The job's result; re-raises its exception; TimeoutError if it is not done in time."""
+        if not self._done.wait(timeout):
+            raise TimeoutError
+        if self._error is not None:
+            raise self._error
+        return self._result
+
+    def fail(self, exc: BaseException) -> None:
+        self._error = exc
+        self._done.set()
+
+    @property
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    def cancel(self) -> None:
+        self.cancel_requested.set()
+
+
+class PlanWorker:
+    """Runs jobs one at a time on a daemon thread; at most ``max_queue`` wait behind the running one."""
+
+    def __init__(self, max_queue: int = 4, name: str = "gmd_planner_worker"):
+        if max_queue < 0:
+            raise ValueError(f"max_queue must be >= 0, got {max_queue}")
+        self._queue: "queue.Queue[Optional[Job]]" = queue.Queue()
+        self._max_queue = max_queue
+        self._slots = threading.BoundedSemaphore(max_queue + 1)  # waiting + running
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._stopped = False
+        self._thread.start()
+
+    def submit(self, fn: Callable[[Job], Any]) -> Job:
+        if self._stopped:
+            raise Busy("the planner is shutting down")
+        if not self._slots.acquire(blocking=False):
+            raise Busy(f"the planner is busy ({self._max_queue + 1} requests in progress or queued)")
+        job = Job(fn)
+        self._queue.put(job)
+        return job
+
+    def _loop(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            try:
+                job.run()
+            finally:
+                self._slots.release()
+
+    def shutdown(self, timeout: float = 5.0) -> None:
+        """Stop after the running job; jobs still queued are answered with Busy."""
+        self._stopped = True
+        while True:
+            try:
+                job = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if job is not None:
+                job.fail(Busy("the planner shut down before this request ran"))
+        self._queue.put(None)
+        self._thread.join(timeout)

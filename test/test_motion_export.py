@@ -1,0 +1,98 @@
+"""BVH / npz / preview export (gmd_ros.motion.export)."""
+import numpy as np
+import pytest
+from PIL import Image
+
+from gmd_ros import frames
+from gmd_ros.motion import export as ex
+from gmd_ros.motion import representation as rep
+from gmd_ros.motion import skeleton as sk
+from gmd_ros.types import Pose2D
+
+bvhio = pytest.importorskip("bvhio")
+
+
+def walk(frames_n=20, **kw):
+    root, rot = sk.example_walk(frames=frames_n, **kw)
+    return sk.forward_kinematics(root, rot)
+
+
+def bvh_positions(path, T):
+    h = bvhio.readAsHierarchy(str(path))
+    out = np.full((T, 22, 3), np.nan)
+    for t in range(T):
+        h.loadPose(t)
+        for joint, _, _ in h.layout():
+            if joint.Name in sk.JOINT_NAMES:
+                out[t, sk.JOINT_NAMES.index(joint.Name)] = np.array(joint.PositionWorld)
+    return out
+
+
+def test_bvh_parsed_by_bvhio_matches_joints(tmp_path):
+    j = walk(20, turn_rate=0.5, yaw=0.4, start_xz=(1.0, 2.0))
+    path = tmp_path / "walk.bvh"
+    ex.write_bvh(path, j)
+    text = path.read_text()
+    assert "Frames: 20" in text and "Frame Time: 0.05" in text
+    assert text.count("JOINT ") == 21 and "ROOT pelvis" in text
+    back = bvh_positions(path, 20)
+    assert not np.isnan(back).any()
+    assert np.abs(back - j).max() < 1e-3
+
+
+def test_bvh_from_features_and_scale(tmp_path):
+    j = walk(15, turn_rate=-0.4)
+    f = rep.joints_to_features(j)
+    path = tmp_path / "feat.bvh"
+    ex.write_bvh(path, f, scale=100.0)  # centimetres
+    back = bvh_positions(path, 14) / 100.0
+    assert np.abs(back - rep.features_to_joints(f)).max() < 1e-3
+
+
+def test_npz_round_trip(tmp_path):
+    j = walk(10)
+    f = rep.joints_to_features(j)
+    path = tmp_path / "m.npz"
+    ex.write_npz(path, j, f, text="a person walks", fps=20)
+    d = ex.read_npz(path)
+    np.testing.assert_allclose(d["joints"], j, atol=1e-6)
+    np.testing.assert_allclose(d["features"], f, atol=1e-5)
+    assert d["text"] == "a person walks" and d["fps"] == 20
+
+
+def test_previews_png_and_gif(tmp_path):
+    j_hml = walk(24, turn_rate=0.5)
+    start = Pose2D(1.0, -2.0, 0.7)
+    j_map = frames.canonical_points_to_map(rep.canonicalize_joints(j_hml), start)
+
+    def sdf(xy):
+        return np.linalg.norm(xy - np.array([2.0, -1.0]), axis=-1) - 0.3
+
+    png = tmp_path / "p.png"
+    ex.render_preview(png, j_map, sdf=sdf, title="walk", goal_xy=(2.0, -1.5))
+    im = Image.open(png)
+    assert im.format == "PNG" and im.size[0] > 300
+    assert np.asarray(im.convert("L")).std() > 5  # something was drawn
+    gif = tmp_path / "p.gif"
+    ex.render_preview(gif, j_map, stride=2)
+    g = Image.open(gif)
+    assert g.format == "GIF" and g.n_frames == 12
+    assert g.info.get("duration") == 100
+    with pytest.raises(ValueError, match="must end in .png or .gif"):
+        ex.render_preview(tmp_path / "p.jpg", j_map)
+
+
+def test_export_validation(tmp_path):
+    with pytest.raises(ValueError, match=r"joints must have shape \(N, 22, 3\), got \(10, 21, 3\)"):
+        ex.write_bvh(tmp_path / "x.bvh", np.zeros((10, 21, 3)))
+    j = walk(5)
+    j[1, 2, 0] = np.nan
+    with pytest.raises(ValueError, match="joints contains NaN"):
+        ex.write_bvh(tmp_path / "x.bvh", j)
+    with pytest.raises(ValueError, match="joints contains NaN"):
+        ex.write_npz(tmp_path / "x.npz", j)
+    j[1, 2, 0] = np.inf
+    with pytest.raises(ValueError, match="joints_map_frame contains inf"):
+        ex.render_preview(tmp_path / "x.png", j)
+    with pytest.raises(ValueError, match=r"features must have shape"):
+        ex.write_npz(tmp_path / "x.npz", walk(5), np.zeros((4, 200)))
