@@ -63,14 +63,16 @@ NODE_PARAMETERS = {
     "start_yaw": 0.0,
     "max_queue": 2,
     "plan_timeout": 60.0,            # seconds a service call waits for its plan
-    "max_duration": 20.0,
-    "max_candidates": 16,
     "max_map_cells": 16_000_000,
     "max_text_length": 1000,
     "max_keyframes": 32,
     "publish_sdf": True,
     "playback": True,
 }
+
+
+# Planner settings the node sets through its own parameters instead (model paths, device).
+_NOT_PARAMETERS = {"device", "model_dir", "trajectory_model_file", "motion_model_file"}
 
 
 class GmdPlannerNode(Node):
@@ -87,6 +89,8 @@ class GmdPlannerNode(Node):
         for f in dataclasses.fields(PlannerSettings):
             default = f.default if f.default is not dataclasses.MISSING else (
                 f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+            if f.name in _NOT_PARAMETERS:
+                continue
             if isinstance(default, (bool, int, float, str)):
                 self.declare_parameter(f"planner.{f.name}", default)
                 self._settings_fields.append(f.name)
@@ -133,13 +137,14 @@ class GmdPlannerNode(Node):
         """The PlannerSettings these parameters describe."""
         from gmd_ros.planner import PlannerSettings
 
-        return PlannerSettings(**{n: self.p(f"planner.{n}") for n in self._settings_fields})
+        values = {n: self.p(f"planner.{n}") for n in self._settings_fields}
+        return PlannerSettings(device=self.p("device"), **values)
 
     def _load_planner(self):
         from gmd_ros.planner import Planner
 
-        return Planner.from_paths(self.p("trajectory_model") or None, self.p("motion_model") or None,
-                                  settings=self.planner_settings(), device=self.p("device"))
+        return Planner.from_files(self.p("trajectory_model") or None, self.p("motion_model") or None,
+                                  settings=self.planner_settings())
 
     # -- map ---------------------------------------------------------------------------------------
     def _on_map(self, msg: OccupancyGridMsg) -> None:
@@ -190,12 +195,6 @@ class GmdPlannerNode(Node):
         if len(req.text) > int(self.p("max_text_length")):
             raise PlanningError(Status.INVALID_REQUEST, f"text has {len(req.text)} characters, more than "
                                                         f"max_text_length={self.p('max_text_length')}")
-        if req.duration > float(self.p("max_duration")):
-            raise PlanningError(Status.INVALID_REQUEST, f"duration {req.duration} s exceeds "
-                                                        f"max_duration={self.p('max_duration')} s")
-        if not 1 <= req.num_candidates <= int(self.p("max_candidates")):
-            raise PlanningError(Status.INVALID_REQUEST, f"num_candidates must be 1..{self.p('max_candidates')}, "
-                                                        f"got {req.num_candidates}")
         if len(req.keyframes) > int(self.p("max_keyframes")):
             raise PlanningError(Status.INVALID_REQUEST, f"{len(req.keyframes)} keyframes, more than "
                                                         f"max_keyframes={self.p('max_keyframes')}")
@@ -258,7 +257,7 @@ class GmdPlannerNode(Node):
             convert.fill_plan(response.plan, result, self._resolver.map_frame,
                               self.get_clock().now().to_msg(), req.goal if req else None)
         else:
-            self.get_logger().warn(f"request failed: {result.status.name}: {result.message}")
+            self.get_logger().warning(f"request failed: {result.status.name}: {result.message}")
 
     def _on_service(self, request, response):
         try:

@@ -1,0 +1,38 @@
+# gmd_ros planner defaults (gmd_ros.planner.PlannerSettings; every key optional).
+# The ROS node reads these under its `planner:` parameter namespace; the CLI takes --config.
+planner:
+  # respaced sampling steps per stage (the published 1000 + 1000 take ~110 s on a big GPU)
+  steps_stage1: 50          # small epsilon trajectory model: cheap, guided with backprop
+  steps_stage2: 20          # large x0 motion model: trajectory is imputed (Eq. 6), fewer steps suffice
+  cfg_scale: 2.5            # classifier-free guidance weight (published)
+  # Table 3 ablation switches
+  two_stage: true
+  emphasis_projection: true
+  dense_guidance: true      # Eq. 7: gradient through the denoiser
+  p2p_imputation: true      # straight line through the keyframes imputed while t >= tau
+  tau: 100                  # original timestep (published)
+  # classifier guidance (Eq. 2) with the respaced posterior variance
+  guidance_scale_stage1: 100.0
+  guidance_scale_stage2: 100.0
+  max_guidance_step: 1.0    # per-sample RMS clip of s*Sigma*grad (few large steps stay stable)
+  guidance_min_t: 20        # no guidance below t = 20 (published)
+  impute_min_t: 20          # no keyframe imputation below t = 20 (published)
+  impute_start: true
+  # goal weights (Eq. 11-13 + heading)
+  keyframe_weight: 1.0
+  obstacle_weight: 5.0
+  heading_weight: 1.0
+  trajectory_weight: 1.0
+  safe_distance: 0.1        # c of Eq. 13 (metres beyond the inflated obstacles)
+  body_radius: 0.25         # SDF inflation when the planner's caller builds it from a grid
+  # candidate validity
+  goal_tolerance: 0.5
+  collision_margin: 0.0
+  # limits
+  max_duration: 9.8
+  min_frames: 8
+  max_candidates: 32
+  max_speed: 1.6            # m/s; farther goals extend the duration, then go in segments
+  long_goals: extend
+  max_segments: 5
+  device: cpu

@@ -1,0 +1,330 @@
+"""GMD guided and imputed reverse steps (paper Sec. 3.2, 4.1, 4.2; Algorithm 1).
+
+Small named functions, one per equation, and one loop (:func:`guided_sample`) that composes them
+per step of a *respaced* chain (:class:`gmd_ros.diffusion.schedule.Respaced`):
+
+* :func:`dense_goal_gradient`      Eq. 7  gradient of ``G(P f(x_t))`` w.r.t. ``x_t`` through the
+                                          denoiser (dense signal propagation), or w.r.t. x0 only.
+* :func:`classifier_guidance`      Eq. 2  ``mu - s Sigma grad`` (Algorithm 1 line 8).
+* :func:`masked_guidance`          Eq. 8  ``mu~ - (1 - M) s Sigma grad``.
+* :func:`masked_guidance_projected` Eq. 9-10  ``mu~proj + A((1-M) Delta)``, ``Delta = -s Sigma A^-1 grad``.
+* :func:`impute_sample`            Eq. 3  ``(1-M) x_{t-1} + M y_{t-1}``, ``y`` noised to the previous level.
+* :func:`impute_x0`                Eq. 5  ``(1-M) x0 + M y``.
+* :func:`impute_x0_projected`      Eq. 6  ``A((1-M) A^-1 x0proj + M y)`` (Algorithm 1 line 18).
+
+Conventions: model space is ``(B, C, T)``; a projected model's ``x_proj = x_norm @ A`` over the
+channel axis.  ``y`` and masks ``M`` always live in *unprojected, normalised* model space
+(``(B, C, T)``).  Thresholds (``tau``, "no guidance below t = 20") compare the *original*
+timestep of each respaced step; the variance ``Sigma`` is the respaced chain's posterior variance
+(larger per step when there are few steps, so the total push stays comparable).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import torch
+
+from ..types import PlanningError, Status
+
+__all__ = [
+    "GuidanceSettings", "ModelSpace", "Imputation", "Canceled",
+    "dense_goal_gradient", "classifier_guidance", "masked_guidance", "masked_guidance_projected",
+    "impute_sample", "impute_x0", "impute_x0_projected", "normalize_gradient", "guided_sample",
+]
+
+
+class Canceled(PlanningError):
+    def __init__(self, message: str = "canceled"):
+        super().__init__(Status.CANCELED, message)
+
+
+# ----------------------------------------------------------------------------------------------
+# settings
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class GuidanceSettings:
+    """Per-stage guidance / imputation settings.
+
+    ``scale``: s of Eq. 2 (the published 100 is for 1000 steps with the 1000-step Sigma; here Sigma
+    is the respaced one, so the same s gives a comparable total push).  ``max_step``: the guidance
+    shift ``s Sigma grad`` is clipped per sample to this RMS (normalised units) for stability with
+    few, large steps (``None`` = no clipping, the published behaviour).  ``dense``: Eq. 7 through
+    the denoiser (False: gradient w.r.t. x0 only).  ``min_t``: no guidance for original t < min_t.
+    ``impute_min_t``: no (keyframe) imputation below it.  ``cfg``: classifier-free guidance weight.
+    """
+
+    scale: float = 100.0
+    max_step: Optional[float] = 1.0
+    dense: bool = True
+    min_t: int = 20
+    impute_min_t: int = 20
+    masked: bool = True
+    cfg: Optional[float] = 2.5
+    enabled: bool = True
+
+
+# ----------------------------------------------------------------------------------------------
+# model space helpers
+# ----------------------------------------------------------------------------------------------
+class ModelSpace:
+    """Converts between a model's space ``(B, C, T)`` (normalised, maybe projected) and root values.
+
+    ``model`` is a :class:`gmd_ros.models.checkpoint.GMDModel` (mean/std (263,), ``dims``,
+    ``projection`` or None).  Channels ``dims.index(0..2)`` are heading r, root x, root z (metres).
+    """
+
+    def __init__(self, model, use_projection: bool = True):
+        self.model = model
+        self.dims = list(model.dims)
+        for d in (0, 1, 2):
+            if d not in self.dims:
+                raise ValueError(f"model does not cover root feature dim {d}")
+        self.ch_heading = self.dims.index(0)
+        self.ch_xz = [self.dims.index(1), self.dims.index(2)]
+        self.C = len(self.dims)
+        proj = getattr(model, "projection", None)
+        if proj is not None and not use_projection:
+            raise ValueError("emphasis projection cannot be switched off for a model trained with it; "
+                             "the projection-off ablation needs a model trained without projection")
+        self.projection = proj
+        idx = torch.as_tensor(self.dims)
+        self.mean = torch.as_tensor(model.mean).float()[idx]
+        self.std = torch.as_tensor(model.std).float()[idx]
+
+    # projection (channel axis 1)
+    def project(self, x):
+        return x if self.projection is None else self.projection.project(x, channel_dim=1)
+
+    def unproject(self, x):
+        return x if self.projection is None else self.projection.unproject(x, channel_dim=1)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """Model space (B, C, T) -> de-normalised features (B, T, C) (covered dims)."""
+        xn = self.unproject(x).transpose(1, 2)
+        return xn * self.std.to(xn) + self.mean.to(xn)
+
+    def to_model(self, feats: torch.Tensor) -> torch.Tensor:
+        """De-normalised features (B, T, C) -> model space (B, C, T)."""
+        xn = (feats - self.mean.to(feats)) / self.std.to(feats)
+        return self.project(xn.transpose(1, 2))
+
+    def root(self, x: torch.Tensor):
+        """Model space -> (heading r (B,T), ground xz (B,T,2) metres) (differentiable)."""
+        xn = self.unproject(x)
+        h = xn[:, self.ch_heading] * self.std[self.ch_heading].to(xn) + self.mean[self.ch_heading].to(xn)
+        xz = torch.stack([xn[:, c] * self.std[c].to(xn) + self.mean[c].to(xn) for c in self.ch_xz], -1)
+        return h, xz
+
+    def imputation_values(self, imp: "Imputation", T: int, device, dtype):
+        """``P_z^x y`` and the mask ``M`` in unprojected normalised space, both (B, C, T)."""
+        B = imp.xz.shape[0]
+        y = torch.zeros(B, self.C, T, device=device, dtype=dtype)
+        m = torch.zeros(B, self.C, T, device=device, dtype=torch.bool)
+        mask = imp.mask.to(device)
+        for k, c in enumerate(self.ch_xz):
+            y[:, c] = (imp.xz[..., k].to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
+            m[:, c] = mask
+        if imp.heading is not None and imp.heading_mask is not None:
+            c = self.ch_heading
+            y[:, c] = (imp.heading.to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
+            m[:, c] = imp.heading_mask.to(device)
+        return y, m
+
+
+@dataclass
+class Imputation:
+    """What to impute: ground positions ``xz`` (B, T, 2) metres where ``mask`` (B, T) is True,
+    optionally the heading r (B, T) where ``heading_mask``."""
+
+    xz: torch.Tensor
+    mask: torch.Tensor
+    heading: Optional[torch.Tensor] = None
+    heading_mask: Optional[torch.Tensor] = None
+
+
+# ----------------------------------------------------------------------------------------------
+# the equations
+# ----------------------------------------------------------------------------------------------
+def dense_goal_gradient(predict_x0: Callable, x_t: torch.Tensor, goal_of_x0: Callable,
+                        dense: bool = True):
+    """Eq. 7 (dense signal propagation): ``grad_{x_t} G(P_x^z f(x_t))`` via autograd *through* the
+    denoiser ``f = predict_x0``.  With ``dense=False`` the gradient is taken w.r.t. the prediction
+    x0 only (``Delta_x0 = -grad_{x0} G``, Sec. 4.2 before "Problem 2"), not through the denoiser.
+
+    Returns ``(x0 (detached), cost (B,) detached, grad (like x_t))``.
+    """
+    with torch.enable_grad():
+        if dense:
+            x_in = x_t.detach().requires_grad_(True)
+            x0 = predict_x0(x_in)
+            cost = goal_of_x0(x0)
+            grad, = torch.autograd.grad(cost.sum(), x_in)
+        else:
+            with torch.no_grad():
+                x0 = predict_x0(x_t.detach())
+            x0 = x0.detach().requires_grad_(True)
+            cost = goal_of_x0(x0)
+            grad, = torch.autograd.grad(cost.sum(), x0)
+    return x0.detach(), cost.detach(), grad.detach()
+
+
+def normalize_gradient(shift: torch.Tensor, max_step: Optional[float]) -> torch.Tensor:
+    """Clip the per-sample RMS of a guidance shift to ``max_step`` (no-op for None)."""
+    if max_step is None:
+        return shift
+    rms = shift.flatten(1).pow(2).mean(1).sqrt().reshape(-1, *([1] * (shift.ndim - 1)))
+    factor = torch.clamp(max_step / (rms + 1e-12), max=1.0)
+    return shift * factor
+
+
+def classifier_guidance(mu: torch.Tensor, grad: torch.Tensor, variance, scale: float,
+                        max_step: Optional[float] = None) -> torch.Tensor:
+    """Eq. 2 / Algorithm 1 line 8: ``mu_t = mu'_t - s Sigma_t grad G`` (score = -grad G)."""
+    shift = normalize_gradient(scale * variance * grad, max_step)
+    return mu - shift
+
+
+def masked_guidance(mu_imputed: torch.Tensor, grad: torch.Tensor, mask: torch.Tensor, variance,
+                    scale: float, max_step: Optional[float] = None) -> torch.Tensor:
+    """Eq. 8: ``mu_t = mu~_t - (1 - M) * s Sigma_t grad`` (imputation where M, guidance elsewhere)."""
+    shift = normalize_gradient((~mask).to(grad.dtype) * scale * variance * grad, max_step)
+    return mu_imputed - shift
+
+
+def masked_guidance_projected(mu_imputed_proj: torch.Tensor, grad_proj: torch.Tensor,
+                              mask: torch.Tensor, projection, variance, scale: float,
+                              max_step: Optional[float] = None) -> torch.Tensor:
+    """Eq. 9-10 (Algorithm 1 lines 22-23) under emphasis projection:
+
+    ``Delta = -s Sigma A^-1 grad_{x_t^proj} G(P A^-1 f(x_t^proj))`` (Eq. 9), then
+    ``mu^proj = mu~^proj + A((1 - M) * Delta)`` (Eq. 10).  Row vectors: ``A^-1 v`` is ``v @ A_inv``.
+    """
+    delta = -scale * variance * projection.unproject(grad_proj, channel_dim=1)  # Eq. 9
+    delta = (~mask).to(delta.dtype) * delta
+    shift = projection.project(delta, channel_dim=1)  # A (1 - M) Delta
+    shift = -normalize_gradient(-shift, max_step)
+    return mu_imputed_proj + shift  # Eq. 10
+
+
+def impute_sample(x_prev: torch.Tensor, y: torch.Tensor, mask: torch.Tensor, chain, i: int,
+                  generator: Optional[torch.Generator] = None, projection=None) -> torch.Tensor:
+    """Eq. 3 (Algorithm 1 line 10): ``x~_{t-1} = (1 - M) x_{t-1} + M y_{t-1}`` with
+    ``y_{t-1} ~ N(sqrt(abar_{t-1}) y, (1 - abar_{t-1}) I)`` noised to the level *after* step ``i``
+    of the respaced chain (``y`` itself after the last step, ``i == 0``).
+
+    ``y``/``mask`` are unprojected (B, C, T); for a projected model the sample is unprojected,
+    imputed and projected back (a linear map, so still Gaussian at the right level).
+    """
+    if i > 0:
+        noise = torch.randn(y.shape, generator=generator, dtype=y.dtype).to(y.device)
+        y_prev = chain.q_sample(y, i - 1, noise=noise)
+    else:
+        y_prev = y
+    if projection is None:
+        return torch.where(mask, y_prev, x_prev)
+    x = projection.unproject(x_prev, channel_dim=1)
+    return projection.project(torch.where(mask, y_prev, x), channel_dim=1)
+
+
+def impute_x0(x0: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Eq. 5: ``x~_0 = (1 - M) x_{0,theta} + M P_z^x z*``."""
+    return torch.where(mask, y, x0)
+
+
+def impute_x0_projected(x0_proj: torch.Tensor, y: torch.Tensor, mask: torch.Tensor,
+                        projection) -> torch.Tensor:
+    """Eq. 6 (Algorithm 1 line 18): ``x~_0^proj = A((1 - M) A^-1 x_{0,theta}^proj + M P_z^x z*)``.
+
+    Leaves every non-imputed dim of the *unprojected* x0 unchanged.
+    """
+    if projection is None:
+        return impute_x0(x0_proj, y, mask)
+    x0 = projection.unproject(x0_proj, channel_dim=1)
+    return projection.project(torch.where(mask, y, x0), channel_dim=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# the loop
+# ----------------------------------------------------------------------------------------------
+def guided_sample(space: ModelSpace, chain, shape, text_emb: Optional[torch.Tensor],
+                  goal: Optional[Callable], settings: GuidanceSettings,
+                  imputation_at: Optional[Callable[[int], Optional[Imputation]]] = None,
+                  impute_mode: str = "sample", generator: Optional[torch.Generator] = None,
+                  should_cancel: Optional[Callable[[], bool]] = None,
+                  progress: Optional[Callable[[int, int], None]] = None, device=None,
+                  x_T: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """Run one stage of Algorithm 1 down a respaced chain; returns x_0 in model space (B, C, T).
+
+    ``goal(heading (B,T), xz (B,T,2)) -> (B,)`` costs (canonical metres).  ``imputation_at(t)``
+    gives what to impute at original step t (or None).  ``impute_mode``:
+    ``"sample"`` Eq. 3 on x_{t-1} after unmasked guidance (stage 1, lines 4-10), or ``"x0"``
+    Eq. 5/6 on the prediction before the posterior mean plus masked guidance Eq. 8/9-10
+    (stage 2, lines 15-24).
+    """
+    if impute_mode not in ("sample", "x0"):
+        raise ValueError(f"impute_mode must be 'sample' or 'x0', got {impute_mode!r}")
+    model = space.model
+    if device is None:
+        device = space.mean.device if x_T is None else x_T.device
+    if x_T is None:
+        x = torch.randn(tuple(shape), generator=generator).to(device)
+    else:
+        x = x_T.to(device)
+    B, C, T = x.shape
+    proj = space.projection
+    n = len(chain)
+
+    def predict(x_in, t_b):
+        return model.predict_x0(x_in, t_b, text_emb, settings.cfg)
+
+    def goal_of_x0(x0):
+        h, xz = space.root(x0)
+        return goal(h, xz)
+
+    for k, i in enumerate(chain.indices):
+        if should_cancel is not None and should_cancel():
+            raise Canceled("planning canceled")
+        t = int(chain.timestep_map[i])
+        t_b = torch.full((B,), t, dtype=torch.long, device=device)
+        guide = settings.enabled and goal is not None and t >= settings.min_t and settings.scale != 0
+        # x0 imputation (stage 2, the whole trajectory) applies at every step; sample imputation
+        # (stage 1 keyframes) stops below impute_min_t
+        imp = None
+        if imputation_at is not None and (impute_mode == "x0" or t >= settings.impute_min_t):
+            imp = imputation_at(t)
+        if guide:
+            x0, _, grad = dense_goal_gradient(lambda z: predict(z, t_b), x, goal_of_x0, settings.dense)
+        else:
+            with torch.no_grad():
+                x0 = predict(x, t_b)
+            grad = None
+        var = chain.variance(i, x)
+        y = mask = None
+        if imp is not None:
+            y, mask = space.imputation_values(imp, T, device, x.dtype)
+        with torch.no_grad():
+            if impute_mode == "x0" and imp is not None:
+                x0 = impute_x0_projected(x0, y, mask, proj)  # Eq. 6 (Eq. 5 without projection)
+            mu = chain.posterior_mean(x0, x, i)  # Eq. 1
+            if grad is not None:
+                if impute_mode == "x0" and imp is not None and settings.masked:
+                    if proj is not None:
+                        mu = masked_guidance_projected(mu, grad, mask, proj, var, settings.scale,
+                                                       settings.max_step)  # Eq. 9-10
+                    else:
+                        mu = masked_guidance(mu, grad, mask, var, settings.scale, settings.max_step)  # Eq. 8
+                else:
+                    mu = classifier_guidance(mu, grad, var, settings.scale, settings.max_step)  # Eq. 2
+            if i > 0:
+                noise = torch.randn(x.shape, generator=generator, dtype=x.dtype).to(device)
+                x_prev = mu + var.sqrt() * noise
+            else:
+                x_prev = mu
+            if impute_mode == "sample" and imp is not None:
+                x_prev = impute_sample(x_prev, y, mask, chain, i, generator, proj)  # Eq. 3
+        x = x_prev.detach()
+        if progress is not None:
+            progress(k + 1, n)
+    return x
+

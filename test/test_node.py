@@ -1,0 +1,303 @@
+"""The gmd_planner node over real rclpy, with tiny random models (plumbing, not motion quality)."""
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+pytestmark = pytest.mark.ros
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+TOP = os.path.dirname(HERE)
+
+
+def tiny_planner(**overrides):
+    from gmd_ros.planner import Planner, PlannerSettings
+    from tiny_models import tiny_motion_model, tiny_trajectory_model
+
+    settings = dict(steps_stage1=6, steps_stage2=4, impute_min_t=0, goal_tolerance=50.0)
+    settings.update(overrides)
+    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings(**settings))
+
+
+def open_grid_msg(size_m=8.0, res=0.1, frame="map"):
+    """An 8 x 8 m free map centred on the origin with a 1 m box obstacle at (2, 2)."""
+    from nav_msgs.msg import OccupancyGrid
+
+    n = int(size_m / res)
+    a = np.zeros((n, n), np.int8)
+    a[:, :] = 0
+    i0 = int((2.0 + size_m / 2 - 0.5) / res)
+    a[i0:i0 + 10, i0:i0 + 10] = 100
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame
+    msg.info.width = msg.info.height = n
+    msg.info.resolution = res
+    msg.info.origin.position.x = msg.info.origin.position.y = -size_m / 2
+    msg.info.origin.orientation.w = 1.0
+    msg.data = a.reshape(-1).tolist()
+    return msg
+
+
+class Harness:
+    """The planner node and a client node spinning on a MultiThreadedExecutor in a thread."""
+
+    def __init__(self, ctx, planner, params=None):
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        from gmd_ros.ros.node import GmdPlannerNode
+
+        overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
+        self.node = GmdPlannerNode(planner=planner, context=ctx, parameter_overrides=overrides)
+        self.client = rclpy.create_node("gmd_test_client", context=ctx)
+        self.executor = MultiThreadedExecutor(num_threads=6, context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def wait_for(self, predicate, timeout=30.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            time.sleep(0.02)
+        return False
+
+    def call(self, request, timeout=60.0):
+        from gmd_ros.srv import GenerateMotion
+
+        cli = getattr(self, "_cli", None) or self.client.create_client(GenerateMotion, "generate_motion")
+        self._cli = cli
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(request)
+        assert self.wait_for(fut.done, timeout), "no response from generate_motion"
+        return fut.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.client.destroy_node()
+
+
+@pytest.fixture
+def harness(ros_context):
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    yield h
+    h.close()
+
+
+def pose(x, y, yaw=0.0, frame="map"):
+    from geometry_msgs.msg import PoseStamped
+
+    p = PoseStamped()
+    p.header.frame_id = frame
+    p.pose.position.x, p.pose.position.y = float(x), float(y)
+    p.pose.orientation.z, p.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    return p
+
+
+def motion_request(goal=(1.5, 0.5), keyframes=(), start=(0.0, 0.0), duration=4.0, seed=3, text="a person walks"):
+    from gmd_ros.msg import Keyframe
+    from gmd_ros.srv import GenerateMotion
+
+    req = GenerateMotion.Request(text=text, duration=duration, num_candidates=2, seed=seed)
+    req.use_start, req.start = True, pose(*start)
+    if goal is not None:
+        req.use_goal, req.goal = True, pose(*goal)
+    req.keyframes = [Keyframe(time_from_start=t, x=x, y=y) for t, x, y in keyframes]
+    return req
+
+
+def test_map_and_goal_pose_publish_path_and_joints(ros_context):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import OccupancyGrid, Path
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from gmd_ros.ros.node import LATCHED
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": False,
+                                              "start_x": -1.0, "start_y": -1.0})
+    try:
+        got = {}
+        h.client.create_subscription(Path, "gmd/path", lambda m: got.setdefault("path", m), LATCHED)
+        h.client.create_subscription(MultiDOFJointTrajectory, "gmd/joints", lambda m: got.setdefault("joints", m),
+                                     LATCHED)
+        h.client.create_subscription(OccupancyGrid, "gmd/sdf", lambda m: got.setdefault("sdf", m), LATCHED)
+        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
+        map_pub.publish(open_grid_msg())
+        assert h.wait_for(lambda: h.node._sdf is not None), "the node never converted the map"
+        assert h.wait_for(lambda: "sdf" in got), "no SDF grid published"
+        goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
+        assert h.wait_for(lambda: goal_pub.get_subscription_count() > 0)
+        goal_pub.publish(pose(0.5, -1.0, 0.3))
+        assert h.wait_for(lambda: "path" in got and "joints" in got, 60.0), "no plan published for goal_pose"
+        path, joints = got["path"], got["joints"]
+        frames = int(round(6.0 * 20))  # default_duration
+        assert path.header.frame_id == "map" and len(path.poses) == frames
+        first = path.poses[0].pose.position
+        assert (round(first.x, 3), round(first.y, 3)) == (-1.0, -1.0)  # the start parameter
+        dt = (path.poses[1].header.stamp.nanosec - path.poses[0].header.stamp.nanosec) % 1_000_000_000
+        assert dt == 50_000_000  # 20 Hz
+        assert len(joints.joint_names) == 22 and joints.joint_names[0] == "pelvis"
+        assert len(joints.points) == frames and len(joints.points[0].transforms) == 22
+        q = joints.points[0].transforms[0].rotation
+        assert math.isclose(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2, 1.0, rel_tol=1e-4)
+        # the next plan starts where this one ended
+        end = path.poses[-1].pose.position
+        assert h.node._start.x == pytest.approx(end.x, abs=1e-6)
+    finally:
+        h.close()
+
+
+def test_generate_motion_with_keyframes_succeeds(harness):
+    res = harness.call(motion_request(goal=(1.5, 0.5), keyframes=[(2.0, 0.8, 0.2)]))
+    assert res.success, res.error_msg
+    assert res.error_code == 0
+    plan = res.plan
+    assert len(plan.path.poses) == 80 and len(plan.joints.points) == 80
+    assert plan.goal_error >= 0.0 and plan.text == "a person walks"
+    assert plan.planning_time.sec > 0 or plan.planning_time.nanosec > 0
+    assert len(plan.cost_names) == len(plan.cost_values) > 0
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in plan.path.poses])
+    assert np.all(np.isfinite(xy)) and np.allclose(xy[0], [0.0, 0.0], atol=1e-3)
+
+
+def test_malformed_requests_get_codes_and_node_keeps_serving(harness):
+    from gmd_ros.types import Status
+
+    bad = motion_request()
+    bad.goal.pose.position.x = float("nan")
+    res = harness.call(bad)
+    assert (res.success, res.error_code) == (False, Status.INVALID_REQUEST)
+    assert "goal" in res.error_msg and "finite" in res.error_msg
+
+    bad = motion_request()
+    bad.goal.pose.orientation.z = bad.goal.pose.orientation.w = 0.0  # zero quaternion
+    assert harness.call(bad).error_code == Status.INVALID_REQUEST
+
+    bad = motion_request(keyframes=[(3.0, 1.0, 0.0), (1.0, 0.5, 0.0)])  # out of order
+    res = harness.call(bad)
+    assert res.error_code == Status.INVALID_REQUEST and "order" in res.error_msg
+
+    bad = motion_request()
+    bad.goal.header.frame_id = "odom"  # no transform known
+    res = harness.call(bad)
+    assert res.error_code == Status.INVALID_REQUEST and "odom" in res.error_msg
+
+    bad = motion_request(duration=-1.0)
+    assert harness.call(bad).error_code == Status.INVALID_REQUEST
+
+    res = harness.call(motion_request())
+    assert res.success, res.error_msg
+
+
+def test_no_map_is_an_error_when_a_map_is_required(ros_context):
+    from gmd_ros.types import Status
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": False})
+    try:
+        res = h.call(motion_request())
+        assert (res.success, res.error_code) == (False, Status.NO_MAP)
+        assert "no map" in res.error_msg
+    finally:
+        h.close()
+
+
+def test_action_reports_progress_and_can_be_cancelled(ros_context):
+    from rclpy.action import ActionClient
+
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+    from gmd_ros.types import Status
+
+    h = Harness(ros_context, tiny_planner(steps_stage1=40, steps_stage2=40), {"require_map": False, "playback": False})
+    try:
+        client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
+        assert client.wait_for_server(timeout_sec=10.0)
+
+        def goal_from(req):
+            g = GenerateMotionAction.Goal()
+            for name in GenerateMotionAction.Goal.get_fields_and_field_types():
+                setattr(g, name, getattr(req, name))
+            return g
+
+        # 1. runs to the end with feedback
+        feedback = []
+        fut = client.send_goal_async(goal_from(motion_request()), feedback_callback=lambda m: feedback.append(
+            m.feedback.progress))
+        assert h.wait_for(fut.done, 10.0)
+        handle = fut.result()
+        assert handle.accepted
+        res_fut = handle.get_result_async()
+        assert h.wait_for(res_fut.done, 120.0)
+        result = res_fut.result().result
+        assert result.success, result.error_msg
+        assert feedback and max(feedback) == pytest.approx(1.0, abs=0.05)
+        assert all(b >= a - 1e-6 for a, b in zip(feedback, feedback[1:]))  # monotone
+
+        # 2. cancelled after the first feedback
+        seen = threading.Event()
+        fut = client.send_goal_async(goal_from(motion_request(seed=4)), feedback_callback=lambda m: seen.set())
+        assert h.wait_for(fut.done, 10.0)
+        handle = fut.result()
+        assert h.wait_for(seen.is_set, 30.0)
+        cancel = handle.cancel_goal_async()
+        assert h.wait_for(cancel.done, 10.0)
+        res_fut = handle.get_result_async()
+        assert h.wait_for(res_fut.done, 60.0)
+        result = res_fut.result().result
+        assert (result.success, result.error_code) == (False, Status.CANCELED)
+        # still serving afterwards
+        assert h.call(motion_request(seed=5)).success
+    finally:
+        h.close()
+
+
+def test_config_yaml_matches_declared_parameters(ros_context):
+    """Every key of config/gmd.yaml is a parameter the node declares (typos would be ignored by ROS)."""
+    from rclpy.parameter import Parameter
+
+    from gmd_ros.ros.node import GmdPlannerNode
+
+    with open(os.path.join(TOP, "config", "gmd.yaml")) as f:
+        params = yaml.safe_load(f)["gmd_planner"]["ros__parameters"]
+
+    def flat(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v
+
+    values = dict(flat(params))
+    node = GmdPlannerNode(planner=tiny_planner(), context=ros_context,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+    try:
+        declared = {name for name in node._parameters}
+        assert set(values) <= declared, sorted(set(values) - declared)
+        settings = node.planner_settings()
+        assert settings.steps_stage1 == values["planner.steps_stage1"]
+        assert node.p("default_duration") == values["default_duration"]
+    finally:
+        node.destroy_node()
+
+
+def test_launch_file_is_importable():
+    try:
+        import launch  # noqa: F401
+        import launch_ros  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"launch / launch_ros are not installed here ({exc}); no PyPI wheels exist")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bringup", os.path.join(TOP, "launch", "bringup.launch.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert hasattr(module, "generate_launch_description")

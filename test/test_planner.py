@@ -1,0 +1,170 @@
+"""Planner.plan (Algorithm 1) with tiny random models: well-formed results, statuses, switches."""
+import numpy as np
+import pytest
+import torch
+
+from gmd_ros.maps import OccupancyGrid, SignedDistanceField
+from gmd_ros.planner import Planner, PlannerSettings, load_settings
+from gmd_ros.types import Keyframe, MotionRequest, PlanningError, Pose2D, Status
+from tiny_models import tiny_motion_model, tiny_trajectory_model
+
+FAST = dict(steps_stage1=4, steps_stage2=3)
+
+
+@pytest.fixture(scope="module")
+def models():
+    return tiny_trajectory_model(), tiny_motion_model()
+
+
+@pytest.fixture(scope="module")
+def planner(models):
+    return Planner(models[0], models[1], PlannerSettings(**FAST))
+
+
+@pytest.fixture(scope="module")
+def sdf():
+    a = np.zeros((200, 200), np.int8)  # 10 x 10 m, origin (-5, -5)
+    a[:, :4] = 100
+    a[90:110, 140:160] = 100  # 1 m square at map (2..3, -0.5..0.5)
+    return SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D(-5, -5, 0)), inflation=0.2)
+
+
+def test_plan_returns_well_formed_result(planner):
+    req = MotionRequest(text="a person walks forward", start=Pose2D(1.0, -2.0, 0.3), goal=Pose2D(2.5, -1.0, 1.0),
+                        duration=2.0, num_candidates=2, seed=0)
+    fr = []
+    r = planner.plan(req, progress=fr.append)
+    assert r.status == Status.OK, r.message
+    T = req.num_frames
+    assert r.joints.shape == (T, 22, 3) and r.root.shape == (T, 3) and r.features.shape == (T, 263)
+    assert r.joints.dtype == np.float32 and np.isfinite(r.joints).all()
+    assert {"stage1", "stage2", "total"} <= set(r.timings)
+    assert {"keyframe", "heading", "goal_error"} <= set(r.costs)
+    # map frame: starts at the start pose, ends at the goal (imputed trajectory)
+    assert np.allclose(r.root[0, :2], [1.0, -2.0], atol=0.05)
+    assert np.allclose(r.root[-1, :2], [2.5, -1.0], atol=0.2)
+    assert r.costs["goal_error"] < 0.2
+    assert np.allclose(r.joints[:, 0, :2], r.root[:, :2], atol=1e-4)  # pelvis over the root
+    assert fr and fr == sorted(fr) and fr[-1] == pytest.approx(1.0)
+    assert r.text == req.text
+
+
+def test_seed_reproducible(planner):
+    req = MotionRequest(goal=Pose2D(1.5, 0.5, 0.0), duration=1.5, seed=7)
+    a, b = planner.plan(req), planner.plan(req)
+    assert np.array_equal(a.joints, b.joints)
+    c = planner.plan(MotionRequest(goal=Pose2D(1.5, 0.5, 0.0), duration=1.5, seed=8))
+    assert not np.array_equal(a.features, c.features)
+
+
+def test_keyframes_and_obstacles(planner, sdf):
+    req = MotionRequest(start=Pose2D(0.0, 0.0, 0.0), goal=Pose2D(1.0, 2.0, 1.57), duration=3.0,
+                        keyframes=(Keyframe(1.0, 0.5, 1.0),), num_candidates=3, seed=1)
+    r = planner.plan(req, sdf=sdf)
+    assert r.status in (Status.OK, Status.NO_VALID_PLAN), r.message
+    assert "obstacle" in r.costs and "min_clearance" in r.costs
+    f = Keyframe(1.0, 0.5, 1.0).frame()
+    assert np.linalg.norm(r.root[f, :2] - [0.5, 1.0]) < 0.2
+    if r.status == Status.OK:
+        xy = torch.tensor(r.root[:, :2])
+        assert float(sdf(xy).min()) > 0  # hard collision check: never inside the inflated obstacle
+
+
+@pytest.mark.parametrize("req,status", [
+    (MotionRequest(duration=0.0), Status.INVALID_REQUEST),
+    (MotionRequest(duration=-1.0), Status.INVALID_REQUEST),
+    (MotionRequest(duration=60.0), Status.INVALID_REQUEST),
+    (MotionRequest(num_candidates=0), Status.INVALID_REQUEST),
+    (MotionRequest(num_candidates=1000), Status.INVALID_REQUEST),
+    (MotionRequest(duration=3.0, keyframes=(Keyframe(2.0, 1, 0), Keyframe(1.0, 0.5, 0))), Status.INVALID_REQUEST),
+    (MotionRequest(duration=3.0, keyframes=(Keyframe(4.0, 1, 0),)), Status.INVALID_REQUEST),
+    (MotionRequest(start=Pose2D(-20, 0, 0)), Status.START_OUTSIDE_MAP),
+    (MotionRequest(start=Pose2D(2.5, 0.0, 0)), Status.START_OCCUPIED),
+    (MotionRequest(goal=Pose2D(30.0, 0.0, 0)), Status.GOAL_OUTSIDE_MAP),
+    (MotionRequest(goal=Pose2D(2.5, 0.1, 0)), Status.GOAL_OCCUPIED),
+    (MotionRequest(goal=Pose2D(1.0, 0.0, 0), keyframes=(Keyframe(1.0, 2.5, 0.0),)), Status.GOAL_OCCUPIED),
+])
+def test_bad_requests(planner, sdf, req, status):
+    with pytest.raises(PlanningError) as e:
+        planner.validate(req, sdf)
+    assert e.value.status == status
+    r = planner.plan(req, sdf=sdf)
+    assert r.status == status and not r.ok and r.message
+
+
+def test_cancel(planner):
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 2
+
+    r = planner.plan(MotionRequest(goal=Pose2D(1, 0, 0), duration=1.0, seed=0), should_cancel=cancel)
+    assert r.status == Status.CANCELED
+
+
+def test_long_goal_extends_duration(planner):
+    r = planner.plan(MotionRequest(goal=Pose2D(6.0, 0.0, 0.0), duration=1.0, seed=0))
+    assert r.status == Status.OK, r.message
+    assert r.root.shape[0] >= int(6.0 / 1.6 * 20)
+    assert np.linalg.norm(r.root[-1, :2] - [6.0, 0.0]) < 0.2
+
+
+def test_long_goal_segments(models):
+    p = Planner(*models, PlannerSettings(**FAST, max_duration=2.0))
+    r = p.plan(MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0, seed=0))
+    assert r.status == Status.OK, r.message
+    assert "segments" in r.message
+    assert np.linalg.norm(r.root[-1, :2] - [5.0, 0.0]) < 0.25
+    rej = Planner(*models, PlannerSettings(**FAST, max_duration=2.0, long_goals="reject"))
+    assert rej.plan(MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0)).status == Status.INVALID_REQUEST
+
+
+def test_ablation_switches(models):
+    traj, motion = models
+    req = MotionRequest(goal=Pose2D(1.0, 0.5, 0.0), duration=1.5, seed=0)
+    single = Planner(None, motion, PlannerSettings(**FAST, two_stage=False))
+    r = single.plan(req)
+    # (keyframes are imputed only for t >= 20, so a random model may drift off: NO_VALID_PLAN)
+    assert r.status in (Status.OK, Status.NO_VALID_PLAN) and "stage1" not in r.timings
+    assert r.joints.shape == (30, 22, 3) and "stage2" in r.timings
+    for kw in (dict(dense_guidance=False), dict(p2p_imputation=False), dict(tau=1000)):
+        assert Planner(traj, motion, PlannerSettings(**FAST, **kw)).plan(req).joints.shape == (30, 22, 3)
+    noproj = Planner(traj, tiny_motion_model(projection=False), PlannerSettings(**FAST, emphasis_projection=False))
+    assert noproj.plan(req).status == Status.OK
+    with pytest.raises(ValueError):
+        Planner(traj, motion, PlannerSettings(**FAST, emphasis_projection=False))
+
+
+def test_settings_yaml_and_from_default(tmp_path):
+    import os
+    cfg = os.path.join(os.path.dirname(__file__), "..", "config", "planner.yaml")
+    s = load_settings(cfg)
+    assert s == PlannerSettings(**{k: getattr(s, k) for k in s.__dataclass_fields__})
+    assert s.steps_stage1 >= 1 and s.tau == 100
+    with pytest.raises(ValueError):
+        load_settings(None, no_such_key=1)
+    with pytest.raises(PlanningError) as e:
+        Planner.from_default(model_dir=str(tmp_path))
+    assert e.value.status == Status.MODEL_ERROR
+
+
+def test_cli_end_to_end(tmp_path, models):
+    import json
+    from gmd_ros import cli
+    from gmd_ros.models.checkpoint import save_model
+    save_model(tmp_path / "m" / "trajectory.safetensors", models[0])
+    save_model(tmp_path / "m" / "motion.safetensors", models[1])
+    out = tmp_path / "out"
+    import os
+    here = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "maps", "tb3_sandbox.yaml")
+    map_yaml = here if os.path.exists(here) else "/work/shared/maps/tb3_sandbox.yaml"
+    rc = cli.main(["--map", map_yaml, "--start", "-0.5", "-0.5", "0", "--goal", "30", "0", "0",
+                   "--model-dir", str(tmp_path / "m"), "--steps", "2", "2", "--out", str(out)])
+    assert rc == int(Status.GOAL_OUTSIDE_MAP)
+    assert json.loads((out / "result.json").read_text())["status_name"] == "GOAL_OUTSIDE_MAP"
+    rc = cli.main(["--start", "0", "0", "0", "--goal", "1", "0.5", "0", "--model-dir", str(tmp_path / "m"),
+                   "--steps", "2", "2", "--duration", "1.5", "--candidates", "1", "--out", str(out)])
+    res = json.loads((out / "result.json").read_text())
+    assert rc == res["status"] and res["frames"] == 30 and (out / "motion.npz").exists()
+    assert np.loadtxt(out / "root.csv", delimiter=",", skiprows=1).shape == (30, 3)
