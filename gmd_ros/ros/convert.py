@@ -183,23 +183,24 @@ def joints_from_result(result: MotionResult, frame_id: str, stamp: Time) -> Mult
     return traj
 
 
-def fill_plan(plan, result: MotionResult, frame_id: str, stamp: Time, goal: Optional[Pose2D]) -> None:
+def fill_plan(plan, result: MotionResult, frame_id: str, stamp: Time, request: Optional[MotionRequest]) -> None:
     """Fill a gmd_ros/MotionPlan message from a successful result."""
+    goal = request.goal if request is not None else None
     plan.header.frame_id, plan.header.stamp = frame_id, stamp
     plan.text = result.text
     plan.fps = float(FPS)
     plan.path = path_from_result(result, frame_id, stamp)
     plan.joints = joints_from_result(result, frame_id, stamp)
     plan.planning_time = duration_msg(float(result.timings.get("total", 0.0)))
-    plan.num_candidates = int(result.costs.get("num_candidates", 1))
+    plan.num_candidates = int(request.num_candidates) if request is not None else 1
     if goal is not None and len(result.root):
         end = result.root[-1]
         plan.goal_error = float(math.hypot(end[0] - goal.x, end[1] - goal.y))
         plan.heading_error = float(abs(frames.wrap_angle(end[2] - goal.yaw)))
     else:
         plan.goal_error = plan.heading_error = -1.0
-    plan.min_obstacle_distance = float(result.costs.get("min_obstacle_distance", math.inf))
-    names = [k for k in sorted(result.costs) if k not in ("num_candidates", "min_obstacle_distance")]
+    plan.min_obstacle_distance = float(result.costs.get("min_clearance", math.inf))
+    names = sorted(result.costs)
     plan.cost_names = names
     plan.cost_values = [float(result.costs[k]) for k in names]
 

@@ -1,0 +1,278 @@
+"""GMD models as self-describing checkpoints.
+
+A :class:`GMDModel` bundles the denoiser (:class:`~gmd_ros.models.unet.TemporalUNet`), its
+:class:`ModelConfig` (kind, prediction type, UNet shape, text encoder, covered feature dims,
+diffusion settings), the normalisation statistics ``mean``/``std`` (263,) and, for the motion
+model, the :class:`~gmd_ros.models.projection.EmphasisProjection`.
+
+Files: ``*.safetensors`` (tensors; the JSON config in the header's ``__metadata__["gmd_ros"]``)
+or a torch file (``{"format", "config" (JSON str), "state_dict"}``) read with
+``torch.load(weights_only=True)``.  Every failure to read one raises :class:`CheckpointError`
+naming the file.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Union
+
+import torch
+import torch.nn as nn
+
+from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_forward
+from gmd_ros.models.projection import EmphasisProjection
+from gmd_ros.models.unet import TemporalUNet, UNetConfig
+
+__all__ = ["CheckpointError", "ModelConfig", "GMDModel", "build_model", "save_model", "load_model",
+           "FORMAT"]
+
+FORMAT = "gmd_ros.checkpoint/1"
+META_KEY = "gmd_ros"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, truncated, corrupt or does not describe a gmd_ros model."""
+
+
+@dataclass
+class ModelConfig:
+    """What a checkpoint says about its model.
+
+    ``kind`` "trajectory" (4 channels: heading, root x, root z, root y; predicts epsilon) or
+    "motion" (263 channels, emphasis-projected; predicts x0).  ``dims`` are the indices of the
+    263-d absolute-root feature the model's channels are (``range(4)`` or ``range(263)``).
+    ``clip_x0`` clamps predicted x0 (+-6 for the trajectory model, as published).
+    """
+
+    kind: str = "trajectory"
+    prediction: str = "epsilon"
+    unet: UNetConfig = field(default_factory=UNetConfig)
+    text_encoder: str = "all-MiniLM-L6-v2"
+    dims: List[int] = field(default_factory=lambda: list(range(4)))
+    clip_x0: Optional[float] = 6.0
+    diffusion_steps: int = 1000
+    noise_schedule: str = "cosine"
+    guidance: float = 2.5
+    frames: int = 120
+    projection: Optional[dict] = None  # EmphasisProjection.config() or None
+    info: dict = field(default_factory=dict)  # free-form (training run, data, step ...)
+
+    def validate(self) -> None:
+        if self.kind not in ("trajectory", "motion"):
+            raise ValueError(f"kind must be trajectory|motion, got {self.kind!r}")
+        if self.prediction not in ("epsilon", "x0"):
+            raise ValueError(f"prediction must be epsilon|x0, got {self.prediction!r}")
+        if len(self.dims) != self.unet.in_channels:
+            raise ValueError(f"{len(self.dims)} dims but the UNet has {self.unet.in_channels} channels")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["unet"] = self.unet.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        d = dict(d)
+        unet = UNetConfig.from_dict(d.pop("unet", {}))
+        known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        cfg = cls(unet=unet, **known)
+        cfg.dims = [int(i) for i in cfg.dims]
+        return cfg
+
+    @classmethod
+    def trajectory(cls, unet: Optional[UNetConfig] = None, **kw) -> "ModelConfig":
+        return cls(kind="trajectory", prediction="epsilon", unet=unet or UNetConfig(in_channels=4),
+                   dims=list(range(4)), clip_x0=6.0, projection=None, **kw)
+
+    @classmethod
+    def motion(cls, unet: Optional[UNetConfig] = None, c: float = 10.0, seed: int = 0, **kw) -> "ModelConfig":
+        unet = unet or UNetConfig(in_channels=263, widths=[256, 256, 512])
+        return cls(kind="motion", prediction="x0", unet=unet, dims=list(range(263)), clip_x0=None,
+                   projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed}, **kw)
+
+
+class GMDModel(nn.Module):
+    """Denoiser + everything needed to use it (see module docstring)."""
+
+    def __init__(self, config: ModelConfig, mean: torch.Tensor, std: torch.Tensor,
+                 projection: Optional[EmphasisProjection] = None, net: Optional[TemporalUNet] = None):
+        super().__init__()
+        config.validate()
+        self.config = config
+        self.net = net if net is not None else TemporalUNet(config.unet)
+        mean = torch.as_tensor(mean, dtype=torch.float32).reshape(-1)
+        std = torch.as_tensor(std, dtype=torch.float32).reshape(-1)
+        if mean.shape != std.shape or mean.numel() <= max(config.dims):
+            raise ValueError(f"mean/std must cover feature dims {config.dims[-1]}, got {tuple(mean.shape)}")
+        self.register_buffer("mean", mean)
+        self.register_buffer("std", std)
+        if projection is None and config.projection is not None:
+            projection = EmphasisProjection(**config.projection)
+        self.projection = projection
+        self.schedule = NoiseSchedule(config.diffusion_steps, config.noise_schedule)
+
+    # ---- descriptive properties
+    @property
+    def kind(self) -> str:
+        return self.config.kind
+
+    @property
+    def prediction(self) -> str:
+        return self.config.prediction
+
+    @property
+    def dims(self) -> List[int]:
+        return list(self.config.dims)
+
+    @property
+    def text_encoder_name(self) -> str:
+        return self.config.text_encoder
+
+    @property
+    def channels(self) -> int:
+        return self.config.unet.in_channels
+
+    def text_encoder(self):
+        """The (cached) :class:`~gmd_ros.models.text.TextEncoder` this model was trained with."""
+        from gmd_ros.models.text import get_text_encoder
+        return get_text_encoder(self.config.text_encoder)
+
+    def encode_text(self, texts: Sequence[str]) -> torch.Tensor:
+        return self.text_encoder().encode(list(texts)).to(self.mean.device)
+
+    # ---- normalisation (features are row vectors (..., T, 263) or (..., T, len(dims)))
+    def normalize(self, feats: torch.Tensor) -> torch.Tensor:
+        idx = self.dims if feats.shape[-1] == len(self.dims) else list(range(feats.shape[-1]))
+        return (feats - self.mean[idx].to(feats)) / self.std[idx].to(feats)
+
+    def denormalize(self, feats: torch.Tensor) -> torch.Tensor:
+        idx = self.dims if feats.shape[-1] == len(self.dims) else list(range(feats.shape[-1]))
+        return feats * self.std[idx].to(feats) + self.mean[idx].to(feats)
+
+    # ---- the denoiser
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, text_emb: Optional[torch.Tensor] = None,
+                cond_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """Raw network output (epsilon or x0, per ``config.prediction``)."""
+        return self.net(x_t, t, text_emb, cond_mask)
+
+    def target(self, x0: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """Training target of the raw output: ``noise`` (epsilon model) or ``x0``."""
+        return noise if self.config.prediction == "epsilon" else x0
+
+    def predict_x0(self, x_t: torch.Tensor, t: torch.Tensor, text_emb: Optional[torch.Tensor] = None,
+                   guidance: Optional[float] = 2.5) -> torch.Tensor:
+        """``x0`` in model space under classifier-free guidance (one batched forward).
+
+        ``t`` are original timesteps (B,).  An epsilon model's output is converted with
+        ``x0 = (x_t - sqrt(1-abar_t) eps) / sqrt(abar_t)`` and clamped to ``+-clip_x0``.
+        Frames that are not a multiple of ``2**(levels-1)`` are zero-padded and cropped back.
+        Differentiable in ``x_t`` (dense guidance backpropagates through it).
+        """
+        T = x_t.shape[-1]
+        x_in = self.net.pad(x_t)
+        t = t.reshape(-1).to(x_t.device)
+        if t.shape[0] == 1 and x_t.shape[0] > 1:
+            t = t.expand(x_t.shape[0])
+        out = cfg_forward(self.net, x_in, t, text_emb, guidance)[..., :T]
+        if self.config.prediction == "epsilon":
+            out = self.schedule.eps_to_x0(x_t, out, t)
+        if self.config.clip_x0 is not None:
+            out = out.clamp(-self.config.clip_x0, self.config.clip_x0)
+        return out
+
+    def num_parameters(self) -> int:
+        return self.net.num_parameters()
+
+
+def build_model(config: ModelConfig, mean=None, std=None) -> GMDModel:
+    """A freshly initialised model (mean 0 / std 1 when no statistics are given)."""
+    n = 263
+    mean = torch.zeros(n) if mean is None else mean
+    std = torch.ones(n) if std is None else std
+    return GMDModel(config, mean, std)
+
+
+# --------------------------------------------------------------------------- files
+def _tensors(model: GMDModel) -> Dict[str, torch.Tensor]:
+    return {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+
+
+def save_model(path: Union[str, os.PathLike], model: GMDModel) -> Path:
+    """Write ``model`` to ``path``: safetensors for ``.safetensors``, else a torch zip file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = json.dumps({"format": FORMAT, "config": model.config.to_dict()})
+    tensors = _tensors(model)
+    tmp = path.with_name(path.name + ".tmp")
+    if path.suffix == ".safetensors":
+        from safetensors.torch import save_file
+        save_file(tensors, str(tmp), metadata={META_KEY: meta})
+    else:
+        torch.save({"format": FORMAT, "config": meta, "state_dict": tensors}, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def _read_safetensors(path: Path):
+    from safetensors import safe_open
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as e:  # SafetensorError, OSError ...
+        raise CheckpointError(f"{path}: not a readable safetensors file (truncated or corrupt?): {e}") from e
+    if META_KEY not in meta:
+        raise CheckpointError(f"{path}: safetensors file without gmd_ros metadata (not a gmd_ros model)")
+    return meta[META_KEY], tensors
+
+
+def _read_torch(path: Path):
+    try:
+        obj = torch.load(str(path), map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise CheckpointError(f"{path}: not a readable torch checkpoint (truncated, corrupt, or "
+                              f"needs unsafe unpickling): {e}") from e
+    if not isinstance(obj, dict):
+        raise CheckpointError(f"{path}: torch file holds {type(obj).__name__}, not a gmd_ros checkpoint")
+    if "model_avg" in obj or ("model" in obj and "state_dict" not in obj):
+        raise CheckpointError(f"{path}: looks like a published GMD checkpoint (model/model_avg); "
+                              "convert it with the importer first")
+    if obj.get("format") != FORMAT or "state_dict" not in obj or "config" not in obj:
+        raise CheckpointError(f"{path}: torch file is not a {FORMAT} checkpoint")
+    return obj["config"], obj["state_dict"]
+
+
+def load_model(path: Union[str, os.PathLike], device: Union[str, torch.device] = "cpu") -> GMDModel:
+    """Load a model written by :func:`save_model` (format sniffed from the file's first bytes)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file does not exist")
+    with open(path, "rb") as fh:
+        head = fh.read(9)
+    if len(head) < 9:
+        raise CheckpointError(f"{path}: checkpoint file is empty or truncated ({len(head)} bytes)")
+    if head[:2] == b"PK" or path.suffix in (".pt", ".pth", ".ckpt"):
+        meta_json, sd = _read_torch(path)
+    else:
+        meta_json, sd = _read_safetensors(path)
+    try:
+        meta = json.loads(meta_json)
+        if meta.get("format") != FORMAT:
+            raise CheckpointError(f"{path}: unknown format {meta.get('format')!r} (expected {FORMAT})")
+        config = ModelConfig.from_dict(meta["config"])
+        config.validate()
+    except CheckpointError:
+        raise
+    except Exception as e:
+        raise CheckpointError(f"{path}: bad model metadata: {e}") from e
+    for k in ("mean", "std"):
+        if k not in sd:
+            raise CheckpointError(f"{path}: missing tensor {k!r}")
+    try:
+        model = GMDModel(config, sd["mean"], sd["std"])
+        model.load_state_dict(sd, strict=True)
+    except (RuntimeError, ValueError) as e:
+        raise CheckpointError(f"{path}: tensors do not match the recorded config: {e}") from e
+    return model.to(device).eval()

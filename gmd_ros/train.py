@@ -1,0 +1,406 @@
+"""Train a GMD denoiser (trajectory or motion model).
+
+    python -m gmd_ros.train --config config/train_motion.yaml [--data data/synth] [--out runs/x]
+                            [--steps N] [--device cuda] [--resume] [--batch-size B]
+    torchrun --nproc_per_node 2 -m gmd_ros.train --config ...        # DDP (gloo on CPU, nccl on cuda)
+
+Objective (paper section 3.1 / 4.2): ``t ~ U{0..T-1}``, ``x_t = sqrt(abar_t) x0 + sqrt(1-abar_t) eps``,
+MSE between the network output and its target (``eps`` for the trajectory model, ``x0`` for the
+motion model), masked by the sequence-length mask.  10 % of the samples drop their text
+(classifier-free guidance).  AdamW, gradient clipping, EMA of the weights (the EMA weights are
+what the final model file holds).
+
+Outputs in ``--out``: ``last.pt`` (resumable state, read with ``weights_only=True``),
+``losses.csv`` (step, loss, lr, samples_per_s), ``model.safetensors`` (EMA weights; loadable by
+:func:`gmd_ros.models.checkpoint.load_model`, recording mean/std/projection/text encoder) and
+``train_config.yaml``.
+
+The dataset is ``gmd_ros.data.humanml3d.HumanML3DDataset`` by default (``data.dataset_class``
+names any ``module:Class`` with the same constructor); :func:`train` also accepts any torch
+Dataset yielding ``{"motion": (W,263), "mask": (W,), "length", "text", "name"}``.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import importlib
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
+from gmd_ros.models.projection import EmphasisProjection
+from gmd_ros.models.unet import UNetConfig
+
+__all__ = ["DataConfig", "OptimConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
+
+
+# --------------------------------------------------------------------------- config
+@dataclass
+class DataConfig:
+    root: str = "data/humanml3d"
+    split: str = "train"
+    window: int = 120
+    min_len: int = 40
+    dataset_class: str = "gmd_ros.data.humanml3d:HumanML3DDataset"
+    num_workers: int = 0
+
+
+@dataclass
+class OptimConfig:
+    steps: int = 10000
+    batch_size: int = 64
+    lr: float = 1e-4
+    weight_decay: float = 0.01
+    grad_clip: float = 1.0
+    ema_decay: float = 0.999
+    ema_warmup: bool = True        # decay min(ema_decay, (1+n)/(10+n)): useful for short runs
+    warmup_steps: int = 0          # linear lr warm-up
+    cond_drop: float = 0.1         # classifier-free guidance text dropout
+
+
+@dataclass
+class ModelSection:
+    text_encoder: str = "all-MiniLM-L6-v2"
+    unet: dict = field(default_factory=dict)   # UNetConfig fields (in_channels/text_dim derived)
+    projection: Optional[dict] = None           # {"c": 10, "seed": 0}; motion model only
+    guidance: float = 2.5
+    frames: int = 120
+
+
+@dataclass
+class TrainConfig:
+    kind: str = "motion"                       # trajectory | motion
+    model: ModelSection = field(default_factory=ModelSection)
+    data: DataConfig = field(default_factory=DataConfig)
+    train: OptimConfig = field(default_factory=OptimConfig)
+    out: str = "runs/default"
+    device: str = "cpu"
+    seed: int = 0
+    log_every: int = 10
+    save_every: int = 500
+    progress: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d or {})
+
+        def sub(klass, v):
+            v = dict(v or {})
+            unknown = set(v) - set(klass.__dataclass_fields__)
+            if unknown:
+                raise ValueError(f"unknown {klass.__name__} keys: {sorted(unknown)}")
+            return klass(**v)
+
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
+        cfg = cls(**{k: v for k, v in d.items() if k not in ("model", "data", "train")})
+        cfg.model = sub(ModelSection, d.get("model"))
+        cfg.data = sub(DataConfig, d.get("data"))
+        cfg.train = sub(OptimConfig, d.get("train"))
+        if cfg.kind not in ("trajectory", "motion"):
+            raise ValueError(f"kind must be trajectory|motion, got {cfg.kind!r}")
+        return cfg
+
+    def model_config(self) -> ModelConfig:
+        from gmd_ros.models.text import text_dim
+        u = dict(self.model.unet)
+        u["in_channels"] = 4 if self.kind == "trajectory" else 263
+        u["text_dim"] = text_dim(self.model.text_encoder)
+        unet = UNetConfig.from_dict(u)
+        if self.kind == "trajectory":
+            mc = ModelConfig.trajectory(unet, text_encoder=self.model.text_encoder,
+                                        guidance=self.model.guidance, frames=self.model.frames)
+        else:
+            p = dict(self.model.projection or {})
+            mc = ModelConfig.motion(unet, c=float(p.get("c", 10.0)), seed=int(p.get("seed", 0)),
+                                    text_encoder=self.model.text_encoder,
+                                    guidance=self.model.guidance, frames=self.model.frames)
+        return mc
+
+
+def load_config(path) -> TrainConfig:
+    import yaml
+    with open(path) as f:
+        return TrainConfig.from_dict(yaml.safe_load(f))
+
+
+# --------------------------------------------------------------------------- helpers
+def _dist_info():
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    return world, rank, local
+
+
+def _load_dataset_class(spec: str):
+    mod, _, cls = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(mod), cls)
+    except (ImportError, AttributeError) as e:
+        raise RuntimeError(f"cannot import dataset class {spec!r}: {e}") from e
+
+
+def build_dataset(cfg: TrainConfig, projection: Optional[EmphasisProjection]):
+    klass = _load_dataset_class(cfg.data.dataset_class)
+    return klass(cfg.data.root, split=cfg.data.split, window=cfg.data.window, min_len=cfg.data.min_len,
+                 absolute=True, projection=projection, seed=cfg.seed)
+
+
+def _mean_std(dataset, root: Optional[str]):
+    for a, b in (("mean", "std"), ("Mean", "Std")):
+        if hasattr(dataset, a) and hasattr(dataset, b):
+            return (torch.as_tensor(np.asarray(getattr(dataset, a)), dtype=torch.float32),
+                    torch.as_tensor(np.asarray(getattr(dataset, b)), dtype=torch.float32))
+    if root is not None and (Path(root) / "Mean.npy").is_file():
+        return (torch.from_numpy(np.load(Path(root) / "Mean.npy")).float(),
+                torch.from_numpy(np.load(Path(root) / "Std.npy")).float())
+    raise RuntimeError("the dataset has no mean/std and the data root has no Mean.npy/Std.npy")
+
+
+def _collate(items: List[dict]) -> dict:
+    return {
+        "motion": torch.stack([torch.as_tensor(np.asarray(it["motion"]), dtype=torch.float32) for it in items]),
+        "mask": torch.stack([torch.as_tensor(np.asarray(it["mask"]), dtype=torch.bool) for it in items]),
+        "text": [str(it["text"]) for it in items],
+        "length": torch.as_tensor([int(it["length"]) for it in items]),
+    }
+
+
+@torch.no_grad()
+def ema_update(ema: torch.nn.Module, net: torch.nn.Module, decay: float) -> None:
+    """``ema = decay * ema + (1 - decay) * net`` (parameters; buffers copied)."""
+    for pe, p in zip(ema.parameters(), net.parameters()):
+        pe.lerp_(p.detach(), 1.0 - decay)
+    for be, b in zip(ema.buffers(), net.buffers()):
+        be.copy_(b)
+
+
+def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
+                   text_emb: Optional[torch.Tensor], cond_drop: float,
+                   generator: Optional[torch.Generator] = None) -> torch.Tensor:
+    """Masked MSE on the model's target for random ``t`` (x0 (B,C,T), mask (B,T) bool)."""
+    B = x0.shape[0]
+    dev = x0.device
+    t = torch.randint(0, model.schedule.num_steps, (B,), device=dev)
+    noise = torch.randn_like(x0)
+    x_t = model.schedule.q_sample(x0, t, noise)
+    cond_mask = torch.rand(B, device=dev) >= cond_drop
+    out = net(x_t, t, text_emb, cond_mask)
+    target = model.target(x0, noise)
+    m = mask.to(x0.dtype).unsqueeze(1)
+    return ((out - target) ** 2 * m).sum() / (m.sum() * x0.shape[1]).clamp(min=1.0)
+
+
+# --------------------------------------------------------------------------- training
+def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path]:
+    """Run training; returns the final model path on rank 0 (None on other ranks)."""
+    import torch.distributed as dist
+    from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+
+    from gmd_ros.models.text import get_text_encoder
+
+    world, rank, local = _dist_info()
+    use_cuda = cfg.device.startswith("cuda")
+    if use_cuda and not torch.cuda.is_available():
+        raise RuntimeError("--device cuda asked for but CUDA is not available")
+    ddp = world > 1
+    if ddp and not dist.is_initialized():
+        dist.init_process_group(backend="nccl" if use_cuda else "gloo")
+    device = torch.device(f"cuda:{local}" if use_cuda and ddp else cfg.device)
+    if use_cuda:
+        torch.cuda.set_device(device)
+    torch.manual_seed(cfg.seed + rank)
+    is_main = rank == 0
+    out = Path(cfg.out)
+    if is_main:
+        out.mkdir(parents=True, exist_ok=True)
+
+    mcfg = cfg.model_config()
+    projection = EmphasisProjection(**mcfg.projection) if mcfg.projection else None
+    if dataset is None:
+        dataset = build_dataset(cfg, projection)
+    if len(dataset) == 0:
+        raise RuntimeError("training dataset is empty")
+    mean, std = _mean_std(dataset, cfg.data.root)
+    mcfg.info = {"data": str(cfg.data.root), "window": cfg.data.window, "kind": cfg.kind}
+    model = GMDModel(mcfg, mean, std, projection)
+    net = model.net.to(device)
+    ema = copy.deepcopy(net).requires_grad_(False)
+    model.schedule  # noqa: B018  (schedule constants are CPU float64; moved per call)
+    train_net = torch.nn.parallel.DistributedDataParallel(net) if ddp else net
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
+
+    step = 0
+    state_path = out / "last.pt"
+    if resume and state_path.is_file():
+        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        net.load_state_dict(st["net"])
+        ema.load_state_dict(st["ema"])
+        opt.load_state_dict(st["opt"])
+        step = int(st["step"])
+        if is_main:
+            print(f"resumed from {state_path} at step {step}", flush=True)
+
+    encoder = get_text_encoder(cfg.model.text_encoder)
+    emb_cache: Dict[str, torch.Tensor] = {}
+
+    def embed(texts: List[str]) -> torch.Tensor:
+        new = [t for t in dict.fromkeys(texts) if t not in emb_cache]
+        if new:
+            for t, e in zip(new, encoder.encode(new)):
+                emb_cache[t] = e
+        return torch.stack([emb_cache[t] for t in texts]).to(device)
+
+    if ddp:
+        sampler = DistributedSampler(dataset, num_replicas=world, rank=rank, shuffle=True, seed=cfg.seed)
+    else:
+        sampler = RandomSampler(dataset, replacement=len(dataset) < cfg.train.batch_size,
+                                num_samples=max(len(dataset), cfg.train.batch_size),
+                                generator=torch.Generator().manual_seed(cfg.seed))
+    per_rank_bs = max(1, cfg.train.batch_size // world)
+    loader = DataLoader(dataset, batch_size=per_rank_bs, sampler=sampler, drop_last=False,
+                        num_workers=cfg.data.num_workers, collate_fn=_collate,
+                        persistent_workers=cfg.data.num_workers > 0)
+    dims = mcfg.dims
+
+    csv_path = out / "losses.csv"
+    csv_file = writer = None
+    if is_main:
+        new_csv = not (resume and csv_path.is_file())
+        csv_file = open(csv_path, "w" if new_csv else "a", newline="")
+        writer = csv.writer(csv_file)
+        if new_csv:
+            writer.writerow(["step", "loss", "lr", "samples_per_s"])
+        import yaml
+        with open(out / "train_config.yaml", "w") as f:
+            yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
+
+    bar = None
+    if is_main and cfg.progress:
+        from tqdm import tqdm
+        bar = tqdm(total=cfg.train.steps, initial=step, desc=f"train {cfg.kind}", dynamic_ncols=True)
+
+    def save_state():
+        if is_main:
+            tmp = state_path.with_name("last.pt.tmp")
+            torch.save({"net": net.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(),
+                        "step": step, "config": json.dumps(cfg.to_dict())}, tmp)
+            os.replace(tmp, state_path)
+
+    epoch = 0
+    run_loss, run_n, t_last, samples = 0.0, 0, time.perf_counter(), 0
+    net.train()
+    try:
+        while step < cfg.train.steps:
+            if ddp:
+                sampler.set_epoch(epoch)
+            if hasattr(dataset, "set_epoch"):
+                dataset.set_epoch(epoch)
+            epoch += 1
+            for batch in loader:
+                if step >= cfg.train.steps:
+                    break
+                x0 = batch["motion"][..., dims].transpose(1, 2).to(device)  # (B, C, W)
+                mask = batch["mask"].to(device)
+                P = model.net.pad_frames(x0.shape[-1])
+                if P != x0.shape[-1]:
+                    x0 = F.pad(x0, (0, P - x0.shape[-1]))
+                    mask = F.pad(mask, (0, P - mask.shape[-1]))
+                text = embed(batch["text"])
+                lr = cfg.train.lr * min(1.0, (step + 1) / cfg.train.warmup_steps) \
+                    if cfg.train.warmup_steps > 0 else cfg.train.lr
+                for g in opt.param_groups:
+                    g["lr"] = lr
+                loss = diffusion_loss(model, train_net, x0, mask, text, cfg.train.cond_drop)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg.train.grad_clip and cfg.train.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.train.grad_clip)
+                opt.step()
+                decay = cfg.train.ema_decay
+                if cfg.train.ema_warmup:
+                    decay = min(decay, (1 + step) / (10 + step))
+                ema_update(ema, net, decay)
+                step += 1
+                samples += x0.shape[0] * world
+                run_loss += float(loss.detach())
+                run_n += 1
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(loss=f"{run_loss / max(run_n, 1):.4f}")
+                if is_main and (step % cfg.log_every == 0 or step == cfg.train.steps):
+                    now = time.perf_counter()
+                    sps = samples / max(now - t_last, 1e-9)
+                    writer.writerow([step, f"{run_loss / run_n:.6f}", f"{lr:.3g}", f"{sps:.2f}"])
+                    csv_file.flush()
+                    run_loss, run_n, samples, t_last = 0.0, 0, 0, now
+                if cfg.save_every and step % cfg.save_every == 0:
+                    save_state()
+        save_state()
+        final = None
+        if is_main:
+            final_model = GMDModel(mcfg, mean, std, projection, net=copy.deepcopy(ema).cpu())
+            final_model.config.info["steps"] = step
+            final = save_model(out / "model.safetensors", final_model)
+        if ddp:
+            dist.barrier()
+        return final
+    finally:
+        if bar is not None:
+            bar.close()
+        if csv_file is not None:
+            csv_file.close()
+        if ddp and dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m gmd_ros.train", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", required=True, help="YAML training config (config/train_*.yaml)")
+    ap.add_argument("--data", help="data root (HumanML3D layout); overrides data.root")
+    ap.add_argument("--out", help="output folder; overrides out")
+    ap.add_argument("--steps", type=int, help="total optimisation steps")
+    ap.add_argument("--batch-size", type=int, help="global batch size")
+    ap.add_argument("--lr", type=float)
+    ap.add_argument("--device", help="cpu | cuda")
+    ap.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    cfg = load_config(a.config)
+    if a.data:
+        cfg.data.root = a.data
+    if a.out:
+        cfg.out = a.out
+    if a.steps is not None:
+        cfg.train.steps = a.steps
+    if a.batch_size is not None:
+        cfg.train.batch_size = a.batch_size
+    if a.lr is not None:
+        cfg.train.lr = a.lr
+    if a.device:
+        cfg.device = a.device
+    if a.no_progress:
+        cfg.progress = False
+    path = train(cfg, resume=a.resume)
+    if path is not None:
+        print(f"saved {path}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
