@@ -1,0 +1,233 @@
+"""Caption templates for the procedural motions, and HumanML3D text-file lines.
+
+A motion is described by a list of descriptors ``(kind, params)`` made by ``synth.make_program``;
+:func:`make_captions` turns them into three different sentences (as HumanML3D has about three per
+motion).  Words follow the motion: speed words from the actual speed category, "backwards" only for
+backward motion, left / right from the sign of the turn (+ = the person's left).
+"""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+SUBJECTS = ["a person", "a person", "a person", "someone", "a man", "a woman", "the person", "a figure"]
+JOINERS = [" and then ", ", then ", " and ", " before he ", ", and then "]
+
+SPEED_ADV = {
+    "slow": ["slowly", "at a slow pace", "leisurely", "slowly and calmly", "at a relaxed pace"],
+    "normal": ["", "", "at a normal pace", "at a steady pace", "casually"],
+    "fast": ["quickly", "briskly", "fast", "at a brisk pace", "hurriedly"],
+}
+
+
+def _pick(rng, options):
+    return options[int(rng.integers(len(options)))]
+
+
+def _side(s):
+    return "left" if s > 0 else "right"
+
+
+def _turn_amount(angle, rng):
+    a = abs(float(angle))
+    if a > np.deg2rad(300):
+        return _pick(rng, ["turns all the way around", "spins around a full circle", "turns a full circle"]), True
+    if a > np.deg2rad(150):
+        return _pick(rng, ["turns around", "turns back", "turns around completely"]), True
+    if a < np.deg2rad(50):
+        return _pick(rng, ["turns slightly", "veers", "turns a little"]), False
+    if a > np.deg2rad(110):
+        return _pick(rng, ["turns sharply", "makes a sharp turn", "turns hard"]), False
+    return _pick(rng, ["turns", "makes a turn", "turns"]), False
+
+
+def _adv(rng, cat):
+    return _pick(rng, SPEED_ADV.get(cat, [""]))
+
+
+def _join(*parts):
+    return " ".join(p for p in parts if p).strip()
+
+
+def clause(kind: str, p: dict, rng, first: bool) -> str:
+    """A verb phrase (third person, no subject) for one descriptor."""
+    cat = p.get("speed", "normal")
+    if kind == "walk":
+        if cat in ("jog", "run"):
+            return clause(cat, p, rng, first)
+        v = _pick(rng, ["walks", "walks forward", "walks straight ahead", "walks forward", "moves forward",
+                        "strolls forward" if cat == "slow" else "walks ahead"])
+        if cat == "fast" and rng.random() < 0.4:
+            v = _pick(rng, ["walks fast", "hurries forward", "speed walks forward"])
+            return v
+        return _join(v, _adv(rng, cat))
+    if kind == "jog":
+        return _pick(rng, ["jogs", "jogs forward", "jogs ahead", "runs at a jogging pace", "jogs lightly forward"])
+    if kind == "run":
+        return _pick(rng, ["runs", "runs forward", "runs fast", "sprints forward", "runs quickly ahead"])
+    if kind == "walk_again":
+        return _pick(rng, ["walks again", "starts walking again", "continues walking", "walks on"])
+    if kind == "backward":
+        return _join(_pick(rng, ["walks backwards", "walks backward", "steps backwards", "moves backwards",
+                                 "walks in reverse"]), _adv(rng, cat))
+    if kind == "sidestep":
+        s = _side(p["side"])
+        return _pick(rng, [f"sidesteps to the {s}", f"steps sideways to the {s}", f"shuffles to the {s}",
+                           f"side steps to their {s}", f"moves sideways to the {s}"])
+    if kind == "turn_place":
+        s = _side(p["side"])
+        verb, around = _turn_amount(p["angle"], rng)
+        if around:
+            tail = _pick(rng, [f"to the {s}", f"to their {s}", f"over the {s} shoulder"])
+        else:
+            tail = _pick(rng, [s, f"to the {s}", f"to their {s}"])
+        where = _pick(rng, ["in place", "on the spot", "where they stand", ""])
+        return _join(verb, tail, where)
+    if kind == "turn":
+        s = _side(p["side"])
+        verb, around = _turn_amount(p["angle"], rng)
+        return _join(verb, _pick(rng, [s, f"to the {s}", f"to their {s}"]))
+    if kind == "arc":
+        s = _side(p["side"])
+        base = "jogs" if cat == "jog" else "walks"
+        return _join(_pick(rng, [f"{base} in a curve to the {s}", f"{base} along a {s} curve",
+                                 f"{base} forward while curving {s}", f"{base} in an arc to the {s}",
+                                 f"curves to the {s} while {'jogging' if cat == 'jog' else 'walking'}"]),
+                     _adv(rng, cat) if base == "walks" else "")
+    if kind == "circle":
+        s = _side(p["side"])
+        rot = "counterclockwise" if p["side"] > 0 else "clockwise"
+        base = "jogs" if cat == "jog" else "walks"
+        return _join(_pick(rng, [f"{base} in a circle", f"{base} around in a circle to the {s}",
+                                 f"{base} in a {rot} circle", f"{base} in a circle turning {s}"]),
+                     _adv(rng, cat) if base == "walks" else "")
+    if kind == "s_curve":
+        return _join(_pick(rng, ["walks in an s shape", "walks along an s-shaped curve", "weaves left and right",
+                                 "walks in a winding path", f"walks curving {_side(p['side'])} and then {_side(-p['side'])}"]),
+                     _adv(rng, cat))
+    if kind == "zigzag":
+        return _join(_pick(rng, ["walks in a zigzag", "zigzags forward", "walks in a zig zag pattern",
+                                 "walks zigzagging left and right"]), _adv(rng, cat))
+    if kind == "stand":
+        return _pick(rng, ["stands still", "stands for a moment", "waits", "stands in place", "is standing"])
+    if kind == "stop":
+        return _pick(rng, ["stops", "comes to a stop", "stops walking", "stands still", "halts"])
+    if kind == "stand_shift":
+        return _pick(rng, ["stands and shifts their weight", "stands in place shifting weight from side to side",
+                           "stands still, swaying slightly", "stands idle and shifts weight between feet",
+                           "waits in place, rocking from foot to foot"])
+    if kind == "jump":
+        far = p.get("dist", 0.8) > 0.9
+        return _pick(rng, ["jumps forward", "jumps forward with both feet", "leaps forward",
+                           "does a long jump forward" if far else "hops forward", "jumps ahead"])
+    if kind == "style":
+        st = p["style"]
+        moving = cat != "none"
+        walk = _join(_pick(rng, ["walks", "walks forward", "walks along"]), _adv(rng, cat)) if moving else \
+            _pick(rng, ["stands", "stands in place"])
+        if st in ("wave_r", "wave_l"):
+            hand = "right" if st == "wave_r" else "left"
+            w = _pick(rng, [f"waves with the {hand} hand", f"waves their {hand} hand", f"waves {hand} hand",
+                            f"raises the {hand} hand and waves"])
+            return _pick(rng, [f"{w} while {'walking' if moving else 'standing'}", f"{walk} and {w}",
+                               f"{walk} while waving the {hand} hand"])
+        if st == "arms_up":
+            return _pick(rng, [f"{walk} with both arms raised", f"{walk} holding the arms up",
+                               f"raises both arms over the head and {walk.split(' ', 1)[0]}",
+                               f"{walk} with hands up in the air"])
+        if st == "hands_hips":
+            return _pick(rng, [f"{walk} with hands on hips", f"{walk} with both hands on the hips",
+                               f"puts hands on hips and {walk.split(' ', 1)[0]}"])
+        if st == "arms_out":
+            return _pick(rng, [f"{walk} with arms stretched out to the sides", f"{walk} with arms spread wide",
+                               f"{walk} holding the arms out like a plane"])
+    raise ValueError(f"unknown caption descriptor {kind!r}")
+
+
+def make_caption(desc, rng) -> str:
+    subj = _pick(rng, SUBJECTS)
+    parts = [clause(k, p, rng, i == 0) for i, (k, p) in enumerate(desc)]
+    text = parts[0]
+    for ph in parts[1:]:
+        j = _pick(rng, JOINERS)
+        if j == " before he ":
+            j = " before " + ("she " if subj == "a woman" else "he " if subj == "a man" else "they ")
+            ph = re.sub(r"^(\w+?)s\b", r"\1", ph) if j.endswith("they ") else ph
+        text += j + ph
+    s = f"{subj} {text}".strip()
+    s = re.sub(r"\s+", " ", s).replace(" ,", ",")
+    return s
+
+
+def make_captions(desc, rng, n: int = 3) -> list[str]:
+    """``n`` captions, different from each other where the templates allow."""
+    out: list[str] = []
+    tries = 0
+    while len(out) < n and tries < 12 * n:
+        c = make_caption(desc, rng)
+        tries += 1
+        if c not in out:
+            out.append(c)
+    while len(out) < n:
+        out.append(out[-1])
+    return out
+
+
+# ------------------------------------------------------------------------------ HumanML3D lines
+_POS = {
+    "a": "DET", "an": "DET", "the": "DET", "their": "DET", "both": "DET", "all": "DET",
+    "and": "CCONJ", "then": "ADV", "while": "SCONJ", "before": "ADP", "to": "ADP", "in": "ADP",
+    "on": "ADP", "with": "ADP", "over": "ADP", "around": "ADV", "along": "ADP", "like": "ADP",
+    "where": "ADV", "up": "ADV", "out": "ADV", "back": "ADV", "forward": "ADV", "backward": "ADV",
+    "backwards": "ADV", "ahead": "ADV", "sideways": "ADV", "again": "ADV", "still": "ADV",
+    "slowly": "ADV", "quickly": "ADV", "fast": "ADV", "briskly": "ADV", "casually": "ADV",
+    "calmly": "ADV", "lightly": "ADV", "slightly": "ADV", "sharply": "ADV", "hard": "ADV",
+    "leisurely": "ADV", "hurriedly": "ADV", "completely": "ADV", "straight": "ADV", "away": "ADV",
+    "left": "ADJ", "right": "ADJ", "slow": "ADJ", "normal": "ADJ", "steady": "ADJ", "brisk": "ADJ",
+    "relaxed": "ADJ", "sharp": "ADJ", "full": "ADJ", "wide": "ADJ", "little": "ADJ", "idle": "ADJ",
+    "he": "PRON", "she": "PRON", "they": "PRON", "someone": "PRON", "from": "ADP", "between": "ADP",
+    "is": "AUX", "counterclockwise": "ADV", "clockwise": "ADV", "s": "NOUN", "zig": "NOUN",
+}
+_VERBS = {
+    "walks": "walk", "walk": "walk", "walking": "walk", "runs": "run", "run": "run", "jogs": "jog",
+    "jog": "jog", "jogging": "jog", "turns": "turn", "turn": "turn", "turning": "turn", "stops": "stop",
+    "stop": "stop", "stands": "stand", "stand": "stand", "standing": "stand", "waits": "wait",
+    "sidesteps": "sidestep", "steps": "step", "step": "step", "shuffles": "shuffle", "moves": "move",
+    "makes": "make", "veers": "veer", "spins": "spin", "comes": "come", "halts": "halt", "starts": "start",
+    "continues": "continue", "jumps": "jump", "leaps": "leap", "hops": "hop", "does": "do",
+    "waves": "wave", "waving": "wave", "raises": "raise", "raised": "raise", "puts": "put",
+    "holding": "hold", "stretched": "stretch", "spread": "spread", "curves": "curve", "curving": "curve",
+    "weaves": "weave", "zigzags": "zigzag", "zigzagging": "zigzag", "sprints": "sprint",
+    "strolls": "stroll", "hurries": "hurry", "shifts": "shift", "shifting": "shift", "swaying": "sway",
+    "rocking": "rock", "speed": "speed", "winding": "wind", "shaped": "shape",
+}
+
+
+def tokens(text: str) -> str:
+    """Simple ``word/POS`` tokens (lemmatised verbs), HumanML3D style."""
+    out = []
+    for w in re.findall(r"[a-z]+", text.lower()):
+        if w in _VERBS:
+            out.append(f"{_VERBS[w]}/VERB")
+        else:
+            out.append(f"{w}/{_POS.get(w, 'NOUN')}")
+    return " ".join(out)
+
+
+def humanml3d_line(text: str, start: float = 0.0, end: float = 0.0) -> str:
+    """``caption#tokens#start#end`` as in HumanML3D's texts/*.txt."""
+    text = text.replace("#", " ").strip()
+    return f"{text}#{tokens(text)}#{start:.1f}#{end:.1f}"
+
+
+def parse_humanml3d_line(line: str) -> tuple[str, float, float]:
+    """(caption, start, end) from a HumanML3D text line (start = end = 0 means the whole clip)."""
+    parts = line.strip().split("#")
+    cap = parts[0].strip()
+    try:
+        s = float(parts[2]) if len(parts) > 2 and parts[2] not in ("", "nan") else 0.0
+        e = float(parts[3]) if len(parts) > 3 and parts[3] not in ("", "nan") else 0.0
+    except ValueError:
+        s, e = 0.0, 0.0
+    return cap, s, e

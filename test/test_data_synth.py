@@ -1,0 +1,94 @@
+"""Procedural motion generator: determinism, physical validity, captions that match the motion."""
+import numpy as np
+import pytest
+
+from gmd_ros.data import synth
+from gmd_ros.motion import metrics
+from gmd_ros.motion import representation as rep
+
+ACTIONS = list(synth.ACTION_WEIGHTS)
+
+
+@pytest.fixture(scope="module")
+def samples():
+    return {a: [synth.generate_motion(3, i, action=a) for i in range(3)] for a in ACTIONS}
+
+
+def test_same_seed_same_motion_different_seed_differs():
+    j1, t1, m1 = synth.generate_motion(0, 17)
+    j2, t2, m2 = synth.generate_motion(0, 17)
+    assert np.array_equal(j1, j2) and t1 == t2 and m1 == m2
+    j3, _, _ = synth.generate_motion(1, 17)
+    assert j3.shape != j1.shape or not np.allclose(j1, j3)
+
+
+def test_shapes_lengths_and_canonical_start(samples):
+    for a, lst in samples.items():
+        for j, texts, meta in lst:
+            assert j.ndim == 3 and j.shape[1:] == (22, 3) and j.dtype == np.float32
+            assert 2 * synth.FPS <= len(j) <= 10 * synth.FPS + 1, (a, len(j))
+            assert np.all(np.isfinite(j))
+            assert np.allclose(j[0, 0, [0, 2]], 0.0, atol=1e-5), a
+            fwd = rep.facing_directions(j[:1])[0]
+            assert fwd[1] > 0.999, (a, fwd)  # facing +z
+            assert abs(j[..., 1].min()) < 1e-5  # floor at y = 0
+
+
+def test_bone_lengths_constant_and_match_skeleton(samples):
+    ref = np.linalg.norm(synth.rest_offsets()[1:], axis=-1)
+    for a, lst in samples.items():
+        for j, _, _ in lst:
+            bl = synth.bone_lengths(j)
+            assert np.abs(bl - ref).max() < 1e-3, a
+
+
+def test_feet_do_not_skate_and_nothing_below_floor(samples):
+    ratios = []
+    for a, lst in samples.items():
+        for j, _, _ in lst:
+            assert j[..., 1].min() > -0.02
+            r = metrics.foot_skating_ratio(j)
+            assert r <= 0.1, (a, r)
+            ratios.append(r)
+    assert np.mean(ratios) <= 0.02
+
+
+def test_planted_toe_is_exactly_still():
+    j, _, _ = synth.generate_motion(0, 2, action="walk")
+    toe = j[:, 10]
+    still = np.linalg.norm(np.diff(toe, axis=0), axis=-1) < 1e-6
+    assert still.mean() > 0.3  # the left toe is planted for a good part of a walk
+
+
+def test_speeds_follow_the_action():
+    sp = {a: np.mean([synth.generate_motion(5, i, action=a)[2]["mean_speed"] for i in range(4)])
+          for a in ("stand", "walk", "jog", "run", "turn_in_place")}
+    assert sp["stand"] < 0.15 and sp["turn_in_place"] < 0.25
+    assert 0.5 < sp["walk"] < 2.1
+    assert sp["run"] > sp["jog"] > sp["walk"]
+    assert sp["run"] > 2.6
+
+
+def test_direction_words_match_motion():
+    for i in range(12):
+        j, texts, meta = synth.generate_motion(7, i, action="walk_backward")
+        root = j[:, 0, [0, 2]]
+        assert root[-1, 1] < -0.5  # moved backwards (-z)
+        assert all("backward" in t or "reverse" in t for t in texts)
+    for i in range(12):
+        j, texts, meta = synth.generate_motion(7, i, action="walk_turn")
+        left = meta["turn_deg"] > 0
+        for t in texts:
+            assert ("left" in t) == left and ("right" in t) == (not left), (t, meta["turn_deg"])
+    for i in range(6):
+        _, texts, _ = synth.generate_motion(7, i, action="walk")
+        assert not any("backward" in t or "run" in t for t in texts)
+
+
+def test_end_points_cover_all_directions():
+    ends = np.array([[m["end_x"], m["end_z"]] for m in
+                     (synth.generate_motion(11, i, action="goto")[2] for i in range(60))])
+    ang = np.arctan2(ends[:, 0], ends[:, 1])
+    hist, _ = np.histogram(ang, bins=4, range=(-np.pi, np.pi))
+    assert np.all(hist > 0), hist
+    assert np.linalg.norm(ends, axis=1).max() < 12.0
