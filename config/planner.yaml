@@ -2,8 +2,8 @@
 # The ROS node reads these under its `planner:` parameter namespace; the CLI takes --config.
 planner:
   # respaced sampling steps per stage (the published 1000 + 1000 take ~110 s on a big GPU)
-  steps_stage1: 50          # small epsilon trajectory model: cheap, guided with backprop
-  steps_stage2: 20          # large x0 motion model: trajectory is imputed (Eq. 6), fewer steps suffice
+  steps_stage1: 20          # small epsilon trajectory model: cheap, guided with backprop
+  steps_stage2: 10          # large x0 motion model: trajectory is imputed (Eq. 6), fewer steps suffice
   cfg_scale: 2.5            # classifier-free guidance weight (published)
   # Table 3 ablation switches
   two_stage: true
@@ -14,7 +14,7 @@ planner:
   # classifier guidance (Eq. 2) with the respaced posterior variance
   guidance_scale_stage1: 100.0
   guidance_scale_stage2: 100.0
-  max_guidance_step: 1.0    # per-sample RMS clip of s*Sigma*grad (few large steps stay stable)
+  max_guidance_step: 0.1    # per-sample RMS clip of s*Sigma*grad, normalised units (1.0 made 20-step paths jump ~0.5 m/frame)
   guidance_min_t: 20        # no guidance below t = 20 (published)
   impute_min_t: 20          # no keyframe imputation below t = 20 (published)
   impute_start: true

@@ -362,6 +362,73 @@ class SignedDistanceField:
         """Inside the map and (inflated) distance > margin."""
         return self.contains(xy_map) & (self.query_np(xy_map) > margin)
 
+    def shortest_path(self, a_xy, b_xy, margin: float = 2.0, max_cells: int = 250_000,
+                      prefer_clearance: float = 0.3) -> Optional[np.ndarray]:
+        """See :meth:`_shortest_path`; searches the box around a and b first, then the whole map."""
+        path = self._shortest_path(a_xy, b_xy, margin, max_cells, prefer_clearance)
+        if path is None and margin < max(self.size_m):
+            path = self._shortest_path(a_xy, b_xy, float("inf"), max_cells, prefer_clearance)
+        return path
+
+    def _shortest_path(self, a_xy, b_xy, margin: float, max_cells: int,
+                       prefer_clearance: float) -> Optional[np.ndarray]:
+        """A collision-free polyline ``(N, 2)`` (map frame) from ``a`` to ``b``, or None if unreachable.
+
+        Dijkstra (scipy.sparse.csgraph) on the 8-connected grid of free cells (inflated SDF > 0)
+        inside the bounding box of a and b plus ``margin`` metres, coarsened so that the box has at
+        most ``max_cells`` cells. Steps closer than ``prefer_clearance`` to an obstacle cost more,
+        so the route keeps to the middle of corridors. The planner imputes this route instead of the
+        straight point-to-point line of Sec. 5.2 when a map is given (the straight line would lead
+        the early denoising steps through obstacles).
+        """
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        a = np.asarray(a_xy, np.float64)
+        b = np.asarray(b_xy, np.float64)
+        la = frames.map_to_local(np.stack([a, b]), self.origin.x, self.origin.y, self.origin.yaw)
+        lo = np.maximum(la.min(0) - margin, 0.0)
+        hi = np.minimum(la.max(0) + margin, np.array(self.size_m))
+        res = self.resolution
+        n_cells = np.prod(np.maximum((hi - lo) / res, 1.0))
+        step = max(1, int(math.ceil(math.sqrt(n_cells / max_cells))))
+        i0, j0 = (lo / res).astype(int)
+        i1, j1 = np.minimum(np.ceil(hi / res).astype(int), [self.width, self.height])
+        sub = self.values[j0:j1:step, i0:i1:step]
+        h, w = sub.shape
+        free = sub > 0.0
+        cell = res * step
+        ij = lambda p: (  # noqa: E731  local metres -> sub-grid (row, col)
+            int(np.clip((p[1] / res - j0) // step, 0, h - 1)), int(np.clip((p[0] / res - i0) // step, 0, w - 1)))
+        sa, sb = ij(la[0]), ij(la[1])
+        if not (free[sa] and free[sb]):
+            return None
+        penalty = 1.0 + 4.0 * np.clip(1.0 - sub / prefer_clearance, 0.0, 1.0) if prefer_clearance > 0 else np.ones_like(sub)
+        idx = np.arange(h * w).reshape(h, w)
+        rows, cols, wts = [], [], []
+        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            r0, r1 = max(0, -dr), h - max(0, dr)
+            c0, c1 = max(0, -dc), w - max(0, dc)
+            ok = free[r0:r1, c0:c1] & free[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+            length = cell * math.hypot(dr, dc)
+            cost = 0.5 * (penalty[r0:r1, c0:c1] + penalty[r0 + dr:r1 + dr, c0 + dc:c1 + dc]) * length
+            rows.append(idx[r0:r1, c0:c1][ok])
+            cols.append(idx[r0 + dr:r1 + dr, c0 + dc:c1 + dc][ok])
+            wts.append(cost[ok])
+        graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
+        dist, pred = dijkstra(graph.tocsr(), directed=False, indices=idx[sa], return_predecessors=True)
+        if not np.isfinite(dist[idx[sb]]):
+            return None
+        node, path = idx[sb], []
+        while node >= 0:
+            path.append(node)
+            node = pred[node]
+        rc = np.array(path[::-1])
+        r, c = rc // w, rc % w
+        local = np.stack([(i0 + c * step + 0.5) * res, (j0 + r * step + 0.5) * res], -1)
+        local[0], local[-1] = la[0], la[1]
+        return frames.local_to_map(local, self.origin.x, self.origin.y, self.origin.yaw)
+
     def to_grid(self, max_distance: float = 2.0) -> OccupancyGrid:
         """An OccupancyGrid for rviz: 100 where the inflated SDF <= 0, fading to 0 at max_distance."""
         if max_distance <= 0:

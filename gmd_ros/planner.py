@@ -59,8 +59,8 @@ class PlannerSettings:
     """Planner defaults (``config/planner.yaml`` mirrors these)."""
 
     # sampling
-    steps_stage1: int = 50
-    steps_stage2: int = 20
+    steps_stage1: int = 20
+    steps_stage2: int = 10
     cfg_scale: float = 2.5
     # Table 3 ablation switches
     two_stage: bool = True
@@ -71,7 +71,7 @@ class PlannerSettings:
     # guidance (Eq. 2); Sigma is the respaced posterior variance
     guidance_scale_stage1: float = 100.0
     guidance_scale_stage2: float = 100.0
-    max_guidance_step: Optional[float] = 1.0
+    max_guidance_step: Optional[float] = 0.1  # per-step RMS clip (normalised units): keeps few-step paths smooth
     guidance_min_t: int = 20       # no guidance for t < 20 (as published)
     impute_min_t: int = 20         # no keyframe imputation for t < 20 (as published)
     impute_start: bool = True      # frame 0 at the canonical origin, facing +z
@@ -176,6 +176,17 @@ class Planner:
             motion = load_model(motion_path, device=s.device)
         except CheckpointError as e:
             raise PlanningError(Status.MODEL_ERROR, str(e)) from e
+        # Files that load but cannot plan: fail here, naming the file, not on every request.
+        for path, model, kind in ((trajectory_path, traj, "trajectory"), (motion_path, motion, "motion")):
+            if model is None:
+                continue
+            if getattr(model, "kind", kind) != kind:
+                raise PlanningError(Status.MODEL_ERROR, f"{path}: is a {model.kind!r} model checkpoint, "
+                                                        f"expected a {kind!r} model (files swapped?)")
+            for name, t in model.state_dict().items():
+                if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+                    raise PlanningError(Status.MODEL_ERROR, f"{path}: tensor {name!r} holds NaN/inf values "
+                                                            "(corrupt checkpoint?)")
         return cls(traj, motion, s)
 
     # ------------------------------------------------------------------------------------------
@@ -269,6 +280,9 @@ class Planner:
         pts = [(k.x, k.y) for k in request.keyframes] + \
             ([(request.goal.x, request.goal.y)] if request.goal is not None else [])
         far = max([math.dist((request.start.x, request.start.y), p) for p in pts], default=0.0)
+        if not (math.isfinite(dist) and math.isfinite(far)):  # e.g. start -1e308, goal +1e308
+            raise PlanningError(Status.INVALID_REQUEST, "the goal/keyframes are too far from the start "
+                                                        "(the distance overflows)")
         reach = self._reach()
         need = dist / s.max_speed
         if (need <= request.duration and far <= reach) or request.goal is None and not request.keyframes:
@@ -367,8 +381,37 @@ class Planner:
             terms.append((s.heading_weight, HeadingGoal(head_yaw, head_frames)))
         return WeightedSum(terms) if terms else None
 
-    def _imputation(self, kf_frames, kf_xz, B, T, with_p2p: bool, tau: int, min_t: int):
-        """Keyframes (+ the start) for t >= min_t, the p2p line for t >= tau (Sec. 5.2)."""
+    def _route(self, kf_frames, kf_xz, T: int, sdf, start) -> torch.Tensor:
+        """The point-to-point trajectory (Sec. 5.2) through the start and the keyframes, (T, 2) canonical.
+
+        Without a map it is the straight line. With a map each leg follows the shortest collision-free
+        route on the inflated SDF (``SignedDistanceField.shortest_path``), walked at constant speed
+        between the keyframe times: an improvement over the paper, whose straight line would be
+        imputed straight through obstacles while t >= tau. An unreachable keyframe is NO_VALID_PLAN.
+        """
+        line = point_to_point(kf_frames, kf_xz, T)
+        if sdf is None or not hasattr(sdf, "shortest_path"):
+            return line
+        anchors = np.concatenate([[[start.x, start.y]], frames.canonical_to_map(kf_xz.double().numpy(), start)])
+        prev = 0
+        for k, f in enumerate(kf_frames):
+            poly = sdf.shortest_path(anchors[k], anchors[k + 1])
+            if poly is None:
+                raise PlanningError(Status.NO_VALID_PLAN,
+                                    f"no collision-free route on the map from ({anchors[k][0]:.2f}, {anchors[k][1]:.2f}) "
+                                    f"to ({anchors[k + 1][0]:.2f}, {anchors[k + 1][1]:.2f})")
+            poly = frames.map_to_canonical(poly, start)
+            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
+            if f > prev and arc[-1] > 0:
+                s = (np.arange(prev, f + 1) - prev) / (f - prev) * arc[-1]
+                seg = np.stack([np.interp(s, arc, poly[:, 0]), np.interp(s, arc, poly[:, 1])], -1)
+                line[prev:f + 1] = torch.as_tensor(seg, dtype=line.dtype)
+            prev = f
+        return line
+
+    def _imputation(self, kf_frames, kf_xz, B, T, with_p2p: bool, tau: int, min_t: int, sdf=None, start=None):
+        """Keyframes (+ the start) for t >= min_t, the p2p line (routed around obstacles on a map)
+        for t >= tau (Sec. 5.2)."""
         s = self.settings
         kxz = torch.zeros(B, T, 2)
         kmask = torch.zeros(B, T, dtype=torch.bool)
@@ -382,7 +425,7 @@ class Planner:
         heading = torch.zeros(B, T)
         line = None
         if with_p2p and kf_frames:
-            line = point_to_point(kf_frames, kf_xz, T)[None].expand(B, T, 2)
+            line = self._route(kf_frames, kf_xz, T, sdf, start)[None].expand(B, T, 2)
         full = torch.ones(B, T, dtype=torch.bool)
 
         def at(t: int):
@@ -423,7 +466,7 @@ class Planner:
             gs1 = GuidanceSettings(scale=s.guidance_scale_stage1, max_step=s.max_guidance_step,
                                    dense=s.dense_guidance, min_t=s.guidance_min_t,
                                    impute_min_t=0, cfg=s.cfg_scale)
-            imp1 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t)
+            imp1 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t, sdf, start)
             goal_fn1 = None if goal1 is None else (lambda h, xz: goal1(xz, h))
             text1 = self._text(self.traj_model, request.text, B)
             z_model = guided_sample(self.traj_space, self.chain1, (B, self.traj_space.C, T), text1, goal_fn1,
@@ -444,7 +487,7 @@ class Planner:
             imp2 = lambda t: imp_z  # noqa: E731  (Eq. 6 at every step)
         else:  # single stage: keyframes imputed straight into the motion model (ablation)
             goal2 = self._goal_terms(kf_frames, kf_xz, head_frames, head_yaw, sdf, start)
-            imp2 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t)
+            imp2 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t, sdf, start)
         gs2 = GuidanceSettings(scale=s.guidance_scale_stage2, max_step=s.max_guidance_step,
                                dense=s.dense_guidance, min_t=s.guidance_min_t, impute_min_t=0, cfg=s.cfg_scale)
         goal_fn2 = None if goal2 is None else (lambda h, xz: goal2(xz, h))

@@ -1,6 +1,7 @@
 """Message <-> core type conversion: the only place that knows both ROS messages and gmd_ros types."""
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
@@ -116,7 +117,8 @@ def grid_to_msg(grid: OccupancyGrid, stamp: Time) -> OccupancyGridMsg:
     msg.info.map_load_time = stamp
     msg.info.width, msg.info.height, msg.info.resolution = grid.width, grid.height, float(grid.resolution)
     msg.info.origin = pose_from_2d(grid.origin)
-    msg.data = grid.data.astype(np.int8).tolist()
+    # array.array('b') goes into the message as one copy; .tolist() took seconds for big maps.
+    msg.data = array.array("b", np.ascontiguousarray(grid.data, dtype=np.int8).tobytes())
     return msg
 
 

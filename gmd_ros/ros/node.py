@@ -94,9 +94,16 @@ class GmdPlannerNode(Node):
             if isinstance(default, (bool, int, float, str)):
                 self.declare_parameter(f"planner.{f.name}", default)
                 self._settings_fields.append(f.name)
-        self._resolver = convert.FrameResolver(
-            self.p("map_frame"), convert.parse_static_frames([e for e in self.p("static_frames") if e.strip()]))
-        self._planner = planner if planner is not None else self._load_planner()
+        try:
+            self._resolver = convert.FrameResolver(
+                self.p("map_frame"), convert.parse_static_frames([e for e in self.p("static_frames") if e.strip()]))
+            self._planner = planner if planner is not None else self._load_planner()
+        except BaseException:
+            # A half-built node stays registered with its context, whose shutdown would call
+            # destroy_node() on it: release it now (bad checkpoint / static_frames at start-up).
+            self._worker = None
+            super().destroy_node()
+            raise
 
         self._lock = threading.Lock()
         self._sdf: Optional[SignedDistanceField] = None
@@ -216,7 +223,9 @@ class GmdPlannerNode(Node):
         result = self._planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         if result.ok:
-            self._publish(result, req)
+            # the response reuses the published message: converting the joints (IK + 22 x T
+            # transforms) is the node's costliest step after planning; once per plan is enough
+            result.plan_msg = self._publish(result, req)
         return result
 
     def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None) -> MotionResult:
@@ -254,8 +263,12 @@ class GmdPlannerNode(Node):
         response.error_code = int(result.status)
         response.error_msg = result.message
         if result.ok:
-            convert.fill_plan(response.plan, result, self._resolver.map_frame,
-                              self.get_clock().now().to_msg(), req.goal if req else None)
+            plan = getattr(result, "plan_msg", None)
+            if plan is not None:
+                response.plan = plan
+            else:
+                convert.fill_plan(response.plan, result, self._resolver.map_frame,
+                                  self.get_clock().now().to_msg(), req)
         else:
             self.get_logger().warning(f"request failed: {result.status.name}: {result.message}")
 
@@ -321,11 +334,11 @@ class GmdPlannerNode(Node):
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- output ------------------------------------------------------------------------------------
-    def _publish(self, result: MotionResult, req: MotionRequest) -> None:
+    def _publish(self, result: MotionResult, req: MotionRequest) -> MotionPlan:
         stamp = self.get_clock().now().to_msg()
         frame = self._resolver.map_frame
         plan = MotionPlan()
-        convert.fill_plan(plan, result, frame, stamp, req.goal)
+        convert.fill_plan(plan, result, frame, stamp, req)
         self.pub_path.publish(plan.path)
         self.pub_joints.publish(plan.joints)
         self.pub_plan.publish(plan)
@@ -334,6 +347,7 @@ class GmdPlannerNode(Node):
         with self._lock:
             self._start = Pose2D(float(end[0]), float(end[1]), float(end[2]))
             self._last_result, self._playback_frame = result, 0
+        return plan
 
     def _on_playback(self) -> None:
         with self._lock:
@@ -348,7 +362,8 @@ class GmdPlannerNode(Node):
         self.pub_playback.publish(arr)
 
     def destroy_node(self):
-        self._worker.shutdown()
+        if getattr(self, "_worker", None) is not None:
+            self._worker.shutdown()
         return super().destroy_node()
 
 
@@ -367,6 +382,9 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # Cancel the running plan first: executor.shutdown() waits for every callback, and a
+        # service callback waits for its plan (up to plan_timeout).
+        node._worker.shutdown()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -62,15 +62,18 @@ class PlanWorker:
         self._slots = threading.BoundedSemaphore(max_queue + 1)  # waiting + running
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._stopped = False
+        self._current: Optional[Job] = None  # the running job (cancelled by shutdown)
+        self._submit_lock = threading.Lock()  # no job slips in behind shutdown's end marker
         self._thread.start()
 
     def submit(self, fn: Callable[[Job], Any]) -> Job:
-        if self._stopped:
-            raise Busy("the planner is shutting down")
-        if not self._slots.acquire(blocking=False):
-            raise Busy(f"the planner is busy ({self._max_queue + 1} requests in progress or queued)")
-        job = Job(fn)
-        self._queue.put(job)
+        with self._submit_lock:
+            if self._stopped:
+                raise Busy("the planner is shutting down")
+            if not self._slots.acquire(blocking=False):
+                raise Busy(f"the planner is busy ({self._max_queue + 1} requests in progress or queued)")
+            job = Job(fn)
+            self._queue.put(job)
         return job
 
     def _loop(self) -> None:
@@ -78,20 +81,32 @@ class PlanWorker:
             job = self._queue.get()
             if job is None:
                 return
+            self._current = job
             try:
-                job.run()
+                if self._stopped:  # shut down while it waited: answered, not run
+                    job.fail(Busy("the planner shut down before this request ran"))
+                else:
+                    job.run()
             finally:
+                self._current = None
                 self._slots.release()
 
-    def shutdown(self, timeout: float = 5.0) -> None:
-        """Stop after the running job; jobs still queued are answered with Busy."""
-        self._stopped = True
-        while True:
-            try:
-                job = self._queue.get_nowait()
-            except queue.Empty:
-                break
-            if job is not None:
-                job.fail(Busy("the planner shut down before this request ran"))
-        self._queue.put(None)
+    def shutdown(self, timeout: float = 5.0, cancel_running: bool = True) -> None:
+        """Stop after the running job; jobs still queued are answered with Busy.
+
+        ``cancel_running``: also request the running job's cancellation (``Job.cancel``), so a
+        long plan does not hold up a shutdown (SIGINT) for its whole duration."""
+        with self._submit_lock:
+            self._stopped = True
+            current = self._current
+            if cancel_running and current is not None:
+                current.cancel()
+            while True:
+                try:
+                    job = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if job is not None:
+                    job.fail(Busy("the planner shut down before this request ran"))
+            self._queue.put(None)
         self._thread.join(timeout)
