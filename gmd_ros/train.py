@@ -76,6 +76,7 @@ class ModelSection:
     projection: Optional[dict] = None           # {"c": 10, "seed": 0}; motion model only
     guidance: float = 2.5
     frames: int = 120
+    prediction: Optional[str] = None            # None: the published choice (epsilon traj., x0 motion); "v"
 
 
 @dataclass
@@ -128,6 +129,7 @@ class TrainConfig:
         else:
             p = dict(self.model.projection or {})
             mc = ModelConfig.motion(unet, c=float(p.get("c", 10.0)), seed=int(p.get("seed", 0)),
+                                    prediction=self.model.prediction or "x0",
                                     text_encoder=self.model.text_encoder,
                                     guidance=self.model.guidance, frames=self.model.frames)
         return mc
@@ -201,7 +203,7 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     x_t = model.schedule.q_sample(x0, t, noise)
     cond_mask = torch.rand(B, device=dev) >= cond_drop
     out = net(x_t, t, text_emb, cond_mask)
-    target = model.target(x0, noise)
+    target = model.target(x0, noise, t)
     m = mask.to(x0.dtype).unsqueeze(1)
     return ((out - target) ** 2 * m).sum() / (m.sum() * x0.shape[1]).clamp(min=1.0)
 

@@ -144,3 +144,20 @@ def test_cfg_weight_one_equals_conditional():
         # the same through the model API (eps -> x0 included)
         assert torch.equal(m.predict_x0(x, t, te, 1.0),
                            m.schedule.eps_to_x0(x, cond, t).clamp(-6, 6))
+
+
+def test_v_parameterisation_round_trips_to_x0():
+    """v = sqrt(abar) eps - sqrt(1-abar) x0 recovers x0 from x_t exactly (the shipped motion model)."""
+    import torch
+
+    from gmd_ros.diffusion.schedule import NoiseSchedule
+
+    sched = NoiseSchedule(1000)
+    g = torch.Generator().manual_seed(0)
+    x0, eps = torch.randn(3, 5, 8, generator=g), torch.randn(3, 5, 8, generator=g)
+    t = torch.tensor([0, 400, 999])
+    x_t = sched.q_sample(x0, t, eps)
+    v = sched.v_target(x0, eps, t)
+    assert torch.allclose(sched.v_to_x0(x_t, v, t), x0, atol=1e-4)
+    # a wrong v (zeros) gives a wrong x0 except where abar ~ 1
+    assert not torch.allclose(sched.v_to_x0(x_t, torch.zeros_like(v), t), x0, atol=1e-2)

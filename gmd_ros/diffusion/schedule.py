@@ -181,6 +181,16 @@ class Chain:
         return (_extract(self.sqrt_recip_alphas_cumprod, i, x_t) * x_t - x0) / \
             _extract(self.sqrt_recipm1_alphas_cumprod, i, x_t)
 
+    def v_to_x0(self, x_t: torch.Tensor, v: torch.Tensor, i: Index) -> torch.Tensor:
+        """v-parameterisation (Salimans & Ho 2022): ``x_0 = sqrt(abar) x_t - sqrt(1 - abar) v``."""
+        return _extract(self.sqrt_alphas_cumprod, i, x_t) * x_t - \
+            _extract(self.sqrt_one_minus_alphas_cumprod, i, x_t) * v
+
+    def v_target(self, x0: torch.Tensor, noise: torch.Tensor, i: Index) -> torch.Tensor:
+        """``v = sqrt(abar) eps - sqrt(1 - abar) x_0`` (the v-model's training target)."""
+        return _extract(self.sqrt_alphas_cumprod, i, x0) * noise - \
+            _extract(self.sqrt_one_minus_alphas_cumprod, i, x0) * x0
+
     # ---- reverse process
     def posterior_mean(self, x0: torch.Tensor, x_t: torch.Tensor, i: Index) -> torch.Tensor:
         """Mean of ``q(x_{i-1} | x_i, x_0)`` (Eq. 1)."""

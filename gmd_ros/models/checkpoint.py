@@ -62,8 +62,8 @@ class ModelConfig:
     def validate(self) -> None:
         if self.kind not in ("trajectory", "motion"):
             raise ValueError(f"kind must be trajectory|motion, got {self.kind!r}")
-        if self.prediction not in ("epsilon", "x0"):
-            raise ValueError(f"prediction must be epsilon|x0, got {self.prediction!r}")
+        if self.prediction not in ("epsilon", "x0", "v"):
+            raise ValueError(f"prediction must be epsilon|x0|v, got {self.prediction!r}")
         if len(self.dims) != self.unet.in_channels:
             raise ValueError(f"{len(self.dims)} dims but the UNet has {self.unet.in_channels} channels")
 
@@ -87,9 +87,10 @@ class ModelConfig:
                    dims=list(range(4)), clip_x0=6.0, projection=None, **kw)
 
     @classmethod
-    def motion(cls, unet: Optional[UNetConfig] = None, c: float = 10.0, seed: int = 0, **kw) -> "ModelConfig":
+    def motion(cls, unet: Optional[UNetConfig] = None, c: float = 10.0, seed: int = 0,
+               prediction: str = "x0", **kw) -> "ModelConfig":
         unet = unet or UNetConfig(in_channels=263, widths=[256, 256, 512])
-        return cls(kind="motion", prediction="x0", unet=unet, dims=list(range(263)), clip_x0=None,
+        return cls(kind="motion", prediction=prediction, unet=unet, dims=list(range(263)), clip_x0=None,
                    projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed}, **kw)
 
 
@@ -157,8 +158,10 @@ class GMDModel(nn.Module):
         """Raw network output (epsilon or x0, per ``config.prediction``)."""
         return self.net(x_t, t, text_emb, cond_mask)
 
-    def target(self, x0: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        """Training target of the raw output: ``noise`` (epsilon model) or ``x0``."""
+    def target(self, x0: torch.Tensor, noise: torch.Tensor, t: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """Training target of the raw output: ``noise`` (epsilon), ``x0``, or ``v`` (needs ``t``)."""
+        if self.config.prediction == "v":
+            return self.schedule.v_target(x0, noise, t)
         return noise if self.config.prediction == "epsilon" else x0
 
     def predict_x0(self, x_t: torch.Tensor, t: torch.Tensor, text_emb: Optional[torch.Tensor] = None,
@@ -178,6 +181,8 @@ class GMDModel(nn.Module):
         out = cfg_forward(self.net, x_in, t, text_emb, guidance)[..., :T]
         if self.config.prediction == "epsilon":
             out = self.schedule.eps_to_x0(x_t, out, t)
+        elif self.config.prediction == "v":
+            out = self.schedule.v_to_x0(x_t, out, t)
         if self.config.clip_x0 is not None:
             out = out.clamp(-self.config.clip_x0, self.config.clip_x0)
         return out

@@ -1,0 +1,64 @@
+"""Quality checks of the embedded default models (models/*.safetensors) at the default settings.
+
+These are the shipped artefacts a user gets with no download; the full evaluation is
+`python -m gmd_ros.evaluate` (docs/evaluation.md). Fixed seeds; a few plans only.
+"""
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from gmd_ros import frames
+from gmd_ros.maps import SignedDistanceField, load_map
+from gmd_ros.motion import metrics
+from gmd_ros.planner import DEFAULT_MODEL_DIR, Planner, PlannerSettings
+from gmd_ros.types import Keyframe, MotionRequest, Pose2D, Status
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def planner():
+    torch.manual_seed(0)
+    return Planner.from_default(PlannerSettings())
+
+
+@pytest.fixture(scope="module")
+def sandbox():
+    return SignedDistanceField.from_grid(load_map(os.path.join(TOP, "maps", "tb3_sandbox.yaml")),
+                                         inflation=PlannerSettings().body_radius)
+
+
+def test_embedded_models_are_shipped_and_small():
+    files = [os.path.join(DEFAULT_MODEL_DIR, f) for f in ("trajectory.safetensors", "motion.safetensors")]
+    assert all(os.path.isfile(f) for f in files), files
+    assert sum(os.path.getsize(f) for f in files) <= 50 * 2 ** 20
+
+
+def test_plan_through_the_pillar_field_is_collision_free_and_reaches_the_goal(planner, sandbox):
+    # the straight line from start to goal crosses the pillar at (0, 0)
+    req = MotionRequest(text="a person walks forward", start=Pose2D(-2.0, -0.55, 0.0),
+                        goal=Pose2D(2.0, 0.55, 0.0), duration=6.0, num_candidates=4, seed=0)
+    res = planner.plan(req, sdf=sandbox)
+    assert res.status == Status.OK, res.message
+    assert res.costs["min_clearance"] > 0.0
+    assert np.hypot(*(res.root[-1, :2] - [2.0, 0.55])) < 0.2
+    assert metrics.obstacle_penetration(res.root[:, :2], sandbox, radius=0.0) == 0.0
+    joints_hml = frames.ros_to_hml(res.joints)
+    assert metrics.foot_skating_ratio(joints_hml) <= 0.1
+    assert np.isfinite(res.features).all() and res.joints.shape == (120, 22, 3)
+    # a person stands on the floor: the feet are near z = 0 and the head well above the pelvis
+    assert res.joints[..., 2].min() > -0.05
+    assert (res.joints[:, 15, 2] - res.joints[:, 0, 2]).min() > 0.3
+
+
+def test_keyframes_are_reached(planner):
+    start = Pose2D(0.0, 0.0, 0.5)
+    kfs = (Keyframe(2.0, 1.2, 1.0), Keyframe(4.0, 2.0, 2.2), Keyframe(6.0, 3.5, 2.5))
+    res = planner.plan(MotionRequest(text="a person walks", start=start, keyframes=kfs, duration=6.0,
+                                     num_candidates=2, seed=1))
+    assert res.status == Status.OK, res.message
+    for k in kfs:
+        assert np.hypot(*(res.root[k.frame() if k.frame() < len(res.root) else -1, :2] - [k.x, k.y])) < 0.2
