@@ -11,7 +11,7 @@ model:
     time_mlp_dim: 512                 # published: 2048
     groups: 8
     kernel_size: 5
-  projection: {c: 10.0, seed: 0}
+  projection: {c: 10.0, seed: 0, basis: orthogonal}   # published: gaussian (condition number ~6500)
   guidance: 2.5
   prediction: v                       # published: x0
   frames: 120

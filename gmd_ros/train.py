@@ -130,6 +130,7 @@ class TrainConfig:
             p = dict(self.model.projection or {})
             mc = ModelConfig.motion(unet, c=float(p.get("c", 10.0)), seed=int(p.get("seed", 0)),
                                     prediction=self.model.prediction or "x0",
+                                    basis=str(p.get("basis", "gaussian")),
                                     text_encoder=self.model.text_encoder,
                                     guidance=self.model.guidance, frames=self.model.frames)
         return mc

@@ -213,3 +213,26 @@ def test_checkpoint_errors_name_the_file(tmp_path):
     with pytest.raises(CheckpointError, match="importer"):
         load_model(pub)
     assert issubclass(CheckpointError, ValueError)
+
+
+def test_orthogonal_emphasis_projection_is_well_conditioned():
+    """The shipped basis: condition number exactly c, unit variance kept, exact inverse; the
+    published Gaussian basis is badly conditioned (why the shipped model does not use it)."""
+    import torch
+
+    from gmd_ros.models.projection import EmphasisProjection
+
+    ortho = EmphasisProjection(c=10.0, basis="orthogonal")
+    s = torch.linalg.svdvals(ortho.A.double())
+    assert float(s.max() / s.min()) == pytest.approx(10.0, rel=1e-4)
+    x = torch.randn(4000, 263, generator=torch.Generator().manual_seed(0))
+    assert float(ortho.project(x).var()) == pytest.approx(1.0, abs=0.05)
+    assert torch.allclose(ortho.unproject(ortho.project(x)), x, atol=1e-4)
+    # the trajectory rows weigh c times more in every projected value
+    norms = ortho.A.double().norm(dim=1)
+    assert float(norms[:3].mean() / norms[3:].mean()) == pytest.approx(10.0, rel=1e-4)
+    gauss = EmphasisProjection(c=10.0, basis="gaussian")
+    sg = torch.linalg.svdvals(gauss.A.double())
+    assert float(sg.max() / sg.min()) > 1000.0
+    with pytest.raises(ValueError, match="basis"):
+        EmphasisProjection(basis="identity")

@@ -88,10 +88,10 @@ class ModelConfig:
 
     @classmethod
     def motion(cls, unet: Optional[UNetConfig] = None, c: float = 10.0, seed: int = 0,
-               prediction: str = "x0", **kw) -> "ModelConfig":
+               prediction: str = "x0", basis: str = "gaussian", **kw) -> "ModelConfig":
         unet = unet or UNetConfig(in_channels=263, widths=[256, 256, 512])
         return cls(kind="motion", prediction=prediction, unet=unet, dims=list(range(263)), clip_x0=None,
-                   projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed}, **kw)
+                   projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed, "basis": basis}, **kw)
 
 
 class GMDModel(nn.Module):

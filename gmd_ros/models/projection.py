@@ -5,6 +5,13 @@ multiplied by ``c`` and the whole matrix divided by ``sqrt(D - k + k c^2)`` (k e
 projected features keep unit variance.  With row vectors, ``x_proj = x_norm @ A`` and
 ``x_norm = x_proj @ A_inv``.  ``A`` and ``A_inv`` are buffers: they are saved in and loaded from
 the checkpoint (a loaded model never regenerates them).
+
+``basis="gaussian"`` is the published matrix. Its condition number is large (about 6500 for
+D = 263, seed 0), so ``A_inv`` magnifies a denoiser's error up to ~900x in some directions: fine
+for a model trained for days, but a small model trained for an hour on a CPU decoded to motion
+moving hundreds of m/s. ``basis="orthogonal"`` keeps the idea (every projected value mixes all
+features, and the trajectory rows weigh ``c`` times more) with the Gaussian's orthonormalised
+rows: the condition number is exactly ``c``. The shipped default model uses it.
 """
 from __future__ import annotations
 
@@ -20,12 +27,19 @@ __all__ = ["EmphasisProjection"]
 
 class EmphasisProjection(nn.Module):
     def __init__(self, dim: int = 263, c: float = 10.0, emphasized: Sequence[int] = (0, 1, 2),
-                 seed: int = 0):
+                 seed: int = 0, basis: str = "gaussian"):
         super().__init__()
+        if basis not in ("gaussian", "orthogonal"):
+            raise ValueError(f"basis must be 'gaussian' or 'orthogonal', got {basis!r}")
         self.dim, self.c, self.emphasized, self.seed = int(dim), float(c), tuple(int(e) for e in emphasized), int(seed)
+        self.basis = basis
         g = torch.Generator().manual_seed(self.seed)
         A = torch.randn(self.dim, self.dim, generator=g, dtype=torch.float64)
         k = len(self.emphasized)
+        if basis == "orthogonal":
+            q, r = torch.linalg.qr(A)
+            A = q * torch.sign(torch.diagonal(r))  # a uniformly random orthogonal matrix
+            A *= math.sqrt(self.dim)  # unit-norm rows -> rows of N(0,1)-like scale
         A[list(self.emphasized)] *= self.c
         A /= math.sqrt(self.dim - k + k * self.c ** 2)
         A_inv = torch.linalg.inv(A)
@@ -33,7 +47,8 @@ class EmphasisProjection(nn.Module):
         self.register_buffer("A_inv", A_inv.float())
 
     def config(self) -> dict:
-        return {"dim": self.dim, "c": self.c, "emphasized": list(self.emphasized), "seed": self.seed}
+        return {"dim": self.dim, "c": self.c, "emphasized": list(self.emphasized), "seed": self.seed,
+                "basis": self.basis}
 
     def _apply_matrix(self, x, M: torch.Tensor, channel_dim: int):
         is_np = isinstance(x, np.ndarray)
