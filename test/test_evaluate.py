@@ -116,6 +116,7 @@ def test_direction_stats_on_procedural_walks(data):
     st = ev.motion_direction_stats(np.load(data / "new_joint_vecs" / f"{by_action['stand']}.npy"))
     assert fw["mean_speed"] == pytest.approx(float(meta[by_action["walk"]]["mean_speed"]), rel=0.05)
     assert fw["against_share"] < 0.05 and fw["forward_speed"] > 0.5
+    assert fw["smoothed_speed"] == pytest.approx(fw["mean_speed"], rel=0.05)  # clean data: no jitter
     assert bw["against_share"] > 0.95 and bw["forward_speed"] < -0.3
     assert st["mean_speed"] < 0.2 and st["moving_share"] < 0.2
 
@@ -141,7 +142,7 @@ def test_keyframe_task_and_diversity_with_tiny_models(data, planner):
 
 def test_text_steering_plans_without_goals(planner):
     res = ev.text_steering(planner, samples=2, duration=1.0, seed=0)
-    assert set(res) == {ev.RUN, ev.SLOW, ev.BACK, "run_slow_ratio"}
+    assert set(res) == {ev.RUN, ev.SLOW, ev.BACK, "run_slow_ratio", "run_slow_ratio_smoothed"}
     for p in (ev.RUN, ev.SLOW, ev.BACK):
         assert res[p]["samples"] == 2 and res[p]["failed"] == 0
         assert math.isfinite(res[p]["mean_speed"]) and res[p]["mean_speed"] >= 0
@@ -180,6 +181,10 @@ def test_model_from_training_state_matches_final_model(data, tmp_path):
     assert torch.equal(m.projection.A, final.projection.A)
     for (k, a), (k2, b) in zip(m.net.state_dict().items(), final.net.state_dict().items()):
         assert k == k2 and torch.equal(a, b), k
+    via_file, st = ev.load_model_file(str(tmp_path / "run" / "last.pt"))
+    assert st == 2 and all(torch.equal(a, b) for a, b in zip(via_file.state_dict().values(), m.state_dict().values()))
+    _, st_final = ev.load_model_file(str(tmp_path / "run" / "model.safetensors"))
+    assert st_final == 2
     x = torch.randn(1, 263, 32)
     t = torch.tensor([500])
     emb = m.encode_text(["a person walks"])

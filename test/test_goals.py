@@ -83,7 +83,7 @@ def test_obstacle_goal_eq13_uses_map_frame():
 
 
 def test_heading_goal():
-    rep = pytest.importorskip("gmd_ros.motion.representation")
+    from gmd_ros.motion import representation as rep
     yaw = 0.7
     r = rep.yaw_to_heading(torch.tensor(yaw))
     heading = torch.full((2, 8), float(r))

@@ -10,9 +10,7 @@ from gmd_ros import frames
 from gmd_ros.maps import MapError, OccupancyGrid, SignedDistanceField, image_to_occupancy, load_map
 from gmd_ros.types import PlanningError, Pose2D, Status
 
-SHARED_MAP = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "maps", "tb3_sandbox.yaml")
-if not os.path.exists(SHARED_MAP):
-    SHARED_MAP = "/work/shared/maps/tb3_sandbox.yaml"
+SHARED_MAP = os.path.join(os.path.dirname(__file__), "..", "maps", "tb3_sandbox.yaml")  # shipped copy
 
 RES = 0.02
 

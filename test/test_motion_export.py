@@ -9,7 +9,7 @@ from gmd_ros.motion import representation as rep
 from gmd_ros.motion import skeleton as sk
 from gmd_ros.types import Pose2D
 
-bvhio = pytest.importorskip("bvhio")
+import bvhio  # noqa: E402  (the independent BVH parser, in requirements.txt)
 
 
 def walk(frames_n=20, **kw):

@@ -157,8 +157,7 @@ def test_cli_end_to_end(tmp_path, models):
     save_model(tmp_path / "m" / "motion.safetensors", models[1])
     out = tmp_path / "out"
     import os
-    here = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "maps", "tb3_sandbox.yaml")
-    map_yaml = here if os.path.exists(here) else "/work/shared/maps/tb3_sandbox.yaml"
+    map_yaml = os.path.join(os.path.dirname(__file__), "..", "maps", "tb3_sandbox.yaml")  # shipped copy
     rc = cli.main(["--map", map_yaml, "--start", "-0.5", "-0.5", "0", "--goal", "30", "0", "0",
                    "--model-dir", str(tmp_path / "m"), "--steps", "2", "2", "--out", str(out)])
     assert rc == int(Status.GOAL_OUTSIDE_MAP)
