@@ -35,4 +35,5 @@ planner:
   max_speed: 1.6            # m/s; farther goals extend the duration, then go in segments
   long_goals: extend
   max_segments: 5
+  foot_cleanup: true        # ground + lock feet in contact (gmd_ros.motion.cleanup); costs: foot_skating_raw vs foot_skating
   device: cpu

@@ -20,9 +20,9 @@ data:
   dataset_class: gmd_ros.data.humanml3d:HumanML3DDataset
   num_workers: 0
 train:
-  steps: 20000
+  steps: 4000                        # the shipped model: 4000 steps (~35 min on 1 busy core)
   batch_size: 64
-  lr: 1.0e-4
+  lr: 2.0e-4
   weight_decay: 0.01
   grad_clip: 1.0
   ema_decay: 0.999                    # published 0.9999 (long GPU runs)

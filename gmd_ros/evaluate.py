@@ -44,6 +44,7 @@ Models: ``--models DIR`` (trajectory.safetensors + motion.safetensors; default t
 ``models/``), or ``--runs DIR`` to evaluate the EMA weights of the training states
 ``DIR/trajectory/last.pt`` and ``DIR/motion/last.pt`` (an intermediate checkpoint while training
 runs; :func:`model_from_training_state`; ``--export DIR`` also writes them as safetensors), or
+``--trajectory FILE`` / ``--motion FILE`` for one model each (a model file or a ``last.pt``), or
 ``--tiny`` (random tiny models: a smoke test of this tool, not a measurement).
 """
 from __future__ import annotations
@@ -121,24 +122,50 @@ def _model_steps(model) -> Optional[int]:
     return int(s) if s is not None else None
 
 
+def load_model_file(path: str, data_root: Optional[str] = None):
+    """``(model, steps)`` from a model file (``.safetensors`` / gmd_ros torch file) or a training
+    state ``last.pt`` (its EMA weights, :func:`model_from_training_state`)."""
+    from .models.checkpoint import load_model
+
+    if path.endswith(".pt"):
+        try:
+            st = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception:
+            st = None
+        if isinstance(st, dict) and "ema" in st and "config" in st:
+            return model_from_training_state(path, data_root)
+    m = load_model(path)
+    return m, _model_steps(m)
+
+
 def load_planner(models: Optional[str] = None, runs: Optional[str] = None, tiny: bool = False,
                  settings: Optional[PlannerSettings] = None, data_root: Optional[str] = None,
-                 export: Optional[str] = None):
-    """``(planner, description)`` from a model folder, training runs, or tiny random models."""
+                 export: Optional[str] = None, trajectory: Optional[str] = None, motion: Optional[str] = None):
+    """``(planner, description)`` from a model folder, training runs, or tiny random models.
+
+    ``trajectory`` / ``motion`` name one model file each (a model file or a training state
+    ``last.pt``) and take precedence over ``models`` / ``runs`` for that model."""
     s = settings or PlannerSettings()
     if tiny:
         sys.path.insert(0, os.path.join(ROOT, "test"))
         from tiny_models import tiny_motion_model, tiny_trajectory_model
         return Planner(tiny_trajectory_model(), tiny_motion_model(), s), {"models": "tiny random (smoke test)"}
-    if runs:
-        traj, st1 = model_from_training_state(os.path.join(runs, "trajectory", "last.pt"), data_root)
-        mot, st2 = model_from_training_state(os.path.join(runs, "motion", "last.pt"), data_root)
+    if runs or trajectory or motion:
+        d = models or os.environ.get("GMD_ROS_MODELS") or s.model_dir
+        tp = trajectory or (os.path.join(runs, "trajectory", "last.pt") if runs
+                            else os.path.join(d, s.trajectory_model_file))
+        mp = motion or (os.path.join(runs, "motion", "last.pt") if runs else os.path.join(d, s.motion_model_file))
+        traj, st1 = load_model_file(tp, data_root)
+        mot, st2 = load_model_file(mp, data_root)
         if export:
             from .models.checkpoint import save_model
             save_model(os.path.join(export, "trajectory.safetensors"), traj)
             save_model(os.path.join(export, "motion.safetensors"), mot)
-        desc = {"models": f"EMA of the training states in {runs} (intermediate)",
-                "trajectory_steps": st1, "motion_steps": st2}
+        desc = {"trajectory": os.path.abspath(tp), "trajectory_steps": st1,
+                "motion": os.path.abspath(mp), "motion_steps": st2}
+        for k, p in (("trajectory", tp), ("motion", mp)):
+            if p.endswith(".pt"):
+                desc[k] += " (EMA of a training state: intermediate checkpoint)"
         return Planner(traj, mot, s), desc
     p = Planner.from_default(s, model_dir=models)
     d = models or os.environ.get("GMD_ROS_MODELS") or s.model_dir
@@ -430,6 +457,8 @@ def motion_direction_stats(features: np.ndarray, moving_speed: float = MOVING_SP
     Velocity ``v_t = (xz_{t+1} - xz_t) * fps``; facing from the heading of frame t
     (``heading_to_yaw``: local ROS yaw, facing ``(cos, sin)`` in the start's planar frame).
     ``against_share``: share of moving frames (|v| > moving_speed) with ``v . facing < 0``.
+    ``smoothed_speed``: mean speed of the root after a 5-frame moving average (frame-to-frame
+    jitter of the root adds to ``mean_speed`` but not to it).
     """
     r, xz, _ = root_from_features(np.asarray(features, np.float64))
     v = frames.ground_hml_to_ros(np.diff(xz, axis=0)) * FPS        # (T-1, 2) local ROS
@@ -438,7 +467,11 @@ def motion_direction_stats(features: np.ndarray, moving_speed: float = MOVING_SP
     speed = np.linalg.norm(v, axis=-1)
     along = (v * fwd).sum(-1)
     moving = speed > moving_speed
-    return dict(mean_speed=float(speed.mean()), forward_speed=float(along.mean()),
+    from scipy.ndimage import uniform_filter1d
+    xz_s = uniform_filter1d(np.asarray(xz, np.float64), size=5, axis=0, mode="nearest")
+    smoothed = np.linalg.norm(np.diff(xz_s, axis=0), axis=-1) * FPS
+    return dict(mean_speed=float(speed.mean()), smoothed_speed=float(smoothed.mean()),
+                forward_speed=float(along.mean()),
                 moving_share=float(moving.mean()),
                 against_share=float((along[moving] < 0).mean()) if moving.any() else float("nan"))
 
@@ -457,12 +490,13 @@ def text_steering(planner: Planner, prompts: Sequence[str] = (RUN, SLOW, BACK), 
                 continue
             stats.append(motion_direction_stats(r.features))
         agg = {k: float(np.nanmean([s[k] for s in stats])) if stats else float("nan")
-               for k in ("mean_speed", "forward_speed", "moving_share", "against_share")}
+               for k in ("mean_speed", "smoothed_speed", "forward_speed", "moving_share", "against_share")}
         agg.update(samples=len(stats), failed=fails,
                    speed_sd=float(np.std([s["mean_speed"] for s in stats])) if stats else float("nan"))
         out[p] = agg
     if RUN in out and SLOW in out:
         out["run_slow_ratio"] = out[RUN]["mean_speed"] / max(out[SLOW]["mean_speed"], 1e-9)
+        out["run_slow_ratio_smoothed"] = out[RUN]["smoothed_speed"] / max(out[SLOW]["smoothed_speed"], 1e-9)
     return out
 
 
@@ -502,16 +536,18 @@ def map_table(report: dict) -> str:
 
 
 def text_table(res: dict) -> str:
-    lines = ["| prompt | samples | mean root speed (m/s) | sd | mean forward speed (m/s) "
-             "| moving frames | moving frames against heading |", "|---|---|---|---|---|---|---|"]
+    lines = ["| prompt | samples | mean root speed (m/s) | sd | smoothed speed (m/s) | mean forward speed (m/s) "
+             "| moving frames | moving frames against heading |", "|---|---|---|---|---|---|---|---|"]
     for p, r in res.items():
         if not isinstance(r, dict):
             continue
         lines.append(f"| {p} | {r['samples']} | {_num(r['mean_speed'])} | {_num(r['speed_sd'])} "
+                     f"| {_num(r['smoothed_speed'])} "
                      f"| {_num(r['forward_speed'], '{:+.3f}')} | {_pct(r['moving_share'])} | {_pct(r['against_share'])} |")
     if "run_slow_ratio" in res:
         lines.append("")
-        lines.append(f"run / walk-slowly speed ratio: {res['run_slow_ratio']:.2f}")
+        lines.append(f"run / walk-slowly speed ratio: {res['run_slow_ratio']:.2f} (mean root speed; "
+                     f"{res.get('run_slow_ratio_smoothed', float('nan')):.2f} with the smoothed speed)")
     return "\n".join(lines)
 
 
@@ -553,7 +589,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m gmd_ros.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--models", help="folder with trajectory.safetensors and motion.safetensors (default: models/)")
     ap.add_argument("--runs", help="evaluate the EMA of DIR/trajectory/last.pt and DIR/motion/last.pt instead")
-    ap.add_argument("--export", help="with --runs: also write those models as safetensors into this folder")
+    ap.add_argument("--trajectory", help="trajectory model file or training state last.pt (overrides --models/--runs)")
+    ap.add_argument("--motion", help="motion model file or training state last.pt (overrides --models/--runs)")
+    ap.add_argument("--export", help="with --runs/--trajectory/--motion: also write the models as safetensors here")
     ap.add_argument("--tiny", action="store_true", help="random tiny models (smoke test of this tool)")
     ap.add_argument("--data", default="data/synth", help="HumanML3D-layout data folder (held-out split)")
     ap.add_argument("--split", default="test")
@@ -594,7 +632,7 @@ def main(argv=None) -> int:
 
     settings = load_settings(a.config) if a.config else PlannerSettings()
     t_all = time.perf_counter()
-    planner, desc = load_planner(a.models, a.runs, a.tiny, settings, a.data, a.export)
+    planner, desc = load_planner(a.models, a.runs, a.tiny, settings, a.data, a.export, a.trajectory, a.motion)
     print(f"models: {desc}")
     print(f"planner settings: {'defaults (PlannerSettings())' if not a.config else a.config}; "
           f"steps {settings.steps_stage1}+{settings.steps_stage2}")

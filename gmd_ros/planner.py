@@ -92,6 +92,9 @@ class PlannerSettings:
     max_speed: float = 1.6         # m/s, for long goals
     long_goals: str = "extend"     # "extend" (then segments), "segments", or "reject"
     max_segments: int = 5
+    # post-process (gmd_ros.motion.cleanup): ground the motion and lock feet in contact (two-bone
+    # leg IK) on the chosen candidate's joints; features stay raw; costs get foot_skating_raw/foot_skating
+    foot_cleanup: bool = True
     # models
     device: str = "cpu"
     model_dir: str = DEFAULT_MODEL_DIR
@@ -525,6 +528,12 @@ class Planner:
 
         f_best = feats[best].cpu().numpy().astype(np.float32)
         joints_c = features_to_joints(f_best, absolute=True)
+        from .motion.metrics import foot_skating_ratio
+        skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
+        if s.foot_cleanup:
+            from .motion.cleanup import clean_motion
+            joints_c = clean_motion(joints_c)
+        skate = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
         joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), start).astype(np.float32)
         xy = frames.canonical_to_map(xz[best].cpu().numpy().astype(np.float64), start)
         yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(heading[best].cpu().numpy()), np.float64), start)
@@ -532,7 +541,8 @@ class Planner:
         costs = {k: float(v[best]) for k, v in terms.items()}
         costs.update(total=float(total[best]), goal_error=float(kf_err[best]),
                      min_clearance=float(clearance[best]),
-                     valid_candidates=float(valid.sum()), colliding_candidates=float(collides.sum()))
+                     valid_candidates=float(valid.sum()), colliding_candidates=float(collides.sum()),
+                     foot_skating_raw=skate_raw, foot_skating=skate)
         timings["total"] = time.perf_counter() - t0
         if not bool(valid[best]):
             why = "collides with an obstacle" if bool(collides[best]) else \

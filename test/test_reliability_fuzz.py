@@ -166,9 +166,9 @@ def test_pose_inside_an_obstacle(served, which, xy):
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_unreachable_goals(served, seed):
-    # the pocket's centre is free but walled in: every candidate collides
+    # the pocket's centre is free but walled in: the router finds no collision-free way in
     res = ask(served, motion_request(goal=(-2.0, 2.0), duration=1.5, seed=seed, candidates=2))
-    expect(res, S().NO_VALID_PLAN, "no valid candidate out of 2", "collides with an obstacle")
+    expect(res, S().NO_VALID_PLAN, "no collision-free route on the map", "to (-2.00, 2.00)")
     # a spot in the pocket too narrow for the body
     res = ask(served, motion_request(goal=(-1.7, 2.0), seed=seed))
     expect(res, S().GOAL_OCCUPIED, "goal (-1.70, 2.00) is occupied")

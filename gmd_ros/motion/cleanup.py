@@ -1,0 +1,414 @@
+"""Optional foot clean-up of generated motion: grounding and foot locking with two-bone leg IK.
+
+A small, briefly trained motion model lets the feet slide while they are on the ground (foot
+skating) and sink below the floor.  This module is a *post-process* on joint positions: it does not
+change the model or its features, and a planner that uses it (``PlannerSettings.foot_cleanup``)
+keeps the raw features and records the skating ratio before and after (``foot_skating_raw`` /
+``foot_skating`` in ``MotionResult.costs``), so the clean-up is visible, not hidden.
+
+Frame and units: joints ``(T, 22, 3)`` in the **HumanML3D frame** (metres, y up, floor at y = 0),
+20 fps.  Legs: hip 1/2 -> knee 4/5 -> ankle 7/8 -> toe base ("foot") 10/11, left/right.
+
+- :func:`ground` shifts the motion vertically so that the lowest foot point (joints 7, 8, 10, 11)
+  sits at y = 0.  ``mode="clip"`` (default) uses one offset for the whole clip (the shape of the
+  motion is untouched and no joint ends below the floor).  ``mode="robust"`` puts the floor at the
+  median (``quantile=0.5``) of the per-frame lowest foot point: in walking or running a foot is on
+  the floor in most frames, so that is where the body stands, and one jittery outlier frame does not
+  lift the whole clip into the air; :func:`clean_motion` uses it and lifts the feet still under the
+  floor by IK (floor constraint of :func:`lock_feet`).  ``mode="smooth"`` uses a per-frame floor:
+  a running minimum of the lowest foot point over ``window`` frames (one gait cycle: a foot touches
+  the floor somewhere in it), Gaussian-smoothed; it also removes a slow drift of the root height,
+  at the cost of leaving a foot up to a few mm under the floor where the smoothing rounds a dip.
+- :func:`detect_contacts` gives per-foot contact flags ``(T, 2)`` (left, right): from the model's
+  contact labels (feature dims 259-262: left ankle, left toe, right ankle, right toe) when given,
+  else from the toe height and horizontal speed, both with hysteresis (a foot enters contact when
+  it is lower than ``h_on`` and slower than ``v_on``, and leaves it only when it rises above
+  ``h_off`` or moves faster than ``v_off``).  Labels are also gated by height (``label_max_height``)
+  so a label cannot drag a lifted foot down.  Short gaps are filled, short contacts dropped.
+- :func:`lock_feet` pins, for each contact interval, the toe and ankle at their positions at the
+  interval's middle (``anchor="middle"``) or start, with the toe projected onto the floor (y = 0)
+  and the ankle kept at the anchor's toe->ankle direction and the clip's mean foot length.  Each
+  leg is then re-solved with analytic two-bone IK from the (unchanged) hip, keeping the clip's own
+  mean thigh / shin lengths; the knee stays in the plane of the original knee (hip, target ankle,
+  original knee), with a slight bias to the body's forward direction so a straight leg cannot flip
+  backwards.  Unreachable targets are handled by clamping the leg extension to
+  ``max_extension * (thigh + shin)``: the target first slides from the pin back toward the frame's
+  own ankle just far enough to be reachable (the foot stays near the floor; it slides a little in
+  those frames), then the IK clamps whatever is left along the hip->target line.
+  The pin is blended in and out over ``blend`` frames (smoothstep weights, bone lengths blended
+  from the frame's own to the clip means too; the ramps move a foot horizontally but never lower
+  it), so there are no pops.  Frames out of contact and
+  out of the blend ramps are left exactly as they are.
+- :func:`clean_motion` = :func:`ground` (``mode="robust"``) then :func:`lock_feet`.
+
+Limitations: positions only (no rotations are re-derived; a caller that needs rotations can run
+:func:`gmd_ros.motion.skeleton.rotations_from_positions` on the result); a pinned foot keeps one
+orientation for the whole contact (no heel-off roll); the pelvis is never moved, so a pin farther
+than the leg can reach slides the foot a little instead of lowering the body; the upper body and
+the root trajectory are unchanged (the root path still follows the model).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from gmd_ros.motion.skeleton import NUM_JOINTS, check_array
+from gmd_ros.types import FPS
+
+FOOT_POINTS = (7, 8, 10, 11)
+# (hip, knee, ankle, toe) per leg, left then right
+LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))
+
+
+def _as_joints(joints) -> tuple[np.ndarray, object]:
+    try:
+        import torch
+
+        if isinstance(joints, torch.Tensor):
+            return joints.detach().cpu().numpy().astype(np.float64), joints
+    except ImportError:  # pragma: no cover
+        pass
+    a = np.asarray(joints)
+    return a.astype(np.float64), a
+
+
+def _back(out: np.ndarray, like):
+    try:
+        import torch
+
+        if isinstance(like, torch.Tensor):
+            return torch.as_tensor(out, dtype=like.dtype, device=like.device)
+    except ImportError:  # pragma: no cover
+        pass
+    dtype = like.dtype if like.dtype.kind == "f" else np.float64
+    return out.astype(dtype)
+
+
+def _check(j: np.ndarray) -> None:
+    check_array("joints", j, (None, NUM_JOINTS, 3))
+    if j.shape[0] < 1:
+        raise ValueError("joints must have at least 1 frame")
+
+
+# ----------------------------------------------------------------------------- grounding
+
+
+def floor_offsets(joints, mode: str = "clip", window: int = 21, sigma: float = 3.0,
+                  quantile: float = 0.5) -> np.ndarray:
+    """Per-frame floor height ``(T,)`` (metres) that :func:`ground` subtracts; see module doc."""
+    j, _ = _as_joints(joints)
+    _check(j)
+    low = j[:, list(FOOT_POINTS), 1].min(axis=1)
+    if mode == "clip":
+        return np.full(j.shape[0], low.min())
+    if mode == "robust":
+        return np.full(j.shape[0], np.quantile(low, quantile))
+    if mode != "smooth":
+        raise ValueError(f"mode must be 'clip', 'robust' or 'smooth', got {mode!r}")
+    from scipy.ndimage import gaussian_filter1d, minimum_filter1d
+
+    floor = minimum_filter1d(low, size=max(1, int(window)), mode="nearest")
+    if sigma > 0:
+        floor = gaussian_filter1d(floor, sigma, mode="nearest")
+    return floor
+
+
+def ground(joints, mode: str = "clip", window: int = 21, sigma: float = 3.0, quantile: float = 0.5):
+    """Shift the motion vertically so the lowest foot point is at y = 0 (see module doc).
+
+    ``joints``: ``(T, 22, 3)`` HumanML3D frame, numpy or torch (same kind back)."""
+    j, like = _as_joints(joints)
+    out = j.copy()
+    out[..., 1] -= floor_offsets(j, mode, window, sigma, quantile)[:, None]
+    return _back(out, like)
+
+
+# ----------------------------------------------------------------------------- contacts
+
+
+def _hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    c = np.zeros(enter.shape, bool)
+    on = False
+    for t in range(enter.shape[0]):
+        on = bool(enter[t]) if not on else bool(stay[t])
+        c[t] = on
+    return c
+
+
+def _intervals(c: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive (start, end) runs of True."""
+    d = np.diff(np.concatenate([[0], c.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
+
+
+def _tidy(c: np.ndarray, min_len: int, max_gap: int) -> np.ndarray:
+    c = c.copy()
+    runs = _intervals(c)
+    for (s0, e0), (s1, _) in zip(runs[:-1], runs[1:]):
+        if s1 - e0 - 1 <= max_gap:
+            c[e0 + 1:s1] = True
+    for s, e in _intervals(c):
+        if e - s + 1 < min_len:
+            c[s:e + 1] = False
+    return c
+
+
+def _horizontal_speed(p: np.ndarray, fps: float) -> np.ndarray:
+    """(T, ...) positions -> (T, ...) horizontal (x, z) speed, central differences, m/s."""
+    if p.shape[0] < 2:
+        return np.zeros(p.shape[:-1])
+    v = np.gradient(p[..., [0, 2]], axis=0) * fps
+    return np.linalg.norm(v, axis=-1)
+
+
+def detect_contacts(
+    joints,
+    contacts=None,
+    fps: float = FPS,
+    h_on: float = 0.05,
+    h_off: float = 0.08,
+    v_on: float = 1.0,
+    v_off: float = 1.5,
+    label_on: float = 0.5,
+    label_off: float = 0.3,
+    label_max_height: float = 0.10,
+    min_len: int = 2,
+    max_gap: int = 1,
+    smooth: float = 1.0,
+) -> np.ndarray:
+    """Per-foot contact flags ``(T, 2)`` (left, right); see the module doc.
+
+    ``contacts``: optional model contact labels, ``(T, 4)`` (feature dims 259-262: left ankle, left
+    toe, right ankle, right toe; a foot's label is the larger of its two) or ``(T, 2)`` per foot.
+    Heights are the toe joints' (10, 11) y above the floor (call :func:`ground` first); the toe
+    paths are Gaussian-smoothed over ``smooth`` frames first (generated joints jitter)."""
+    j, _ = _as_joints(joints)
+    _check(j)
+    T = j.shape[0]
+    toe = j[:, [10, 11]]  # (T, 2, 3)
+    if smooth > 0 and T > 1:
+        from scipy.ndimage import gaussian_filter1d
+
+        toe = gaussian_filter1d(toe, smooth, axis=0, mode="nearest")
+    h = toe[..., 1]
+    out = np.zeros((T, 2), bool)
+    if contacts is not None:
+        lab = np.asarray(contacts.detach().cpu().numpy() if hasattr(contacts, "detach") else contacts, np.float64)
+        if lab.shape == (T, 4):
+            lab = np.stack([lab[:, :2].max(1), lab[:, 2:].max(1)], -1)
+        if lab.shape != (T, 2):
+            raise ValueError(f"contacts must have shape ({T}, 4) or ({T}, 2), got {lab.shape}")
+        if not np.isfinite(lab).all():
+            raise ValueError("contacts contains non-finite values")
+        for k in range(2):
+            low = h[:, k] < label_max_height
+            out[:, k] = _hysteresis((lab[:, k] > label_on) & low, (lab[:, k] > label_off) & low)
+    else:
+        v = _horizontal_speed(toe, fps)
+        for k in range(2):
+            out[:, k] = _hysteresis((h[:, k] < h_on) & (v[:, k] < v_on), (h[:, k] < h_off) & (v[:, k] < v_off))
+    for k in range(2):
+        out[:, k] = _tidy(out[:, k], min_len, max_gap)
+    return out
+
+
+# ----------------------------------------------------------------------------- IK
+
+
+def _unit(v: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), eps)
+
+
+def two_bone_ik(hip, target, knee_ref, l1, l2, forward=None, max_extension: float = 0.9995,
+                bias: float = 0.01):
+    """Analytic two-bone IK: ``(knee, ankle)`` for hips ``(N, 3)`` reaching for ``target (N, 3)``.
+
+    Bone lengths ``l1`` (hip-knee) and ``l2`` (knee-ankle), scalars or ``(N,)``, are kept exactly.
+    The knee lies in the plane through hip, target and ``knee_ref`` on ``knee_ref``'s side; a
+    ``bias`` (metres) toward ``forward (N, 3)`` keeps a straight reference leg from flipping.  The
+    hip-ankle distance is clamped to ``[|l1 - l2|, max_extension * (l1 + l2)]`` (unreachable
+    targets: the ankle stops on the hip->target line)."""
+    hip, target, knee_ref = (np.asarray(a, np.float64) for a in (hip, target, knee_ref))
+    l1 = np.broadcast_to(np.asarray(l1, np.float64), hip.shape[:-1])
+    l2 = np.broadcast_to(np.asarray(l2, np.float64), hip.shape[:-1])
+    d = target - hip
+    dist = np.linalg.norm(d, axis=-1)
+    u = _unit(d)
+    u = np.where(dist[..., None] > 1e-9, u, np.array([0.0, -1.0, 0.0]))
+    lo = np.abs(l1 - l2) + 1e-6
+    hi = np.maximum(max_extension * (l1 + l2), lo)
+    dc = np.clip(dist, lo, hi)
+    ankle = hip + u * dc[..., None]
+    pole = knee_ref - hip
+    if forward is not None:
+        f = np.asarray(forward, np.float64)
+        pole = pole + bias * _unit(f - (f * u).sum(-1, keepdims=True) * u)
+    perp = pole - (pole * u).sum(-1, keepdims=True) * u
+    # degenerate plane (reference knee on the hip-target line and no forward): any perpendicular
+    alt = np.cross(u, np.array([1.0, 0.0, 0.0]))
+    alt = np.where(np.linalg.norm(alt, axis=-1, keepdims=True) > 1e-6, alt, np.cross(u, np.array([0.0, 0.0, 1.0])))
+    n = np.where(np.linalg.norm(perp, axis=-1, keepdims=True) > 1e-9, perp, alt)
+    n = _unit(n)
+    a = (l1 ** 2 + dc ** 2 - l2 ** 2) / (2 * dc)
+    hgt = np.sqrt(np.maximum(l1 ** 2 - a ** 2, 0.0))
+    knee = hip + u * a[..., None] + n * hgt[..., None]
+    return knee, ankle
+
+
+def _reach_fraction(hip, target, fallback, reach) -> np.ndarray:
+    """Smallest s in [0, 1] with |target + s (fallback - target) - hip| <= reach (1 if none)."""
+    p = target - hip
+    d = fallback - target
+    a = (d * d).sum(-1)
+    b = 2 * (p * d).sum(-1)
+    c = (p * p).sum(-1) - reach ** 2
+    disc = b * b - 4 * a * c
+    ok = (c > 0) & (a > 1e-12) & (disc >= 0)
+    s = np.zeros(p.shape[:-1])
+    root = (-b - np.sqrt(np.maximum(disc, 0.0))) / np.maximum(2 * a, 1e-12)
+    s[ok] = np.where(root[ok] < 0, 1.0, np.clip(root[ok], 0.0, 1.0))
+    s[(c > 0) & ~ok] = 1.0
+    return s
+
+
+def _forward(j: np.ndarray) -> np.ndarray:
+    """(T, 3) horizontal body forward from the hips (rest pose: left hip on +x, facing +z)."""
+    across = j[:, 2] - j[:, 1]  # right minus left
+    f = np.cross(np.array([0.0, 1.0, 0.0]), across)
+    f[:, 1] = 0.0
+    return _unit(f)
+
+
+def leg_bone_lengths(joints) -> np.ndarray:
+    """``(T, 2, 3)`` per-frame thigh, shin and foot (ankle-toe) lengths of the left/right leg (m)."""
+    j, _ = _as_joints(joints)
+    _check(j)
+    out = np.zeros((j.shape[0], 2, 3))
+    for k, (hi, kn, an, to) in enumerate(LEGS):
+        out[:, k, 0] = np.linalg.norm(j[:, kn] - j[:, hi], axis=-1)
+        out[:, k, 1] = np.linalg.norm(j[:, an] - j[:, kn], axis=-1)
+        out[:, k, 2] = np.linalg.norm(j[:, to] - j[:, an], axis=-1)
+    return out
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def lock_feet(
+    joints,
+    contacts=None,
+    anchor: str = "middle",
+    blend: int = 3,
+    floor: float = 0.0,
+    max_extension: float = 0.9995,
+    floor_constraint: bool = True,
+    return_contacts: bool = False,
+    **detect_kwargs,
+):
+    """Pin feet in contact and re-solve the legs with two-bone IK (see the module doc).
+
+    ``joints``: ``(T, 22, 3)`` HumanML3D frame, grounded (floor at ``floor``); numpy or torch (same
+    kind back).  ``contacts``: model contact labels ``(T, 4)`` / ``(T, 2)`` or ``None`` for the
+    height/speed heuristic; a ``(T, 2)`` **bool** array is used as the contact flags directly.
+    ``anchor``: ``"middle"`` or ``"start"`` of each contact interval.  ``blend``: ramp frames on
+    each side.  ``floor_constraint``: also lift (IK with the clip's mean bone lengths) an ankle/toe
+    that is below the floor in any frame.  Extra keyword arguments go to :func:`detect_contacts`.  With
+    ``return_contacts=True`` returns ``(joints, flags (T, 2))``."""
+    if anchor not in ("middle", "start"):
+        raise ValueError(f"anchor must be 'middle' or 'start', got {anchor!r}")
+    j, like = _as_joints(joints)
+    _check(j)
+    T = j.shape[0]
+    if contacts is not None and np.asarray(contacts).dtype == bool:
+        flags = np.asarray(contacts)
+        if flags.shape != (T, 2):
+            raise ValueError(f"bool contacts must have shape ({T}, 2), got {flags.shape}")
+    else:
+        flags = detect_contacts(j, contacts, **detect_kwargs)
+    out = j.copy()
+    lengths = leg_bone_lengths(j)  # (T, 2, 3)
+    mean_len = lengths.mean(axis=0)  # (2, 3)
+    fwd = _forward(j)
+    t_idx = np.arange(T)
+    for k, (hi, kn, an, to) in enumerate(LEGS):
+        runs = _intervals(flags[:, k])
+        w = np.zeros(T)
+        pin_toe = np.zeros((T, 3))
+        pin_ank = np.zeros((T, 3))
+        for s, e in runs:
+            a = (s + e) // 2 if anchor == "middle" else s
+            ptoe = j[a, to].copy()
+            ptoe[1] = floor
+            dvec = j[a, an] - j[a, to]
+            dvec[1] = max(dvec[1], 0.0)
+            pank = ptoe + _unit(dvec) * mean_len[k, 2]
+            # weight of this interval: 1 inside, smoothstep ramps of `blend` frames outside
+            wi = np.ones(T)
+            before = t_idx < s
+            after = t_idx > e
+            wi[before] = _smoothstep(1.0 - (s - t_idx[before]) / (blend + 1.0))
+            wi[after] = _smoothstep(1.0 - (t_idx[after] - e) / (blend + 1.0))
+            take = wi > w
+            w[take] = wi[take]
+            pin_toe[take] = ptoe
+            pin_ank[take] = pank
+        below = j[:, [an, to], 1].min(axis=1) < floor - 1e-9
+        m = (w > 0) | (below & floor_constraint)
+        if not m.any():
+            continue
+        wm = w[m, None]
+        # the frame's own foot, lifted above the floor if it is under it (floor constraint)
+        own_ank, own_toe = j[m, an].copy(), j[m, to].copy()
+        if floor_constraint:
+            lift0 = np.maximum(floor - np.minimum(own_ank[:, 1], own_toe[:, 1]), 0.0)
+            own_ank[:, 1] += lift0
+            own_toe[:, 1] += lift0
+        tgt_ank = (1 - wm) * own_ank + wm * pin_ank[m]
+        tgt_toe = (1 - wm) * own_toe + wm * pin_toe[m]
+        # bone lengths: the clip means in contact, blended in the ramps; a leg re-solved only to
+        # lift it above the floor also takes the means (generated frames' own lengths jitter)
+        wl = np.where(below[m] & (w[m] == 0), 1.0, w[m])
+        l1 = (1 - wl) * lengths[m, k, 0] + wl * mean_len[k, 0]
+        l2 = (1 - wl) * lengths[m, k, 1] + wl * mean_len[k, 1]
+        l3 = (1 - wl) * lengths[m, k, 2] + wl * mean_len[k, 2]
+        # unreachable pin: slide the target back toward the frame's own ankle only as far as
+        # needed (the foot stays near the floor instead of being lifted along the hip line)
+        shift = _reach_fraction(j[m, hi], tgt_ank, own_ank, max_extension * (l1 + l2))[:, None]
+        tgt_ank = tgt_ank + shift * (own_ank - tgt_ank)
+        tgt_toe = tgt_toe + shift * (own_toe - tgt_toe)
+        # the ramps outside a contact never pull a foot down (a lowered swing foot would skate)
+        ramp = w[m] < 1.0
+        tgt_ank[ramp, 1] = np.maximum(tgt_ank[ramp, 1], own_ank[ramp, 1])
+        tgt_toe[ramp, 1] = np.maximum(tgt_toe[ramp, 1], own_toe[ramp, 1])
+        knee, ankle = two_bone_ik(j[m, hi], tgt_ank, j[m, kn], l1, l2, fwd[m], max_extension)
+        foot_dir = _unit(tgt_toe - tgt_ank)
+        out[m, kn] = knee
+        out[m, an] = ankle
+        if floor_constraint:  # a longer (mean) foot must not dip the toe under the floor: tilt it up
+            dy = (ankle[:, 1] + foot_dir[:, 1] * l3) < floor
+            if dy.any():
+                sy = np.clip((floor - ankle[dy, 1]) / np.maximum(l3[dy], 1e-9), -1.0, 1.0)
+                hz = foot_dir[dy][:, [0, 2]]
+                hn = np.linalg.norm(hz, axis=-1, keepdims=True)
+                hz = np.where(hn > 1e-9, hz / np.maximum(hn, 1e-12), fwd[m][dy][:, [0, 2]])
+                c = np.sqrt(np.maximum(1 - sy ** 2, 0.0))[:, None]
+                foot_dir[dy] = np.stack([hz[:, 0] * c[:, 0], sy, hz[:, 1] * c[:, 0]], -1)
+        out[m, to] = ankle + foot_dir * l3[:, None]
+    res = _back(out, like)
+    return (res, flags) if return_contacts else res
+
+
+def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: float = 0.5, **lock_kwargs):
+    """:func:`ground` then :func:`lock_feet`; ``(T, 22, 3)`` HumanML3D-frame joints in, same out.
+
+    ``ground_mode="robust"`` (default) puts the floor at the median of the per-frame lowest foot
+    point rather than at the single lowest point: a jittery generated clip with one foot 18 cm
+    under the floor would otherwise be lifted by 18 cm and float above the ground for the rest of
+    the clip, which also hides its skating from the metric (feet above 5 cm never count; measured on
+    the 1-hour models: per-clip grounding alone gives skating ~0.01 with the toes floating ~19 cm
+    up on median).  Feet still under the floor are then lifted by :func:`lock_feet`'s floor
+    constraint (no ankle/toe below the floor afterwards)."""
+    return lock_feet(ground(joints, mode=ground_mode, quantile=quantile), contacts, **lock_kwargs)

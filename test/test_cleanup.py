@@ -1,0 +1,163 @@
+"""Foot clean-up (gmd_ros.motion.cleanup): grounding, contact locking with two-bone IK, planner wiring."""
+import numpy as np
+import pytest
+
+from gmd_ros.motion import skeleton as sk
+from gmd_ros.motion.cleanup import (_intervals, clean_motion, detect_contacts, ground, leg_bone_lengths, lock_feet,
+                                    two_bone_ik)
+from gmd_ros.motion.metrics import foot_skating_ratio
+
+FPS = 20
+FOOT = np.array([0.0, -0.07, 0.12])  # ankle -> toe base, ~0.139 m
+
+
+def gait(frames=80, speed=1.0, period=1.0, stance=0.6, slide=0.0, pelvis_y=0.80, sink=0.0):
+    """Procedural walk along +z built with exact bone lengths (rest-pose upper body, IK legs).
+
+    Each ankle is planted for ``stance`` of the ``period``; with ``slide`` > 0 the planted foot
+    slides forward at ``slide`` m/s about its mid-stance position (a skating model's feet).  The
+    whole body is lowered by ``sink`` metres (feet under the floor)."""
+    t = np.arange(frames) / FPS
+    rest = sk.rest_pose()
+    pelvis = np.stack([np.zeros_like(t), np.full_like(t, pelvis_y), speed * t], -1)
+    j = rest[None] + pelvis[:, None]
+    stride = speed * period
+    for k, (hip, knee, ank, toe, phase0) in enumerate([(1, 4, 7, 10, 0.0), (2, 5, 8, 11, 0.5)]):
+        ph = (t / period + phase0) % 1.0
+        cyc = np.floor(t / period + phase0)
+        x = rest[ank, 0]
+        # mid-stance plant under the hip at ph = stance / 2
+        mid_t = (cyc + stance / 2 - phase0) * period
+        plant_z = speed * mid_t
+        a = np.zeros((frames, 3))
+        a[:, 0] = x
+        a[:, 1] = 0.08
+        in_st = ph < stance
+        a[in_st, 2] = plant_z[in_st] + slide * (t[in_st] - mid_t[in_st])
+        # swing: from this cycle's stance end to the next cycle's stance start
+        s = (ph - stance) / (1 - stance)
+        z_end = plant_z + slide * (stance / 2 * period)
+        z_next = plant_z + stride - slide * (stance / 2 * period)
+        sm = s * s * (3 - 2 * s)
+        sw = ~in_st
+        a[sw, 2] = z_end[sw] + sm[sw] * (z_next[sw] - z_end[sw])
+        a[sw, 1] = 0.08 + 0.12 * np.sqrt(np.sin(np.pi * s[sw]))
+        fwd = np.tile([0.0, 0.0, 1.0], (frames, 1))
+        kn, an = two_bone_ik(j[:, hip], a, j[:, hip] + fwd, 0.4, 0.4, fwd)
+        j[:, knee], j[:, ank], j[:, toe] = kn, an, an + FOOT
+    j[..., 1] -= sink
+    return j
+
+
+def test_two_bone_ik_keeps_lengths_and_plane():
+    rng = np.random.default_rng(0)
+    hip = rng.normal(size=(50, 3))
+    tgt = hip + rng.normal(size=(50, 3)) * 0.5
+    ref = hip + rng.normal(size=(50, 3))
+    knee, ankle = two_bone_ik(hip, tgt, ref, 0.4, 0.35)
+    assert np.allclose(np.linalg.norm(knee - hip, axis=-1), 0.4, atol=1e-9)
+    assert np.allclose(np.linalg.norm(ankle - knee, axis=-1), 0.35, atol=1e-9)
+    n = np.cross(tgt - hip, ref - hip)
+    assert np.abs((n * (knee - hip)).sum(-1)).max() < 1e-9  # knee in the (hip, target, ref) plane
+    reach = np.linalg.norm(tgt - hip, axis=-1) <= 0.75
+    assert np.allclose(ankle[reach], tgt[reach], atol=1e-9)
+    assert (np.linalg.norm(ankle - hip, axis=-1) <= 0.75 + 1e-9).all()  # unreachable: clamped
+
+
+def test_clean_gait_does_not_skate_and_sliding_gait_does():
+    assert foot_skating_ratio(gait()) <= 0.02
+    assert foot_skating_ratio(gait(slide=0.8)) >= 0.3
+
+
+def test_cleanup_removes_skating_and_keeps_leg_lengths():
+    raw = gait(slide=0.8, sink=0.1)
+    assert raw[..., 1].min() < -0.05
+    out = clean_motion(raw)
+    assert foot_skating_ratio(ground(raw)) >= 0.3
+    assert foot_skating_ratio(out) <= 0.05
+    L = leg_bone_lengths(out)
+    L0 = leg_bone_lengths(raw).mean(0)
+    assert np.abs(L - L0).max() < 1e-3  # thigh, shin, foot within 1 mm
+    assert out[..., 1].min() > -0.01
+    # the pins land where the clean gait plants its feet (mid-stance)
+    ref = gait()
+    st = detect_contacts(ground(raw))
+    n = 0
+    for k, toe in enumerate((10, 11)):
+        for s, e in _intervals(st[:, k]):
+            if s == 0 or e == len(raw) - 1:
+                continue  # cut by the clip ends: its middle is not mid-stance
+            n += 1
+            assert np.abs(out[s:e + 1, toe][:, [0, 2]] - ref[s:e + 1, toe][:, [0, 2]]).max() < 0.06
+    assert n >= 4
+    # upper body and pelvis only shifted vertically
+    up = [0, 1, 2, 3, 6, 9, 12, 15, 16, 17]
+    assert np.allclose(out[:, up], ground(raw)[:, up])
+
+
+def test_ground_per_clip_and_smooth():
+    raw = gait(sink=0.18)
+    g = ground(raw)
+    assert abs(g[:, [7, 8, 10, 11], 1].min()) < 1e-12 and g[..., 1].min() > -0.01
+    assert np.allclose(g - raw, (g - raw)[:1, :1])  # one vertical shift for the clip
+    assert np.allclose((g - raw)[..., [0, 2]], 0)
+    drift = raw.copy()
+    drift[..., 1] += np.linspace(0, 0.1, len(raw))[:, None]
+    s = ground(drift, mode="smooth")
+    assert s[..., 1].min() > -0.01
+    assert abs(s[:, [10, 11], 1].min(1)).max() < 0.03  # a foot near the floor in every frame
+    with pytest.raises(ValueError):
+        ground(raw, mode="bogus")
+
+
+def test_no_contact_motion_only_shifted():
+    j = gait()
+    j[..., 1] += 0.3  # airborne the whole clip (e.g. a jump), then grounded as a clip
+    flags = np.zeros((len(j), 2), bool)
+    out = clean_motion(j, contacts=flags)
+    assert np.allclose(out, ground(j))
+    # and with the heuristic on a motion whose feet always move fast: nothing pinned
+    fast = gait(speed=1.0)
+    fast[..., 2] += np.arange(len(fast))[:, None] * 0.2  # +4 m/s
+    g = ground(fast)
+    out2, fl = lock_feet(g, return_contacts=True)
+    assert not fl.any() and np.allclose(out2, g)
+
+
+def test_contact_labels_and_blending():
+    raw = ground(gait(slide=0.8))
+    T = len(raw)
+    heur = detect_contacts(raw)
+    lab = np.repeat(heur.astype(float), 2, axis=1)  # (T, 4): l ankle, l toe, r ankle, r toe
+    assert (detect_contacts(raw, lab) == heur).all()
+    with pytest.raises(ValueError):
+        detect_contacts(raw, np.zeros((T, 3)))
+    out = lock_feet(raw, lab, blend=3)
+    # no pops: the largest per-frame toe step is about that of the planted reference gait (whose
+    # swing covers the whole stride; the sliding one covered part of it on the ground)
+    step = np.linalg.norm(np.diff(out[:, [10, 11]], axis=0), axis=-1).max()
+    step_ref = np.linalg.norm(np.diff(gait()[:, [10, 11]], axis=0), axis=-1).max()
+    assert step <= step_ref * 1.5
+    # torch in, torch out
+    import torch
+    tout = clean_motion(torch.as_tensor(raw, dtype=torch.float32))
+    assert isinstance(tout, torch.Tensor) and tout.dtype == torch.float32
+
+
+def test_planner_records_raw_and_cleaned_skating():
+    from tiny_models import tiny_motion_model, tiny_trajectory_model
+
+    from gmd_ros.planner import Planner, PlannerSettings
+    from gmd_ros.types import MotionRequest, Pose2D
+
+    traj, motion = tiny_trajectory_model(), tiny_motion_model()
+    req = MotionRequest(text="a person walks forward", start=Pose2D(0, 0, 0), goal=Pose2D(1.5, 0.5, 0),
+                        duration=2.0, num_candidates=2, seed=0)
+    on = Planner(traj, motion, PlannerSettings(steps_stage1=3, steps_stage2=2)).plan(req)
+    assert on.ok, on.message
+    assert {"foot_skating_raw", "foot_skating"} <= set(on.costs)
+    assert 0 <= on.costs["foot_skating"] <= 1 and 0 <= on.costs["foot_skating_raw"] <= 1
+    off = Planner(traj, motion, PlannerSettings(steps_stage1=3, steps_stage2=2, foot_cleanup=False)).plan(req)
+    assert off.costs["foot_skating"] == off.costs["foot_skating_raw"]
+    assert np.allclose(on.features, off.features)  # features stay raw
+    assert np.allclose(on.root, off.root)
