@@ -23,7 +23,7 @@ data:
   dataset_class: gmd_ros.data.humanml3d:HumanML3DDataset
   num_workers: 0
 train:
-  steps: 20000
+  steps: 3000                        # the shipped model: 3000 steps (~26 min on 2 busy cores)
   batch_size: 32
   lr: 3.0e-4
   weight_decay: 0.01
