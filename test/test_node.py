@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 import yaml
+from reliability_util import pose
 
 pytestmark = pytest.mark.ros
 
@@ -92,16 +93,6 @@ def harness(ros_context):
     h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
     yield h
     h.close()
-
-
-def pose(x, y, yaw=0.0, frame="map"):
-    from geometry_msgs.msg import PoseStamped
-
-    p = PoseStamped()
-    p.header.frame_id = frame
-    p.pose.position.x, p.pose.position.y = float(x), float(y)
-    p.pose.orientation.z, p.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-    return p
 
 
 def motion_request(goal=(1.5, 0.5), keyframes=(), start=(0.0, 0.0), duration=4.0, seed=3, text="a person walks"):
