@@ -14,7 +14,9 @@ settings** (``PlannerSettings()``; ``--config`` reads another YAML):
    for canonical data the origin facing map +x), one of its captions, a 6 s (120-frame) request,
    one candidate, no map.  Metrics (``gmd_ros.motion.metrics``):
 
-   - foot skating ratio of the generated joints (HumanML3D frame, y up);
+   - foot skating ratio of the delivered joints (``MotionResult.joints``, after the planner's foot
+     clean-up when ``PlannerSettings.foot_cleanup``; HumanML3D frame, y up) and, as "raw", of the
+     model's own output (``MotionResult.features`` -> joints, before any clean-up);
    - Traj. err (share of samples with any keyframe farther than 20 / 50 cm), Loc. err (share of
      keyframes farther than it), Avg. err (mean keyframe distance, metres), measured at the
      *requested* keyframe frames on the root ground trajectory;
@@ -275,12 +277,14 @@ def _plan_row(case: KeyframeCase, result, seconds: float, horizon: int = HORIZON
         xy = np.concatenate([xy, np.repeat(xy[-1:], horizon - T, 0)])
     row["xy"] = xy[:horizon]
     row["distances"] = np.linalg.norm(row["xy"][case.frames] - case.targets, axis=-1)
+    # delivered motion: the result's map-frame joints (after the planner's foot clean-up when
+    # settings.foot_cleanup), z up -> y up (skating is invariant to the planar pose of the start)
+    row["foot_skating"] = float(M.foot_skating_ratio(frames.ros_to_hml(np.asarray(result.joints, np.float64))))
     feats = result.features
-    if feats.shape[0] == T:  # one segment: features in the start's canonical frame
-        joints = features_to_joints(np.asarray(feats, np.float64))
-    else:  # segments: the map-frame joints, z up -> y up (skating is rotation invariant about up)
-        joints = frames.ros_to_hml(np.asarray(result.joints, np.float64))
-    row["foot_skating"] = float(M.foot_skating_ratio(joints))
+    if feats.shape[0] == T:  # raw model output (one segment: features in the start's canonical frame)
+        row["foot_skating_raw"] = float(M.foot_skating_ratio(features_to_joints(np.asarray(feats, np.float64))))
+    else:
+        row["foot_skating_raw"] = float("nan")
     return row
 
 
@@ -317,6 +321,8 @@ def summarize_keyframes(rows: Sequence[dict], thresholds: Sequence[float] = THRE
         out[f"loc_err_{int(round(th * 100))}"] = (int(far.sum()) + miss * n_keyframes) / (n * n_keyframes)
     out["avg_err"] = float(d.mean()) if d.size else float("nan")
     out["foot_skating"] = float(np.mean([r["foot_skating"] for r in planned])) if planned else float("nan")
+    raw = [r.get("foot_skating_raw", float("nan")) for r in planned]
+    out["foot_skating_raw"] = float(np.nanmean(raw)) if planned and not np.all(np.isnan(raw)) else float("nan")
     out["seconds_per_plan"] = float(np.mean([r["seconds"] for r in rows]))
     return out
 
@@ -511,13 +517,14 @@ def _num(x, f="{:.3f}"):
 
 def keyframe_table(rows: Sequence[tuple]) -> str:
     """Markdown table of ``(label, summary)`` rows."""
-    head = ("| rows | n | plans (retimed / rejected) | Foot skating | Traj. err 20 cm | Traj. err 50 cm "
-            "| Loc. err 20 cm | Loc. err 50 cm | Avg. err (m) | Diversity (m) | s/plan |")
-    lines = [head, "|" + "---|" * 11]
+    head = ("| rows | n | plans (retimed / rejected) | Foot skating | Foot skating (raw) | Traj. err 20 cm "
+            "| Traj. err 50 cm | Loc. err 20 cm | Loc. err 50 cm | Avg. err (m) | Diversity (m) | s/plan |")
+    lines = [head, "|" + "---|" * 12]
     for label, s in rows:
         plans = f"{s.get('planned', '-')} ({s.get('retimed', '-')} / {s.get('rejected', '-')})" \
             if "planned" in s else "-"
         lines.append(f"| {label} | {s.get('samples', '-')} | {plans} | {_num(s.get('foot_skating'))} "
+                     f"| {_num(s.get('foot_skating_raw'))} "
                      f"| {_pct(s.get('traj_err_20'))} | {_pct(s.get('traj_err_50'))} "
                      f"| {_pct(s.get('loc_err_20'))} | {_pct(s.get('loc_err_50'))} "
                      f"| {_num(s.get('avg_err'))} | {_num(s.get('diversity'))} "

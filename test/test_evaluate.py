@@ -128,7 +128,7 @@ def test_keyframe_task_and_diversity_with_tiny_models(data, planner):
     for r in rows:
         if r["planned"]:
             assert r["xy"].shape == (120, 2) and r["distances"].shape == (5,)
-            assert 0.0 <= r["foot_skating"] <= 1.0
+            assert 0.0 <= r["foot_skating"] <= 1.0 and 0.0 <= r["foot_skating_raw"] <= 1.0
     s = ev.summarize_keyframes(rows)
     assert s["samples"] == 2 and 0 <= s["loc_err_50"] <= 1 and 0 <= s["traj_err_20"] <= 1
     d = ev.keyframe_diversity(planner, cases[:1], rows[:1], repeats=1, seed=0)
@@ -137,7 +137,7 @@ def test_keyframe_task_and_diversity_with_tiny_models(data, planner):
     gt = ev.ground_truth_row(cases)
     assert 0 <= gt["foot_skating"] <= 1
     table = ev.keyframe_table([("x", s), ("gt", gt)])
-    assert table.count("\n") == 3 and "| x | 2 |" in table
+    assert table.count("\n") == 3 and "| x | 2 |" in table and "Foot skating (raw)" in table
 
 
 def test_text_steering_plans_without_goals(planner):

@@ -1,0 +1,1103 @@
+"""gmd_ros benchmark suite (issue 7): latency, scaling, Table 3 ablation, memory, FLOPs.
+
+    PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py            # full, <= 15 min on 2 cores
+    PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py --quick    # about a minute
+
+Measures, in one process and one run (so medians and ratios are comparable):
+
+* latency per plan (median of >= 10 plans, split stage1 / stage2 / select / total) at the default
+  fast settings (``config/planner.yaml``) and at the published schedule (1000 + 1000 DDPM steps,
+  guidance every step; everything else unchanged), with the ratio, and the quality of both on the
+  same requests: keyframe task (Avg. / Loc. / Traj. err, foot skating) and goal task on maps
+  (collisions, goal reached).  The published schedule gets as many plans as its time budget
+  allows (the output says how many); when none fit, its latency is *extrapolated* from the
+  measured per-step costs and labelled so.
+* scaling: latency against frames (60/120/196), steps (10/20/50/100 measured, 1000 extrapolated
+  from the fitted per-step slope, plus the measured published point when there is one),
+  candidates (1/4/16), and SDF conversion time against map size (100x100 .. 4000x4000 cells).
+* the paper's Table 3 ablation on the keyframe task (held-out motions of ``data/synth``):
+  single vs two stage, several tau, no p2p, dense propagation off, emphasis projection off (only
+  with a motion model trained without projection: ``--noproj-model``; otherwise "n/a").
+* peak RSS of a planning process (a child process, psutil sampled in a thread, and ru_maxrss).
+* FLOPs per plan (torch.utils.flop_counter: matmul/conv/bmm only) against the float32 matmul rate
+  measured in the same run (2048x2048 loop): the achieved fraction.
+* when the default misses the 1 s target: a sweep over cheaper step/candidate settings with their
+  quality, and the fastest setting whose quality stays at the default's level.
+
+Writes ``bench/results/*.csv``, ``bench/results/latency.png``, ``bench/results/results.json`` and
+``docs/benchmarks.md`` (``--quick`` writes to ``bench/results/quick/`` and leaves the doc alone
+unless ``--doc`` is given).
+
+Models: ``--model-dir`` (default: the embedded models/), or ``--trajectory-model`` /
+``--motion-model`` files, or ``--random-weights`` (randomly initialised models of the default sizes
+from config/train_*.yaml: latency, FLOPs and memory are valid, quality is not), or ``--tiny``
+(tiny random models: a smoke test of this script).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, replace
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+for _p in (ROOT, HERE, os.path.join(ROOT, "test")):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from gmd_ros.planner import Planner, load_settings  # noqa: E402
+from gmd_ros.types import MotionRequest, Pose2D  # noqa: E402
+
+import keyframe_task as kt  # noqa: E402
+
+PUBLISHED_GPU_SECONDS = 110.0   # GMD as published, per sample, data-centre GPU (paper / facts file)
+TARGET_LATENCY = 1.0            # s per plan on 2 CPU cores
+TARGET_SPEEDUP = 100.0          # against the published schedule
+STAGES = ("stage1", "stage2", "select", "total", "cpu")  # cpu: process CPU time per plan, all threads
+SEED = 1000                     # request i of a set is planned with seed SEED + i in every setting
+
+# ------------------------------------------------------------------------------------ utilities
+T_START = time.perf_counter()
+
+
+def _busy_seconds():
+    """(machine busy CPU-seconds, this process + its children's CPU-seconds)."""
+    import psutil
+    c = psutil.cpu_times()
+    busy = sum(getattr(c, k, 0.0) for k in ("user", "nice", "system", "irq", "softirq", "steal"))
+    t = os.times()
+    return busy, t.user + t.system + t.children_user + t.children_system
+
+
+BUSY_START = _busy_seconds()
+
+
+def elapsed() -> float:
+    return time.perf_counter() - T_START
+
+
+def log(msg: str) -> None:
+    print(f"[{elapsed():6.1f}s] {msg}", flush=True)
+
+
+def median(xs):
+    xs = [x for x in xs if x is not None and not (isinstance(x, float) and math.isnan(x))]
+    return float(statistics.median(xs)) if xs else float("nan")
+
+
+def fmt(v, nd=3):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        if math.isnan(v):
+            return "n/a"
+        if math.isinf(v):
+            return "inf"
+        a = abs(v)
+        if a != 0 and (a >= 1e5 or a < 10 ** (-nd)):
+            return f"{v:.3g}"
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def md_table(rows, cols, headers=None, nd=3) -> str:
+    headers = headers or cols
+    out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for r in rows:
+        out.append("| " + " | ".join(fmt(r.get(c), nd) for c in cols) + " |")
+    return "\n".join(out)
+
+
+def write_csv(path, rows, cols=None):
+    if not rows:
+        return
+    cols = cols or list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (float(v) if isinstance(v, np.floating) else v) for k, v in r.items() if k in cols})
+
+
+# ------------------------------------------------------------------------------------ machine
+def machine_info(threads: int) -> dict:
+    import psutil
+
+    model = platform.processor() or ""
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        for ln in out.splitlines():
+            if ln.startswith("Model name:"):
+                model = ln.split(":", 1)[1].strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    busy = psutil.cpu_percent(interval=1.0)
+    others = []
+    me = os.getpid()
+    for p in psutil.process_iter(["pid", "cmdline", "cpu_percent"]):
+        try:
+            if p.info["pid"] == me:
+                continue
+            c = p.cpu_percent(interval=None)
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+        others.append(p)
+    time.sleep(0.5)
+    heavy = []
+    for p in others:
+        try:
+            c = p.cpu_percent(interval=None)
+            if c > 20:
+                cmd = " ".join(" ".join(p.cmdline()[:4]).split())[:80]
+                heavy.append(f"{cmd} ({c:.0f}%)")
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            pass
+    return {
+        "date": _dt.datetime.now().strftime("%Y-%m-%d %H:%M:%S"),
+        "cpu": model,
+        "cores (os.cpu_count)": os.cpu_count(),
+        "cores usable (affinity)": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "torch": torch.__version__,
+        "torch threads": torch.get_num_threads(),
+        "torch interop threads": torch.get_num_interop_threads(),
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "memory GiB": round(psutil.virtual_memory().total / 2 ** 30, 1),
+        "CPU busy before the run (%)": busy,
+        "other busy processes": "; ".join(heavy) if heavy else "none",
+        "load average (1 min)": os.getloadavg()[0],
+    }
+
+
+def matmul_rate(seconds: float = 2.0, n: int = 2048) -> dict:
+    a = torch.randn(n, n)
+    b = torch.randn(n, n)
+    for _ in range(2):
+        torch.mm(a, b)
+    reps, t0 = 0, time.perf_counter()
+    times = []
+    while time.perf_counter() - t0 < seconds or reps < 3:
+        t = time.perf_counter()
+        torch.mm(a, b)
+        times.append(time.perf_counter() - t)
+        reps += 1
+    flop = 2.0 * n ** 3
+    return {"n": n, "reps": reps, "median_s": median(times), "gflops_median": flop / median(times) / 1e9,
+            "gflops_best": flop / min(times) / 1e9}
+
+
+# ------------------------------------------------------------------------------------ models
+def load_models(args):
+    """(traj, motion, noproj_motion or None, provenance dict)."""
+    from gmd_ros.models.checkpoint import build_model, load_model
+
+    prov = {}
+    noproj = None
+    if args.tiny:
+        from tiny_models import tiny_motion_model, tiny_trajectory_model
+        traj, motion = tiny_trajectory_model(), tiny_motion_model()
+        noproj = tiny_motion_model(projection=False)
+        prov["weights"] = "TINY RANDOM models (test/tiny_models.py): smoke test only, no number here means anything"
+        prov["kind"] = "tiny"
+    elif args.random_weights:
+        from gmd_ros.train import load_config
+        mean = torch.from_numpy(np.load(os.path.join(args.data, "Mean.npy"))).float()
+        std = torch.from_numpy(np.load(os.path.join(args.data, "Std.npy"))).float()
+        torch.manual_seed(0)
+        traj = build_model(load_config(os.path.join(ROOT, "config/train_trajectory.yaml")).model_config(), mean, std)
+        motion = build_model(load_config(os.path.join(ROOT, "config/train_motion.yaml")).model_config(), mean, std)
+        prov["weights"] = ("RANDOMLY INITIALISED models of the default sizes (config/train_*.yaml): latency, "
+                           "FLOPs and memory are valid; every quality number is meaningless")
+        prov["kind"] = "random"
+    else:
+        tp = args.trajectory_model or os.path.join(args.model_dir, "trajectory.safetensors")
+        mp = args.motion_model or os.path.join(args.model_dir, "motion.safetensors")
+        for p in (tp, mp):
+            if not os.path.isfile(p):
+                raise SystemExit(f"model file {p} not found (train first, or use --random-weights / --tiny)")
+        def _load(p):
+            if p.endswith(".pt"):  # a training state (intermediate checkpoint): EMA weights
+                m, _ = __import__("gmd_ros.evaluate", fromlist=["x"]).model_from_training_state(p, args.data)
+                return m
+            return load_model(p)
+        traj, motion = _load(tp), _load(mp)
+        for k, p, m in (("trajectory", tp, traj), ("motion", mp, motion)):
+            st = os.stat(p)
+            info = getattr(m.config, "info", {}) or {}
+            prov[f"{k} model"] = (f"{os.path.relpath(p, ROOT) if p.startswith(ROOT) else p} "
+                                  f"({st.st_size / 2 ** 20:.1f} MB, {m.num_parameters() / 1e6:.2f} M params, "
+                                  f"written {_dt.datetime.fromtimestamp(st.st_mtime):%Y-%m-%d %H:%M}"
+                                  + (f", info {json.dumps(info, sort_keys=True)[:200]}" if info else "") + ")")
+        prov["weights"] = args.weights_label or "trained checkpoints"
+        prov["kind"] = "trained"
+    if args.noproj_model:
+        noproj = load_model(args.noproj_model)
+        if noproj.projection is not None:
+            raise SystemExit(f"{args.noproj_model} was trained WITH emphasis projection")
+        prov["no-projection motion model"] = args.noproj_model
+    for k, m in (("trajectory", traj), ("motion", motion)):
+        u = m.config.unet
+        prov[f"{k} architecture"] = (f"widths {list(u.widths)}, emb {u.emb_dim}, time mlp {u.time_mlp_dim}, "
+                                     f"text {m.config.text_encoder}, {m.num_parameters() / 1e6:.2f} M params")
+    return traj, motion, noproj, prov
+
+
+# ------------------------------------------------------------------------------------ planning runs
+class Runner:
+    """Builds planners for setting overrides and caches per-(settings, task, case) results, so the
+    same plan is never run twice across sections (e.g. the ablation's default row is the latency
+    section's default run on the same requests)."""
+
+    def __init__(self, traj, motion, base, noproj=None):
+        self.traj, self.motion, self.base, self.noproj = traj, motion, base, noproj
+        self._planners = {}
+        self.cache = {}
+
+    @staticmethod
+    def key(ov: dict):
+        return tuple(sorted(ov.items()))
+
+    def planner(self, ov: dict):
+        k = self.key(ov)
+        if k not in self._planners:
+            ov2 = dict(ov)
+            use_noproj = ov2.pop("_noproj", False)
+            s = replace(self.base, **ov2)
+            motion = self.noproj if use_noproj else self.motion
+            if use_noproj:
+                s = replace(s, emphasis_projection=False)
+            self._planners[k] = Planner(self.traj if s.two_stage else None, motion, s)
+        return self._planners[k]
+
+    def keyframe(self, ov, cases, candidates=1, idx=None):
+        """Case ``i`` of the full list always gets seed ``SEED + i``: pass a prefix of that list, or
+        the cases with their indices ``idx`` in it."""
+        p = self.planner(ov)
+        rows = []
+        for i, c in zip(idx if idx is not None else range(len(cases)), cases):
+            ck = ("kf", self.key(ov), candidates, c.name, SEED + i)
+            if ck not in self.cache:
+                self.cache[ck] = kt.plan_keyframe_case(p, c, SEED + i, candidates)
+            rows.append(self.cache[ck])
+        return dict(rows=rows, summary=kt.summarize_keyframes(rows), cases=list(cases))
+
+    def goal(self, ov, worlds, candidates=1):
+        p = self.planner(ov)
+        rows = []
+        for w in worlds:
+            for j, pair in enumerate(w.pairs):
+                ck = ("goal", self.key(ov), candidates, w.name, j)
+                if ck not in self.cache:
+                    self.cache[ck] = kt.plan_goal_pair(p, w, pair, SEED + j, candidates)
+                rows.append(self.cache[ck])
+        return dict(rows=rows, summary=kt.summarize_goals(rows))
+
+    def time_request(self, ov, req, sdf, reps):
+        p = self.planner(ov)
+        out = []
+        for k in range(reps):
+            c0 = time.process_time()
+            r = p.plan(replace(req, seed=(req.seed or 0) + k), sdf=sdf)
+            cpu = time.process_time() - c0
+            out.append({s: float(r.timings.get(s, float("nan"))) for s in STAGES if s != "cpu"}
+                       | {"cpu": cpu, "status": r.status.name})
+        return out
+
+
+def timed(rows):
+    """Rows of plans that ran both stages' sampling (a request the planner rejects has no stage times)."""
+    return [r for r in rows if isinstance(r.get("stage2"), float) and not math.isnan(r["stage2"])]
+
+
+def stage_medians(rows) -> dict:
+    rows = timed(rows)
+    return {s: median([r.get(s) for r in rows]) for s in STAGES}
+
+
+def goal_subset(worlds, n):
+    """The first ``n`` pairs over the worlds, round-robin (same request objects)."""
+    picked = {w.name: [] for w in worlds}
+    k, idx = 0, [0] * len(worlds)
+    while k < n and any(idx[i] < len(w.pairs) for i, w in enumerate(worlds)):
+        for i, w in enumerate(worlds):
+            if k < n and idx[i] < len(w.pairs):
+                picked[w.name].append(w.pairs[idx[i]])
+                idx[i] += 1
+                k += 1
+    return [kt.GoalWorld(w.name, w.sdf, picked[w.name]) for w in worlds if picked[w.name]]
+
+
+# ------------------------------------------------------------------------------------ sections
+def quality_row(label, kf=None, goal=None, extra=None):
+    r = {"setting": label}
+    if kf:
+        s = kf["summary"]
+        r.update(kf_plans=s["samples"], avg_err=s["avg_err"], loc_err_20=s["loc_err_20"], loc_err_50=s["loc_err_50"],
+                 traj_err_20=s["traj_err_20"], traj_err_50=s["traj_err_50"], skating=s["foot_skating"],
+                 gt_skating=kt.ev.ground_truth_row(kf["cases"])["foot_skating"],
+                 retimed=s["retimed"], rejected=s["rejected"])
+    if goal:
+        s = goal["summary"]
+        r.update(goal_plans=s["n"], collisions=s["collisions"], collision_share=s["collision_share"],
+                 reached_20cm=s["reached_share"], goal_ok=s["ok_share"], median_goal_err=s["median_goal_error"])
+    if extra:
+        r.update(extra)
+    return r
+
+
+def sdf_scaling(sizes, reps_small=3, reps_large=1):
+    import planner_eval as pe
+    from gmd_ros.maps import OccupancyGrid, SignedDistanceField
+
+    rows = []
+    for n in sizes:
+        rng = np.random.default_rng(n)
+        a = np.zeros((n, n), np.int8)
+        a[:2], a[-2:], a[:, :2], a[:, -2:] = 100, 100, 100, 100
+        # boxes covering ~10 % of the cells at every size
+        for _ in range(max(4, n // 25)):
+            cx, cy = rng.integers(0, n, 2)
+            w, h = rng.integers(1, max(2, n // 20), 2)
+            a[max(0, cy - h):cy + h, max(0, cx - w):cx + w] = 100
+        g = OccupancyGrid.from_array(a, 0.05, Pose2D(0.0, 0.0, 0.0))
+        ts = []
+        for _ in range(reps_small if n <= 1000 else reps_large):
+            t0 = time.perf_counter()
+            SignedDistanceField.from_grid(g, inflation=0.25)
+            ts.append(time.perf_counter() - t0)
+        rows.append({"cells": f"{n}x{n}", "n_cells": n * n, "map_m": f"{n * 0.05:.0f}x{n * 0.05:.0f}",
+                     "occupied_share": float((a >= 65).mean()), "reps": len(ts), "median_s": median(ts),
+                     "ns_per_cell": median(ts) / (n * n) * 1e9})
+        log(f"SDF {n}x{n}: {median(ts) * 1000:.1f} ms")
+    return rows
+
+
+def count_flops(planner, req, sdf=None) -> float:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    fc = FlopCounterMode(display=False)
+    with fc:
+        planner.plan(req, sdf=sdf)
+    return float(fc.get_total_flops())
+
+
+# ------------------------------------------------------------------------------------ RSS child
+def rss_child(spec: dict) -> None:
+    """Runs in a fresh process: load the models, plan, report RSS (sampled) and ru_maxrss."""
+    import psutil
+
+    proc = psutil.Process()
+    torch.set_num_threads(spec["threads"])
+    out = {"rss_after_import_mb": proc.memory_info().rss / 2 ** 20}
+    ns = argparse.Namespace(**spec["model_args"])
+    traj, motion, _, _ = load_models(ns)
+    settings = load_settings(spec["config"])
+    planner = Planner(traj, motion, settings)
+    out["rss_after_load_mb"] = proc.memory_info().rss / 2 ** 20
+    peak = [0]
+    stop = threading.Event()
+
+    def sample():
+        while not stop.is_set():
+            peak[0] = max(peak[0], proc.memory_info().rss)
+            time.sleep(0.002)
+
+    rows = []
+    for cfg in spec["configs"]:
+        req = MotionRequest(text="a person walks forward", start=Pose2D(0, 0, 0), goal=Pose2D(2.0, 0.5, 0.0),
+                            duration=cfg["frames"] / 20.0, num_candidates=cfg["candidates"], seed=0)
+        planner.plan(replace(req, duration=3.0, num_candidates=1))  # warm (text encoder etc.)
+        peak[0] = proc.memory_info().rss
+        before = peak[0]
+        stop.clear()
+        th = threading.Thread(target=sample, daemon=True)
+        th.start()
+        t0 = time.perf_counter()
+        r = planner.plan(req)
+        dt = time.perf_counter() - t0
+        stop.set()
+        th.join()
+        rows.append(dict(cfg, rss_before_plan_mb=before / 2 ** 20, peak_rss_during_plan_mb=peak[0] / 2 ** 20,
+                         status=r.status.name, seconds=dt))
+    out["configs"] = rows
+    out["ru_maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print("RSSJSON " + json.dumps(out), flush=True)
+
+
+def run_rss(args, configs) -> dict:
+    spec = {"threads": args.threads, "config": args.config, "configs": configs,
+            "model_args": {k: getattr(args, k) for k in ("tiny", "random_weights", "model_dir", "trajectory_model",
+                                                         "motion_model", "noproj_model", "data", "weights_label")}}
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # through sh (which forks the child) so that ru_maxrss does not start at this process's RSS:
+    # Linux keeps the pre-exec high-water mark across fork+exec of the direct child
+    p = subprocess.run(["/bin/sh", "-c", '"$0" "$@"; exit $?', sys.executable, os.path.abspath(__file__),
+                        "--_rss-child", json.dumps(spec)], capture_output=True, text=True, env=env, timeout=600)
+    for ln in p.stdout.splitlines():
+        if ln.startswith("RSSJSON "):
+            return json.loads(ln[8:])
+    raise RuntimeError(f"RSS child failed (rc {p.returncode}): {p.stderr[-2000:]}")
+
+
+# ------------------------------------------------------------------------------------ plot
+def plot(path, R):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 3, figsize=(16, 9))
+    # (0,0) default vs published, by stage (grouped, log scale)
+    a = ax[0, 0]
+    lat = R["latency"]
+    groups = ["stage1", "stage2", "total"]
+    width = 0.8 / max(1, len(lat))
+    for j, r in enumerate(lat):
+        xs_ = np.arange(len(groups)) + (j - (len(lat) - 1) / 2) * width
+        vals = [r[g] for g in groups]
+        bars = a.bar(xs_, vals, width, label=f"{r['setting']} - {r['kind']}"
+                     + (f", {r['plans']} plans" if r["kind"] == "measured" else ""),
+                     hatch="//" if r["kind"] != "measured" else None, alpha=0.6 if r["kind"] != "measured" else 1.0)
+        for bx, v in zip(xs_, vals):
+            a.text(bx, v, f"{v:.2f}", ha="center", va="bottom", fontsize=7)
+    a.axhline(TARGET_LATENCY, color="r", ls="--", lw=1, label="1 s target")
+    a.set_yscale("log"), a.set_xticks(np.arange(len(groups))), a.set_xticklabels(groups)
+    a.set_ylabel("s per plan (median)"), a.set_title("default vs published schedule (hatched = extrapolated)")
+    a.legend(fontsize=6)
+    # (0,1) steps
+    a = ax[0, 1]
+    st = [r for r in R["scaling_steps"] if r["kind"] == "measured"]
+    if st:
+        a.loglog([r["steps"] for r in st], [r["total"] for r in st], "o-", label="measured")
+    ex = [r for r in R["scaling_steps"] if r["kind"] != "measured"]
+    for r in ex:
+        meas_ = r["kind"].startswith("measured")
+        a.loglog([r["steps"]], [r["total"]], "D" if meas_ else "s", mfc=None if meas_ else "none", ms=9,
+                 label=r["kind"])
+    a.axhline(TARGET_LATENCY, color="r", ls="--", lw=1)
+    a.set_xlabel("steps per stage (stage1 = stage2)"), a.set_ylabel("s per plan"), a.set_title("latency vs steps")
+    a.legend(fontsize=7)
+    # (0,2) frames
+    a = ax[0, 2]
+    fr_ = R["scaling_frames"]
+    a.plot([r["frames"] for r in fr_], [r["total"] for r in fr_], "o-", label="total")
+    a.plot([r["frames"] for r in fr_], [r["stage1"] for r in fr_], ".--", label="stage 1")
+    a.plot([r["frames"] for r in fr_], [r["stage2"] for r in fr_], ".--", label="stage 2")
+    a.axhline(TARGET_LATENCY, color="r", ls="--", lw=1)
+    a.set_xlabel("frames (20 fps)"), a.set_ylabel("s per plan"), a.set_title("latency vs frames (default steps)")
+    a.legend(fontsize=7)
+    # (1,0) candidates
+    a = ax[1, 0]
+    c = R["scaling_candidates"]
+    a.plot([r["candidates"] for r in c], [r["total"] for r in c], "o-")
+    a.axhline(TARGET_LATENCY, color="r", ls="--", lw=1)
+    a.set_xscale("log", base=2), a.set_xlabel("candidates (batch)"), a.set_ylabel("s per plan")
+    a.set_title("latency vs candidates (default steps, 120 frames)")
+    # (1,1) sdf
+    a = ax[1, 1]
+    sd = R["scaling_sdf"]
+    a.loglog([r["n_cells"] for r in sd], [r["median_s"] for r in sd], "o-")
+    a.set_xlabel("map cells"), a.set_ylabel("s"), a.set_title("SDF conversion (SignedDistanceField.from_grid)")
+    # (1,2) sweep: latency vs keyframe error
+    a = ax[1, 2]
+    sw = R.get("sweep") or []
+    if sw:
+        for r in sw:
+            a.scatter(r["latency_median"], r["avg_err"], c="C1" if r["candidates"] > 1 else "C0")
+            a.annotate(f"{r['steps_stage1']}/{r['steps_stage2']} x{r['candidates']}",
+                       (r["latency_median"], r["avg_err"]), fontsize=7)
+        a.axvline(TARGET_LATENCY, color="r", ls="--", lw=1)
+        a.set_xscale("log"), a.set_xlabel("median s per plan"), a.set_ylabel("keyframe Avg. err (m)")
+        a.set_title("cheaper settings: latency vs keyframe error")
+    else:
+        abl = R.get("ablation") or []
+        rows = [r for r in abl if isinstance(r.get("avg_err"), float) and not math.isnan(r["avg_err"])]
+        a.barh([r["setting"] for r in rows], [r["avg_err"] for r in rows])
+        a.set_xlabel("keyframe Avg. err (m)"), a.set_title("Table 3 ablation")
+        a.tick_params(axis="y", labelsize=7)
+    fig.suptitle(f"gmd_ros latency on {R['machine']['cpu']} ({R['machine']['torch threads']} threads) - "
+                 f"{R['provenance']['kind']} weights", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------ doc
+def write_doc(path, R, args):
+    m = R["machine"]
+    L = {r["setting"]: r for r in R["latency"]}
+    d = R["headline"]
+    lines = [
+        "# gmd_ros benchmarks",
+        "",
+        f"Generated by `bench/run.py` on {m['date']} - do not edit by hand; rerun the command instead.",
+        "",
+        "```",
+        R["command"],
+        "```",
+        "",
+        "## Machine",
+        "",
+        md_table([{"key": k, "value": v} for k, v in m.items()], ["key", "value"]),
+        "",
+        "## Models",
+        "",
+        md_table([{"key": k, "value": v} for k, v in R["provenance"].items()], ["key", "value"]),
+        "",
+    ]
+    if R["provenance"]["kind"] != "trained":
+        lines += [f"**{R['provenance']['weights']}**", ""]
+    lines += [
+        "## Targets against the measured numbers",
+        "",
+        md_table(R["targets"], ["target", "goal", "measured", "met", "note"]),
+        "",
+        "## Latency per plan: default fast settings vs the published schedule",
+        "",
+        "Seconds per plan (median), 120 frames, 1 candidate, same requests and seeds, same process. "
+        "`kind` says whether a row was measured (with the number of plans) or extrapolated. stage1/stage2/"
+        "select/total are the planner's wall-clock `MotionResult.timings`; `cpu` is the process CPU time "
+        "of the plan summed over threads (close to total x threads when both threads compute; with 1 "
+        "thread on a busy machine it approximates the uncontended latency).",
+        "",
+        md_table(R["latency"], ["setting", "kind", "plans", "stage1", "stage2", "select", "total", "cpu", "ratio_vs_default"]),
+        "",
+        R["latency_note"],
+        "",
+        "## Quality of the same requests",
+        "",
+        "Keyframe task: held-out `data/synth` test motions, 5 keyframes from the ground-truth root in the "
+        "first 120 frames, caption as text, 1 candidate; Avg. err in metres, Loc./Traj. err as shares at "
+        "20/50 cm; foot skating ratio (GT = the same motions' ground truth). Goal task: "
+        "`bench/planner_eval.py` start/goal pairs (tb3_sandbox + a procedural map), 6 s, 1 candidate; "
+        "collision = a root point with inflated SDF <= 0, reached = final root within 20 cm. Both tasks are "
+        "`gmd_ros.evaluate`'s (a keyframe request the planner rejects counts as missing all keyframes; "
+        "`retimed` = stretched to respect max_speed).",
+        "",
+        md_table(R["quality"], ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
+                                "traj_err_50", "skating", "gt_skating", "retimed", "rejected", "goal_plans", "collisions",
+                                "reached_20cm", "median_goal_err"]),
+        "",
+        "## Scaling",
+        "",
+        "Default settings unless varied; goal request on a map (obstacle guidance on), 1 candidate, 120 frames.",
+        "",
+        "### Frames",
+        "",
+        md_table(R["scaling_frames"], ["frames", "reps", "stage1", "stage2", "select", "total", "cpu"]),
+        "",
+        "### Steps (stage 1 = stage 2 = steps)",
+        "",
+        md_table(R["scaling_steps"], ["steps", "kind", "reps", "stage1", "stage2", "total", "cpu", "per_step_ms"]),
+        "",
+        R.get("steps_note", ""),
+        "",
+        "### Candidates (one batch)",
+        "",
+        md_table(R["scaling_candidates"], ["candidates", "reps", "stage1", "stage2", "select", "total", "cpu", "per_candidate"]),
+        "",
+        "### torch threads",
+        "",
+        md_table(R["scaling_threads"], ["threads", "reps", "stage1", "stage2", "select", "total", "cpu"]),
+        "",
+        "### SDF conversion (two-sided EDT, `SignedDistanceField.from_grid`)",
+        "",
+        md_table(R["scaling_sdf"], ["cells", "map_m", "occupied_share", "reps", "median_s", "ns_per_cell"]),
+        "",
+        "## Table 3 ablation (keyframe task)",
+        "",
+        "Same requests and seeds for every row; 1 candidate; default steps. FID and R-precision need the "
+        "HumanML3D evaluator networks and are not computed.",
+        "",
+        R.get("ablation_note", ""),
+        "",
+        md_table(R["ablation"], ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
+                                 "traj_err_50", "skating", "diversity", "latency_median", "note"]),
+        "",
+        "## Peak memory (RSS) of a planning process",
+        "",
+        md_table(R["memory"], ["what", "frames", "candidates", "mb"]),
+        "",
+        "## FLOPs and distance to the physical limit",
+        "",
+        md_table(R["flops"], ["what", "value", "note"]),
+        "",
+    ]
+    if R.get("sweep"):
+        lines += [
+            "## Cheaper settings (the default misses the 1 s target)",
+            "",
+            R["sweep_note"],
+            "",
+            md_table(R["sweep"], ["steps_stage1", "steps_stage2", "candidates", "latency_median", "stage1", "stage2",
+                                  "avg_err", "loc_err_50", "traj_err_50", "skating", "collisions", "reached_20cm",
+                                  "keeps_quality", "meets_1s"]),
+            "",
+            f"**Recommendation:** {R['recommendation']}",
+            "",
+        ]
+    lines += ["## Limitations", ""] + [f"- {x}" for x in R["limitations"]] + [""]
+    lines += [f"Section times (s): {json.dumps({k: round(v, 1) for k, v in R['section_seconds'].items()})}; "
+              f"whole run {R['wall_seconds']:.0f} s.", ""]
+    with open(path, "w") as f:
+        f.write("\n".join(lines))
+
+
+# ------------------------------------------------------------------------------------ main
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="gmd_ros benchmark suite (issue 7)")
+    ap.add_argument("--quick", action="store_true", help="about a minute: fewer requests/reps, published extrapolated")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--config", default=os.path.join(ROOT, "config", "planner.yaml"))
+    ap.add_argument("--data", default=os.path.join(ROOT, "data", "synth"))
+    ap.add_argument("--map", action="append", default=None)
+    ap.add_argument("--model-dir", default=os.path.join(ROOT, "models"))
+    ap.add_argument("--trajectory-model")
+    ap.add_argument("--motion-model")
+    ap.add_argument("--noproj-model", help="a motion model trained WITHOUT emphasis projection (ablation)")
+    ap.add_argument("--weights-label", help="how to describe the loaded weights in the output")
+    ap.add_argument("--random-weights", action="store_true")
+    ap.add_argument("--tiny", action="store_true")
+    ap.add_argument("--out", help="results folder (default bench/results, quick: bench/results/quick)")
+    ap.add_argument("--doc", help="markdown to write (default docs/benchmarks.md; quick: none)")
+    ap.add_argument("--published-budget", type=float, help="seconds for measured published-schedule plans")
+    ap.add_argument("--sweep", choices=("auto", "on", "off"), default="auto")
+    ap.add_argument("--kf", type=int, help="keyframe-task requests")
+    ap.add_argument("--deadline", type=float, default=14.5 * 60, help="full mode: skip sweep rows past this (s)")
+    ap.add_argument("--goals", type=int, help="goal-task requests")
+    ap.add_argument("--_rss-child", dest="rss_child")
+    args = ap.parse_args(argv)
+    if args.rss_child:
+        return rss_child(json.loads(args.rss_child))
+
+    torch.set_num_threads(args.threads)
+    q = args.quick
+    out = args.out or os.path.join(HERE, "results", "quick" if q else "")
+    os.makedirs(out, exist_ok=True)
+    doc = args.doc if args.doc else (None if q else os.path.join(ROOT, "docs", "benchmarks.md"))
+    n_kf = args.kf or (5 if q else 20)
+    n_goal = args.goals or (5 if q else 10)
+    pub_budget = args.published_budget if args.published_budget is not None else (0.0 if q else 300.0)
+    deadline = args.deadline
+    maps = args.map if args.map is not None else [kt.DEFAULT_MAP]
+    R = {"command": "PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py " + " ".join(sys.argv[1:] if argv is None else argv),
+         "mode": "quick" if q else "full"}
+    sec = {}
+    limitations = []
+
+    def section(name):
+        class _S:
+            def __enter__(self_):
+                self_.t = time.perf_counter()
+                log(f"== {name}")
+
+            def __exit__(self_, *exc):
+                sec[name] = time.perf_counter() - self_.t
+        return _S()
+
+    with section("machine"):
+        R["machine"] = machine_info(args.threads)
+        for k, v in R["machine"].items():
+            print(f"  {k}: {v}")
+        if R["machine"]["CPU busy before the run (%)"] > 25:
+            msg = (f"the CPU was {R['machine']['CPU busy before the run (%)']:.0f}% busy before the run "
+                   f"({R['machine']['other busy processes']}): timings are NOT representative")
+            log("WARNING: " + msg + " (the share used by other processes DURING the run is measured at the end)")
+        mm0 = matmul_rate(1.0 if q else 3.0)
+        log(f"matmul 2048^2 fp32: {mm0['gflops_median']:.1f} GFLOP/s median ({mm0['reps']} reps)")
+
+    with section("load"):
+        traj, motion, noproj, prov = load_models(args)
+        R["provenance"] = prov
+        for k, v in prov.items():
+            print(f"  {k}: {v}")
+        base = load_settings(args.config)
+        run = Runner(traj, motion, base, noproj)
+        cases = kt.keyframe_cases(args.data, n_kf)
+        worlds = kt.goal_cases(n_goal, base.body_radius, seed=0, maps=maps)
+        log(f"keyframe task: {len(cases)} held-out motions; "
+            f"goal task: {sum(len(w.pairs) for w in worlds)} pairs on {[w.name for w in worlds]}")
+        R["evaluator"] = "gmd_ros.evaluate (keyframe task, map pairs) via bench/keyframe_task.py"
+        # warm-up: text encoder, allocator, respacing
+        run.planner({}).plan(cases[0].request(0))
+        w0 = worlds[0]
+        run.planner({}).plan(MotionRequest(start=w0.pairs[0][0], goal=w0.pairs[0][1], duration=6.0, seed=0), sdf=w0.sdf)
+
+    # ---------------------------------------------------------------- default latency + quality
+    with section("default"):
+        kf_def = run.keyframe({}, cases)
+        goal_def = run.goal({}, worlds)
+        def_rows = kf_def["rows"] + goal_def["rows"]
+        dm = stage_medians(def_rows)
+        c1 = dm["stage1"] / base.steps_stage1
+        c2 = dm["stage2"] / base.steps_stage2
+        log(f"default ({base.steps_stage1}/{base.steps_stage2} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
+            f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
+
+    # ---------------------------------------------------------------- published schedule
+    with section("published"):
+        est = 1000 * c1 + 1000 * c2 + dm["select"]
+        budget = pub_budget
+        n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
+        log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
+            f"{budget:.0f} s -> {n_pub} measured plan(s)")
+        pub = {"steps_stage1": 1000, "steps_stage2": 1000}
+        lat = [{"setting": f"default ({base.steps_stage1}+{base.steps_stage2} steps)", "kind": f"measured",
+                "plans": len(timed(def_rows)), **dm, "ratio_vs_default": 1.0}]
+        qual = [quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), all requests", kf=kf_def, goal=goal_def)]
+        if n_pub > 0:
+            n_k = (n_pub + 1) // 2
+            n_g = n_pub - n_k
+            ik = [i for i, r in enumerate(kf_def["rows"]) if r.get("planned")][:n_k]  # skip rejected requests
+            n_k = len(ik)
+            kf_pub = run.keyframe(pub, [cases[i] for i in ik], idx=ik)
+            gsub = goal_subset(worlds, n_g) if n_g else []
+            goal_pub = run.goal(pub, gsub) if n_g else None
+            prow = kf_pub["rows"] + (goal_pub["rows"] if goal_pub else [])
+            pm = stage_medians(prow)
+            lat.append({"setting": "published (1000+1000 steps)", "kind": "measured", "plans": len(timed(prow)), **pm,
+                        "ratio_vs_default": pm["total"] / dm["total"]})
+            kf_sub = run.keyframe({}, [cases[i] for i in ik], idx=ik)
+            goal_sub = run.goal({}, gsub) if n_g else None
+            qual.append(quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), the published subset",
+                                    kf=kf_sub, goal=goal_sub))
+            qual.append(quality_row("published (1000+1000), the same subset", kf=kf_pub, goal=goal_pub))
+            if n_pub < 10:
+                limitations.append(f"the published schedule was measured on {n_pub} plans (not 10): "
+                                   f"~{est:.0f} s each did not fit 10 times in the 15-minute budget")
+        lat.append({"setting": "published (1000+1000 steps)", "kind": "extrapolated (per-step costs x 1000)",
+                    "plans": 0, "stage1": 1000 * c1, "stage2": 1000 * c2, "select": dm["select"], "total": est,
+                    "cpu": float("nan"),
+                    "ratio_vs_default": est / dm["total"]})
+        R["latency"], R["quality"] = lat, qual
+        meas = [r for r in lat if r["setting"].startswith("published") and r["kind"] == "measured"]
+        R["latency_note"] = (
+            f"Per-step cost at the default: stage 1 {c1 * 1e3:.2f} ms, stage 2 {c2 * 1e3:.2f} ms (from the default "
+            f"medians). " + (f"The published schedule was MEASURED on {meas[0]['plans']} plans "
+                             f"({n_k} keyframe + {n_g} goal requests); "
+                             f"the extrapolated row is shown beside it as a check."
+                             if meas else "The published schedule was NOT measured in this run: its row is an "
+                             "extrapolation from the measured per-step costs."))
+        if meas:
+            qual_note = "quality of the published schedule is on the measured subset only"
+            limitations.append(qual_note)
+
+    # ---------------------------------------------------------------- scaling
+    with section("scaling"):
+        w0 = worlds[-1]
+        s0, g0 = w0.pairs[0]
+        req0 = MotionRequest(text="a person walks forward", start=s0, goal=g0, duration=6.0, num_candidates=1, seed=7)
+        reps = 1 if q else 5
+        R["scaling_frames"] = []
+        for T in (60, 120, 196):
+            ts = run.time_request({}, replace(req0, duration=T / 20.0), w0.sdf, reps)
+            R["scaling_frames"].append({"frames": T, "reps": reps, **stage_medians(ts)})
+            log(f"frames {T}: {R['scaling_frames'][-1]['total']:.3f} s")
+        R["scaling_steps"] = []
+        for n in ((10, 20, 50) if q else (10, 20, 50, 100)):
+            ts = run.time_request({"steps_stage1": n, "steps_stage2": n}, req0, w0.sdf, reps if n < 100 else 2)
+            m_ = stage_medians(ts)
+            R["scaling_steps"].append({"steps": n, "kind": "measured", "reps": len(ts), **m_,
+                                       "per_step_ms": (m_["stage1"] + m_["stage2"]) / (2 * n) * 1e3})
+            log(f"steps {n}/{n}: {m_['total']:.3f} s")
+        xs = np.array([r["steps"] for r in R["scaling_steps"]], float)
+        fit = {}
+        for st_ in ("stage1", "stage2", "total"):
+            fit[st_] = np.polyfit(xs, [r[st_] for r in R["scaling_steps"]], 1)
+        ex = {st_: float(np.polyval(fit[st_], 1000)) for st_ in fit}
+        R["scaling_steps"].append({"steps": 1000, "kind": "extrapolated (linear fit)", "reps": 0, **ex,
+                                   "select": float("nan"), "per_step_ms": (fit["stage1"][0] + fit["stage2"][0]) / 2 * 1e3})
+        pm_ = [r for r in R["latency"] if r["setting"].startswith("published") and r["kind"] == "measured"]
+        if pm_:
+            R["scaling_steps"].append({"steps": 1000, "kind": f"measured: the published-schedule run ({pm_[0]['plans']} plans)",
+                                       "reps": pm_[0]["plans"], **{k: pm_[0][k] for k in STAGES},
+                                       "per_step_ms": (pm_[0]["stage1"] + pm_[0]["stage2"]) / 2000 * 1e3})
+        R["steps_note"] = (f"Linear fit over the measured points: total = {fit['total'][1]:.3f} s + "
+                           f"{fit['total'][0] * 1e3:.2f} ms x steps; the 'extrapolated' 1000-step row is that fit, NOT a measurement"
+                           + ("; the 'measured' 1000-step row is the published-schedule run (keyframe/goal requests)."
+                              if pm_ else "."))
+        R["scaling_candidates"] = []
+        for c in ((1, 4) if q else (1, 4, 16)):
+            ts = run.time_request({}, replace(req0, num_candidates=c), w0.sdf, reps if c < 16 else 2)
+            m_ = stage_medians(ts)
+            R["scaling_candidates"].append({"candidates": c, "reps": len(ts), **m_, "per_candidate": m_["total"] / c})
+            log(f"candidates {c}: {m_['total']:.3f} s")
+        R["scaling_threads"] = []
+        for th in sorted({1, 2, args.threads}):
+            torch.set_num_threads(th)
+            ts, t_th = [], time.perf_counter()
+            for k in range(reps):  # a thread count other than --threads stops after 20 s
+                ts += run.time_request({}, replace(req0, seed=req0.seed + k), w0.sdf, 1)
+                if th != args.threads and time.perf_counter() - t_th > 20:
+                    break
+            R["scaling_threads"].append({"threads": th, "reps": len(ts), **stage_medians(ts)})
+            log(f"threads {th}: {R['scaling_threads'][-1]['total']:.3f} s ({len(ts)} plans)")
+        torch.set_num_threads(args.threads)
+        R["scaling_sdf"] = sdf_scaling((100, 500, 1000, 2000) if q else (100, 250, 500, 1000, 2000, 4000))
+
+    # ---------------------------------------------------------------- FLOPs
+    with section("flops"):
+        p = run.planner({})
+        i_fl = next((i for i, r in enumerate(kf_def["rows"]) if r.get("planned") and not r.get("retimed")), 0)
+        f_def = count_flops(p, cases[i_fl].request(SEED + i_fl))
+        fl = [{"what": "FLOPs per plan, default (1 candidate, 120 frames)", "value": f_def,
+               "note": "torch.utils.flop_counter (matmul/conv/bmm; elementwise ops not counted)"}]
+        f_pub = None
+        if not q:
+            f_a = count_flops(run.planner({"steps_stage1": 2 * base.steps_stage1}), cases[i_fl].request(SEED + i_fl))
+            f_b = count_flops(run.planner({"steps_stage2": 2 * base.steps_stage2}), cases[i_fl].request(SEED + i_fl))
+            k1 = (f_a - f_def) / base.steps_stage1
+            k2 = (f_b - f_def) / base.steps_stage2
+            f_pub = f_def + (1000 - base.steps_stage1) * k1 + (1000 - base.steps_stage2) * k2
+            fl += [{"what": "FLOPs per stage-1 step", "value": k1, "note": "difference of two counted plans"},
+                   {"what": "FLOPs per stage-2 step", "value": k2, "note": "difference of two counted plans"},
+                   {"what": "FLOPs per plan, published schedule (1000+1000)", "value": f_pub,
+                    "note": "extrapolated from the counted per-step FLOPs"}]
+        log(f"FLOPs per default plan: {f_def / 1e9:.2f} GFLOP")
+
+    # ---------------------------------------------------------------- RSS
+    with section("memory"):
+        cfgs = [{"frames": 120, "candidates": 1}] + ([] if q else [{"frames": 120, "candidates": 4},
+                                                                  {"frames": 196, "candidates": 16}])
+        rss = run_rss(args, cfgs)
+        R["memory"] = [{"what": "RSS after imports", "mb": rss["rss_after_import_mb"]},
+                       {"what": "RSS after loading both models", "mb": rss["rss_after_load_mb"]},
+                       {"what": "RSS after a warm-up plan (text encoder loaded)", "mb": rss["configs"][0]["rss_before_plan_mb"]}]
+        for c in rss["configs"]:
+            R["memory"].append({"what": "peak RSS while planning (psutil, 2 ms)", "frames": c["frames"],
+                                "candidates": c["candidates"], "mb": c["peak_rss_during_plan_mb"]})
+        R["memory"].append({"what": "ru_maxrss of the process (whole life)", "mb": rss["ru_maxrss_mb"]})
+        log(f"peak RSS: {max(c['peak_rss_during_plan_mb'] for c in rss['configs']):.0f} MB")
+
+    # ---------------------------------------------------------------- ablation
+    with section("ablation"):
+        n_abl = len(cases)
+        variants = list(kt.ev.ABLATIONS)  # gmd_ros.evaluate's Table 3 switches
+        n_div, div_rep = (3, 2) if not q else (0, 0)
+        if q:
+            variants = [v for v in variants if v[0] in ("two stage, tau=100 (default)", "two stage, tau=900",
+                                                        "single stage, tau=100", "two stage, no dense guidance")]
+            n_abl = min(3, len(cases))
+        R["ablation"] = []
+        R["ablation_note"] = (f"{n_abl} keyframe requests per row" + (
+            f"; trajectory diversity = RMS distance to the mean of {div_rep + 1} samples (other seeds) of the "
+            f"first {n_div} requests (gmd_ros.evaluate.keyframe_diversity)" if n_div else "; diversity not computed"))
+        for label, ov in variants:
+            res = run.keyframe(ov, cases[:n_abl])
+            extra = {"latency_median": res["summary"]["latency_median"], "note": ""}
+            if n_div:
+                dv = kt.ev.keyframe_diversity(run.planner(ov), cases[:n_div], res["rows"][:n_div], div_rep, SEED)
+                extra["diversity"] = dv["diversity"]
+            R["ablation"].append(quality_row(label, kf=res, extra=extra))
+            log(f"ablation {label}: avg err {res['summary']['avg_err']:.3f} m, loc50 {res['summary']['loc_err_50']:.2f}"
+                + (f", diversity {extra['diversity']:.3f}" if n_div else ""))
+        if noproj is not None:
+            res = run.keyframe({"_noproj": True}, cases[:n_abl])
+            R["ablation"].append(quality_row("two stage, tau=100, emphasis projection OFF (x)", kf=res,
+                                             extra={"latency_median": res["summary"]["latency_median"],
+                                                    "note": args.noproj_model or "tiny no-projection model"}))
+        else:
+            R["ablation"].append({"setting": "emphasis projection off (x instead of x^proj)",
+                                  "note": "n/a: needs a motion model trained without projection"})
+
+    # ---------------------------------------------------------------- cheaper settings
+    default_total = dm["total"]
+    do_sweep = args.sweep == "on" or (args.sweep == "auto" and not q and default_total > TARGET_LATENCY)
+    R["sweep"] = []
+    if args.sweep == "auto" and not q:
+        # the node's default is 4 candidates: sweep too when that misses the target
+        c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
+        do_sweep = do_sweep or (c4 and c4[0]["total"] > TARGET_LATENCY)
+    with section("sweep"):
+        if do_sweep:
+            b1, b2 = base.steps_stage1, base.steps_stage2
+            half = lambda n: max(1, n // 2)  # noqa: E731
+            cheaper = list(dict.fromkeys([(half(b1), b2), (half(b1), half(b2)), (b1, half(b2)),
+                                          (max(1, b1 // 4), half(b2))]))
+            plan_list = [((b1, b2), 1)] + [(sc, 1) for sc in cheaper]
+            if not q:
+                plan_list += [((b1, b2), 4)] + [(sc, 4) for sc in cheaper]
+            n_swk = min(len(cases), 3 if q else 20)
+            n_swg = 3 if q else 10
+            wsub = goal_subset(worlds, n_swg)
+            cf = {r["candidates"]: r["total"] / R["scaling_candidates"][0]["total"] for r in R["scaling_candidates"]}
+            R["sweep_skipped"] = []
+            for (s1, s2), c in plan_list:
+                ov = {} if (s1, s2) == (b1, b2) else {"steps_stage1": s1, "steps_stage2": s2}
+                est_c = (n_swk + n_swg) * (s1 * c1 + s2 * c2) * cf.get(c, c)
+                if not q and elapsed() + est_c > deadline:
+                    R["sweep_skipped"].append(f"{s1}/{s2} x{c}")
+                    log(f"sweep {s1}/{s2} x{c}: skipped (estimated {est_c:.0f} s would pass the time budget)")
+                    continue
+                kf = run.keyframe(ov, cases[:n_swk], candidates=c)
+                gl = run.goal(ov, wsub, candidates=c)
+                rows = kf["rows"] + gl["rows"]
+                r = quality_row(f"{s1}/{s2} x{c}", kf=kf, goal=gl)
+                r.update(steps_stage1=s1, steps_stage2=s2, candidates=c, **stage_medians(rows))
+                r["latency_median"] = r["total"]
+                R["sweep"].append(r)
+                log(f"sweep {s1}/{s2} x{c}: {r['total']:.3f} s, avg err {r['avg_err']:.3f}, "
+                    f"collisions {r['collisions']}/{r['goal_plans']}, reached {r['reached_20cm']:.2f}")
+            ref = next(r for r in R["sweep"] if r["steps_stage1"] == base.steps_stage1
+                       and r["steps_stage2"] == base.steps_stage2 and r["candidates"] == 1)
+            for r in R["sweep"]:
+                r["keeps_quality"] = bool(r["avg_err"] <= ref["avg_err"] * 1.10 + 0.02
+                                          and r["loc_err_50"] <= ref["loc_err_50"] + 0.05
+                                          and r["collisions"] <= ref["collisions"]
+                                          and r["reached_20cm"] >= ref["reached_20cm"] - 0.10)
+                r["meets_1s"] = bool(r["total"] <= TARGET_LATENCY)
+            R["sweep_note"] = (f"Reference: the default {ref['setting']}. `keeps_quality`: Avg. err <= 1.1 x ref + 2 cm, "
+                               f"Loc. err(50 cm) <= ref + 0.05, collisions <= ref, reached(20 cm) >= ref - 0.10 "
+                               f"({ref['kf_plans']} keyframe + {ref['goal_plans']} goal requests per row, same requests "
+                               f"and seeds; with so few requests one more miss moves a share by "
+                               f"{1 / max(1, ref['goal_plans']):.2f})."
+                               + (f" Skipped for the time budget: {', '.join(R['sweep_skipped'])}." if R["sweep_skipped"] else ""))
+            ok = sorted([r for r in R["sweep"] if r["keeps_quality"]], key=lambda r: r["total"])
+            ok4 = [r for r in ok if r["candidates"] > 1]
+            if ok:
+                best = ok[0]
+                R["recommendation"] = (f"steps_stage1={best['steps_stage1']}, steps_stage2={best['steps_stage2']}, "
+                                       f"{best['candidates']} candidate(s): {best['total']:.3f} s per plan (median) vs "
+                                       f"{ref['total']:.3f} s for the default, keyframe Avg. err {best['avg_err']:.3f} m "
+                                       f"(default {ref['avg_err']:.3f}), collisions {best['collisions']}/{best['goal_plans']} "
+                                       f"(default {ref['collisions']}/{ref['goal_plans']}), reached {best['reached_20cm']:.2f} "
+                                       f"(default {ref['reached_20cm']:.2f})"
+                                       + ("" if best["meets_1s"] else " - still above the 1 s target"))
+                if ok4 and ok4[0] is not best:
+                    b4 = ok4[0]
+                    R["recommendation"] += (f". With the node's {b4['candidates']} candidates: steps {b4['steps_stage1']}/"
+                                            f"{b4['steps_stage2']}, {b4['total']:.3f} s, Avg. err {b4['avg_err']:.3f} m, "
+                                            f"collisions {b4['collisions']}/{b4['goal_plans']}, reached {b4['reached_20cm']:.2f}")
+            else:
+                R["recommendation"] = "no cheaper setting keeps the default's quality: keep the default"
+            log("recommendation: " + R["recommendation"])
+        else:
+            R["recommendation"] = (f"the default meets the 1 s target ({default_total:.3f} s): keep it"
+                                   if default_total <= TARGET_LATENCY else "sweep not run")
+
+    # ---------------------------------------------------------------- closing numbers
+    mm1 = matmul_rate(1.0 if q else 2.0)
+    R["matmul"] = [dict(mm0, when="start"), dict(mm1, when="end")]
+    rate = (mm0["gflops_median"] + mm1["gflops_median"]) / 2 * 1e9
+    ach = f_def / dm["total"]
+    R["flops"] = fl + [
+        {"what": "matmul rate, 2048x2048 fp32 (GFLOP/s), start / end", "value": f"{mm0['gflops_median']:.1f} / {mm1['gflops_median']:.1f}",
+         "note": f"torch.mm loop, {args.threads} threads, same run"},
+        {"what": "achieved rate at the default (GFLOP/s)", "value": ach / 1e9,
+         "note": f"counted FLOPs / median plan latency {dm['total']:.3f} s"},
+        {"what": "achieved fraction of the matmul rate", "value": ach / rate, "note": "1.0 = matmul speed"},
+        {"what": "lower bound on a plan at the matmul rate (s)", "value": f_def / rate,
+         "note": "counted FLOPs / matmul rate"},
+    ]
+    pub_meas = [r for r in R["latency"] if r["setting"].startswith("published") and r["kind"] == "measured"]
+    pub_t = pub_meas[0]["total"] if pub_meas else R["latency"][-1]["total"]
+    pub_kind = "measured" if pub_meas else "extrapolated"
+    R["headline"] = {"default_s": dm["total"], "published_s": pub_t, "published_kind": pub_kind}
+    R["targets"] = [
+        {"target": f"latency per plan, default settings, {args.threads} threads on {R['machine']['cores usable (affinity)']} cores", "goal": f"<= {TARGET_LATENCY:.1f} s",
+         "measured": f"{dm['total']:.3f} s", "met": dm["total"] <= TARGET_LATENCY,
+         "note": f"median of {len(timed(def_rows))} plans, 1 candidate, 120 frames"},
+        {"target": "speed-up vs the published schedule on this machine", "goal": f">= {TARGET_SPEEDUP:.0f}x",
+         "measured": f"{pub_t / dm['total']:.0f}x", "met": pub_t / dm["total"] >= TARGET_SPEEDUP,
+         "note": f"published {pub_t:.1f} s ({pub_kind}) / default {dm['total']:.3f} s"},
+        {"target": "speed-up vs published GMD on a data-centre GPU (110 s, paper)", "goal": f">= {TARGET_SPEEDUP:.0f}x",
+         "measured": f"{PUBLISHED_GPU_SECONDS / dm['total']:.0f}x",
+         "met": PUBLISHED_GPU_SECONDS / dm["total"] >= TARGET_SPEEDUP,
+         "note": "different hardware and model sizes: context only"},
+    ]
+    c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
+    if c4:
+        R["targets"].append({"target": "latency, node default (4 candidates)", "goal": f"<= {TARGET_LATENCY:.1f} s",
+                             "measured": f"{c4[0]['total']:.3f} s", "met": c4[0]["total"] <= TARGET_LATENCY,
+                             "note": f"scaling section, median of {c4[0]['reps']}"})
+    limitations += [
+        "2 CPU cores, one process; latencies are wall-clock medians (perf_counter) of Planner.plan, "
+        "text encoding included (LRU-cached per caption)",
+        "quality is measured on the procedural data/synth set (not HumanML3D) with few requests "
+        f"({len(cases)} keyframe, {sum(len(w.pairs) for w in worlds)} goal): differences of a few percent are noise",
+        "FLOPs count only matmul/conv/bmm (torch's FLOP counter); the 2048^2 matmul rate is an empirical "
+        "ceiling, not the chip's theoretical peak",
+        "FID and R-precision of Table 3 are not computed (they need the HumanML3D evaluator networks); "
+        "diversity (full mode only) is over few inputs",
+        "the published schedule keeps our other settings (guidance clip, text encoder, model sizes): it is the same "
+        "planner with 1000+1000 steps, not the published implementation",
+    ]
+    if prov["kind"] != "trained":
+        limitations.insert(0, prov["weights"])
+    R["limitations"] = limitations
+    R["section_seconds"] = sec
+    R["wall_seconds"] = elapsed()
+    b1, m1 = _busy_seconds()
+    other = max(0.0, (b1 - BUSY_START[0]) - (m1 - BUSY_START[1]))
+    share = other / max(1e-9, elapsed() * (os.cpu_count() or 1))
+    R["machine"]["other processes' CPU during the run (% of all cores)"] = round(100 * share, 1)
+    log(f"other processes used {other:.0f} CPU-s during the run ({100 * share:.1f}% of the machine)")
+    if share > 0.05:
+        limitations.insert(0, f"other processes used {100 * share:.0f}% of the machine's CPU during the run: "
+                              "timings are inflated by that contention")
+
+    # ---------------------------------------------------------------- print + write
+    print()
+    for title, key, cols in [
+        ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "total", "cpu", "ratio_vs_default"]),
+        ("Quality", "quality", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20", "traj_err_50",
+                                "skating", "gt_skating", "goal_plans", "collisions", "reached_20cm"]),
+        ("Scaling: frames", "scaling_frames", ["frames", "reps", "stage1", "stage2", "total"]),
+        ("Scaling: steps", "scaling_steps", ["steps", "kind", "reps", "stage1", "stage2", "total", "per_step_ms"]),
+        ("Scaling: candidates", "scaling_candidates", ["candidates", "reps", "stage1", "stage2", "total", "per_candidate"]),
+        ("Scaling: threads", "scaling_threads", ["threads", "reps", "stage1", "stage2", "total"]),
+        ("Scaling: SDF", "scaling_sdf", ["cells", "reps", "median_s", "ns_per_cell"]),
+        ("Table 3 ablation", "ablation", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_50",
+                                          "skating", "latency_median", "note"]),
+        ("Memory (MB)", "memory", ["what", "frames", "candidates", "mb"]),
+        ("FLOPs", "flops", ["what", "value", "note"]),
+        ("Targets", "targets", ["target", "goal", "measured", "met", "note"]),
+        ("Cheaper settings", "sweep", ["setting", "latency_median", "avg_err", "loc_err_50", "traj_err_50", "skating",
+                                       "collisions", "reached_20cm", "keeps_quality", "meets_1s"]),
+    ]:
+        if R.get(key):
+            print(f"## {title}\n{md_table(R[key], cols)}\n")
+    print(R["latency_note"])
+    print(R.get("steps_note", ""))
+    print("Recommendation:", R["recommendation"])
+    for key in ("latency", "quality", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads", "scaling_sdf",
+                "ablation", "memory", "flops", "sweep", "targets", "matmul"):
+        if R.get(key):
+            write_csv(os.path.join(out, f"{key}.csv"), R[key])
+    write_csv(os.path.join(out, "machine.csv"), [{"key": k, "value": v} for k, v in R["machine"].items()])
+    plan_rows = []
+    for k, v in run.cache.items():
+        plan_rows.append({"task": k[0], "settings": json.dumps(dict(k[1])), "candidates": k[2], "case": k[3],
+                          **{s: v.get(s) for s in STAGES}, "status": v.get("status")})
+    write_csv(os.path.join(out, "plans.csv"), plan_rows)
+    plot(os.path.join(out, "latency.png"), R)
+    with open(os.path.join(out, "results.json"), "w") as f:
+        json.dump(R, f, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    if doc:
+        write_doc(doc, R, args)
+        log(f"wrote {doc}")
+    log(f"wrote {out}/*.csv, latency.png, results.json; whole run {elapsed():.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
