@@ -50,6 +50,7 @@ NODE_PARAMETERS = {
     "trajectory_model": "",          # '' = the embedded default (share/gmd_ros/models)
     "motion_model": "",
     "device": "cpu",
+    "torch_threads": 1,              # intra-op threads; 2 threads on a 2-core box were ~70x slower (docs/benchmarks.md)
     "map_frame": "map",
     "static_frames": [""],           # "frame_id x y yaw" (the frame's pose in the map frame)
     "require_map": True,             # False: plan in open space until a map arrives
@@ -94,6 +95,10 @@ class GmdPlannerNode(Node):
             if isinstance(default, (bool, int, float, str)):
                 self.declare_parameter(f"planner.{f.name}", default)
                 self._settings_fields.append(f.name)
+        if int(self.p("torch_threads")) > 0:
+            import torch
+
+            torch.set_num_threads(int(self.p("torch_threads")))
         try:
             self._resolver = convert.FrameResolver(
                 self.p("map_frame"), convert.parse_static_frames([e for e in self.p("static_frames") if e.strip()]))
