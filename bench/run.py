@@ -481,8 +481,10 @@ def plot(path, R):
             a.text(bx, v, f"{v:.2f}", ha="center", va="bottom", fontsize=7)
     a.axhline(TARGET_LATENCY, color="r", ls="--", lw=1, label="1 s target")
     a.set_yscale("log"), a.set_xticks(np.arange(len(groups))), a.set_xticklabels(groups)
+    top = max(max(r[g] for g in groups) for r in lat)
+    a.set_ylim(top=top * 30)  # room for the legend above the bars
     a.set_ylabel("s per plan (median)"), a.set_title("default vs published schedule (hatched = extrapolated)")
-    a.legend(fontsize=6)
+    a.legend(fontsize=6, loc="upper left")
     # (0,1) steps
     a = ax[0, 1]
     st = [r for r in R["scaling_steps"] if r["kind"] == "measured"]
@@ -650,9 +652,11 @@ def write_doc(path, R, args):
             "",
             md_table(R["sweep"], ["steps_stage1", "steps_stage2", "candidates", "latency_median", "stage1", "stage2",
                                   "avg_err", "loc_err_50", "traj_err_50", "skating", "collisions", "reached_20cm",
-                                  "keeps_quality", "meets_1s"]),
+                                  "keeps_quality", "keeps_skating", "meets_1s", "speedup_vs_published"]),
             "",
-            f"**Recommendation:** {R['recommendation']}",
+            "**Measured options** (the recommendation is in the report / the lead's call):",
+            "",
+            "\n".join("- " + x for x in R["recommendation"].split("; ")),
             "",
         ]
     lines += ["## Limitations", ""] + [f"- {x}" for x in R["limitations"]] + [""]
@@ -660,6 +664,54 @@ def write_doc(path, R, args):
               f"whole run {R['wall_seconds']:.0f} s.", ""]
     with open(path, "w") as f:
         f.write("\n".join(lines))
+
+
+def contention_note(share, threads):
+    s = f"other processes used {100 * share:.0f}% of the machine's CPU during the run"
+    if threads == 1:
+        return (s + f" (autogroup scheduling: nice does not protect across sessions). This run used 1 torch "
+                "thread, so it had a core to itself (wall ~= CPU time per plan); expect a modest inflation from "
+                "shared caches / memory bandwidth. Rows with 2 threads are NOT representative (OpenMP threads wait "
+                "for a core the other process holds)")
+    return s + ": timings are inflated by that contention and are NOT representative"
+
+
+def recommend(R, b1, b2):
+    """Marks the sweep rows and writes ``R["sweep_note"]`` / ``R["recommendation"]``.
+
+    ``keeps_quality`` (the lead's criterion: keyframe error and collisions at the default's level):
+    Avg. err <= 1.1 x ref + 2 cm, Loc. err(50 cm) <= ref + 0.05, collisions <= ref, reached(20 cm)
+    >= ref - 0.10; ``keeps_skating`` additionally foot skating <= ref + 0.02."""
+    ref = next(r for r in R["sweep"] if r["steps_stage1"] == b1 and r["steps_stage2"] == b2 and r["candidates"] == 1)
+    for r in R["sweep"]:
+        r["keeps_quality"] = bool(r["avg_err"] <= ref["avg_err"] * 1.10 + 0.02
+                                  and r["loc_err_50"] <= ref["loc_err_50"] + 0.05
+                                  and r["collisions"] <= ref["collisions"]
+                                  and r["reached_20cm"] >= ref["reached_20cm"] - 0.10)
+        r["keeps_skating"] = bool(r["keeps_quality"] and r["skating"] <= ref["skating"] + 0.02)
+        r["meets_1s"] = bool(r["total"] <= TARGET_LATENCY)
+        r["speedup_vs_published"] = R["headline"]["published_s"] / r["total"] if R.get("headline") else float("nan")
+    skipped = R.get("sweep_skipped") or []
+    R["sweep_note"] = (f"Reference: the default {ref['setting']}. `keeps_quality` (keyframe error and collisions at the "
+                       f"default's level): Avg. err <= 1.1 x ref + 2 cm, Loc. err(50 cm) <= ref + 0.05, collisions <= ref, "
+                       f"reached(20 cm) >= ref - 0.10. `keeps_skating`: that and foot skating <= ref + 0.02. "
+                       f"{ref['kf_plans']} keyframe + {ref['goal_plans']} goal requests per row, same requests and seeds; "
+                       f"with so few requests one more miss moves a goal share by {1 / max(1, ref['goal_plans']):.2f}."
+                       + (f" Skipped for the time budget: {', '.join(skipped)}." if skipped else ""))
+
+    def desc(r):
+        return (f"steps {r['steps_stage1']}/{r['steps_stage2']} x{r['candidates']}: {r['total']:.3f} s "
+                f"(Avg. err {r['avg_err']:.3f} m, Loc50 {r['loc_err_50']:.2f}, skating {r['skating']:.3f}, collisions "
+                f"{r['collisions']}/{r['goal_plans']}, reached {r['reached_20cm']:.2f})")
+
+    parts = [f"reference (default) {desc(ref)}"]
+    for key, what in (("keeps_quality", "keeping keyframe error + collisions"),
+                      ("keeps_skating", "also keeping foot skating")):
+        for cand, label in ((1, "1 candidate"), (4, "4 candidates (node default)")):
+            ok = sorted([r for r in R["sweep"] if r[key] and r["candidates"] == cand], key=lambda r: r["total"])
+            if ok:
+                parts.append(f"fastest {what}, {label}: {desc(ok[0])}")
+    R["recommendation"] = "; ".join(parts)
 
 
 # ------------------------------------------------------------------------------------ main
@@ -685,9 +737,30 @@ def main(argv=None):
     ap.add_argument("--deadline", type=float, default=14.5 * 60, help="full mode: skip sweep rows past this (s)")
     ap.add_argument("--goals", type=int, help="goal-task requests")
     ap.add_argument("--_rss-child", dest="rss_child")
+    ap.add_argument("--from-json", help="re-derive the recommendation, plot and doc from a results.json (no runs)")
     args = ap.parse_args(argv)
     if args.rss_child:
         return rss_child(json.loads(args.rss_child))
+    if args.from_json:
+        with open(args.from_json) as f:
+            R = json.load(f)
+        out = os.path.dirname(os.path.abspath(args.from_json))
+        share = R["machine"].get("other processes' CPU during the run (% of all cores)", 0) / 100
+        R["limitations"] = [x for x in R["limitations"] if not x.startswith("other processes used")]
+        if share > 0.05:
+            R["limitations"].insert(0, contention_note(share, R.get("threads", R["machine"]["torch threads"])))
+        if R.get("sweep"):
+            recommend(R, *R["base_steps"])
+            for r in R["sweep"]:
+                r["speedup_vs_published"] = R["headline"]["published_s"] / r["total"]
+            write_csv(os.path.join(out, "sweep.csv"), R["sweep"])
+        plot(os.path.join(out, "latency.png"), R)
+        with open(args.from_json, "w") as f:
+            json.dump(R, f, indent=1)
+        if args.doc or out == os.path.join(HERE, "results"):
+            write_doc(args.doc or os.path.join(ROOT, "docs", "benchmarks.md"), R, args)
+        print("Recommendation:", R["recommendation"])
+        return 0
 
     torch.set_num_threads(args.threads)
     q = args.quick
@@ -957,38 +1030,7 @@ def main(argv=None):
                 R["sweep"].append(r)
                 log(f"sweep {s1}/{s2} x{c}: {r['total']:.3f} s, avg err {r['avg_err']:.3f}, "
                     f"collisions {r['collisions']}/{r['goal_plans']}, reached {r['reached_20cm']:.2f}")
-            ref = next(r for r in R["sweep"] if r["steps_stage1"] == base.steps_stage1
-                       and r["steps_stage2"] == base.steps_stage2 and r["candidates"] == 1)
-            for r in R["sweep"]:
-                r["keeps_quality"] = bool(r["avg_err"] <= ref["avg_err"] * 1.10 + 0.02
-                                          and r["loc_err_50"] <= ref["loc_err_50"] + 0.05
-                                          and r["collisions"] <= ref["collisions"]
-                                          and r["reached_20cm"] >= ref["reached_20cm"] - 0.10)
-                r["meets_1s"] = bool(r["total"] <= TARGET_LATENCY)
-            R["sweep_note"] = (f"Reference: the default {ref['setting']}. `keeps_quality`: Avg. err <= 1.1 x ref + 2 cm, "
-                               f"Loc. err(50 cm) <= ref + 0.05, collisions <= ref, reached(20 cm) >= ref - 0.10 "
-                               f"({ref['kf_plans']} keyframe + {ref['goal_plans']} goal requests per row, same requests "
-                               f"and seeds; with so few requests one more miss moves a share by "
-                               f"{1 / max(1, ref['goal_plans']):.2f})."
-                               + (f" Skipped for the time budget: {', '.join(R['sweep_skipped'])}." if R["sweep_skipped"] else ""))
-            ok = sorted([r for r in R["sweep"] if r["keeps_quality"]], key=lambda r: r["total"])
-            ok4 = [r for r in ok if r["candidates"] > 1]
-            if ok:
-                best = ok[0]
-                R["recommendation"] = (f"steps_stage1={best['steps_stage1']}, steps_stage2={best['steps_stage2']}, "
-                                       f"{best['candidates']} candidate(s): {best['total']:.3f} s per plan (median) vs "
-                                       f"{ref['total']:.3f} s for the default, keyframe Avg. err {best['avg_err']:.3f} m "
-                                       f"(default {ref['avg_err']:.3f}), collisions {best['collisions']}/{best['goal_plans']} "
-                                       f"(default {ref['collisions']}/{ref['goal_plans']}), reached {best['reached_20cm']:.2f} "
-                                       f"(default {ref['reached_20cm']:.2f})"
-                                       + ("" if best["meets_1s"] else " - still above the 1 s target"))
-                if ok4 and ok4[0] is not best:
-                    b4 = ok4[0]
-                    R["recommendation"] += (f". With the node's {b4['candidates']} candidates: steps {b4['steps_stage1']}/"
-                                            f"{b4['steps_stage2']}, {b4['total']:.3f} s, Avg. err {b4['avg_err']:.3f} m, "
-                                            f"collisions {b4['collisions']}/{b4['goal_plans']}, reached {b4['reached_20cm']:.2f}")
-            else:
-                R["recommendation"] = "no cheaper setting keeps the default's quality: keep the default"
+            recommend(R, base.steps_stage1, base.steps_stage2)
             log("recommendation: " + R["recommendation"])
         else:
             R["recommendation"] = (f"the default meets the 1 s target ({default_total:.3f} s): keep it"
@@ -1012,6 +1054,10 @@ def main(argv=None):
     pub_t = pub_meas[0]["total"] if pub_meas else R["latency"][-1]["total"]
     pub_kind = "measured" if pub_meas else "extrapolated"
     R["headline"] = {"default_s": dm["total"], "published_s": pub_t, "published_kind": pub_kind}
+    R["base_steps"] = [base.steps_stage1, base.steps_stage2]
+    R["threads"] = args.threads
+    for r in R.get("sweep") or []:
+        r["speedup_vs_published"] = pub_t / r["total"]
     R["targets"] = [
         {"target": f"latency per plan, default settings, {args.threads} threads on {R['machine']['cores usable (affinity)']} cores", "goal": f"<= {TARGET_LATENCY:.1f} s",
          "measured": f"{dm['total']:.3f} s", "met": dm["total"] <= TARGET_LATENCY,
@@ -1052,8 +1098,7 @@ def main(argv=None):
     R["machine"]["other processes' CPU during the run (% of all cores)"] = round(100 * share, 1)
     log(f"other processes used {other:.0f} CPU-s during the run ({100 * share:.1f}% of the machine)")
     if share > 0.05:
-        limitations.insert(0, f"other processes used {100 * share:.0f}% of the machine's CPU during the run: "
-                              "timings are inflated by that contention")
+        limitations.insert(0, contention_note(share, args.threads))
 
     # ---------------------------------------------------------------- print + write
     print()
@@ -1072,7 +1117,7 @@ def main(argv=None):
         ("FLOPs", "flops", ["what", "value", "note"]),
         ("Targets", "targets", ["target", "goal", "measured", "met", "note"]),
         ("Cheaper settings", "sweep", ["setting", "latency_median", "avg_err", "loc_err_50", "traj_err_50", "skating",
-                                       "collisions", "reached_20cm", "keeps_quality", "meets_1s"]),
+                                       "collisions", "reached_20cm", "keeps_quality", "keeps_skating", "meets_1s"]),
     ]:
         if R.get(key):
             print(f"## {title}\n{md_table(R[key], cols)}\n")
