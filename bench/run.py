@@ -646,7 +646,10 @@ def write_doc(path, R, args):
     ]
     if R.get("sweep"):
         lines += [
-            "## Cheaper settings (the default misses the 1 s target)",
+            "## Cheaper settings",
+            "",
+            "Run because a target is missed at the default (1 s per plan with the node's 4 candidates, or 100x "
+            "against the published schedule); same requests and seeds as above, quality beside latency.",
             "",
             R["sweep_note"],
             "",
@@ -999,12 +1002,14 @@ def main(argv=None):
     if args.sweep == "auto" and not q:
         # the node's default is 4 candidates: sweep too when that misses the target
         c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
-        do_sweep = do_sweep or (c4 and c4[0]["total"] > TARGET_LATENCY)
+        pub_rows = [r for r in R["latency"] if r["setting"].startswith("published")]
+        do_sweep = (do_sweep or bool(c4 and c4[0]["total"] > TARGET_LATENCY)
+                    or bool(pub_rows and pub_rows[0]["total"] / default_total < TARGET_SPEEDUP))
     with section("sweep"):
         if do_sweep:
             b1, b2 = base.steps_stage1, base.steps_stage2
             half = lambda n: max(1, n // 2)  # noqa: E731
-            cheaper = list(dict.fromkeys([(half(b1), b2), (half(b1), half(b2)), (b1, half(b2)),
+            cheaper = list(dict.fromkeys([(max(1, b1 // 4), b2), (half(b1), b2), (half(b1), half(b2)),
                                           (max(1, b1 // 4), half(b2))]))
             plan_list = [((b1, b2), 1)] + [(sc, 1) for sc in cheaper]
             if not q:
