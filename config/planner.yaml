@@ -5,6 +5,9 @@ planner:
   steps_stage1: 20          # small epsilon trajectory model: cheap, guided with backprop
   steps_stage2: 10          # large x0 motion model: trajectory is imputed (Eq. 6), fewer steps suffice
   cfg_scale: 2.5            # classifier-free guidance weight (published)
+  trajectory_smoothing: 1.5 # Gaussian sigma (frames) on the stage-1 root path, ends kept; 0 = off
+  keyframe_snap: true       # timed keyframes/goal made exact by a smooth correction; costs.goal_error_sampled keeps the sampler's miss
+  keyframe_snap_sigma: 6.0   # frames over which that correction fades
   # Table 3 ablation switches
   two_stage: true
   emphasis_projection: true
@@ -32,7 +35,8 @@ planner:
   max_duration: 9.8
   min_frames: 8
   max_candidates: 32
-  max_speed: 1.6            # m/s; farther goals extend the duration, then go in segments
+  max_speed: 1.6            # m/s, bare goals (walking pace); farther goals extend the duration, then go in segments
+  max_keyframe_speed: 4.0   # m/s, timed keyframes are honoured up to running pace, else retimed
   long_goals: extend
   max_segments: 5
   foot_cleanup: true        # ground + lock feet in contact (gmd_ros.motion.cleanup); costs: foot_skating_raw vs foot_skating

@@ -558,13 +558,21 @@ def text_table(res: dict) -> str:
     return "\n".join(lines)
 
 
-def gates(kf: dict, text: Optional[dict], maps: Optional[dict]) -> list:
-    """``(name, value, passed)`` for the issue's gates."""
+def gates(kf: dict, text: Optional[dict], maps: Optional[dict], kf_sampled: Optional[dict] = None) -> list:
+    """``(name, value, passed)`` for the issue's gates.  ``kf_sampled``: the keyframe task with
+    ``keyframe_snap`` off (the sampler's own keyframe errors), judged beside the default's."""
     g = []
     if kf:
         g = [("foot skating <= 0.05", kf.get("foot_skating"), kf.get("foot_skating", 1) <= 0.05),
+             ("foot skating of the model's own joints (before foot clean-up) <= 0.05", kf.get("foot_skating_raw"),
+              kf.get("foot_skating_raw", 1) <= 0.05),
              ("Avg. err <= 0.05 m", kf.get("avg_err"), kf.get("avg_err", 1) <= 0.05),
              ("Loc. err (50 cm) <= 1 %", kf.get("loc_err_50"), kf.get("loc_err_50", 1) <= 0.01)]
+    if kf_sampled:
+        g += [("Avg. err <= 0.05 m, sampler alone (keyframe_snap off)", kf_sampled.get("avg_err"),
+               kf_sampled.get("avg_err", 1) <= 0.05),
+              ("Loc. err (50 cm) <= 1 %, sampler alone (keyframe_snap off)", kf_sampled.get("loc_err_50"),
+               kf_sampled.get("loc_err_50", 1) <= 0.01)]
     if text:
         ratio = text.get("run_slow_ratio", float("nan"))
         g.append(("run / walk slowly speed ratio >= 2", ratio, ratio >= 2))
@@ -645,7 +653,7 @@ def main(argv=None) -> int:
           f"steps {settings.steps_stage1}+{settings.steps_stage2}")
     report = {"command": "python -m gmd_ros.evaluate " + " ".join(argv if argv is not None else sys.argv[1:]),
               "models": desc, "settings": {k: v for k, v in vars(settings).items()}, "data": a.data}
-    kf_summary, text_res, maps_res = {}, None, None
+    kf_summary, text_res, maps_res, kf_sampled = {}, None, None, None
 
     if "keyframes" not in a.skip:
         t0 = time.perf_counter()
@@ -655,12 +663,17 @@ def main(argv=None) -> int:
         div = keyframe_diversity(planner, cases[:div_inputs], rows[:div_inputs], div_rep, a.seed)
         kf_summary.update(diversity=div["diversity"], diversity_inputs=div["inputs"],
                           diversity_samples_per_input=div["samples_per_input"])
+        kf_sampled = None
+        if settings.keyframe_snap:  # the same requests without the snap: what the sampler reached
+            p_raw = Planner(planner.traj_model, planner.motion_model, replace(settings, keyframe_snap=False))
+            kf_sampled = summarize_keyframes(run_keyframe_task(p_raw, cases, a.seed))
         in_time = summarize_keyframes([r for r in rows if r["planned"] and not r["retimed"]])
         retimed = summarize_keyframes([r for r in rows if r["planned"] and r["retimed"]])
         gt = ground_truth_row(cases)
         table_rows = [("ground truth (held-out motions)", dict(gt, avg_err=0.0, traj_err_20=0.0, traj_err_50=0.0,
                                                                loc_err_20=0.0, loc_err_50=0.0)),
                       ("GMD planner, all requests", kf_summary),
+                      ("  the same, keyframe_snap off (the sampler's own keyframe error)", kf_sampled or {}),
                       ("  planned at the requested timing", in_time),
                       ("  retimed by the planner (keyframes too fast)", retimed)]
         by_action = {}
@@ -674,7 +687,7 @@ def main(argv=None) -> int:
         print(keyframe_table(table_rows))
         print("\nper action (all requests):\n")
         print(keyframe_table(action_rows))
-        report["keyframes"] = dict(summary=kf_summary, in_time=in_time, retimed=retimed, ground_truth=gt,
+        report["keyframes"] = dict(summary=kf_summary, sampled=kf_sampled, in_time=in_time, retimed=retimed, ground_truth=gt,
                                    by_action={k: s for k, s in action_rows}, seconds=kf_time,
                                    rows=[{k: v for k, v in r.items() if k != "xy"} for r in rows])
         if a.ablations:
@@ -682,14 +695,14 @@ def main(argv=None) -> int:
             ab_cases = cases[:abl_n]
             ab_rows = []
             for label, ov in ABLATIONS:
-                s2 = replace(settings, **ov)
+                s2 = replace(settings, **{"keyframe_snap": False, **ov})  # Table 3 measures the sampler
                 p2 = Planner(planner.traj_model, planner.motion_model, s2)
                 rr = run_keyframe_task(p2, ab_cases, a.seed)
                 summ = summarize_keyframes(rr)
                 dv = keyframe_diversity(p2, ab_cases[:min(div_inputs, 5)], rr[:min(div_inputs, 5)], 1, a.seed)
                 summ["diversity"] = dv["diversity"]
                 ab_rows.append((label, summ))
-            print(f"\n## Table 3 ablations ({len(ab_cases)} samples per row, diversity over "
+            print(f"\n## Table 3 ablations (keyframe_snap off in every row; {len(ab_cases)} samples per row, diversity over "
                   f"{min(div_inputs, 5, len(ab_cases))} inputs x 2 seeds; {time.perf_counter() - t0:.0f} s)\n")
             print(keyframe_table(ab_rows))
             report["ablations"] = {k: s for k, s in ab_rows}
@@ -713,7 +726,7 @@ def main(argv=None) -> int:
         report["text"] = text_res
 
     print("\n## Gates\n")
-    g = gates(kf_summary, text_res, maps_res)
+    g = gates(kf_summary, text_res, maps_res, kf_sampled)
     for name, val, ok in g:
         print(f"- {'PASS' if ok else 'FAIL'}: {name} (value {val})")
     report["gates"] = [dict(name=n, value=v, passed=bool(ok)) for n, v, ok in g]

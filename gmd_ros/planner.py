@@ -11,8 +11,9 @@ hard collision check (every root point outside the inflated obstacles) and the g
 
 Everything the caller sees is in the map frame (``gmd_ros.frames`` does every conversion).
 
-Long goals: a human walks at most ~``max_speed`` m/s.  When the straight-line distance through
-the keyframes/goal needs more time than ``duration`` gives, the duration is extended (up to
+Long goals: a human walks at most ~``max_speed`` m/s (a bare goal) and runs at most
+~``max_keyframe_speed`` m/s (timed keyframes, which are the caller's schedule).  When the
+straight-line distance through the keyframes/goal needs more time than ``duration`` gives at that pace, the duration is extended (up to
 ``max_duration``); when even that is not enough, the request is planned in segments: straight-line
 waypoints at the reachable distance, each segment starting at the previous one's final pose,
 results concatenated (``features`` are then per segment, each in its own canonical frame).
@@ -31,6 +32,7 @@ import torch
 from . import frames
 from .diffusion.sampling import Canceled, GuidanceSettings, Imputation, ModelSpace, guided_sample
 from .goals import HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
+from .motion.cleanup import smooth_path, snap_to_keyframes
 from .types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 __all__ = ["PlannerSettings", "Planner", "load_settings"]
@@ -75,6 +77,9 @@ class PlannerSettings:
     guidance_min_t: int = 20       # no guidance for t < 20 (as published)
     impute_min_t: int = 20         # no keyframe imputation for t < 20 (as published)
     impute_start: bool = True      # frame 0 at the canonical origin, facing +z
+    keyframe_snap: bool = True     # make timed keyframes/goal exact with a smooth correction (stage 1)
+    keyframe_snap_sigma: float = 6.0  # frames; costs keep the sampled error as goal_error_sampled
+    trajectory_smoothing: float = 1.5  # Gaussian sigma (frames) on the stage-1 root path (ends kept); 0 = off
     # goal weights
     keyframe_weight: float = 1.0
     obstacle_weight: float = 5.0   # as the reference code
@@ -89,7 +94,8 @@ class PlannerSettings:
     max_duration: float = 9.8      # seconds (HumanML3D's 196 frames)
     min_frames: int = 8
     max_candidates: int = 32
-    max_speed: float = 1.6         # m/s, for long goals
+    max_speed: float = 1.6         # m/s, goal-only requests: walking pace (farther goals take longer)
+    max_keyframe_speed: float = 4.0  # m/s, requests with timed keyframes: up to a run (else retimed)
     long_goals: str = "extend"     # "extend" (then segments), "segments", or "reject"
     max_segments: int = 5
     # post-process (gmd_ros.motion.cleanup): ground the motion and lock feet in contact (two-bone
@@ -108,6 +114,10 @@ class PlannerSettings:
             raise ValueError(f"long_goals must be extend|segments|reject, got {self.long_goals!r}")
         if self.max_duration <= 0 or self.max_candidates < 1:
             raise ValueError("max_duration and max_candidates must be positive")
+        if not (self.max_speed > 0 and self.max_keyframe_speed > 0):
+            raise ValueError("max_speed and max_keyframe_speed must be positive (m/s)")
+        if not self.trajectory_smoothing >= 0:
+            raise ValueError(f"trajectory_smoothing must be >= 0 frames, got {self.trajectory_smoothing}")
 
 
 def load_settings(path: Optional[str] = None, **overrides) -> PlannerSettings:
@@ -287,12 +297,14 @@ class Planner:
             raise PlanningError(Status.INVALID_REQUEST, "the goal/keyframes are too far from the start "
                                                         "(the distance overflows)")
         reach = self._reach()
-        need = dist / s.max_speed
+        # timed keyframes are the caller's schedule: honoured up to running pace; a bare goal walks
+        cap = s.max_keyframe_speed if request.keyframes else s.max_speed
+        need = dist / cap
         if (need <= request.duration and far <= reach) or request.goal is None and not request.keyframes:
             return request
         if s.long_goals == "reject":
             raise PlanningError(Status.INVALID_REQUEST,
-                                f"goal needs {need:.1f} s at {s.max_speed} m/s (duration {request.duration} s) "
+                                f"goal needs {need:.1f} s at {cap} m/s (duration {request.duration} s) "
                                 f"or is beyond the model's reach {reach:.1f} m")
         if far <= reach and need <= s.max_duration and s.long_goals == "extend":
             if not request.keyframes:
@@ -463,6 +475,7 @@ class Planner:
 
         # ---- stage 1: trajectory (lines 1-11)
         z = None
+        kf_err_raw = None
         if s.two_stage:
             ta = time.perf_counter()
             goal1 = self._goal_terms(kf_frames, kf_xz, head_frames, head_yaw, sdf, start)
@@ -475,7 +488,11 @@ class Planner:
             z_model = guided_sample(self.traj_space, self.chain1, (B, self.traj_space.C, T), text1, goal_fn1,
                                     gs1, imp1, "sample", g, should_cancel, prog(0), self.device)
             _, z = self.traj_space.root(z_model)
-            z = z.detach()
+            z = smooth_path(z.detach(), s.trajectory_smoothing, keep=kf_frames)
+            if kf_frames:  # what the sampler itself reached, before the keyframes are made exact
+                kf_err_raw = KeyframeGoal(kf_frames, kf_xz).per_keyframe(z).max(-1).values
+                if s.keyframe_snap:
+                    z = snap_to_keyframes(z, kf_frames, kf_xz, s.keyframe_snap_sigma)
             timings["stage1"] = time.perf_counter() - ta
 
         # ---- stage 2: motion (lines 12-25)
@@ -513,12 +530,14 @@ class Planner:
                 kf_err = KeyframeGoal(kf_frames, kf_xz).per_keyframe(xz).max(-1).values
             else:
                 kf_err = torch.zeros(B)
+            if kf_err_raw is None:
+                kf_err_raw = kf_err
             if sdf is not None:
                 clearance = sdf(frames.canonical_to_map(xz, start)).min(-1).values
             else:
                 clearance = torch.full((B,), float("inf"))
             collides = clearance <= s.collision_margin
-            misses = kf_err > s.goal_tolerance
+            misses = torch.maximum(kf_err, kf_err_raw) > s.goal_tolerance  # no snap by more than that
             valid = ~(collides | misses)
             rank = total + 1e6 * (~valid).float() + 1e3 * collides.float()
             best = int(torch.argmin(rank))
@@ -540,13 +559,14 @@ class Planner:
         root = np.concatenate([xy, np.asarray(yaw).reshape(-1, 1)], -1).astype(np.float32)
         costs = {k: float(v[best]) for k, v in terms.items()}
         costs.update(total=float(total[best]), goal_error=float(kf_err[best]),
+                     goal_error_sampled=float(kf_err_raw[best]),
                      min_clearance=float(clearance[best]),
                      valid_candidates=float(valid.sum()), colliding_candidates=float(collides.sum()),
                      foot_skating_raw=skate_raw, foot_skating=skate)
         timings["total"] = time.perf_counter() - t0
         if not bool(valid[best]):
             why = "collides with an obstacle" if bool(collides[best]) else \
-                f"misses the goal by {float(kf_err[best]):.2f} m (> {s.goal_tolerance} m)"
+                f"misses the goal by {float(max(kf_err[best], kf_err_raw[best])):.2f} m (> {s.goal_tolerance} m)"
             status, msg = Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}"
         else:
             status, msg = Status.OK, f"planned {T} frames, best of {B} (goal error {float(kf_err[best]):.3f} m)"

@@ -66,6 +66,9 @@ class OptimConfig:
     ema_decay: float = 0.999
     ema_warmup: bool = True        # decay min(ema_decay, (1+n)/(10+n)): useful for short runs
     warmup_steps: int = 0          # linear lr warm-up
+    decay: str = "none"            # "none" or "cosine": cosine from lr to min_lr over [decay_start, steps]
+    decay_start: int = 0
+    min_lr: float = 0.0
     cond_drop: float = 0.1         # classifier-free guidance text dropout
 
 
@@ -185,6 +188,17 @@ def _collate(items: List[dict]) -> dict:
 
 
 @torch.no_grad()
+def learning_rate(o: OptimConfig, step: int) -> float:
+    """Learning rate at ``step``: optional linear warm-up, then constant or cosine decay."""
+    lr = o.lr * min(1.0, (step + 1) / o.warmup_steps) if o.warmup_steps > 0 else o.lr
+    if o.decay == "cosine" and step >= o.decay_start and o.steps > o.decay_start:
+        frac = min(1.0, (step - o.decay_start) / (o.steps - o.decay_start))
+        lr = o.min_lr + (lr - o.min_lr) * 0.5 * (1.0 + math.cos(math.pi * frac))
+    elif o.decay not in ("none", "cosine"):
+        raise ValueError(f"train.decay must be 'none' or 'cosine', got {o.decay!r}")
+    return lr
+
+
 def ema_update(ema: torch.nn.Module, net: torch.nn.Module, decay: float) -> None:
     """``ema = decay * ema + (1 - decay) * net`` (parameters; buffers copied)."""
     for pe, p in zip(ema.parameters(), net.parameters()):
@@ -325,8 +339,7 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
                     x0 = F.pad(x0, (0, P - x0.shape[-1]))
                     mask = F.pad(mask, (0, P - mask.shape[-1]))
                 text = embed(batch["text"])
-                lr = cfg.train.lr * min(1.0, (step + 1) / cfg.train.warmup_steps) \
-                    if cfg.train.warmup_steps > 0 else cfg.train.lr
+                lr = learning_rate(cfg.train, step)
                 for g in opt.param_groups:
                     g["lr"] = lr
                 loss = diffusion_loss(model, train_net, x0, mask, text, cfg.train.cond_drop)

@@ -161,3 +161,45 @@ def test_planner_records_raw_and_cleaned_skating():
     assert off.costs["foot_skating"] == off.costs["foot_skating_raw"]
     assert np.allclose(on.features, off.features)  # features stay raw
     assert np.allclose(on.root, off.root)
+
+
+def test_smooth_path_removes_jitter_and_keeps_ends_and_kept_frames():
+    import torch
+    from gmd_ros.motion.cleanup import smooth_path
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 1.0, 80)[:, None]
+    clean = np.concatenate([3.0 * t, np.sin(3.0 * t)], 1)
+    noisy = clean + rng.normal(0.0, 0.03, clean.shape)
+    out = smooth_path(noisy, 2.0, keep=[30])
+    for k in (0, 30, 79):
+        np.testing.assert_allclose(out[k], noisy[k], atol=1e-12)
+    # frame-to-frame jitter (second difference) drops > 10x; the path stays near the clean one
+    assert np.abs(np.diff(out, 2, axis=0)).mean() < 0.1 * np.abs(np.diff(noisy, 2, axis=0)).mean()
+    assert np.abs(out - clean).mean() < np.abs(noisy - clean).mean()
+    # a straight line at constant speed is unchanged (point-reflected ends continue the trend)
+    np.testing.assert_allclose(smooth_path(clean[:, :1] * [1.0, 2.0], 3.0), clean[:, :1] * [1.0, 2.0], atol=1e-12)
+    z = torch.tensor(np.stack([noisy, noisy + 1.0]), dtype=torch.float32)
+    zs = smooth_path(z, 2.0)
+    assert isinstance(zs, torch.Tensor) and zs.shape == z.shape and zs.dtype == torch.float32
+    assert smooth_path(noisy, 0.0) is noisy
+
+
+def test_snap_to_keyframes_is_exact_smooth_and_local():
+    import torch
+    from gmd_ros.motion.cleanup import snap_to_keyframes
+    T = 80
+    path = np.stack([np.linspace(0, 4, T), np.zeros(T)], -1)[None].repeat(2, 0)  # (2, T, 2)
+    frames = [20, 40, 79]
+    targets = path[0, frames] + np.array([[0.05, -0.03], [0.0, 0.04], [-0.02, 0.0]])
+    out = snap_to_keyframes(path, frames, targets, sigma=6.0)
+    np.testing.assert_allclose(out[:, frames], np.broadcast_to(targets, (2, 3, 2)), atol=1e-6)
+    np.testing.assert_allclose(out[:, 0], path[:, 0], atol=1e-6)             # start pinned
+    d = out - path
+    assert np.abs(d).max() < 0.08                                             # a small correction
+    assert np.abs(np.diff(d, axis=1)).max() < 0.02                           # spread, no one-frame pop
+    assert np.abs(d[:, 60]).max() < 0.01 and np.abs(d[:, 5]).max() < 0.01     # local: far frames barely move
+    # a frame named twice: the last target wins; torch in, torch out
+    zt = torch.tensor(path, dtype=torch.float32)
+    o2 = snap_to_keyframes(zt, [30, 30], np.array([[9.0, 9.0], [1.5, 0.1]]))
+    assert isinstance(o2, torch.Tensor) and torch.allclose(o2[:, 30], torch.tensor([1.5, 0.1]), atol=1e-5)
+    assert snap_to_keyframes(path, [], np.zeros((0, 2))) is path

@@ -103,8 +103,11 @@ def test_summary_matches_hand_computed_values():
     assert s["foot_skating"] == pytest.approx(0.2)
     none = ev.summarize_keyframes(rows[2:])  # only a rejected request
     assert none["traj_err_50"] == 1.0 and none["loc_err_20"] == 1.0 and math.isnan(none["avg_err"])
-    g = dict((n, ok) for n, _, ok in ev.gates(dict(s, foot_skating=0.01, avg_err=0.01, loc_err_50=0.0), None, None))
-    assert all(g.values()) and len(g) == 3
+    good = dict(s, foot_skating=0.01, foot_skating_raw=0.02, avg_err=0.01, loc_err_50=0.0)
+    g = dict((n, ok) for n, _, ok in ev.gates(good, None, None))
+    assert all(g.values()) and len(g) == 4
+    g = dict((n, ok) for n, _, ok in ev.gates(good, None, None, kf_sampled=dict(avg_err=0.08, loc_err_50=0.0)))
+    assert len(g) == 6 and [k for k, ok in g.items() if not ok] == ["Avg. err <= 0.05 m, sampler alone (keyframe_snap off)"]
 
 
 def test_direction_stats_on_procedural_walks(data):

@@ -110,6 +110,18 @@ def test_long_goal_extends_duration(planner):
     assert np.linalg.norm(r.root[-1, :2] - [6.0, 0.0]) < 0.2
 
 
+def test_timed_keyframes_keep_their_times_up_to_running_pace(planner):
+    # 2.5 m in 1 s: faster than a walk (max_speed 1.6), within max_keyframe_speed 4 -> not retimed
+    kfs = (Keyframe(t=0.5, x=1.25, y=0.0), Keyframe(t=1.0, x=2.5, y=0.0))
+    r = planner.plan(MotionRequest(keyframes=kfs, duration=1.0, seed=0))
+    assert r.status == Status.OK, r.message
+    assert r.root.shape[0] == MotionRequest(duration=1.0).num_frames
+    # 3 m in 0.5 s = 6 m/s: beyond max_keyframe_speed -> retimed to 3 / 4 = 0.75 s
+    r = planner.plan(MotionRequest(keyframes=(Keyframe(t=0.5, x=3.0, y=0.0),), duration=0.5, seed=0))
+    assert r.status == Status.OK, r.message
+    assert r.root.shape[0] == MotionRequest(duration=0.75).num_frames
+
+
 def test_long_goal_segments(models):
     p = Planner(*models, PlannerSettings(**FAST, max_duration=2.0))
     r = p.plan(MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0, seed=0))

@@ -76,10 +76,23 @@ def space_timesteps(T: int, steps: Union[int, Iterable[int], str]) -> list:
     """Which original steps a respaced chain keeps, ascending.
 
     ``steps`` an int ``n``: ``n`` evenly spaced steps from 0 to ``T-1`` inclusive
-    (``round(k (T-1)/(n-1))``); ``"ddimN"``: the DDIM stride ``range(0, T, T//N)``; an iterable:
-    exactly those original steps.
+    (``round(k (T-1)/(n-1))``); ``"ddimN"``: the DDIM stride ``range(0, T, T//N)``; ``"quadN"``:
+    ``N`` steps spaced quadratically, ``round((k/(N-1))^2 (T-1))`` (DDIM's "quad" spacing: dense at
+    low noise, where a few-step chain otherwise leaves frame-to-frame jitter); an iterable: exactly
+    those original steps.
     """
     if isinstance(steps, str):
+        if steps.startswith("quad"):
+            n = int(steps[4:])
+            if not 2 <= n <= T:
+                raise ValueError(f"cannot respace {T} steps to {steps!r}")
+            kept = []
+            for k in range(n):  # strictly increasing: bump a duplicate at the dense end
+                t = int(round((k / (n - 1)) ** 2 * (T - 1)))
+                kept.append(max(t, kept[-1] + 1) if kept else t)
+            if kept[-1] > T - 1:
+                raise ValueError(f"cannot respace {T} steps to {steps!r}")
+            return kept
         if steps.startswith("ddim"):
             n = int(steps[4:])
             stride = max(T // n, 1)

@@ -49,6 +49,7 @@ the root trajectory are unchanged (the root path still follows the model).
 """
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 import numpy as np
@@ -412,3 +413,86 @@ def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: f
     up on median).  Feet still under the floor are then lifted by :func:`lock_feet`'s floor
     constraint (no ankle/toe below the floor afterwards)."""
     return lock_feet(ground(joints, mode=ground_mode, quantile=quantile), contacts, **lock_kwargs)
+
+
+def smooth_path(path, sigma: float, keep=()):
+    """Gaussian low-pass of a root path along time, with both end points (and ``keep``) kept exactly.
+
+    ``path``: ``(..., T, D)`` numpy array or torch tensor (e.g. the stage-1 ground trajectory
+    ``(B, T, 2)``); ``sigma`` in frames, ``<= 0`` returns the input unchanged.  A few-step sample of
+    the trajectory model carries frame-to-frame jitter of a few centimetres (at 20 fps that reads as
+    ~1 m/s of extra speed and moves the feet, i.e. foot skating); a pelvis path has no such content.
+    The ends are padded by point reflection (``2 p_0 - p_k``), so a linear trend continues through
+    them and the smoothed first and last frames equal the input's (start pose and goal stay put).
+    ``keep``: further frame indices (e.g. keyframes) that must stay where they are: the smoothed
+    path's offset there is removed by a piecewise-linear correction between the kept frames.
+    """
+    if sigma is None or sigma <= 0:
+        return path
+    import torch
+    is_t = isinstance(path, torch.Tensor)
+    p = path.detach().cpu().double().numpy() if is_t else np.asarray(path, np.float64)
+    if p.ndim < 2:
+        raise ValueError(f"smooth_path wants (..., T, D), got shape {p.shape}")
+    T = p.shape[-2]
+    if T < 3:
+        return path
+    r = min(int(math.ceil(4 * sigma)), T - 1)
+    head = 2 * p[..., :1, :] - p[..., 1:r + 1, :][..., ::-1, :]
+    tail = 2 * p[..., -1:, :] - p[..., -r - 1:-1, :][..., ::-1, :]
+    padded = np.concatenate([head, p, tail], axis=-2)
+    from scipy.ndimage import gaussian_filter1d
+    out = gaussian_filter1d(padded, sigma, axis=-2, mode="nearest", truncate=r / sigma)[..., r:r + T, :]
+    anchors = sorted({int(k) % T for k in keep} | {0, T - 1})
+    if len(anchors) > 2:
+        a = np.asarray(anchors)
+        resid = (p - out)[..., a, :]                                   # (..., K, D)
+        w = np.interp(np.arange(T), a, np.arange(len(a)))             # fractional anchor index
+        lo = np.clip(np.floor(w).astype(int), 0, len(a) - 2)
+        f = (w - lo)[:, None]
+        out = out + resid[..., lo, :] * (1 - f) + resid[..., lo + 1, :] * f
+    if is_t:
+        return torch.as_tensor(out, dtype=path.dtype, device=path.device)
+    return out.astype(np.asarray(path).dtype, copy=False)
+
+
+def snap_to_keyframes(path, frames, targets, sigma: float = 6.0, pin_start: bool = True):
+    """Move a root path smoothly so that it passes exactly through its keyframes.
+
+    ``path``: ``(B, T, D)`` or ``(T, D)`` (numpy or torch); ``frames``: keyframe indices ``(K,)``;
+    ``targets``: ``(K, D)`` positions.  The residuals ``r_k = target_k - path[frame_k]`` are
+    interpolated by Gaussian radial basis functions (``sigma`` frames): ``d(t) = sum_k w_k
+    g(t - t_k)`` with ``G w = r`` (``G_jk = g(t_j - t_k)``), so ``d(t_k) = r_k`` and the correction
+    fades out over a few ``sigma`` around each keyframe; with ``pin_start`` frame 0 is an extra
+    anchor with ``r = 0`` (the start pose stays).  The sampled path's error at the keyframes is what
+    it was before (report it); this makes a timed keyframe a hard constraint without a one-frame pop.
+    """
+    import torch
+    is_t = isinstance(path, torch.Tensor)
+    p = path.detach().cpu().double().numpy() if is_t else np.asarray(path, np.float64)
+    fr = [int(f) for f in frames]
+    if not fr:
+        return path
+    tg_all = np.asarray(targets.detach().cpu().numpy() if hasattr(targets, "detach") else targets, np.float64)
+    last = {f: k for k, f in enumerate(fr)}  # a frame named twice: its last target wins
+    fr = sorted(last)
+    targets = tg_all.reshape(len(last) and -1, tg_all.shape[-1])[[last[f] for f in fr]]
+    squeeze = p.ndim == 2
+    P = p[None] if squeeze else p
+    B, T, D = P.shape
+    tg = targets.reshape(len(fr), D)
+    if min(fr) < 0 or max(fr) >= T:
+        raise ValueError(f"keyframe frames must lie in [0, {T - 1}], got {fr}")
+    anchors = ([0] if pin_start and 0 not in fr else []) + fr
+    resid = np.zeros((B, len(anchors), D))
+    off = len(anchors) - len(fr)
+    resid[:, off:] = tg[None] - P[:, fr]
+    a = np.asarray(anchors, np.float64)
+    G = np.exp(-0.5 * ((a[:, None] - a[None, :]) / sigma) ** 2)
+    w = np.linalg.solve(G + 1e-9 * np.eye(len(a)), resid)                     # (B, K, D)
+    basis = np.exp(-0.5 * ((np.arange(T)[:, None] - a[None, :]) / sigma) ** 2)  # (T, K)
+    out = P + np.einsum("tk,bkd->btd", basis, w)
+    out = out[0] if squeeze else out
+    if is_t:
+        return torch.as_tensor(out, dtype=path.dtype, device=path.device)
+    return out.astype(np.asarray(path).dtype, copy=False)
