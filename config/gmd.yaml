@@ -45,6 +45,7 @@ gmd_planner:
       guidance_min_t: 20        # no guidance below t = 20 (published)
       impute_min_t: 20          # no keyframe imputation below t = 20 (published)
       impute_start: true
+      impute_heading: false     # stage 2 takes the stage-1 heading too (else the motion model picks it)
       # goal weights (Eq. 11-13 + heading)
       keyframe_weight: 1.0
       obstacle_weight: 5.0

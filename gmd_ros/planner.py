@@ -77,6 +77,7 @@ class PlannerSettings:
     guidance_min_t: int = 20       # no guidance for t < 20 (as published)
     impute_min_t: int = 20         # no keyframe imputation for t < 20 (as published)
     impute_start: bool = True      # frame 0 at the canonical origin, facing +z
+    impute_heading: bool = False   # stage 2 also takes the stage-1 heading (else the motion model's own)
     keyframe_snap: bool = True     # make timed keyframes/goal exact with a smooth correction (stage 1)
     keyframe_snap_sigma: float = 6.0  # frames; costs keep the sampled error as goal_error_sampled
     trajectory_smoothing: float = 1.5  # Gaussian sigma (frames) on the stage-1 root path (ends kept); 0 = off
@@ -487,7 +488,8 @@ class Planner:
             text1 = self._text(self.traj_model, request.text, B)
             z_model = guided_sample(self.traj_space, self.chain1, (B, self.traj_space.C, T), text1, goal_fn1,
                                     gs1, imp1, "sample", g, should_cancel, prog(0), self.device)
-            _, z = self.traj_space.root(z_model)
+            h1, z = self.traj_space.root(z_model)
+            h1 = h1.detach()
             z = smooth_path(z.detach(), s.trajectory_smoothing, keep=kf_frames)
             if kf_frames:  # what the sampler itself reached, before the keyframes are made exact
                 kf_err_raw = KeyframeGoal(kf_frames, kf_xz).per_keyframe(z).max(-1).values
@@ -501,9 +503,13 @@ class Planner:
             goal2 = self._goal_terms([], kf_xz[:0], head_frames, head_yaw, sdf, start, trajectory=z)
             full = torch.ones(B, T, dtype=torch.bool)
             hmask = torch.zeros(B, T, dtype=torch.bool)
+            hval = torch.zeros(B, T)
+            if s.impute_heading:  # the trajectory model's heading for every frame
+                hmask[:] = True
+                hval = h1 - h1[:, :1] if s.impute_start else h1
             if s.impute_start:
                 hmask[:, 0] = True
-            imp_z = Imputation(z, full, torch.zeros(B, T), hmask)
+            imp_z = Imputation(z, full, hval, hmask)
             imp2 = lambda t: imp_z  # noqa: E731  (Eq. 6 at every step)
         else:  # single stage: keyframes imputed straight into the motion model (ablation)
             goal2 = self._goal_terms(kf_frames, kf_xz, head_frames, head_yaw, sdf, start)

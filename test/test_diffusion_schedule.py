@@ -161,3 +161,13 @@ def test_v_parameterisation_round_trips_to_x0():
     assert torch.allclose(sched.v_to_x0(x_t, v, t), x0, atol=1e-4)
     # a wrong v (zeros) gives a wrong x0 except where abar ~ 1
     assert not torch.allclose(sched.v_to_x0(x_t, torch.zeros_like(v), t), x0, atol=1e-2)
+
+
+def test_quad_spacing_is_dense_at_low_noise():
+    from gmd_ros.diffusion.schedule import space_timesteps
+    q = space_timesteps(1000, "quad20")
+    assert len(q) == 20 and q[0] == 0 and q[-1] == 999 and q == sorted(set(q))
+    assert q[1] <= 3 and q[2] <= 12                           # (1/19)^2 * 999 ~ 2.8, (2/19)^2 * 999 ~ 11
+    assert len(space_timesteps(1000, "quad400")) == 400       # duplicates at the dense end are bumped
+    with pytest.raises(ValueError):
+        space_timesteps(10, "quad11")

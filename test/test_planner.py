@@ -148,6 +148,35 @@ def test_ablation_switches(models):
         Planner(traj, motion, PlannerSettings(**FAST, emphasis_projection=False))
 
 
+def test_stage1_post_processes_are_applied(models):
+    """keyframe_snap makes keyframes exact (the sampled miss stays in the costs); trajectory_smoothing
+    lowers frame-to-frame jitter; impute_heading hands the stage-1 heading to the motion model."""
+    kfs = (Keyframe(t=0.5, x=0.6, y=0.2), Keyframe(t=1.2, x=1.2, y=-0.3))
+    req = MotionRequest(keyframes=kfs, duration=1.5, seed=3)
+    base = dict(FAST, trajectory_smoothing=0.0, keyframe_snap=False, impute_heading=False)
+    raw = Planner(*models, PlannerSettings(**base)).plan(req)
+    snapped = Planner(*models, PlannerSettings(**dict(base, keyframe_snap=True))).plan(req)
+    assert raw.ok and snapped.ok, (raw.message, snapped.message)
+    assert snapped.costs["goal_error"] < 1e-3 < raw.costs["goal_error"]
+    assert snapped.costs["goal_error_sampled"] == pytest.approx(raw.costs["goal_error"], abs=1e-5)
+    smooth = Planner(*models, PlannerSettings(**dict(base, trajectory_smoothing=2.0))).plan(req)
+    jitter = lambda r: np.abs(np.diff(r.root[:, :2], 2, axis=0)).mean()  # noqa: E731
+    assert jitter(smooth) < 0.5 * jitter(raw)
+    p = Planner(*models, PlannerSettings(**dict(base, impute_heading=True)))
+    seen = {}
+    root = p.traj_space.root
+
+    def spy(z):
+        h, xz = root(z)
+        seen["h"] = h.detach()
+        return h, xz
+
+    p.traj_space.root = spy
+    r = p.plan(MotionRequest(keyframes=kfs, duration=1.5, seed=3, num_candidates=1))
+    h1 = (seen["h"][0] - seen["h"][0, 0]).numpy()
+    np.testing.assert_allclose(r.features[:, 0], h1, atol=1e-4)
+
+
 def test_settings_yaml_and_from_default(tmp_path):
     import os
     cfg = os.path.join(os.path.dirname(__file__), "..", "config", "planner.yaml")
