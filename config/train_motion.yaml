@@ -23,9 +23,12 @@ data:
   dataset_class: gmd_ros.data.humanml3d:HumanML3DDataset
   num_workers: 0
 train:
-  steps: 3000                        # the shipped model: 3000 steps (~26 min on 2 busy cores)
+  steps: 10000                       # the shipped model: 10000 steps (3000 at constant lr, then the cosine)
   batch_size: 32
   lr: 3.0e-4
+  decay: cosine                      # lr 3e-4 -> 3e-5 over steps 3000..10000
+  decay_start: 3000
+  min_lr: 3.0e-5
   weight_decay: 0.01
   grad_clip: 1.0
   ema_decay: 0.999                    # published 0.9999 (long GPU runs)

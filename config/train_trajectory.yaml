@@ -20,9 +20,12 @@ data:
   dataset_class: gmd_ros.data.humanml3d:HumanML3DDataset
   num_workers: 0
 train:
-  steps: 4000                        # the shipped model: 4000 steps (~35 min on 1 busy core)
+  steps: 12000                       # the shipped model: 12000 steps (4000 at constant lr, then the cosine)
   batch_size: 64
   lr: 2.0e-4
+  decay: cosine                      # lr 2e-4 -> 2e-5 over steps 4000..12000
+  decay_start: 4000
+  min_lr: 2.0e-5
   weight_decay: 0.01
   grad_clip: 1.0
   ema_decay: 0.999                    # published 0.9999 (long GPU runs)

@@ -104,3 +104,14 @@ def test_ddp_two_processes_gloo(tmp_path):
     assert [s for s, _ in _losses(tmp_path / "run")] == [1, 2, 3]
     m = load_model(tmp_path / "run" / "model.safetensors")
     assert m.kind == "motion"
+
+
+def test_learning_rate_schedule_cosine_after_decay_start():
+    from gmd_ros.train import OptimConfig, learning_rate
+    o = OptimConfig(steps=100, lr=1e-3, decay="cosine", decay_start=40, min_lr=1e-4)
+    assert learning_rate(o, 0) == learning_rate(o, 40) == 1e-3            # constant until decay_start
+    assert learning_rate(o, 70) == pytest.approx(1e-4 + 0.5 * 9e-4)       # half-way: the mean
+    assert learning_rate(o, 100) == pytest.approx(1e-4)
+    assert learning_rate(OptimConfig(lr=1e-3, warmup_steps=10), 4) == pytest.approx(5e-4)
+    with pytest.raises(ValueError):
+        learning_rate(OptimConfig(decay="step"), 0)
