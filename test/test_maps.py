@@ -175,16 +175,22 @@ def test_tb3_sandbox_map():
     assert float(sdf.values.max()) > 0.3
 
 
-def test_large_map_is_fast_enough():
-    import time
+def test_large_map_sdf_matches_the_geometry():
+    """A 2000 x 2000 map (timing is bench/run.py's job): distances between stripes are right."""
     a = np.zeros((2000, 2000), np.int8)
-    a[::97, :] = 100
-    t0 = time.perf_counter()
+    a[::97, :] = 100                                   # occupied rows 0, 97, 194, ... (0.05 m cells)
     sdf = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.05))
-    assert sdf.values.dtype == np.float32
-    pts = torch.rand(64, 200, 2) * 100
-    sdf.query(pts)
-    assert time.perf_counter() - t0 < 20.0
+    assert sdf.values.dtype == np.float32 and sdf.values.shape == (2000, 2000)
+    y = torch.linspace(0.3, 99.7, 997)
+    pts = torch.stack([torch.full_like(y, 50.0), y], -1)
+    d = sdf.query(pts).numpy()
+    rows = np.arange(0, 2000, 97) * 0.05               # lower edges of the occupied rows
+    yy = y.numpy()
+    edge = np.minimum(np.abs(yy[:, None] - rows[None]), np.abs(yy[:, None] - rows[None] - 0.05)).min(1)
+    edge = np.minimum(edge, 100.0 - yy)                # outside the map counts as occupied
+    inside = ((yy[:, None] >= rows[None]) & (yy[:, None] <= rows[None] + 0.05)).any(1)
+    truth = np.where(inside, -edge, edge)
+    assert np.abs(d - truth).max() < 0.05 + 1e-6       # within one cell everywhere
 
 
 def test_shortest_path_goes_around_a_wall_and_reports_unreachable():
