@@ -286,6 +286,22 @@ class Planner:
         r = min(float(clip * sp.std[c] - abs(sp.mean[c])) for c in sp.ch_xz)
         return 0.9 * r
 
+    def _in_reach(self, request: MotionRequest, pts) -> bool:
+        """Whether every point (map frame) lies where the trajectory model can put the root: in the
+        start's canonical frame, each ground coordinate within 90 % of ``clip_x0`` std of the data
+        mean on its own axis (the data mean lies ahead, so the model reaches farther forward than
+        backwards; ``_reach`` is the radius that holds in every direction)."""
+        m = self.traj_model if self.traj_model is not None else self.motion_model
+        clip = getattr(getattr(m, "config", None), "clip_x0", None)
+        if not clip or not pts:
+            return True
+        sp = self.traj_space if self.traj_space is not None else self.motion_space
+        xz = frames.map_to_canonical(np.asarray(pts, dtype=np.float64), request.start)
+        for i, c in enumerate(sp.ch_xz):
+            if np.any(np.abs(xz[:, i] - float(sp.mean[c])) > 0.9 * clip * float(sp.std[c])):
+                return False
+        return True
+
     def _handle_long_goal(self, request: MotionRequest):
         """Extend the duration for goals farther than ``max_speed * duration``; plan in segments
         when even ``max_duration`` (or the trajectory model's reach) is not enough."""
@@ -298,16 +314,17 @@ class Planner:
             raise PlanningError(Status.INVALID_REQUEST, "the goal/keyframes are too far from the start "
                                                         "(the distance overflows)")
         reach = self._reach()
+        in_reach = far <= reach or self._in_reach(request, pts)
         # timed keyframes are the caller's schedule: honoured up to running pace; a bare goal walks
         cap = s.max_keyframe_speed if request.keyframes else s.max_speed
         need = dist / cap
-        if (need <= request.duration and far <= reach) or request.goal is None and not request.keyframes:
+        if (need <= request.duration and in_reach) or request.goal is None and not request.keyframes:
             return request
         if s.long_goals == "reject":
             raise PlanningError(Status.INVALID_REQUEST,
                                 f"goal needs {need:.1f} s at {cap} m/s (duration {request.duration} s) "
                                 f"or is beyond the model's reach {reach:.1f} m")
-        if far <= reach and need <= s.max_duration and s.long_goals == "extend":
+        if in_reach and need <= s.max_duration and s.long_goals == "extend":
             if not request.keyframes:
                 return replace(request, duration=float(min(s.max_duration, math.ceil(need * 2) / 2)))
             scale = need / request.duration

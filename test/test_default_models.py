@@ -3,6 +3,7 @@
 These are the shipped artefacts a user gets with no download; the full evaluation is
 `python -m gmd_ros.evaluate` (docs/evaluation.md). Fixed seeds; a few plans only.
 """
+import math
 import os
 
 import numpy as np
@@ -67,3 +68,17 @@ def test_keyframes_are_reached(planner):
     assert res.status == Status.OK, res.message
     for k in kfs:
         assert np.hypot(*(res.root[k.frame() if k.frame() < len(res.root) else -1, :2] - [k.x, k.y])) < 0.2
+
+
+def test_reach_is_per_axis_forward_runs_are_planned_backward_ones_rejected(planner):
+    """The model's x0 clamp allows ~15.6 m ahead but only ~10.8 m behind (the data mean lies ahead)."""
+    start = Pose2D(1.0, -2.0, 0.5)
+    ahead = (math.cos(start.yaw), math.sin(start.yaw))
+    def req(d):
+        kf = Keyframe(5.0, start.x + d * ahead[0], start.y + d * ahead[1])
+        return MotionRequest(text="a person runs forward", start=start, keyframes=(kf,), duration=6.0, seed=0)
+    assert planner._reach() < 13.0                          # beyond the every-direction radius ...
+    res = planner.plan(req(13.0))                           # ... but within the forward reach
+    assert res.status == Status.OK, res.message
+    res = planner.plan(req(-13.0))
+    assert res.status == Status.INVALID_REQUEST and "reach" in res.message
