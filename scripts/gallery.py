@@ -107,7 +107,8 @@ def main(argv=None) -> int:
                      f"| {r.status.name} | {'-' if err is None or not (goal or kfs) else f'{err:.3f}'} "
                      f"| {st.get('mean_speed', float('nan')):.2f} "
                      f"| [png]({base}.png) [gif]({base}.gif) |")
-    steps = ", ".join(f"{k}: {v}" for k, v in desc.items())
+    steps = ", ".join(f"{k}: {os.path.relpath(v, TOP) if isinstance(v, str) and os.path.isabs(v) else v}"
+                      for k, v in desc.items())
     readme = [
         "# Gallery of generated motions",
         "",

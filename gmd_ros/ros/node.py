@@ -386,6 +386,12 @@ def main(args=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # rclpy's SIGINT handler shuts the context down; if that lands while the executor builds
+        # its wait set, rclpy raises RCLError ("context is not valid") instead of
+        # ExternalShutdownException. After a shutdown that is a clean exit; otherwise a real error.
+        if rclpy.ok():
+            raise
     finally:
         # Cancel the running plan first: executor.shutdown() waits for every callback, and a
         # service callback waits for its plan (up to plan_timeout).
