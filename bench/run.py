@@ -698,7 +698,8 @@ def recommend(R, b1, b2):
     R["sweep_note"] = (f"Reference: the default {ref['setting']}. `keeps_quality` (keyframe error and collisions at the "
                        f"default's level): Avg. err <= 1.1 x ref + 2 cm, Loc. err(50 cm) <= ref + 0.05, collisions <= ref, "
                        f"reached(20 cm) >= ref - 0.10. `keeps_skating`: that and foot skating <= ref + 0.02. "
-                       f"{ref['kf_plans']} keyframe + {ref['goal_plans']} goal requests per row, same requests and seeds; "
+                       f"{ref['kf_plans']} keyframe (keyframe_snap off: the sampler's own error) + {ref['goal_plans']} goal "
+                       f"requests per row, same requests and seeds; "
                        f"with so few requests one more miss moves a goal share by {1 / max(1, ref['goal_plans']):.2f}."
                        + (f" Skipped for the time budget: {', '.join(skipped)}." if skipped else ""))
 
@@ -974,10 +975,12 @@ def main(argv=None):
                                                         "single stage, tau=100", "two stage, no dense guidance")]
             n_abl = min(3, len(cases))
         R["ablation"] = []
-        R["ablation_note"] = (f"{n_abl} keyframe requests per row" + (
+        R["ablation_note"] = (f"{n_abl} keyframe requests per row, keyframe_snap off (the sampler's own keyframe "
+                              f"error, as gmd_ros.evaluate)" + (
             f"; trajectory diversity = RMS distance to the mean of {div_rep + 1} samples (other seeds) of the "
             f"first {n_div} requests (gmd_ros.evaluate.keyframe_diversity)" if n_div else "; diversity not computed"))
         for label, ov in variants:
+            ov = {"keyframe_snap": False, **ov}  # Table 3 measures the sampler (as gmd_ros.evaluate)
             res = run.keyframe(ov, cases[:n_abl])
             extra = {"latency_median": res["summary"]["latency_median"], "note": ""}
             if n_div:
@@ -987,7 +990,7 @@ def main(argv=None):
             log(f"ablation {label}: avg err {res['summary']['avg_err']:.3f} m, loc50 {res['summary']['loc_err_50']:.2f}"
                 + (f", diversity {extra['diversity']:.3f}" if n_div else ""))
         if noproj is not None:
-            res = run.keyframe({"_noproj": True}, cases[:n_abl])
+            res = run.keyframe({"_noproj": True, "keyframe_snap": False}, cases[:n_abl])
             R["ablation"].append(quality_row("two stage, tau=100, emphasis projection OFF (x)", kf=res,
                                              extra={"latency_median": res["summary"]["latency_median"],
                                                     "note": args.noproj_model or "tiny no-projection model"}))
@@ -1026,7 +1029,8 @@ def main(argv=None):
                     R["sweep_skipped"].append(f"{s1}/{s2} x{c}")
                     log(f"sweep {s1}/{s2} x{c}: skipped (estimated {est_c:.0f} s would pass the time budget)")
                     continue
-                kf = run.keyframe(ov, cases[:n_swk], candidates=c)
+                # keyframe quality of the sampler (snap off: with it every row's keyframe error is 0)
+                kf = run.keyframe({"keyframe_snap": False, **ov}, cases[:n_swk], candidates=c)
                 gl = run.goal(ov, wsub, candidates=c)
                 rows = kf["rows"] + gl["rows"]
                 r = quality_row(f"{s1}/{s2} x{c}", kf=kf, goal=gl)
