@@ -71,6 +71,13 @@ TARGET_SPEEDUP = 100.0          # against the published schedule
 STAGES = ("stage1", "stage2", "select", "total", "cpu")  # cpu: process CPU time per plan, all threads
 SEED = 1000                     # request i of a set is planned with seed SEED + i in every setting
 
+
+def sampler_only(ov: dict) -> dict:
+    """Settings overrides with ``keyframe_snap`` off: the sampler's own keyframe error (with the
+    snap every row's is 0), as gmd_ros.evaluate measures its Table 3 rows."""
+    return {"keyframe_snap": False, **ov}
+
+
 # ------------------------------------------------------------------------------------ utilities
 T_START = time.perf_counter()
 
@@ -980,7 +987,7 @@ def main(argv=None):
             f"; trajectory diversity = RMS distance to the mean of {div_rep + 1} samples (other seeds) of the "
             f"first {n_div} requests (gmd_ros.evaluate.keyframe_diversity)" if n_div else "; diversity not computed"))
         for label, ov in variants:
-            ov = {"keyframe_snap": False, **ov}  # Table 3 measures the sampler (as gmd_ros.evaluate)
+            ov = sampler_only(ov)
             res = run.keyframe(ov, cases[:n_abl])
             extra = {"latency_median": res["summary"]["latency_median"], "note": ""}
             if n_div:
@@ -990,7 +997,7 @@ def main(argv=None):
             log(f"ablation {label}: avg err {res['summary']['avg_err']:.3f} m, loc50 {res['summary']['loc_err_50']:.2f}"
                 + (f", diversity {extra['diversity']:.3f}" if n_div else ""))
         if noproj is not None:
-            res = run.keyframe({"_noproj": True, "keyframe_snap": False}, cases[:n_abl])
+            res = run.keyframe(sampler_only({"_noproj": True}), cases[:n_abl])
             R["ablation"].append(quality_row("two stage, tau=100, emphasis projection OFF (x)", kf=res,
                                              extra={"latency_median": res["summary"]["latency_median"],
                                                     "note": args.noproj_model or "tiny no-projection model"}))
@@ -1029,8 +1036,7 @@ def main(argv=None):
                     R["sweep_skipped"].append(f"{s1}/{s2} x{c}")
                     log(f"sweep {s1}/{s2} x{c}: skipped (estimated {est_c:.0f} s would pass the time budget)")
                     continue
-                # keyframe quality of the sampler (snap off: with it every row's keyframe error is 0)
-                kf = run.keyframe({"keyframe_snap": False, **ov}, cases[:n_swk], candidates=c)
+                kf = run.keyframe(sampler_only(ov), cases[:n_swk], candidates=c)
                 gl = run.goal(ov, wsub, candidates=c)
                 rows = kf["rows"] + gl["rows"]
                 r = quality_row(f"{s1}/{s2} x{c}", kf=kf, goal=gl)

@@ -275,32 +275,31 @@ class Planner:
             pts.append((request.goal.x, request.goal.y))
         return float(sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:])))
 
-    def _reach(self) -> float:
-        """How far (m) from the start the trajectory model can place the root: its x0 clamp
-        (``clip_x0`` normalised units, +-6 as published) times the root std, minus the mean."""
+    def _root_bounds(self):
+        """``[(mean, half_width)]`` (m) per canonical ground axis (x, z) within which the model
+        that places the root can put it: its x0 clamp (``clip_x0`` normalised units, +-6 as
+        published) times the root std around the data mean, less 10 %; ``None`` without a clamp."""
         m = self.traj_model if self.traj_model is not None else self.motion_model
         clip = getattr(getattr(m, "config", None), "clip_x0", None)
         if not clip:
-            return float("inf")
+            return None
         sp = self.traj_space if self.traj_space is not None else self.motion_space
-        r = min(float(clip * sp.std[c] - abs(sp.mean[c])) for c in sp.ch_xz)
-        return 0.9 * r
+        return [(float(sp.mean[c]), 0.9 * clip * float(sp.std[c])) for c in sp.ch_xz]
+
+    def _reach(self) -> float:
+        """How far (m) from the start the root can be placed in every direction."""
+        b = self._root_bounds()
+        return float("inf") if b is None else min(w - 0.9 * abs(mu) for mu, w in b)
 
     def _in_reach(self, request: MotionRequest, pts) -> bool:
-        """Whether every point (map frame) lies where the trajectory model can put the root: in the
-        start's canonical frame, each ground coordinate within 90 % of ``clip_x0`` std of the data
-        mean on its own axis (the data mean lies ahead, so the model reaches farther forward than
-        backwards; ``_reach`` is the radius that holds in every direction)."""
-        m = self.traj_model if self.traj_model is not None else self.motion_model
-        clip = getattr(getattr(m, "config", None), "clip_x0", None)
-        if not clip or not pts:
+        """Whether every point (map frame) lies within :meth:`_root_bounds` on each axis of the
+        start's canonical frame (the data mean lies ahead, so the model reaches farther forward
+        than backwards; ``_reach`` is the radius that holds in every direction)."""
+        b = self._root_bounds()
+        if b is None or not pts:
             return True
-        sp = self.traj_space if self.traj_space is not None else self.motion_space
         xz = frames.map_to_canonical(np.asarray(pts, dtype=np.float64), request.start)
-        for i, c in enumerate(sp.ch_xz):
-            if np.any(np.abs(xz[:, i] - float(sp.mean[c])) > 0.9 * clip * float(sp.std[c])):
-                return False
-        return True
+        return all(bool(np.all(np.abs(xz[:, i] - mu) <= w)) for i, (mu, w) in enumerate(b))
 
     def _handle_long_goal(self, request: MotionRequest):
         """Extend the duration for goals farther than ``max_speed * duration``; plan in segments
