@@ -40,5 +40,6 @@ planner:
   max_keyframe_speed: 4.0   # m/s, timed keyframes are honoured up to running pace, else retimed
   long_goals: extend
   max_segments: 5
-  foot_cleanup: true        # ground + lock feet in contact (gmd_ros.motion.cleanup); costs: foot_skating_raw vs foot_skating
+  foot_cleanup: true        # ground the motion, then fix the feet (gmd_ros.motion.cleanup); costs: foot_skating_raw vs foot_skating, foot_support
+  foot_cleanup_method: plant  # plant: stance/swing per foot frame (leg IK); lock: pin only detected contacts
   device: cpu

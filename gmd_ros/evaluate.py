@@ -17,6 +17,9 @@ settings** (``PlannerSettings()``; ``--config`` reads another YAML):
    - foot skating ratio of the delivered joints (``MotionResult.joints``, after the planner's foot
      clean-up when ``PlannerSettings.foot_cleanup``; HumanML3D frame, y up) and, as "raw", of the
      model's own output (``MotionResult.features`` -> joints, before any clean-up);
+   - support: the share of frames in which at least one foot stands on the floor (toe below 5 cm,
+     slower than 0.5 m/s; ``metrics.foot_contact_shares``), delivered and raw, beside the data's:
+     a clean-up could remove skating by lifting the feet, and this shows whether it did;
    - Traj. err (share of samples with any keyframe farther than 20 / 50 cm), Loc. err (share of
      keyframes farther than it), Avg. err (mean keyframe distance, metres), measured at the
      *requested* keyframe frames on the root ground trajectory;
@@ -279,12 +282,16 @@ def _plan_row(case: KeyframeCase, result, seconds: float, horizon: int = HORIZON
     row["distances"] = np.linalg.norm(row["xy"][case.frames] - case.targets, axis=-1)
     # delivered motion: the result's map-frame joints (after the planner's foot clean-up when
     # settings.foot_cleanup), z up -> y up (skating is invariant to the planar pose of the start)
-    row["foot_skating"] = float(M.foot_skating_ratio(frames.ros_to_hml(np.asarray(result.joints, np.float64))))
+    delivered = frames.ros_to_hml(np.asarray(result.joints, np.float64))
+    row["foot_skating"] = float(M.foot_skating_ratio(delivered))
+    row["foot_support"] = M.foot_contact_shares(delivered)["support"]
     feats = result.features
     if feats.shape[0] == T:  # raw model output (one segment: features in the start's canonical frame)
-        row["foot_skating_raw"] = float(M.foot_skating_ratio(features_to_joints(np.asarray(feats, np.float64))))
+        raw = features_to_joints(np.asarray(feats, np.float64))
+        row["foot_skating_raw"] = float(M.foot_skating_ratio(raw))
+        row["foot_support_raw"] = M.foot_contact_shares(raw)["support"]
     else:
-        row["foot_skating_raw"] = float("nan")
+        row["foot_skating_raw"] = row["foot_support_raw"] = float("nan")
     return row
 
 
@@ -321,8 +328,9 @@ def summarize_keyframes(rows: Sequence[dict], thresholds: Sequence[float] = THRE
         out[f"loc_err_{int(round(th * 100))}"] = (int(far.sum()) + miss * n_keyframes) / (n * n_keyframes)
     out["avg_err"] = float(d.mean()) if d.size else float("nan")
     out["foot_skating"] = float(np.mean([r["foot_skating"] for r in planned])) if planned else float("nan")
-    raw = [r.get("foot_skating_raw", float("nan")) for r in planned]
-    out["foot_skating_raw"] = float(np.nanmean(raw)) if planned and not np.all(np.isnan(raw)) else float("nan")
+    for key in ("foot_skating_raw", "foot_support", "foot_support_raw"):
+        vals = [r.get(key, float("nan")) for r in planned]
+        out[key] = float(np.nanmean(vals)) if planned and not np.all(np.isnan(vals)) else float("nan")
     out["seconds_per_plan"] = float(np.mean([r["seconds"] for r in rows]))
     return out
 
@@ -348,7 +356,9 @@ def keyframe_diversity(planner: Planner, cases: Sequence[KeyframeCase], first_ro
 def ground_truth_row(cases: Sequence[KeyframeCase]) -> dict:
     """The held-out motions themselves (first 120 frames): foot skating; keyframe errors are 0."""
     fs = [M.foot_skating_ratio(c.gt_joints) for c in cases]
-    return dict(samples=len(cases), foot_skating=float(np.mean(fs)) if fs else float("nan"))
+    sup = [M.foot_contact_shares(c.gt_joints)["support"] for c in cases]
+    return dict(samples=len(cases), foot_skating=float(np.mean(fs)) if fs else float("nan"),
+                foot_support=float(np.mean(sup)) if sup else float("nan"))
 
 
 # Table 3's conditioning rows (paper Sec. 6.4) as PlannerSettings switches; the default is
@@ -517,14 +527,16 @@ def _num(x, f="{:.3f}"):
 
 def keyframe_table(rows: Sequence[tuple]) -> str:
     """Markdown table of ``(label, summary)`` rows."""
-    head = ("| rows | n | plans (retimed / rejected) | Foot skating | Foot skating (raw) | Traj. err 20 cm "
-            "| Traj. err 50 cm | Loc. err 20 cm | Loc. err 50 cm | Avg. err (m) | Diversity (m) | s/plan |")
-    lines = [head, "|" + "---|" * 12]
+    head = ("| rows | n | plans (retimed / rejected) | Foot skating | Foot skating (raw) | Support (raw) "
+            "| Traj. err 20 cm | Traj. err 50 cm | Loc. err 20 cm | Loc. err 50 cm | Avg. err (m) | Diversity (m) "
+            "| s/plan |")
+    lines = [head, "|" + "---|" * 13]
     for label, s in rows:
         plans = f"{s.get('planned', '-')} ({s.get('retimed', '-')} / {s.get('rejected', '-')})" \
             if "planned" in s else "-"
         lines.append(f"| {label} | {s.get('samples', '-')} | {plans} | {_num(s.get('foot_skating'))} "
                      f"| {_num(s.get('foot_skating_raw'))} "
+                     f"| {_pct(s.get('foot_support'))} ({_pct(s.get('foot_support_raw'))}) "
                      f"| {_pct(s.get('traj_err_20'))} | {_pct(s.get('traj_err_50'))} "
                      f"| {_pct(s.get('loc_err_20'))} | {_pct(s.get('loc_err_50'))} "
                      f"| {_num(s.get('avg_err'))} | {_num(s.get('diversity'))} "

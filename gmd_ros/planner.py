@@ -99,9 +99,11 @@ class PlannerSettings:
     max_keyframe_speed: float = 4.0  # m/s, requests with timed keyframes: up to a run (else retimed)
     long_goals: str = "extend"     # "extend" (then segments), "segments", or "reject"
     max_segments: int = 5
-    # post-process (gmd_ros.motion.cleanup): ground the motion and lock feet in contact (two-bone
-    # leg IK) on the chosen candidate's joints; features stay raw; costs get foot_skating_raw/foot_skating
+    # post-process (gmd_ros.motion.cleanup) on the chosen candidate's joints: ground the motion,
+    # then "plant" (stance/swing per foot frame, two-bone leg IK) or "lock" (pin detected contacts);
+    # features stay raw; costs get foot_skating_raw / foot_skating and foot_support
     foot_cleanup: bool = True
+    foot_cleanup_method: str = "plant"
     # models
     device: str = "cpu"
     model_dir: str = DEFAULT_MODEL_DIR
@@ -117,6 +119,8 @@ class PlannerSettings:
             raise ValueError("max_duration and max_candidates must be positive")
         if not (self.max_speed > 0 and self.max_keyframe_speed > 0):
             raise ValueError("max_speed and max_keyframe_speed must be positive (m/s)")
+        if self.foot_cleanup_method not in ("plant", "lock"):
+            raise ValueError(f"foot_cleanup_method must be plant|lock, got {self.foot_cleanup_method!r}")
         if not self.trajectory_smoothing >= 0:
             raise ValueError(f"trajectory_smoothing must be >= 0 frames, got {self.trajectory_smoothing}")
 
@@ -569,12 +573,13 @@ class Planner:
 
         f_best = feats[best].cpu().numpy().astype(np.float32)
         joints_c = features_to_joints(f_best, absolute=True)
-        from .motion.metrics import foot_skating_ratio
+        from .motion.metrics import foot_contact_shares, foot_skating_ratio
         skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
         if s.foot_cleanup:
             from .motion.cleanup import clean_motion
-            joints_c = clean_motion(joints_c)
+            joints_c = clean_motion(joints_c, method=s.foot_cleanup_method)
         skate = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
+        support = float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0
         joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), start).astype(np.float32)
         xy = frames.canonical_to_map(xz[best].cpu().numpy().astype(np.float64), start)
         yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(heading[best].cpu().numpy()), np.float64), start)
@@ -584,7 +589,7 @@ class Planner:
                      goal_error_sampled=float(kf_err_raw[best]),
                      min_clearance=float(clearance[best]),
                      valid_candidates=float(valid.sum()), colliding_candidates=float(collides.sum()),
-                     foot_skating_raw=skate_raw, foot_skating=skate)
+                     foot_skating_raw=skate_raw, foot_skating=skate, foot_support=support)
         timings["total"] = time.perf_counter() - t0
         if not bool(valid[best]):
             why = "collides with an obstacle" if bool(collides[best]) else \

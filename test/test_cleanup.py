@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from gmd_ros.motion import skeleton as sk
-from gmd_ros.motion.cleanup import (_intervals, clean_motion, detect_contacts, ground, leg_bone_lengths, lock_feet,
-                                    two_bone_ik)
-from gmd_ros.motion.metrics import foot_skating_ratio
+from gmd_ros.motion.cleanup import (_intervals, _rolled_ankle, clean_motion, detect_contacts, ground, leg_bone_lengths,
+                                    lock_feet, plant_feet, two_bone_ik)
+from gmd_ros.motion.metrics import foot_contact_shares, foot_skating_ratio
 
 FPS = 20
 FOOT = np.array([0.0, -0.07, 0.12])  # ankle -> toe base, ~0.139 m
@@ -69,10 +69,10 @@ def test_clean_gait_does_not_skate_and_sliding_gait_does():
     assert foot_skating_ratio(gait(slide=0.8)) >= 0.3
 
 
-def test_cleanup_removes_skating_and_keeps_leg_lengths():
+def test_lock_removes_skating_and_keeps_leg_lengths():
     raw = gait(slide=0.8, sink=0.1)
     assert raw[..., 1].min() < -0.05
-    out = clean_motion(raw)
+    out = clean_motion(raw, method="lock")
     assert foot_skating_ratio(ground(raw)) >= 0.3
     assert foot_skating_ratio(out) <= 0.05
     L = leg_bone_lengths(out)
@@ -114,8 +114,12 @@ def test_no_contact_motion_only_shifted():
     j = gait()
     j[..., 1] += 0.3  # airborne the whole clip (e.g. a jump), then grounded as a clip
     flags = np.zeros((len(j), 2), bool)
-    out = clean_motion(j, contacts=flags)
+    out = clean_motion(j, contacts=flags, method="lock")
     assert np.allclose(out, ground(j))
+    with pytest.raises(ValueError, match="method='lock' only"):
+        clean_motion(j, contacts=flags)
+    with pytest.raises(ValueError, match="plant"):
+        clean_motion(j, method="bogus")
     # and with the heuristic on a motion whose feet always move fast: nothing pinned
     fast = gait(speed=1.0)
     fast[..., 2] += np.arange(len(fast))[:, None] * 0.2  # +4 m/s
@@ -142,6 +146,77 @@ def test_contact_labels_and_blending():
     import torch
     tout = clean_motion(torch.as_tensor(raw, dtype=torch.float32))
     assert isinstance(tout, torch.Tensor) and tout.dtype == torch.float32
+
+
+UPPER = [0, 1, 2, 3, 6, 9, 12, 15, 16, 17, 18, 19, 20, 21]
+
+
+def _max_toe_step(j):
+    return np.linalg.norm(np.diff(j[:, [10, 11]], axis=0), axis=-1).max()
+
+
+def test_plant_keeps_a_clean_gait():
+    ref = ground(gait())
+    out, flags = plant_feet(ref, return_contacts=True)
+    assert foot_skating_ratio(out) == 0.0
+    n = 0
+    for k, toe in enumerate((10, 11)):
+        for s, e in _intervals(flags[:, k]):
+            n += 1  # planted where the gait plants its toes, in every stance frame
+            assert np.abs(out[s:e + 1, toe] - ref[s:e + 1, toe]).max() < 5e-3
+    assert n >= 8
+    assert foot_contact_shares(out)["support"] == 1.0
+    assert _max_toe_step(out) <= 1.5 * _max_toe_step(ref)  # min-jerk swing, no pop
+    assert np.allclose(out[:, UPPER], ref[:, UPPER])
+
+
+def test_plant_turns_sliding_feet_into_steps():
+    raw = gait(slide=0.8, sink=0.1)
+    assert foot_skating_ratio(ground(raw, mode="robust")) >= 0.3
+    out = clean_motion(raw)
+    _, flags = plant_feet(ground(raw, mode="robust"), return_contacts=True)
+    assert foot_skating_ratio(out) <= 0.05
+    shares = foot_contact_shares(out)
+    assert shares["support"] >= 0.75 and shares["per_foot"] >= 0.5  # standing, not floating
+    for k, toe in enumerate((10, 11)):
+        for s, e in _intervals(flags[:, k]):
+            seg = out[s:e + 1, toe]
+            assert np.abs(seg - seg[0]).max() < 1e-9 and abs(seg[0, 1]) < 1e-9  # one pin, on the floor
+    assert np.abs(leg_bone_lengths(out) - leg_bone_lengths(raw).mean(0)).max() < 1e-3
+    assert out[:, [7, 8, 10, 11], 1].min() > -1e-6
+    assert _max_toe_step(out) <= 2.0 * _max_toe_step(gait())
+    g = ground(raw, mode="robust")
+    assert np.allclose(out[:, UPPER], g[:, UPPER])
+
+
+def test_plant_steps_gliding_feet_that_lock_leaves():
+    j = gait(speed=0.0)
+    j[..., 2] += np.arange(len(j))[:, None] * 0.06  # the whole body glides at 1.2 m/s, feet on the floor
+    assert foot_skating_ratio(clean_motion(j, method="lock")) >= 0.8  # never slow: hardly a contact found
+    out = clean_motion(j)
+    assert foot_skating_ratio(out) <= 0.05
+    assert foot_contact_shares(out)["per_foot"] >= 0.4
+
+
+def test_plant_leaves_airborne_motion_alone():
+    j = gait()
+    j[..., 1] += 0.3
+    assert np.allclose(plant_feet(j), j)
+
+
+def test_heel_roll_reaches_a_hip_past_the_flat_foot():
+    toe = np.array([0.0, 0.0, 0.0])
+    flat = np.array([0.0, 0.05, -0.13])
+    l3 = np.linalg.norm(flat)
+    near = np.array([0.0, 0.8, -0.1])
+    a, ok = _rolled_ankle(near, toe, flat, l3, 0.85, np.radians(50))
+    assert ok and np.allclose(a, flat)
+    far = np.array([0.0, 0.8, 0.35])  # hip ahead: the flat ankle is 0.91 m away
+    a, ok = _rolled_ankle(far, toe, flat, l3, 0.85, np.radians(50))
+    assert ok and np.linalg.norm(a - far) <= 0.85 + 1e-9 and abs(np.linalg.norm(a - toe) - l3) < 1e-9
+    assert a[1] > flat[1] and (a[1] - toe[1]) / l3 <= np.sin(np.radians(50)) + 1e-9  # heel up, bounded
+    _, ok = _rolled_ankle(np.array([0.0, 0.8, 0.9]), toe, flat, l3, 0.85, np.radians(50))
+    assert not ok  # out of reach even on the toes: the stance must end
 
 
 def test_planner_records_raw_and_cleaned_skating():

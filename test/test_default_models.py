@@ -48,12 +48,14 @@ def test_plan_through_the_pillar_field_is_collision_free_and_reaches_the_goal(pl
     assert np.hypot(*(res.root[-1, :2] - [2.0, 0.55])) < 0.2
     assert metrics.obstacle_penetration(res.root[:, :2], sandbox, radius=0.0) == 0.0
     joints_hml = frames.ros_to_hml(res.joints)
-    # Measured 0.2-0.3 for the shipped 3000-step model after foot clean-up (raw model output is
-    # worse; an untrained or broken model gives 0.6-0.9). The 0.05 target is NOT met yet.
+    # The model's own joints skate (0.6-0.7 on the held-out set); the stance/swing clean-up
+    # ("plant") delivers ~0.02 with a foot standing on the floor in ~85 % of the frames (data: 98 %).
     skating = metrics.foot_skating_ratio(joints_hml)
-    assert skating <= 0.35
+    assert skating <= 0.05
     assert skating == pytest.approx(res.costs["foot_skating"], abs=1e-6)
     assert res.costs["foot_skating"] <= res.costs["foot_skating_raw"]
+    support = metrics.foot_contact_shares(joints_hml)["support"]
+    assert support >= 0.7 and support == pytest.approx(res.costs["foot_support"])
     assert np.isfinite(res.features).all() and res.joints.shape == (120, 22, 3)
     # a person stands on the floor: the feet are near z = 0 and the head well above the pelvis
     assert res.joints[..., 2].min() > -0.05

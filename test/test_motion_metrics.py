@@ -38,6 +38,20 @@ def test_skating_sliding_foot_is_one_standing_is_zero():
     np.testing.assert_allclose(out, [0.0, 1.0])
 
 
+def test_contact_shares_tell_standing_from_sliding_and_floating():
+    j = standing()
+    assert M.foot_contact_shares(j) == dict(per_foot=1.0, support=1.0, double=1.0)
+    slide = j.copy()
+    slide[:, 10, 2] += 1.0 * np.arange(40) / 20.0  # left foot slides: the right one still stands
+    assert M.foot_contact_shares(slide) == dict(per_foot=0.5, support=1.0, double=0.0)
+    floating = j.copy()
+    floating[:, [10, 11], 1] = 0.08  # both toes 8 cm up: skating 0, but nothing stands
+    assert M.foot_skating_ratio(floating) == 0.0
+    assert M.foot_contact_shares(floating) == dict(per_foot=0.0, support=0.0, double=0.0)
+    with pytest.raises(ValueError, match="at least 2 frames"):
+        M.foot_contact_shares(j[:1])
+
+
 def test_keyframe_errors_all_30cm_off():
     T = 120
     pred = np.stack([np.linspace(0, 5, T), np.zeros(T)], -1)

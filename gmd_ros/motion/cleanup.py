@@ -39,13 +39,27 @@ Frame and units: joints ``(T, 22, 3)`` in the **HumanML3D frame** (metres, y up,
   from the frame's own to the clip means too; the ramps move a foot horizontally but never lower
   it), so there are no pops.  Frames out of contact and
   out of the blend ramps are left exactly as they are.
-- :func:`clean_motion` = :func:`ground` (``mode="robust"``) then :func:`lock_feet`.
+- :func:`plant_feet` (the default of :func:`clean_motion`) decides, for every frame of each foot,
+  **stance or swing** (:func:`plan_stances`), instead of pinning only the frames a heuristic calls
+  contacts: a toe that is low but moving is either planted (a stance grows from the slowest low
+  frame while the toe stays low, near the pin and within the leg's reach; a heel-off roll about the
+  toe, up to ``max_pitch``, extends the reach) or, between two stances, carried from one pin to the
+  next on a minimum-jerk ease and lifted on a swing arc of at least ``clearance`` (0.10 m; the
+  procedural data's fast-moving toes are 0.09 / 0.12 m up at p10 / median).  :func:`lock_feet` is
+  ``method="lock"``: it leaves a low, fast toe where the model put it, and that is where most of its
+  remaining skating comes from.  Judge either one with
+  :func:`gmd_ros.motion.metrics.foot_contact_shares` beside the skating ratio: a clean-up that
+  lifted every sliding foot off the floor would score zero skating with the feet in the air.
+- :func:`clean_motion` = :func:`ground` (``mode="robust"``) then :func:`plant_feet` (or
+  :func:`lock_feet` with ``method="lock"``).
 
 Limitations: positions only (no rotations are re-derived; a caller that needs rotations can run
-:func:`gmd_ros.motion.skeleton.rotations_from_positions` on the result); a pinned foot keeps one
-orientation for the whole contact (no heel-off roll); the pelvis is never moved, so a pin farther
-than the leg can reach slides the foot a little instead of lowering the body; the upper body and
-the root trajectory are unchanged (the root path still follows the model).
+:func:`gmd_ros.motion.skeleton.rotations_from_positions` on the result); :func:`lock_feet` keeps one
+foot orientation for a whole contact (no heel-off roll); the pelvis is never moved, so a pin
+farther than the leg can reach slides the foot (``lock``) or ends the stance (``plant``) instead of
+lowering the body; the upper body and the root trajectory are unchanged (the root path still
+follows the model).  :func:`plant_feet` re-poses every frame of a leg that has a stance: the legs
+become the clean-up's (stepping timed by the model's slow, low toe frames), not the model's own.
 """
 from __future__ import annotations
 
@@ -402,17 +416,183 @@ def lock_feet(
     return (res, flags) if return_contacts else res
 
 
-def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: float = 0.5, **lock_kwargs):
-    """:func:`ground` then :func:`lock_feet`; ``(T, 22, 3)`` HumanML3D-frame joints in, same out.
+# ----------------------------------------------------------------------------- stance / swing
+
+
+def _min_jerk(s: np.ndarray) -> np.ndarray:
+    """Minimum-jerk ease 0 -> 1 (zero velocity and acceleration at both ends)."""
+    s = np.clip(s, 0.0, 1.0)
+    return s ** 3 * (10 - 15 * s + 6 * s * s)
+
+
+def _rolled_ankle(hip, ptoe, pank, l3, reach, max_pitch):
+    """Ankle of a foot pinned at its toe ``ptoe`` (heel-off roll): the flat-foot ankle ``pank`` if
+    the hip reaches it, else the foot turned about the toe toward the hip just far enough (its pitch
+    at most ``max_pitch`` radians above the floor).  Returns ``(ankle (3,), reachable)``."""
+    if np.linalg.norm(hip - pank) <= reach:
+        return pank, True
+    flat = _unit(pank - ptoe)
+    to_hip = _unit(hip - ptoe)
+    best = None
+    for a in np.linspace(0.0, 1.0, 21)[1:]:
+        d = _unit((1 - a) * flat + a * to_hip)
+        if d[1] > math.sin(max_pitch):
+            break
+        cand = ptoe + d * l3
+        if np.linalg.norm(hip - cand) <= reach:
+            best = cand
+            break
+    return (best, True) if best is not None else (pank, False)
+
+
+def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0.25,
+                 max_extension: float = 0.9995, min_swing: int = 2, floor: float = 0.0,
+                 smooth: float = 1.0, max_pitch: float = math.radians(50.0), v_max: float = 1.5):
+    """Stance intervals of each foot with one fixed toe pin each (see :func:`plant_feet`).
+
+    Returns ``(flags (T, 2) bool, pins list of 2 lists of (start, end, toe (3,), ankle (3,)))``.
+    A stance grows from the slowest free low toe frame (toe below ``h_max``) for as long as the
+    toe stays low and slower than ``v_max`` (m/s, toe path smoothed over ``smooth`` frames), within
+    ``drift`` metres of the pin, and the pinned ankle (rolled about the toe if need be) stays within reach of
+    the hip (``max_extension`` of the clip's mean thigh + shin), and at least ``min_swing`` frames
+    away from the foot's other stances."""
+    j, _ = _as_joints(joints)
+    _check(j)
+    T = j.shape[0]
+    toe_all = j[:, [10, 11]]
+    if smooth > 0 and T > 1:
+        from scipy.ndimage import gaussian_filter1d
+
+        toe_all = gaussian_filter1d(toe_all, smooth, axis=0, mode="nearest")
+    speed = _horizontal_speed(toe_all, fps)  # (T, 2)
+    mean_len = leg_bone_lengths(j).mean(axis=0)
+    flags = np.zeros((T, 2), bool)
+    pins: list = [[], []]
+    for k, (hi, kn, an, to) in enumerate(LEGS):
+        q = toe_all[:, k]
+        reach = max_extension * (mean_len[k, 0] + mean_len[k, 1])
+        blocked = np.zeros(T, bool)
+        low = (q[:, 1] < floor + h_max) & (speed[:, k] < v_max)
+        for t0 in np.argsort(speed[:, k], kind="stable"):
+            if not low[t0] or blocked[t0]:
+                continue
+            ptoe = np.array([q[t0, 0], floor, q[t0, 2]])
+            dvec = j[t0, an] - j[t0, to]
+            dvec[1] = max(dvec[1], 0.0)
+            pank = ptoe + _unit(dvec) * mean_len[k, 2]
+
+            def ok(t):
+                return (0 <= t < T and low[t] and not blocked[t]
+                        and np.hypot(*(q[t, [0, 2]] - ptoe[[0, 2]])) <= drift
+                        and _rolled_ankle(j[t, hi], ptoe, pank, mean_len[k, 2], reach, max_pitch)[1])
+
+            if not ok(t0):
+                continue
+            s = e = int(t0)
+            while ok(s - 1):
+                s -= 1
+            while ok(e + 1):
+                e += 1
+            flags[s:e + 1, k] = True
+            blocked[max(0, s - min_swing):e + min_swing + 1] = True
+            pins[k].append((s, e, ptoe, pank))
+        pins[k].sort(key=lambda p: p[0])
+    return flags, pins
+
+
+def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: float = 0.0,
+               max_extension: float = 0.9995, max_pitch: float = math.radians(50.0),
+               return_contacts: bool = False, **stance_kwargs):
+    """Re-pose both legs as alternating stance and swing phases (two-bone IK from the hips).
+
+    ``joints``: ``(T, 22, 3)`` HumanML3D frame, grounded (floor at ``floor``).  Every frame of each
+    foot is either **stance**, with the toe fixed at one pin on the floor for the whole interval
+    (:func:`plan_stances`; the ankle stays at the flat foot's pin too, and rolls about the toe, heel
+    up, when the hip moves out of its reach), or **swing**: between two pins the toe moves from one to the next
+    on a minimum-jerk ease (zero speed at lift-off and touch-down) and rises on an arc
+    ``sin(pi s) * max(clearance, own toe height)``; before the first / after the last stance of a
+    foot it follows its own path, shifted to meet the pin, and is kept at least ``clearance`` up
+    (ramping down over ``edge_frames`` to the pin).  A swinging ankle keeps the frame's own
+    toe->ankle direction.  Both legs use the clip's mean bone lengths; the hips and the rest of the body are
+    unchanged.  A foot with no reachable low frame keeps its own path.  With
+    ``return_contacts=True`` returns ``(joints, stance flags (T, 2))``."""
+    j, like = _as_joints(joints)
+    _check(j)
+    T = j.shape[0]
+    flags, pins = plan_stances(j, floor=floor, max_extension=max_extension, max_pitch=max_pitch,
+                               **stance_kwargs)
+    out = j.copy()
+    mean_len = leg_bone_lengths(j).mean(axis=0)
+    fwd = _forward(j)
+    t_idx = np.arange(T)
+    for k, (hi, kn, an, to) in enumerate(LEGS):
+        if not pins[k]:
+            continue
+        own_toe = j[:, to].copy()
+        own_vec = _unit(j[:, an] - j[:, to])
+        h_own = np.maximum(own_toe[:, 1] - floor, 0.0)
+        toe = own_toe.copy()
+        ank = j[:, an].copy()
+        reach = max_extension * (mean_len[k, 0] + mean_len[k, 1])
+        for s, e, ptoe, pank in pins[k]:
+            toe[s:e + 1] = ptoe
+            for t in range(s, e + 1):
+                ank[t] = _rolled_ankle(j[t, hi], ptoe, pank, mean_len[k, 2], reach, max_pitch)[0]
+        # swings between consecutive stances
+        for (s0, e0, p0, _), (s1, e1, p1, _) in zip(pins[k][:-1], pins[k][1:]):
+            idx = t_idx[e0 + 1:s1]
+            if idx.size == 0:
+                continue
+            u = (idx - e0) / float(s1 - e0)
+            m = _min_jerk(u)[:, None]
+            toe[idx] = p0 + m * (p1 - p0)
+            toe[idx, 1] = floor + np.sin(np.pi * u) * np.maximum(clearance, h_own[idx])
+        # before the first and after the last stance: own path, shifted onto the pin
+        s_first, _, p_first, _ = pins[k][0]
+        _, e_last, p_last, _ = pins[k][-1]
+        for idx, p, ref, d in ((t_idx[:s_first], p_first, s_first, s_first - t_idx[:s_first]),
+                               (t_idx[e_last + 1:], p_last, e_last, t_idx[e_last + 1:] - e_last)):
+            if idx.size == 0:
+                continue
+            off = p - own_toe[ref]
+            w = _min_jerk(1.0 - (d - 1) / max(idx.size, 1.0))[:, None]
+            toe[idx] = own_toe[idx] + w * off
+            lift = clearance * np.sin(0.5 * np.pi * np.clip(d / float(edge_frames + 1), 0.0, 1.0))
+            toe[idx, 1] = floor + np.maximum(h_own[idx], lift)
+        swing = ~flags[:, k]
+        ank[swing] = toe[swing] + own_vec[swing] * mean_len[k, 2]
+        ank[:, 1] = np.maximum(ank[:, 1], floor)
+        knee, ankle = two_bone_ik(j[:, hi], ank, j[:, kn], mean_len[k, 0], mean_len[k, 1], fwd, max_extension)
+        foot_dir = _unit(toe - ankle)
+        tip = ankle + foot_dir * mean_len[k, 2]
+        out[:, kn] = knee
+        out[:, an] = ankle
+        out[:, to] = tip
+    res = _back(out, like)
+    return (res, flags) if return_contacts else res
+
+
+def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: float = 0.5,
+                 method: str = "plant", **kwargs):
+    """:func:`ground` then :func:`plant_feet` (``method="plant"``) or :func:`lock_feet`
+    (``method="lock"``, which also takes model ``contacts``); ``(T, 22, 3)`` HumanML3D-frame joints in,
+    same out.  Extra keyword arguments go to the foot method.
 
     ``ground_mode="robust"`` (default) puts the floor at the median of the per-frame lowest foot
     point rather than at the single lowest point: a jittery generated clip with one foot 18 cm
     under the floor would otherwise be lifted by 18 cm and float above the ground for the rest of
     the clip, which also hides its skating from the metric (feet above 5 cm never count; measured on
     the 1-hour models: per-clip grounding alone gives skating ~0.01 with the toes floating ~19 cm
-    up on median).  Feet still under the floor are then lifted by :func:`lock_feet`'s floor
-    constraint (no ankle/toe below the floor afterwards)."""
-    return lock_feet(ground(joints, mode=ground_mode, quantile=quantile), contacts, **lock_kwargs)
+    up on median).  Feet still under the floor are then lifted by the foot method (no toe below the
+    floor after :func:`plant_feet`; no ankle/toe after :func:`lock_feet`'s floor constraint)."""
+    if method not in ("plant", "lock"):
+        raise ValueError(f"method must be 'plant' or 'lock', got {method!r}")
+    g = ground(joints, mode=ground_mode, quantile=quantile)
+    if method == "lock":
+        return lock_feet(g, contacts, **kwargs)
+    if contacts is not None:
+        raise ValueError("contacts are used by method='lock' only (plant_feet plans its own stances)")
+    return plant_feet(g, **kwargs)
 
 
 def smooth_path(path, sigma: float, keep=()):

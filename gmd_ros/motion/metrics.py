@@ -85,6 +85,25 @@ def foot_skating_ratio(
     return float(ratio) if np.ndim(ratio) == 0 else ratio
 
 
+def foot_contact_shares(joints, fps: int = FPS, height_threshold: float = 0.05, speed_threshold: float = 0.5) -> dict:
+    """How much of the time the feet stand on the floor: the check beside the skating ratio.
+
+    A foot (toe joint 10 / 11) *stands* in a frame when it is below ``height_threshold`` and moves
+    slower than ``speed_threshold`` (horizontal, central differences).  Returns ``per_foot`` (share
+    of foot-frames standing), ``support`` (frames with at least one foot standing) and ``double``
+    (both).  A walk stands on a foot nearly all the time; a motion whose feet slide or float
+    scores low, so a clean-up cannot buy a low skating ratio by lifting the feet.  ``joints``:
+    ``(T, 22, 3)``, HumanML3D frame (y up, floor at 0)."""
+    j = _np(joints, "joints")
+    check_array("joints", j, (None, NUM_JOINTS, 3))
+    if j.shape[0] < 2:
+        raise ValueError(f"joints must have at least 2 frames, got {j.shape[0]}")
+    toe = j[:, list(SKATING_FEET)]
+    speed = np.linalg.norm(np.gradient(toe[..., [0, 2]], axis=0), axis=-1) * fps
+    stand = (toe[..., 1] < height_threshold) & (speed < speed_threshold)
+    return dict(per_foot=float(stand.mean()), support=float(stand.any(1).mean()), double=float(stand.all(1).mean()))
+
+
 @dataclass
 class KeyframeErrors:
     """Keyframe errors (metres); ``traj_err`` / ``loc_err`` map threshold (m) -> share in [0, 1]."""
