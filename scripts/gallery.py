@@ -89,7 +89,7 @@ def main(argv=None) -> int:
         kf_txt = "; ".join(f"t={q.t:g} s ({q.x:g}, {q.y:g})" for q in kfs) or "-"
         if not r.joints.shape[0]:
             lines.append(f"| {k} | {text} | {fmt_pose(start)} | {fmt_pose(goal)} | {kf_txt} | {dur:g} "
-                         f"| {r.status.name}: {r.message} | - | - | - |")
+                         f"| {r.status.name}: {r.message} | - | - | - | - | - |")
             continue
         title = f"{text}  [{r.status.name}]"
         goal_xy = (goal.x, goal.y) if goal is not None else None
@@ -106,6 +106,8 @@ def main(argv=None) -> int:
         lines.append(f"| {k} | {text} | {fmt_pose(start)} | {fmt_pose(goal)} | {kf_txt} | {r.root.shape[0] / 20:g} "
                      f"| {r.status.name} | {'-' if err is None or not (goal or kfs) else f'{err:.3f}'} "
                      f"| {st.get('mean_speed', float('nan')):.2f} "
+                     f"| {r.costs['foot_skating']:.3f} ({r.costs['foot_skating_raw']:.3f}) "
+                     f"| {100 * r.costs['foot_support']:.0f} % "
                      f"| [png]({base}.png) [gif]({base}.gif) |")
     steps = ", ".join(f"{k}: {os.path.relpath(v, TOP) if isinstance(v, str) and os.path.isabs(v) else v}"
                       for k, v in desc.items())
@@ -118,14 +120,17 @@ def main(argv=None) -> int:
         "poses plus a side view; GIF: stick figure at 10 fps). Map frame, metres; yaw in radians.",
         "The last sample plans on `maps/tb3_sandbox.yaml` (obstacles inflated by the body radius, best of 4",
         "candidates); the others have no map. Samples without a goal are text-only requests.",
+        "Foot skating is the delivered motion's (after the stance/swing foot clean-up), in brackets the",
+        "model's own joints'; \"a foot on the floor\" is the share of frames in which a toe stands on the",
+        "floor (below 5 cm, slower than 0.5 m/s).",
         "",
         f"Models: {steps}.",
         "",
         f"Made with: `python scripts/gallery.py {' '.join(argv if argv is not None else sys.argv[1:])}`",
         "",
         "| # | text | start (x, y, yaw) | goal (x, y, yaw) | keyframes | duration (s) | status | goal err (m) "
-        "| mean root speed (m/s) | files |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| mean root speed (m/s) | foot skating (raw) | a foot on the floor | files |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ] + lines + [""]
     with open(os.path.join(a.out, "README.md"), "w") as f:
         f.write("\n".join(readme))

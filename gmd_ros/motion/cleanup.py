@@ -510,7 +510,8 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: flo
     (:func:`plan_stances`; the ankle stays at the flat foot's pin too, and rolls about the toe, heel
     up, when the hip moves out of its reach), or **swing**: between two pins the toe moves from one to the next
     on a minimum-jerk ease (zero speed at lift-off and touch-down) and rises on an arc
-    ``sin(pi s) * max(clearance, own toe height)``; before the first / after the last stance of a
+    ``sqrt(sin(pi s)) * max(clearance, own toe height)`` (``s`` the swing's phase: the toe leaves the
+    floor before it moves much, so the first and last swing frames do not slide low); before the first / after the last stance of a
     foot it follows its own path, shifted to meet the pin, and is kept at least ``clearance`` up
     (ramping down over ``edge_frames`` to the pin).  A swinging ankle keeps the frame's own
     toe->ankle direction.  Both legs use the clip's mean bone lengths; the hips and the rest of the body are
@@ -546,7 +547,7 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: flo
             u = (idx - e0) / float(s1 - e0)
             m = _min_jerk(u)[:, None]
             toe[idx] = p0 + m * (p1 - p0)
-            toe[idx, 1] = floor + np.sin(np.pi * u) * np.maximum(clearance, h_own[idx])
+            toe[idx, 1] = floor + np.sqrt(np.sin(np.pi * u)) * np.maximum(clearance, h_own[idx])
         # before the first and after the last stance: own path, shifted onto the pin
         s_first, _, p_first, _ = pins[k][0]
         _, e_last, p_last, _ = pins[k][-1]
