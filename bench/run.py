@@ -68,7 +68,7 @@ import keyframe_task as kt  # noqa: E402
 PUBLISHED_GPU_SECONDS = 110.0   # GMD as published, per sample, data-centre GPU (paper / facts file)
 TARGET_LATENCY = 1.0            # s per plan on 2 CPU cores
 TARGET_SPEEDUP = 100.0          # against the published schedule
-STAGES = ("stage1", "stage2", "select", "total", "cpu")  # cpu: process CPU time per plan, all threads
+STAGES = ("stage1", "stage2", "select", "cleanup", "total", "cpu")  # cpu: process CPU time per plan, all threads
 SEED = 1000                     # request i of a set is planned with seed SEED + i in every setting
 
 
@@ -584,11 +584,11 @@ def write_doc(path, R, args):
         "",
         "Seconds per plan (median), 120 frames, 1 candidate, same requests and seeds, same process. "
         "`kind` says whether a row was measured (with the number of plans) or extrapolated. stage1/stage2/"
-        "select/total are the planner's wall-clock `MotionResult.timings`; `cpu` is the process CPU time "
+        "select/cleanup (the foot clean-up)/total are the planner's wall-clock `MotionResult.timings`; `cpu` is the process CPU time "
         "of the plan summed over threads (close to total x threads when both threads compute; with 1 "
         "thread on a busy machine it approximates the uncontended latency).",
         "",
-        md_table(R["latency"], ["setting", "kind", "plans", "stage1", "stage2", "select", "total", "cpu", "ratio_vs_default"]),
+        md_table(R["latency"], ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
         "",
         R["latency_note"],
         "",
@@ -612,7 +612,7 @@ def write_doc(path, R, args):
         "",
         "### Frames",
         "",
-        md_table(R["scaling_frames"], ["frames", "reps", "stage1", "stage2", "select", "total", "cpu"]),
+        md_table(R["scaling_frames"], ["frames", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
         "",
         "### Steps (stage 1 = stage 2 = steps)",
         "",
@@ -622,11 +622,11 @@ def write_doc(path, R, args):
         "",
         "### Candidates (one batch)",
         "",
-        md_table(R["scaling_candidates"], ["candidates", "reps", "stage1", "stage2", "select", "total", "cpu", "per_candidate"]),
+        md_table(R["scaling_candidates"], ["candidates", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu", "per_candidate"]),
         "",
         "### torch threads",
         "",
-        md_table(R["scaling_threads"], ["threads", "reps", "stage1", "stage2", "select", "total", "cpu"]),
+        md_table(R["scaling_threads"], ["threads", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
         "",
         "### SDF conversion (two-sided EDT, `SignedDistanceField.from_grid`)",
         "",
@@ -839,7 +839,7 @@ def main(argv=None):
 
     # ---------------------------------------------------------------- published schedule
     with section("published"):
-        est = 1000 * c1 + 1000 * c2 + dm["select"]
+        est = 1000 * c1 + 1000 * c2 + dm["select"] + (dm["cleanup"] if math.isfinite(dm["cleanup"]) else 0.0)
         budget = pub_budget
         n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
         log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
@@ -869,7 +869,8 @@ def main(argv=None):
                 limitations.append(f"the published schedule was measured on {n_pub} plans (not 10): "
                                    f"~{est:.0f} s each did not fit 10 times in the 15-minute budget")
         lat.append({"setting": "published (1000+1000 steps)", "kind": "extrapolated (per-step costs x 1000)",
-                    "plans": 0, "stage1": 1000 * c1, "stage2": 1000 * c2, "select": dm["select"], "total": est,
+                    "plans": 0, "stage1": 1000 * c1, "stage2": 1000 * c2, "select": dm["select"],
+                    "cleanup": dm["cleanup"], "total": est,
                     "cpu": float("nan"),
                     "ratio_vs_default": est / dm["total"]})
         R["latency"], R["quality"] = lat, qual
@@ -1118,7 +1119,7 @@ def main(argv=None):
     # ---------------------------------------------------------------- print + write
     print()
     for title, key, cols in [
-        ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "total", "cpu", "ratio_vs_default"]),
+        ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
         ("Quality", "quality", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20", "traj_err_50",
                                 "skating", "gt_skating", "goal_plans", "collisions", "reached_20cm"]),
         ("Scaling: frames", "scaling_frames", ["frames", "reps", "stage1", "stage2", "total"]),

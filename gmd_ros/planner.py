@@ -577,7 +577,9 @@ class Planner:
         skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
         if s.foot_cleanup:
             from .motion.cleanup import clean_motion
+            tf = time.perf_counter()
             joints_c = clean_motion(joints_c, method=s.foot_cleanup_method)
+            timings["cleanup"] = time.perf_counter() - tf
         skate = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
         support = float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0
         joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), start).astype(np.float32)
