@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from gmd_ros.motion import skeleton as sk
-from gmd_ros.motion.cleanup import (_intervals, _rolled_ankle, clean_motion, detect_contacts, ground, leg_bone_lengths,
+from gmd_ros.motion.cleanup import (_intervals, _rolled_ankle, _toe_above_floor, clean_motion, detect_contacts, ground, leg_bone_lengths,
                                     lock_feet, plant_feet, two_bone_ik)
 from gmd_ros.motion.metrics import foot_contact_shares, foot_skating_ratio
 
@@ -217,6 +217,18 @@ def test_heel_roll_reaches_a_hip_past_the_flat_foot():
     assert a[1] > flat[1] and (a[1] - toe[1]) / l3 <= np.sin(np.radians(50)) + 1e-9  # heel up, bounded
     _, ok = _rolled_ankle(np.array([0.0, 0.8, 0.9]), toe, flat, l3, 0.85, np.radians(50))
     assert not ok  # out of reach even on the toes: the stance must end
+
+
+def test_a_clamped_leg_tilts_its_toe_up_not_under_the_floor():
+    # an IK-clamped ankle 5 cm up whose foot points steeply down would put the toe 7 cm under the floor
+    ankle = np.array([[0.0, 0.05, 0.0], [0.0, 0.30, 0.0]])
+    d = np.array([[0.0, -0.86, 0.5], [0.0, -0.86, 0.5]])
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    out = _toe_above_floor(ankle, d, 0.14, 0.0, np.array([[0.0, 0.0, 1.0]] * 2))
+    tip = ankle + out * 0.14
+    assert abs(tip[0, 1]) < 1e-9 and tip[0, 2] > 0  # on the floor, still pointing forward
+    assert np.allclose(np.linalg.norm(out, axis=-1), 1.0)
+    assert np.allclose(out[1], d[1])  # a foot high enough is left alone
 
 
 def test_planner_records_raw_and_cleaned_skating():

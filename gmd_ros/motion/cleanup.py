@@ -307,6 +307,22 @@ def leg_bone_lengths(joints) -> np.ndarray:
     return out
 
 
+def _toe_above_floor(ankle, foot_dir, l3, floor, forward):
+    """Foot directions ``(N, 3)`` tilted up (about the ankle, keeping their heading) wherever
+    ``ankle + foot_dir * l3`` would put the toe under the floor."""
+    l3 = np.broadcast_to(np.asarray(l3, np.float64), ankle.shape[:-1])
+    foot_dir = foot_dir.copy()
+    dy = (ankle[:, 1] + foot_dir[:, 1] * l3) < floor
+    if dy.any():
+        sy = np.clip((floor - ankle[dy, 1]) / np.maximum(l3[dy], 1e-9), -1.0, 1.0)
+        hz = foot_dir[dy][:, [0, 2]]
+        hn = np.linalg.norm(hz, axis=-1, keepdims=True)
+        hz = np.where(hn > 1e-9, hz / np.maximum(hn, 1e-12), forward[dy][:, [0, 2]])
+        c = np.sqrt(np.maximum(1 - sy ** 2, 0.0))[:, None]
+        foot_dir[dy] = np.stack([hz[:, 0] * c[:, 0], sy, hz[:, 1] * c[:, 0]], -1)
+    return foot_dir
+
+
 def _smoothstep(x: np.ndarray) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3 - 2 * x)
@@ -403,14 +419,7 @@ def lock_feet(
         out[m, kn] = knee
         out[m, an] = ankle
         if floor_constraint:  # a longer (mean) foot must not dip the toe under the floor: tilt it up
-            dy = (ankle[:, 1] + foot_dir[:, 1] * l3) < floor
-            if dy.any():
-                sy = np.clip((floor - ankle[dy, 1]) / np.maximum(l3[dy], 1e-9), -1.0, 1.0)
-                hz = foot_dir[dy][:, [0, 2]]
-                hn = np.linalg.norm(hz, axis=-1, keepdims=True)
-                hz = np.where(hn > 1e-9, hz / np.maximum(hn, 1e-12), fwd[m][dy][:, [0, 2]])
-                c = np.sqrt(np.maximum(1 - sy ** 2, 0.0))[:, None]
-                foot_dir[dy] = np.stack([hz[:, 0] * c[:, 0], sy, hz[:, 1] * c[:, 0]], -1)
+            foot_dir = _toe_above_floor(ankle, foot_dir, l3, floor, fwd[m])
         out[m, to] = ankle + foot_dir * l3[:, None]
     res = _back(out, like)
     return (res, flags) if return_contacts else res
@@ -564,7 +573,7 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: flo
         ank[swing] = toe[swing] + own_vec[swing] * mean_len[k, 2]
         ank[:, 1] = np.maximum(ank[:, 1], floor)
         knee, ankle = two_bone_ik(j[:, hi], ank, j[:, kn], mean_len[k, 0], mean_len[k, 1], fwd, max_extension)
-        foot_dir = _unit(toe - ankle)
+        foot_dir = _toe_above_floor(ankle, _unit(toe - ankle), mean_len[k, 2], floor, fwd)  # IK-clamped legs
         tip = ankle + foot_dir * mean_len[k, 2]
         out[:, kn] = knee
         out[:, an] = ankle
