@@ -692,7 +692,15 @@ def recommend(R, b1, b2):
     ``keeps_quality`` (the lead's criterion: keyframe error and collisions at the default's level):
     Avg. err <= 1.1 x ref + 2 cm, Loc. err(50 cm) <= ref + 0.05, collisions <= ref, reached(20 cm)
     >= ref - 0.10; ``keeps_skating`` additionally foot skating <= ref + 0.02."""
-    ref = next(r for r in R["sweep"] if r["steps_stage1"] == b1 and r["steps_stage2"] == b2 and r["candidates"] == 1)
+    ref = next((r for r in R["sweep"] if r["steps_stage1"] == b1 and r["steps_stage2"] == b2 and r["candidates"] == 1),
+               None)
+    if ref is None:  # the time budget skipped the default's own row: nothing to compare against
+        skipped = R.get("sweep_skipped") or []
+        R["sweep_note"] = ("The sweep did not run its reference row (the default, 1 candidate)"
+                           + (f"; skipped for the time budget: {', '.join(skipped)}" if skipped else "")
+                           + ". Rerun on an idle machine or with more budget.")
+        R["recommendation"] = "none: the sweep has no reference row"
+        return
     for r in R["sweep"]:
         r["keeps_quality"] = bool(r["avg_err"] <= ref["avg_err"] * 1.10 + 0.02
                                   and r["loc_err_50"] <= ref["loc_err_50"] + 0.05
