@@ -459,7 +459,8 @@ def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0
                  smooth: float = 1.0, max_pitch: float = math.radians(50.0), v_max: float = 1.5):
     """Stance intervals of each foot with one fixed toe pin each (see :func:`plant_feet`).
 
-    Returns ``(flags (T, 2) bool, pins list of 2 lists of (start, end, toe (3,), ankle (3,)))``.
+    Returns ``(flags (T, 2) bool, pins list of 2 lists of (start, end, toe (3,), ankles (e - s + 1, 3)))``:
+    the pinned toe and, per stance frame, the ankle (flat on the pin, or rolled about the toe).
     A stance grows from the slowest free low toe frame (toe below ``h_max``) for as long as the
     toe stays low and slower than ``v_max`` (m/s, toe path smoothed over ``smooth`` frames), within
     ``drift`` metres of the pin, and the pinned ankle (rolled about the toe if need be) stays within reach of
@@ -490,10 +491,14 @@ def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0
             dvec[1] = max(dvec[1], 0.0)
             pank = ptoe + _unit(dvec) * mean_len[k, 2]
 
+            ankles: dict = {}
+
             def ok(t):
-                return (0 <= t < T and low[t] and not blocked[t]
-                        and np.hypot(*(q[t, [0, 2]] - ptoe[[0, 2]])) <= drift
-                        and _rolled_ankle(j[t, hi], ptoe, pank, mean_len[k, 2], reach, max_pitch)[1])
+                if not (0 <= t < T and low[t] and not blocked[t]
+                        and np.hypot(*(q[t, [0, 2]] - ptoe[[0, 2]])) <= drift):
+                    return False
+                ankles[t], reachable = _rolled_ankle(j[t, hi], ptoe, pank, mean_len[k, 2], reach, max_pitch)
+                return reachable
 
             if not ok(t0):
                 continue
@@ -504,7 +509,7 @@ def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0
                 e += 1
             flags[s:e + 1, k] = True
             blocked[max(0, s - min_swing):e + min_swing + 1] = True
-            pins[k].append((s, e, ptoe, pank))
+            pins[k].append((s, e, ptoe, np.stack([ankles[t] for t in range(s, e + 1)])))
         pins[k].sort(key=lambda p: p[0])
     return flags, pins
 
@@ -543,11 +548,9 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: flo
         h_own = np.maximum(own_toe[:, 1] - floor, 0.0)
         toe = own_toe.copy()
         ank = j[:, an].copy()
-        reach = max_extension * (mean_len[k, 0] + mean_len[k, 1])
-        for s, e, ptoe, pank in pins[k]:
+        for s, e, ptoe, ankles in pins[k]:
             toe[s:e + 1] = ptoe
-            for t in range(s, e + 1):
-                ank[t] = _rolled_ankle(j[t, hi], ptoe, pank, mean_len[k, 2], reach, max_pitch)[0]
+            ank[s:e + 1] = ankles
         # swings between consecutive stances
         for (s0, e0, p0, _), (s1, e1, p1, _) in zip(pins[k][:-1], pins[k][1:]):
             idx = t_idx[e0 + 1:s1]
