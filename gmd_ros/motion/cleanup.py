@@ -64,6 +64,7 @@ become the clean-up's (stepping timed by the model's slow, low toe frames), not 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -328,6 +329,100 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3 - 2 * x)
 
 
+def _contact_flags(j: np.ndarray, contacts, detect_kwargs: dict) -> np.ndarray:
+    """``(T, 2)`` contact flags: a bool ``(T, 2)`` array as it is, else :func:`detect_contacts`."""
+    T = j.shape[0]
+    if contacts is not None and np.asarray(contacts).dtype == bool:
+        flags = np.asarray(contacts)
+        if flags.shape != (T, 2):
+            raise ValueError(f"bool contacts must have shape ({T}, 2), got {flags.shape}")
+        return flags
+    return detect_contacts(j, contacts, **detect_kwargs)
+
+
+def _contact_pins(j, leg, runs, foot_len, anchor, blend, floor):
+    """Pin weight ``w (T,)`` and pinned toe / ankle ``(T, 3)`` of one leg over its contact ``runs``.
+
+    Each run pins the anchor frame's toe on the floor and the ankle at the anchor's toe->ankle
+    direction (never below the toe) and ``foot_len``; the weight is 1 inside a run and ramps down
+    by smoothstep over ``blend`` frames outside it; where ramps overlap the heavier pin wins."""
+    _, _, an, to = leg
+    T = j.shape[0]
+    t_idx = np.arange(T)
+    w = np.zeros(T)
+    pin_toe = np.zeros((T, 3))
+    pin_ank = np.zeros((T, 3))
+    for s, e in runs:
+        a = (s + e) // 2 if anchor == "middle" else s
+        ptoe = j[a, to].copy()
+        ptoe[1] = floor
+        dvec = j[a, an] - j[a, to]
+        dvec[1] = max(dvec[1], 0.0)
+        pank = ptoe + _unit(dvec) * foot_len
+        wi = np.ones(T)
+        before = t_idx < s
+        after = t_idx > e
+        wi[before] = _smoothstep(1.0 - (s - t_idx[before]) / (blend + 1.0))
+        wi[after] = _smoothstep(1.0 - (t_idx[after] - e) / (blend + 1.0))
+        take = wi > w
+        w[take] = wi[take]
+        pin_toe[take] = ptoe
+        pin_ank[take] = pank
+    return w, pin_toe, pin_ank
+
+
+@dataclass(frozen=True)
+class _LockOptions:
+    anchor: str
+    blend: int
+    floor: float
+    max_extension: float
+    floor_constraint: bool
+
+
+def _lock_leg(j, out, k, flags, lengths, fwd, o: _LockOptions):
+    """Re-solve leg ``k`` of ``out`` in the frames it is pinned (or, with the floor constraint,
+    under the floor); every other frame is left as it is.  ``lengths``: the clip's ``(T, 2, 3)``
+    leg bone lengths."""
+    hi, kn, an, to = LEGS[k]
+    floor, max_extension, floor_constraint = o.floor, o.max_extension, o.floor_constraint
+    mean_len = lengths.mean(axis=0)  # (2, 3)
+    w, pin_toe, pin_ank = _contact_pins(j, LEGS[k], _intervals(flags[:, k]), mean_len[k, 2], o.anchor, o.blend, floor)
+    below = j[:, [an, to], 1].min(axis=1) < floor - 1e-9
+    m = (w > 0) | (below & floor_constraint)
+    if not m.any():
+        return
+    wm = w[m, None]
+    # the frame's own foot, lifted above the floor if it is under it (floor constraint)
+    own_ank, own_toe = j[m, an].copy(), j[m, to].copy()
+    if floor_constraint:
+        lift0 = np.maximum(floor - np.minimum(own_ank[:, 1], own_toe[:, 1]), 0.0)
+        own_ank[:, 1] += lift0
+        own_toe[:, 1] += lift0
+    tgt_ank = (1 - wm) * own_ank + wm * pin_ank[m]
+    tgt_toe = (1 - wm) * own_toe + wm * pin_toe[m]
+    # bone lengths: the clip means in contact, blended in the ramps; a leg re-solved only to
+    # lift it above the floor also takes the means (generated frames' own lengths jitter)
+    wl = np.where(below[m] & (w[m] == 0), 1.0, w[m])
+    l1, l2, l3 = ((1 - wl) * lengths[m, k, i] + wl * mean_len[k, i] for i in range(3))
+    # unreachable pin: slide the target back toward the frame's own ankle only as far as
+    # needed (the foot stays near the floor instead of being lifted along the hip line)
+    shift = _reach_fraction(j[m, hi], tgt_ank, own_ank, max_extension * (l1 + l2))[:, None]
+    tgt_ank = tgt_ank + shift * (own_ank - tgt_ank)
+    tgt_toe = tgt_toe + shift * (own_toe - tgt_toe)
+    # the ramps outside a contact never pull a foot down (a lowered swing foot would skate)
+    ramp = w[m] < 1.0
+    tgt_ank[ramp, 1] = np.maximum(tgt_ank[ramp, 1], own_ank[ramp, 1])
+    tgt_toe[ramp, 1] = np.maximum(tgt_toe[ramp, 1], own_toe[ramp, 1])
+    knee, ankle = two_bone_ik(j[m, hi], tgt_ank, j[m, kn], l1, l2, fwd[m], max_extension)
+    foot_dir = _unit(tgt_toe - tgt_ank)
+    out[m, kn] = knee
+    out[m, an] = ankle
+    if floor_constraint:  # a longer (mean) foot must not dip the toe under the floor: tilt it up
+        foot_dir = _toe_above_floor(ankle, foot_dir, l3, floor, fwd[m])
+    out[m, to] = ankle + foot_dir * l3[:, None]
+
+
 def lock_feet(
     joints,
     contacts=None,
@@ -352,75 +447,13 @@ def lock_feet(
         raise ValueError(f"anchor must be 'middle' or 'start', got {anchor!r}")
     j, like = _as_joints(joints)
     _check(j)
-    T = j.shape[0]
-    if contacts is not None and np.asarray(contacts).dtype == bool:
-        flags = np.asarray(contacts)
-        if flags.shape != (T, 2):
-            raise ValueError(f"bool contacts must have shape ({T}, 2), got {flags.shape}")
-    else:
-        flags = detect_contacts(j, contacts, **detect_kwargs)
+    flags = _contact_flags(j, contacts, detect_kwargs)
     out = j.copy()
-    lengths = leg_bone_lengths(j)  # (T, 2, 3)
-    mean_len = lengths.mean(axis=0)  # (2, 3)
+    lengths = leg_bone_lengths(j)
     fwd = _forward(j)
-    t_idx = np.arange(T)
-    for k, (hi, kn, an, to) in enumerate(LEGS):
-        runs = _intervals(flags[:, k])
-        w = np.zeros(T)
-        pin_toe = np.zeros((T, 3))
-        pin_ank = np.zeros((T, 3))
-        for s, e in runs:
-            a = (s + e) // 2 if anchor == "middle" else s
-            ptoe = j[a, to].copy()
-            ptoe[1] = floor
-            dvec = j[a, an] - j[a, to]
-            dvec[1] = max(dvec[1], 0.0)
-            pank = ptoe + _unit(dvec) * mean_len[k, 2]
-            # weight of this interval: 1 inside, smoothstep ramps of `blend` frames outside
-            wi = np.ones(T)
-            before = t_idx < s
-            after = t_idx > e
-            wi[before] = _smoothstep(1.0 - (s - t_idx[before]) / (blend + 1.0))
-            wi[after] = _smoothstep(1.0 - (t_idx[after] - e) / (blend + 1.0))
-            take = wi > w
-            w[take] = wi[take]
-            pin_toe[take] = ptoe
-            pin_ank[take] = pank
-        below = j[:, [an, to], 1].min(axis=1) < floor - 1e-9
-        m = (w > 0) | (below & floor_constraint)
-        if not m.any():
-            continue
-        wm = w[m, None]
-        # the frame's own foot, lifted above the floor if it is under it (floor constraint)
-        own_ank, own_toe = j[m, an].copy(), j[m, to].copy()
-        if floor_constraint:
-            lift0 = np.maximum(floor - np.minimum(own_ank[:, 1], own_toe[:, 1]), 0.0)
-            own_ank[:, 1] += lift0
-            own_toe[:, 1] += lift0
-        tgt_ank = (1 - wm) * own_ank + wm * pin_ank[m]
-        tgt_toe = (1 - wm) * own_toe + wm * pin_toe[m]
-        # bone lengths: the clip means in contact, blended in the ramps; a leg re-solved only to
-        # lift it above the floor also takes the means (generated frames' own lengths jitter)
-        wl = np.where(below[m] & (w[m] == 0), 1.0, w[m])
-        l1 = (1 - wl) * lengths[m, k, 0] + wl * mean_len[k, 0]
-        l2 = (1 - wl) * lengths[m, k, 1] + wl * mean_len[k, 1]
-        l3 = (1 - wl) * lengths[m, k, 2] + wl * mean_len[k, 2]
-        # unreachable pin: slide the target back toward the frame's own ankle only as far as
-        # needed (the foot stays near the floor instead of being lifted along the hip line)
-        shift = _reach_fraction(j[m, hi], tgt_ank, own_ank, max_extension * (l1 + l2))[:, None]
-        tgt_ank = tgt_ank + shift * (own_ank - tgt_ank)
-        tgt_toe = tgt_toe + shift * (own_toe - tgt_toe)
-        # the ramps outside a contact never pull a foot down (a lowered swing foot would skate)
-        ramp = w[m] < 1.0
-        tgt_ank[ramp, 1] = np.maximum(tgt_ank[ramp, 1], own_ank[ramp, 1])
-        tgt_toe[ramp, 1] = np.maximum(tgt_toe[ramp, 1], own_toe[ramp, 1])
-        knee, ankle = two_bone_ik(j[m, hi], tgt_ank, j[m, kn], l1, l2, fwd[m], max_extension)
-        foot_dir = _unit(tgt_toe - tgt_ank)
-        out[m, kn] = knee
-        out[m, an] = ankle
-        if floor_constraint:  # a longer (mean) foot must not dip the toe under the floor: tilt it up
-            foot_dir = _toe_above_floor(ankle, foot_dir, l3, floor, fwd[m])
-        out[m, to] = ankle + foot_dir * l3[:, None]
+    opts = _LockOptions(anchor, blend, floor, max_extension, floor_constraint)
+    for k in range(len(LEGS)):
+        _lock_leg(j, out, k, flags, lengths, fwd, opts)
     res = _back(out, like)
     return (res, flags) if return_contacts else res
 
