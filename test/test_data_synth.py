@@ -1,4 +1,7 @@
 """Procedural motion generator: determinism, physical validity, captions that match the motion."""
+import json
+import os
+
 import numpy as np
 import pytest
 
@@ -92,3 +95,58 @@ def test_end_points_cover_all_directions():
     hist, _ = np.histogram(ang, bins=4, range=(-np.pi, np.pi))
     assert np.all(hist > 0), hist
     assert np.linalg.norm(ends, axis=1).max() < 12.0
+
+
+# ------------------------------------------------------------------------------ pinned output
+# test/data/synth_golden.npz holds motions generated at commit 4ccd1dc (before the generator was
+# split into sections): every 4th frame of the joints, the captions and the metadata of jumps,
+# goto, zigzag, turning in place, running, a random action and each upper-body style.  The data
+# set's content is part of the trained models' provenance, so a refactor must reproduce it.
+# Regenerate only when the data is meant to change: python test/test_data_synth.py --write-golden
+GOLDEN = os.path.join(os.path.dirname(__file__), "data", "synth_golden.npz")
+
+
+def _golden_cases():
+    cases = [(3, 0, "jump"), (11, 1, "goto"), (7, 10, "zigzag"), (13, 0, "turn_in_place"), (7, 3, "run"), (0, 5, None)]
+    cases += [(5, i, "walk_style") for i in (0, 1, 2, 3, 9)]  # wave_l, wave_r, hands_hips, arms_up, arms_out
+    return cases
+
+
+def write_golden(path=GOLDEN):
+    arr, meta = {}, []
+    for n, (seed, idx, a) in enumerate(_golden_cases()):
+        j, t, m = synth.generate_motion(seed, idx, action=a)
+        arr[f"joints{n}"] = j[::4]
+        meta.append({"seed": seed, "index": idx, "action": a, "texts": t, "meta": m})
+    arr["cases"] = np.array(json.dumps(meta))
+    np.savez_compressed(path, **arr)
+
+
+def test_generated_motions_match_the_pinned_ones():
+    g = np.load(GOLDEN)
+    cases = json.loads(str(g["cases"]))
+    assert [(c["seed"], c["index"], c["action"]) for c in cases] == [tuple(c) for c in _golden_cases()]
+    assert {c["meta"]["style"] for c in cases} >= {"wave_l", "wave_r", "hands_hips", "arms_up", "arms_out"}
+    for n, c in enumerate(cases):
+        j, texts, meta = synth.generate_motion(c["seed"], c["index"], action=c["action"])
+        ref = g[f"joints{n}"]
+        assert j[::4].shape == ref.shape, c
+        # float32 output: 1e-6 m allows one rounding step of the largest coordinates (< 10 m)
+        assert np.abs(j[::4] - ref).max() <= 1e-6, (c, float(np.abs(j[::4] - ref).max()))
+        assert texts == c["texts"] and meta == c["meta"], c
+
+
+def test_unknown_action_and_missing_body_params_are_errors():
+    with pytest.raises(ValueError, match="unknown action 'fly'"):
+        synth.make_program(np.random.default_rng(0), "fly")
+    prog = synth.make_program(np.random.default_rng(0), "walk")
+    prog.params = None
+    with pytest.raises(ValueError, match="body params"):
+        synth.synthesize(prog, np.random.default_rng(0))
+
+
+if __name__ == "__main__":
+    import sys
+    if sys.argv[1:] == ["--write-golden"]:
+        write_golden()
+        print("wrote", GOLDEN)

@@ -3,10 +3,12 @@
 A motion is made in three layers:
 
 1. a *program* (list of segments: duration, forward / lateral speed in the body frame, yaw rate,
-   upper-body style) that is smoothed and integrated into a root path ``(x, z, yaw)`` per frame;
+   upper-body style), drawn by the action's builder in ``PROGRAM_BUILDERS`` with a random
+   :class:`BodyParams`, that is smoothed and integrated into a root path ``(x, z, yaw)`` per frame;
 2. a *footstep plan*: discrete alternating steps whose footholds are read off the future root path
    (mid-stance), with cadence and duty factor from the speed; a planted toe is exactly still;
-3. the *body*: legs by analytic two-bone IK onto the feet (pelvis lowered where a leg cannot reach),
+3. the *body* (:func:`synthesize`: root path, gait phase, pelvis, legs, spine, arms): legs by
+   analytic two-bone IK (``gmd_ros.motion.ik``) onto the feet (pelvis lowered where a leg cannot reach),
    pelvis bob / sway / twist from the gait phase, torso lean with speed and into turns, arms swinging
    against the legs (or a style: waving, arms raised, hands on hips, arms out), a steady head.
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import math
 import os
 import sys
@@ -27,13 +30,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gmd_ros.motion import representation as rep
+from gmd_ros.motion import skeleton
+from gmd_ros.motion.ik import two_bone_ik
+
 FPS = 20
 DT = 1.0 / FPS
 PARENTS = np.array([-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19])
 
-# Fallback rest offsets (child minus parent, metres, y up, facing +z, +x = left) in case
-# gmd_ros.motion.skeleton is not importable; close to an average adult (about 1.7 m).
-_FALLBACK_OFFSETS = np.array([
+# Rest-pose bone directions (child minus parent, y up, facing +z, +x = left) of the generated
+# body, with the lengths of an average adult (about 1.7 m); rest_offsets() keeps the directions
+# and takes the lengths from the project skeleton.
+_REST_SHAPE = np.array([
     [0.0, 0.0, 0.0],
     [0.065, -0.090, -0.010], [-0.065, -0.090, -0.010], [0.0, 0.115, -0.025],
     [0.0, -0.380, 0.0], [0.0, -0.380, 0.0], [0.0, 0.135, 0.020],
@@ -49,17 +57,10 @@ TOE_H = 0.02  # height of a planted toe ("foot" joint 10/11) above the floor
 
 def rest_offsets() -> np.ndarray:
     """Generator rest offsets: bone lengths of the project skeleton (``motion.skeleton``) along the
-    directions of the table above (a natural pose: foot pointing down-forward, hips below the
+    directions of ``_REST_SHAPE`` (a natural pose: foot pointing down-forward, hips below the
     pelvis).  Only the lengths matter for the features; the directions shape the synthetic body."""
-    lengths = np.linalg.norm(_FALLBACK_OFFSETS, axis=-1)
-    try:
-        from gmd_ros.motion import skeleton  # noqa: WPS433
-        off = np.asarray(skeleton.rest_offsets(), dtype=np.float64)
-        if off.shape == (22, 3) and np.all(np.isfinite(off)):
-            lengths = np.linalg.norm(off, axis=-1)
-    except Exception:  # pragma: no cover - depends on the other module being present
-        pass
-    d = _FALLBACK_OFFSETS / np.maximum(np.linalg.norm(_FALLBACK_OFFSETS, axis=-1, keepdims=True), 1e-12)
+    lengths = np.linalg.norm(np.asarray(skeleton.rest_offsets(), dtype=np.float64), axis=-1)
+    d = _REST_SHAPE / np.maximum(np.linalg.norm(_REST_SHAPE, axis=-1, keepdims=True), 1e-12)
     return d * lengths[:, None]
 
 
@@ -110,18 +111,11 @@ def _rot_about(v: np.ndarray, axis: np.ndarray, ang: np.ndarray) -> np.ndarray:
 
 
 def _two_bone(root, target, a, b, pole):
-    """Analytic two-bone IK: mid joint with |mid-root|=a, end = mid + b*dir (exact lengths)."""
-    d_vec = target - root
-    d = np.linalg.norm(d_vec, axis=-1, keepdims=True)
-    d_c = np.clip(d, abs(a - b) + 1e-4, a + b - 1e-6)
-    u = d_vec / np.maximum(d, 1e-9)
-    p = pole - np.sum(pole * u, -1, keepdims=True) * u
-    p = _norm(p)
-    x = (a * a - b * b + d_c * d_c) / (2 * d_c)
-    r = np.sqrt(np.maximum(a * a - x * x, 0.0))
-    mid = root + x * u + r * p
-    end = mid + b * _norm(target - mid)
-    return mid, end
+    """Two-bone IK (the shared :func:`gmd_ros.motion.ik.two_bone_ik`) with exact lengths ``a`` and
+    ``b``, the middle joint bent toward the direction ``pole``, the reach clamped 1 um short of
+    ``a + b`` and the end bone aimed at the target."""
+    ab = a + b
+    return two_bone_ik(root, target, root + pole, a, b, max_extension=(ab - 1e-6) / ab, aim=True)
 
 
 # ----------------------------------------------------------------------------------- gait model
@@ -156,7 +150,7 @@ class Program:
     style: str = "none"
     jump: dict | None = None
     stand_sway: float = 0.0  # weight-shift amplitude (m) while standing
-    params: dict = field(default_factory=dict)  # body-style randomisation
+    params: BodyParams | None = None  # body style (make_program draws it)
 
 
 def _controls(prog: Program, rng) -> tuple:
@@ -164,7 +158,7 @@ def _controls(prog: Program, rng) -> tuple:
     fwd = np.concatenate([np.full(k, s.fwd) for k, s in zip(n, prog.segments)])
     lat = np.concatenate([np.full(k, s.lat) for k, s in zip(n, prog.segments)])
     yr = np.concatenate([np.full(k, s.yaw_rate) for k, s in zip(n, prog.segments)])
-    sig = prog.params.get("smooth", 5.0)
+    sig = prog.params.smooth
     return _smooth(fwd, sig), _smooth(lat, sig), _smooth(yr, sig * 0.8)
 
 
@@ -191,7 +185,7 @@ def plan_steps(xz, psi, speed, yr, half_width, rng, params, jump=None):
         w = i - i0
         return arr[i0] * (1 - w) + arr[i1] * w
 
-    fo = params.get("toe_fwd", 0.07)
+    fo = params.toe_fwd
 
     def foothold(side, t):
         p = at(xz, t)
@@ -214,7 +208,7 @@ def plan_steps(xz, psi, speed, yr, half_width, rng, params, jump=None):
     # first foot: lead with the foot on the side of lateral motion / turn, else random
     nxt = int(rng.integers(2))
     t = 0.0
-    jitter = params.get("step_jitter", 0.01)
+    jitter = params.step_jitter
     while t < t_end:
         s_now = float(at(eff, t))
         c = float(cadence(s_now))
@@ -276,7 +270,7 @@ def _foot_tracks(T, swings, init, params, speed):
             sh = w * w * w * (w * (w * 6 - 15) + 10)
             dist = float(np.linalg.norm(p1 - p0))
             v = float(speed[min(T - 1, int(t0 * FPS))])
-            clear = max(0.065, params["clear"] * (0.35 + 0.65 * min(1.0, dist / 0.6)) + 0.03 * min(v, 3.5)
+            clear = max(0.065, params.clear * (0.35 + 0.65 * min(1.0, dist / 0.6)) + 0.03 * min(v, 3.5)
                         + 0.06 * min(max(v - 1.9, 0.0), 1.5))
             hb = np.sin(np.pi * u) ** 0.6
             toe[m, 0] = p0[0] + (p1[0] - p0[0]) * sh
@@ -285,16 +279,16 @@ def _foot_tracks(T, swings, init, params, speed):
             dy = (y1 - y0 + np.pi) % (2 * np.pi) - np.pi
             yaw[m] = y0 + dy * sh
             # toe-off pitch (heel up) decaying, a little toe-up before landing
-            p_off = params["pitch_off"] * min(1.0, dist / 0.5)
+            p_off = params.pitch_off * min(1.0, dist / 0.5)
             pitch[m] = p_off * np.clip(1 - u / 0.55, 0, 1) ** 2 - 0.25 * p_off * np.sin(np.pi * np.clip((u - 0.45) / 0.55, 0, 1))
             prog[m] = u
         # heel rise (rolling over the planted toe) during the last part of each stance
         prev_land = None
         for (t0, t1, p0, p1, y0, y1) in swings[k]:
             dist = float(np.linalg.norm(p1 - p0))
-            p_off = params["pitch_off"] * min(1.0, dist / 0.5)
+            p_off = params.pitch_off * min(1.0, dist / 0.5)
             st = (t0 - prev_land) if prev_land is not None else 0.35
-            rise = max(0.1, params.get("heel_rise", 0.45) * st)
+            rise = max(0.1, params.heel_rise * st)
             m = (times > t0 - rise) & (times <= t0)
             if np.any(m) and p_off > 0:
                 r = 1 - (t0 - times[m]) / rise
@@ -305,19 +299,50 @@ def _foot_tracks(T, swings, init, params, speed):
 
 
 # -------------------------------------------------------------------------------- body assembly
-def synthesize(prog: Program, rng, offsets: np.ndarray | None = None, preroll: float = 1.5):
-    """Build joints (T,22,3) for a program.  Returns (joints, info dict)."""
-    off = rest_offsets() if offsets is None else np.asarray(offsets, np.float64)
-    P = prog.params
-    L1 = 0.5 * (np.linalg.norm(off[4]) + np.linalg.norm(off[5]))
-    L2 = 0.5 * (np.linalg.norm(off[7]) + np.linalg.norm(off[8]))
-    La = 0.5 * (np.linalg.norm(off[18]) + np.linalg.norm(off[19]))
-    Lb = 0.5 * (np.linalg.norm(off[20]) + np.linalg.norm(off[21]))
-    foot_v = [np.array([0.0, off[10][1], math.hypot(off[10][0], off[10][2])]),
-              np.array([0.0, off[11][1], math.hypot(off[11][0], off[11][2])])]
-    hip_w = 0.5 * (abs(off[1][0]) + abs(off[2][0]))
+@dataclass(frozen=True)
+class _Limbs:
+    """Bone lengths (m) of the generator skeleton, from its rest offsets ``off`` (22, 3)."""
+    off: np.ndarray
+    thigh: float
+    shin: float
+    upper_arm: float
+    forearm: float
+    foot_v: tuple  # per foot (left, right): ankle -> toe of the flat foot, (0, down < 0, forward > 0)
+    hip_w: float  # half the distance between the hips
 
-    # ---- root path (with a pre-roll so motions can start mid-gait)
+    @classmethod
+    def from_offsets(cls, off: np.ndarray) -> "_Limbs":
+        return cls(
+            off=off,
+            thigh=0.5 * (np.linalg.norm(off[4]) + np.linalg.norm(off[5])),
+            shin=0.5 * (np.linalg.norm(off[7]) + np.linalg.norm(off[8])),
+            upper_arm=0.5 * (np.linalg.norm(off[18]) + np.linalg.norm(off[19])),
+            forearm=0.5 * (np.linalg.norm(off[20]) + np.linalg.norm(off[21])),
+            foot_v=(np.array([0.0, off[10][1], math.hypot(off[10][0], off[10][2])]),
+                    np.array([0.0, off[11][1], math.hypot(off[11][0], off[11][2])])),
+            hip_w=0.5 * (abs(off[1][0]) + abs(off[2][0])),
+        )
+
+
+@dataclass
+class _RootPath:
+    """Per-frame controls and their integral, pre-roll included (the first ``n_pre`` frames)."""
+    fwd: np.ndarray  # (T,) forward speed command, body frame (m/s)
+    lat: np.ndarray  # (T,) lateral speed command (m/s)
+    yr: np.ndarray  # (T,) yaw rate (rad/s)
+    xz: np.ndarray  # (T, 2) ground position
+    psi: np.ndarray  # (T,) yaw
+    speed: np.ndarray  # (T,) ground speed (m/s)
+    n_pre: int
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(len(self.xz)) * DT
+
+
+def _root_path(prog: Program, rng, preroll: float) -> _RootPath:
+    """The program's smoothed controls, integrated; a motion that starts moving gets ``preroll``
+    seconds of the first control before it so it can start mid-gait (a jump gets none)."""
     fwd, lat, yr = _controls(prog, rng)
     moving0 = abs(fwd[0]) + abs(lat[0]) + abs(yr[0]) > 1e-3
     n_pre = int(round(preroll * FPS)) if (moving0 and prog.jump is None) else 0
@@ -326,203 +351,276 @@ def synthesize(prog: Program, rng, offsets: np.ndarray | None = None, preroll: f
         lat = np.concatenate([np.full(n_pre, lat[0]), lat])
         yr = np.concatenate([np.full(n_pre, yr[0]), yr])
     xz, psi, vel = _integrate(fwd, lat, yr)
-    T = len(xz)
-    speed = np.linalg.norm(vel, axis=-1)
-    times = np.arange(T) * DT
+    return _RootPath(fwd, lat, yr, xz, psi, np.linalg.norm(vel, axis=-1), n_pre)
 
-    jump = None
-    if prog.jump is not None:
-        jump = dict(prog.jump)
-    swings, init = plan_steps(xz, psi, speed, yr, hip_w * P["stance_w"], rng, P, jump)
-    tracks = _foot_tracks(T, swings, init, P, speed)
 
-    # ---- gait phase from the lift events (left lifts at 0 mod 2pi, right at pi)
+@dataclass
+class _Gait:
+    """Gait phase and the gait-dependent amplitudes, per frame."""
+    theta: np.ndarray  # phase (rad): left foot lifts at 0 mod 2 pi, right at pi
+    act: np.ndarray  # activity envelope: 1 while stepping, fading out when standing
+    s_eff: np.ndarray  # smoothed ground speed (m/s)
+    th_swing_mid: np.ndarray  # mid-swing of the left foot in phase units
+    run_g: np.ndarray  # 0 walking .. 1 running
+
+
+def _gait_phase(swings, root: _RootPath) -> np.ndarray:
+    """Phase from the lift events, extrapolated beyond the first / last at the local cadence."""
+    times = root.times
     ev_t, ev_p = [], []
     for k in range(2):
-        for i, sw in enumerate(swings[k]):
+        for sw in swings[k]:
             ev_t.append(sw[0])
             ev_p.append(k)
+    if not ev_t:
+        return np.zeros(len(times))
     order = np.argsort(ev_t)
-    ev_t = np.array(ev_t)[order] if len(ev_t) else np.zeros(0)
-    ev_k = np.array(ev_p)[order] if len(ev_p) else np.zeros(0, int)
-    if len(ev_t) >= 1:
-        ph = [0.0 if ev_k[0] == 0 else np.pi]
-        for i in range(1, len(ev_t)):
-            ph.append(ph[-1] + np.pi if ev_k[i] != ev_k[i - 1] else ph[-1] + 2 * np.pi)
-        theta = np.interp(times, ev_t, ph, left=ph[0], right=ph[-1])
-        # extrapolate beyond the ends at the local cadence
-        c = cadence(np.maximum(speed, np.abs(yr) * 0.45))
-        pre = times < ev_t[0]
-        theta[pre] = ph[0] - np.pi * c[pre] * (ev_t[0] - times[pre])
-        post = times > ev_t[-1]
-        theta[post] = ph[-1] + np.pi * c[post] * (times[post] - ev_t[-1])
-    else:
-        theta = np.zeros(T)
-    # activity envelope: 1 while stepping, fading out when standing
-    act = np.zeros(T)
+    ev_t = np.array(ev_t)[order]
+    ev_k = np.array(ev_p)[order]
+    ph = [0.0 if ev_k[0] == 0 else np.pi]
+    for i in range(1, len(ev_t)):
+        ph.append(ph[-1] + np.pi if ev_k[i] != ev_k[i - 1] else ph[-1] + 2 * np.pi)
+    theta = np.interp(times, ev_t, ph, left=ph[0], right=ph[-1])
+    c = cadence(np.maximum(root.speed, np.abs(root.yr) * 0.45))
+    pre = times < ev_t[0]
+    theta[pre] = ph[0] - np.pi * c[pre] * (ev_t[0] - times[pre])
+    post = times > ev_t[-1]
+    theta[post] = ph[-1] + np.pi * c[post] * (times[post] - ev_t[-1])
+    return theta
+
+
+def _gait(swings, root: _RootPath) -> _Gait:
+    times = root.times
+    act = np.zeros(len(times))
     for k in range(2):
         for sw in swings[k]:
             act[(times >= sw[0] - 0.25) & (times <= sw[1] + 0.25)] = 1.0
     act = _smooth(act, 3.0)
-    s_eff = _smooth(speed, 2.0)
+    s_eff = _smooth(root.speed, 2.0)
     d_now = duty(s_eff)
-    Tp_now = 1.0 / cadence(np.maximum(s_eff, 0.3))
-    th_swing_mid = np.pi * (1.0 - d_now) * 2.0 / 2.0  # mid-swing of the left foot in phase units
+    th_swing_mid = np.pi * (1.0 - d_now) * 2.0 / 2.0
     run_g = np.clip((s_eff - 1.9) / 0.4, 0.0, 1.0)
+    return _Gait(_gait_phase(swings, root), act, s_eff, th_swing_mid, run_g)
 
-    f2, l2 = _yaw_dirs(psi)
-    f3 = np.stack([f2[:, 0], np.zeros(T), f2[:, 1]], -1)
-    l3 = np.stack([l2[:, 0], np.zeros(T), l2[:, 1]], -1)
-    up = np.tile([0.0, 1.0, 0.0], (T, 1))
 
-    # ---- pelvis
-    bob_amp = act * (P["bob"] * np.clip((s_eff / 1.2) ** 2, 0.15, 2.0) * (1 - run_g) + run_g * P["bob_run"])
+def _body_frame(f3, pitch, rollang, yaw_off):
+    """Body axes (T, 3, 3) about the heading ``f3`` (T, 3): yawed by ``yaw_off``, then pitched
+    forward and rolled (rad)."""
+    up = np.tile([0.0, 1.0, 0.0], (len(f3), 1))
+    fw = _rot_about(f3, up, yaw_off)
+    lf = np.cross(up, fw)
+    u = up + np.tan(pitch)[:, None] * fw + np.tan(rollang)[:, None] * lf
+    return _frames_from(fw, u)
+
+
+@dataclass
+class _Posture:
+    """Pelvis path (before any lowering for reach) and the trunk angles (rad), per frame."""
+    pel_xz: np.ndarray  # (T, 2)
+    pel_y: np.ndarray  # (T,)
+    lean_f: np.ndarray  # forward lean
+    lean_side: np.ndarray  # lean into turns
+    twist: np.ndarray
+    roll: np.ndarray
+    f3: np.ndarray  # (T, 3) heading direction
+
+    def frame(self, pitch, rollang, yaw_off):
+        return _body_frame(self.f3, pitch, rollang, yaw_off)
+
+
+def _pelvis(prog: Program, limbs: _Limbs, root: _RootPath, gait: _Gait, jump) -> tuple:
+    """``(pel_xz, pel_y)``: the root path with the side sway, at the standing hip height with the
+    bob (and a jump's vertical profile)."""
+    P, times = prog.params, root.times
+    theta, act, s_eff, th_swing_mid, run_g = gait.theta, gait.act, gait.s_eff, gait.th_swing_mid, gait.run_g
+    bob_amp = act * (P.bob * np.clip((s_eff / 1.2) ** 2, 0.15, 2.0) * (1 - run_g) + run_g * P.bob_run)
     bob = bob_amp * (1 - 2 * run_g) * np.cos(2 * (theta - th_swing_mid))
-    sway = act * P["sway"] * np.clip(1.3 - 0.5 * s_eff, 0.2, 1.0) * np.cos(theta - th_swing_mid - np.pi)
+    sway = act * P.sway * np.clip(1.3 - 0.5 * s_eff, 0.2, 1.0) * np.cos(theta - th_swing_mid - np.pi)
     if prog.stand_sway > 0:
-        per = P.get("shift_period", 3.0)
-        sway = sway + (1 - act) * prog.stand_sway * np.sin(2 * np.pi * times / per + P.get("shift_phase", 0.0))
-    hip_h = L1 + L2 + (TOE_H - foot_v[0][1])  # straight-leg hip height above floor
-    base_y = hip_h * P["knee_soft"] - off[1][1] - P["crouch_run"] * run_g - 0.02 * np.clip(s_eff, 0, 2)
+        per = P.shift_period
+        sway = sway + (1 - act) * prog.stand_sway * np.sin(2 * np.pi * times / per + P.shift_phase)
+    hip_h = limbs.thigh + limbs.shin + (TOE_H - limbs.foot_v[0][1])  # straight-leg hip height above floor
+    base_y = hip_h * P.knee_soft - limbs.off[1][1] - P.crouch_run * run_g - 0.02 * np.clip(s_eff, 0, 2)
     pel_y = base_y + bob
     if jump is not None:
         pel_y = pel_y + jump["pelvis_dy"](times)
-    pel_xz = xz + l2 * sway[:, None]
-    # lateral lean into turns (centripetal) and forward lean with speed/acceleration
+    _, l2 = _yaw_dirs(root.psi)
+    return root.xz + l2 * sway[:, None], pel_y
+
+
+def _posture(prog: Program, limbs: _Limbs, root: _RootPath, gait: _Gait, jump) -> _Posture:
+    """Pelvis path plus the trunk: forward lean with speed / acceleration (slightly back when
+    walking backwards), lateral lean into turns, twist and roll with the gait phase."""
+    P, fwd, times = prog.params, root.fwd, root.times
+    cyc = np.cos(gait.theta - gait.th_swing_mid)
+    pel_xz, pel_y = _pelvis(prog, limbs, root, gait, jump)
     acc = np.gradient(_smooth(fwd, 2.0)) * FPS
-    lean_f = np.deg2rad(P["lean"] + 3.0 * np.clip(s_eff, 0, 3.5)) * np.sign(fwd + 1e-6) * (np.abs(fwd) > 0.2) \
+    lean_f = np.deg2rad(P.lean + 3.0 * np.clip(gait.s_eff, 0, 3.5)) * np.sign(fwd + 1e-6) * (np.abs(fwd) > 0.2) \
         + np.deg2rad(2.0) * np.clip(acc, -2, 2)
-    lean_f = np.where(fwd < -0.1, -np.deg2rad(3.0), lean_f)  # slight backward lean walking backwards
-    lean_side = np.clip(np.arctan2(speed * yr, 9.81), -0.35, 0.35) * 0.8
-    twist = act * np.deg2rad(P["twist"]) * (0.5 + 0.5 * np.clip(s_eff, 0, 2)) * np.cos(theta - th_swing_mid)
-    roll = act * np.deg2rad(P["roll"]) * np.cos(theta - th_swing_mid)
+    lean_f = np.where(fwd < -0.1, -np.deg2rad(3.0), lean_f)
+    lean_side = np.clip(np.arctan2(root.speed * root.yr, 9.81), -0.35, 0.35) * 0.8
+    twist = gait.act * np.deg2rad(P.twist) * (0.5 + 0.5 * np.clip(gait.s_eff, 0, 2)) * cyc
+    roll = gait.act * np.deg2rad(P.roll) * cyc
     if jump is not None:
         lean_f = lean_f + jump["lean"](times)
+    f2, _ = _yaw_dirs(root.psi)
+    f3 = np.stack([f2[:, 0], np.zeros(len(f2)), f2[:, 1]], -1)
+    return _Posture(pel_xz, pel_y, lean_f, lean_side, twist, roll, f3)
 
-    def body_frame(pitch, rollang, yaw_off):
-        fw = _rot_about(f3, up, yaw_off)
-        lf = np.cross(up, fw)
-        u = up + np.tan(pitch)[:, None] * fw + np.tan(rollang)[:, None] * lf
-        return _frames_from(fw, u)
 
-    R_pel = body_frame(0.3 * lean_f, -roll + 0.3 * lean_side, twist)
-    hipL0 = _apply(R_pel, off[1])
-    hipR0 = _apply(R_pel, off[2])
-
-    # ---- feet: ankle from toe, pitch and yaw (exact foot length)
-    ank_t, toe_t, foot_R = [], [], []
+def _foot_targets(tracks, limbs: _Limbs) -> tuple:
+    """Per foot: the ankle target (T, 3) behind its toe track, and (forward (T, 3), ankle -> toe
+    (T, 3)); the foot keeps its exact length, pitched heel-up about its left axis."""
+    ank_t, foot_R = [], []
     for k in range(2):
         toe, fyaw, fpitch, _ = tracks[k]
-        ff, fl = _yaw_dirs(fyaw)
+        T = len(toe)
+        up = np.tile([0.0, 1.0, 0.0], (T, 1))
+        ff, _ = _yaw_dirs(fyaw)
         ff3 = np.stack([ff[:, 0], np.zeros(T), ff[:, 1]], -1)
-        fl3 = np.stack([fl[:, 0], np.zeros(T), fl[:, 1]], -1)
-        v = foot_v[k]  # (0, vy<0, vz>0) ankle -> toe in a flat foot
-        # heel-up pitch rotates the foot about its left axis: toe goes down relative to ankle
+        v = limbs.foot_v[k]
         c, s = np.cos(fpitch), np.sin(fpitch)
         vy = v[1] * c - v[2] * s
         vz = v[1] * s + v[2] * c
         vec = vy[:, None] * up + vz[:, None] * ff3
         ank_t.append(toe - vec)
-        toe_t.append(toe)
-        foot_R.append((ff3, fl3, vec))
+        foot_R.append((ff3, vec))
+    return ank_t, foot_R
 
-    # ---- pelvis lowering where a leg cannot reach its ankle target
-    reach = (L1 + L2) * 0.998
-    need = np.zeros(T)
-    for k, h0 in ((0, hipL0), (1, hipR0)):
+
+def _reach_lowered(pel_y, pel_xz, hips0, ank_t, tracks, limbs: _Limbs, P) -> np.ndarray:
+    """``pel_y`` lowered where a planted leg cannot reach its ankle target; the lowering is spread
+    over about a gait cycle (a dip at every step would exaggerate the bob)."""
+    reach = (limbs.thigh + limbs.shin) * 0.998
+    need = np.zeros(len(pel_y))
+    for k, h0 in enumerate(hips0):
         hx = pel_xz[:, 0] + h0[:, 0] - ank_t[k][:, 0]
         hz = pel_xz[:, 1] + h0[:, 2] - ank_t[k][:, 2]
         r2 = hx * hx + hz * hz
         ymax = ank_t[k][:, 1] + np.sqrt(np.maximum(reach * reach - r2, 1e-6)) - h0[:, 1]
-        stance_k = tracks[k][3] < 0.0  # only planted legs push the pelvis down
+        stance_k = tracks[k][3] < 0.0
         need = np.maximum(need, np.where(stance_k, pel_y - ymax, 0.0))
     need = np.maximum(need, 0.0)
-    if np.any(need > 0):
-        from scipy.ndimage import maximum_filter1d
-        # spread the lowering over the gait cycle (a dip at every step would exaggerate the bob)
-        win = int(P.get("lower_win", 15))
-        need_s = _smooth(maximum_filter1d(need, win, mode="nearest"), win / 4.0)
-        pel_y = pel_y - np.maximum(need_s, need)
-    pelvis = np.stack([pel_xz[:, 0], pel_y, pel_xz[:, 1]], -1)
+    if not np.any(need > 0):
+        return pel_y
+    from scipy.ndimage import maximum_filter1d
+    win = int(P.lower_win)
+    need_s = _smooth(maximum_filter1d(need, win, mode="nearest"), win / 4.0)
+    return pel_y - np.maximum(need_s, need)
 
-    J = np.zeros((T, 22, 3))
-    J[:, 0] = pelvis
-    J[:, 1] = pelvis + hipL0
-    J[:, 2] = pelvis + hipR0
-    knee_pole = []
+
+def _legs(J, ank_t, foot_R, R_pel, limbs: _Limbs) -> None:
+    """Knees and ankles by two-bone IK from the hips onto the ankle targets (knees toward the foot
+    and the pelvis forward), toes at the exact foot length."""
+    off = limbs.off
     for k, (hj, kj, aj, tj) in enumerate(((1, 4, 7, 10), (2, 5, 8, 11))):
-        ff3 = foot_R[k][0]
+        ff3, vec = foot_R[k]
         pole = _norm(0.6 * ff3 + 0.4 * R_pel[:, :, 2] + np.array([0.0, 0.05, 0.0]))
         knee, ank = _two_bone(J[:, hj], ank_t[k], np.linalg.norm(off[kj]), np.linalg.norm(off[aj]), pole)
         J[:, kj] = knee
         J[:, aj] = ank
-        J[:, tj] = ank + foot_R[k][2] * (np.linalg.norm(off[tj]) / np.linalg.norm(foot_v[k]))
+        J[:, tj] = ank + vec * (np.linalg.norm(off[tj]) / np.linalg.norm(limbs.foot_v[k]))
 
-    # ---- spine, neck, head
-    R_s1 = body_frame(0.55 * lean_f, 0.5 * lean_side + 0.3 * roll, 0.3 * twist)
-    R_s2 = body_frame(0.8 * lean_f, 0.8 * lean_side, -0.3 * twist)
-    R_s3 = body_frame(lean_f, lean_side, -0.8 * twist + P.get("torso_yaw", 0.0))
+
+def _spine(J, R_pel, pose: _Posture, root: _RootPath, P, off) -> np.ndarray:
+    """Spine, collars, neck and head (each link a share of the lean / twist); returns the upper
+    chest frame the shoulders and arms hang from."""
+    lean_f, lean_side, twist, roll = pose.lean_f, pose.lean_side, pose.twist, pose.roll
+    R_s1 = pose.frame(0.55 * lean_f, 0.5 * lean_side + 0.3 * roll, 0.3 * twist)
+    R_s2 = pose.frame(0.8 * lean_f, 0.8 * lean_side, -0.3 * twist)
+    R_s3 = pose.frame(lean_f, lean_side, -0.8 * twist + P.torso_yaw)
     J[:, 3] = J[:, 0] + _apply(R_pel, off[3])
     J[:, 6] = J[:, 3] + _apply(R_s1, off[6])
     J[:, 9] = J[:, 6] + _apply(R_s2, off[9])
     J[:, 12] = J[:, 9] + _apply(R_s3, off[12])
     J[:, 13] = J[:, 9] + _apply(R_s3, off[13])
     J[:, 14] = J[:, 9] + _apply(R_s3, off[14])
-    look = _smooth(yr, 4.0) * 0.25  # look a little into turns
-    R_nk = body_frame(0.2 * lean_f + np.deg2rad(P.get("head_pitch", 0.0)), 0.1 * lean_side, look)
+    look = _smooth(root.yr, 4.0) * 0.25  # look a little into turns
+    R_nk = pose.frame(0.2 * lean_f + np.deg2rad(P.head_pitch), 0.1 * lean_side, look)
     J[:, 15] = J[:, 12] + _apply(R_nk, off[15])
-    R_sh = R_s3
-    J[:, 16] = J[:, 13] + _apply(R_sh, off[16])
-    J[:, 17] = J[:, 14] + _apply(R_sh, off[17])
+    J[:, 16] = J[:, 13] + _apply(R_s3, off[16])
+    J[:, 17] = J[:, 14] + _apply(R_s3, off[17])
+    return R_s3
 
-    # ---- arms
+
+def _styled_arm(style, side, J, sj, R_pel, R_s3, times, P, limbs: _Limbs):
+    """Upper-arm and forearm directions of an arm held in ``style``, or ``None`` where the style
+    leaves that arm swinging."""
     tl, tu, tf = R_s3[:, :, 0], R_s3[:, :, 1], R_s3[:, :, 2]
-    th_landL = 2 * th_swing_mid
-    arm_amp = np.deg2rad(P["arm_swing"]) * act * (0.35 + 0.65 * np.clip(s_eff / 1.4, 0, 1.6)) * (1 + 0.3 * run_g)
-    elbow0 = np.deg2rad(P["elbow"] + 55.0 * run_g + 8.0 * np.clip(s_eff, 0, 2))
+    lat_v = side * tl
+    if style in ("wave_r", "wave_l") and ((style == "wave_r") == (side < 0)):
+        osc = np.sin(2 * np.pi * P.wave_hz * times)
+        return _norm(lat_v * 0.75 + tu * 0.55 + tf * 0.15), _norm(tu + lat_v * 0.45 * osc[:, None] + tf * 0.1)
+    if style == "arms_up":
+        return _norm(tu + lat_v * 0.25 + tf * 0.05), _norm(tu + lat_v * 0.1)
+    if style == "arms_out":
+        return _norm(lat_v + tu * 0.05), _norm(lat_v + tf * 0.05)
+    if style == "hands_hips":
+        S = J[:, sj]
+        tgt = J[:, 0] + _apply(R_pel, np.array([side * 0.17, 0.06, -0.01]))
+        e, w = _two_bone(S, tgt, limbs.upper_arm, limbs.forearm, _norm(lat_v * 1.0 - tf * 0.6))
+        return _norm(e - S), _norm(w - e)
+    return None
+
+
+def _arms(J, prog: Program, R_pel, R_s3, gait: _Gait, times, jump, limbs: _Limbs) -> None:
+    """Arms swinging against the legs (a jump's arm profile added), blended over 0.8 s into the
+    program's style where it has one."""
+    P, T, off = prog.params, len(times), limbs.off
+    tl, tu = R_s3[:, :, 0], R_s3[:, :, 1]
+    th_landL = 2 * gait.th_swing_mid
+    run_g, s_eff = gait.run_g, gait.s_eff
+    arm_amp = np.deg2rad(P.arm_swing) * gait.act * (0.35 + 0.65 * np.clip(s_eff / 1.4, 0, 1.6)) * (1 + 0.3 * run_g)
+    elbow0 = np.deg2rad(P.elbow + 55.0 * run_g + 8.0 * np.clip(s_eff, 0, 2))
     for side, sj, ej, wj in ((1.0, 16, 18, 20), (-1.0, 17, 19, 21)):
         sgn = -1.0 if side > 0 else 1.0  # left arm backmost when the left leg is forward
-        phi = sgn * arm_amp * np.cos(theta - th_landL) + np.deg2rad(4.0)
+        phi = sgn * arm_amp * np.cos(gait.theta - th_landL) + np.deg2rad(4.0)
         if jump is not None:
             phi = phi + jump["arms"](times)
-        abd = np.deg2rad(P["abduct"] + 6.0 * run_g) * np.ones(T)
-        lat_v = side * tl
-        d_hang = _norm(-tu * np.cos(abd)[..., None] + lat_v * np.sin(abd)[..., None])
+        abd = np.deg2rad(P.abduct + 6.0 * run_g) * np.ones(T)
+        d_hang = _norm(-tu * np.cos(abd)[..., None] + side * tl * np.sin(abd)[..., None])
         axis = -tl  # rotating about the body's right axis swings the arm forward
-        upper = _rot_about(d_hang, axis, phi)
-        fore = _rot_about(d_hang, axis, phi + elbow0)
-        style = prog.style
-        w_style = np.clip(times / 0.8, 0, 1) if style != "none" else np.zeros(T)
-        u_dir, f_dir = upper, fore
-        if style in ("wave_r", "wave_l") and ((style == "wave_r") == (side < 0)):
-            osc = np.sin(2 * np.pi * P.get("wave_hz", 1.6) * times)
-            su = _norm(lat_v * 0.75 + tu * 0.55 + tf * 0.15)
-            sf = _norm(tu + lat_v * 0.45 * osc[:, None] + tf * 0.1)
-            u_dir, f_dir = su, sf
-        elif style == "arms_up":
-            su = _norm(tu + lat_v * 0.25 + tf * 0.05)
-            sf = _norm(tu + lat_v * 0.1)
-            u_dir, f_dir = su, sf
-        elif style == "arms_out":
-            su = _norm(lat_v + tu * 0.05)
-            sf = _norm(lat_v + tf * 0.05)
-            u_dir, f_dir = su, sf
-        elif style == "hands_hips":
-            S = J[:, sj]
-            tgt = J[:, 0] + _apply(R_pel, np.array([side * 0.17, 0.06, -0.01]))
-            e, w = _two_bone(S, tgt, La, Lb, _norm(lat_v * 1.0 - tf * 0.6))
-            su, sf = _norm(e - S), _norm(w - e)
-            u_dir, f_dir = su, sf
-        if style != "none" and u_dir is not upper:
-            u_dir = _norm((1 - w_style[:, None]) * upper + w_style[:, None] * u_dir)
-            f_dir = _norm((1 - w_style[:, None]) * fore + w_style[:, None] * f_dir)
+        u_dir = _rot_about(d_hang, axis, phi)
+        f_dir = _rot_about(d_hang, axis, phi + elbow0)
+        styled = _styled_arm(prog.style, side, J, sj, R_pel, R_s3, times, P, limbs) if prog.style != "none" else None
+        if styled is not None:
+            w_style = np.clip(times / 0.8, 0, 1)[:, None]
+            u_dir = _norm((1 - w_style) * u_dir + w_style * styled[0])
+            f_dir = _norm((1 - w_style) * f_dir + w_style * styled[1])
         J[:, ej] = J[:, sj] + np.linalg.norm(off[ej]) * u_dir
         J[:, wj] = J[:, ej] + np.linalg.norm(off[wj]) * f_dir
 
-    # ---- crop the pre-roll and move the start to the canonical pose
+
+def synthesize(prog: Program, rng, offsets: np.ndarray | None = None, preroll: float = 1.5):
+    """Build joints (T,22,3) for a program: root path, footsteps, gait phase, pelvis, legs, spine
+    and arms.  Returns (joints, info dict)."""
+    if prog.params is None:
+        raise ValueError("the program has no body params (make_program draws them)")
+    limbs = _Limbs.from_offsets(rest_offsets() if offsets is None else np.asarray(offsets, np.float64))
+    P = prog.params
+    root = _root_path(prog, rng, preroll)
+    T, times = len(root.xz), root.times
+    jump = None if prog.jump is None else dict(prog.jump)
+    swings, init = plan_steps(root.xz, root.psi, root.speed, root.yr, limbs.hip_w * P.stance_w, rng, P, jump)
+    tracks = _foot_tracks(T, swings, init, P, root.speed)
+    gait = _gait(swings, root)
+    pose = _posture(prog, limbs, root, gait, jump)
+    R_pel = pose.frame(0.3 * pose.lean_f, -pose.roll + 0.3 * pose.lean_side, pose.twist)
+    hips0 = (_apply(R_pel, limbs.off[1]), _apply(R_pel, limbs.off[2]))
+    ank_t, foot_R = _foot_targets(tracks, limbs)
+    pel_y = _reach_lowered(pose.pel_y, pose.pel_xz, hips0, ank_t, tracks, limbs, P)
+    J = np.zeros((T, 22, 3))
+    J[:, 0] = np.stack([pose.pel_xz[:, 0], pel_y, pose.pel_xz[:, 1]], -1)
+    J[:, 1] = J[:, 0] + hips0[0]
+    J[:, 2] = J[:, 0] + hips0[1]
+    _legs(J, ank_t, foot_R, R_pel, limbs)
+    R_s3 = _spine(J, R_pel, pose, root, P, limbs.off)
+    _arms(J, prog, R_pel, R_s3, gait, times, jump, limbs)
+    # crop the pre-roll and move the start to the canonical pose
+    n_pre = root.n_pre
     J = J[n_pre:]
-    info = {"speed": speed[n_pre:], "yaw": psi[n_pre:] - psi[n_pre], "swings": swings, "n_pre": n_pre}
-    J = _to_start_frame(J, xz[n_pre], psi[n_pre])
+    info = {"speed": root.speed[n_pre:], "yaw": root.psi[n_pre:] - root.psi[n_pre], "swings": swings, "n_pre": n_pre}
+    J = _to_start_frame(J, root.xz[n_pre], root.psi[n_pre])
     return J.astype(np.float32), info
 
 
@@ -544,12 +642,8 @@ def _to_start_frame(J, xz0, psi0):
 
 
 def canonicalize(J):
-    """Use the project's canonicalisation when available (same convention as the features)."""
-    try:
-        from gmd_ros.motion import representation as rep  # noqa: WPS433
-        return np.asarray(rep.canonicalize_joints(J), dtype=np.float32)
-    except (ImportError, AttributeError):
-        return J
+    """The project's canonicalisation (the same convention as the features), float32."""
+    return np.asarray(rep.canonicalize_joints(J), dtype=np.float32)
 
 
 # ------------------------------------------------------------------------------- repertoire
@@ -579,19 +673,292 @@ def _speed_word(v):
     return "run"
 
 
-def _body_params(rng):
-    return {
-        "clear": rng.uniform(0.06, 0.11), "pitch_off": np.deg2rad(rng.uniform(45, 60)), "heel_rise": rng.uniform(0.4, 0.55),
-        "stance_w": rng.uniform(0.7, 1.0), "step_jitter": rng.uniform(0.0, 0.012),
-        "bob": rng.uniform(0.006, 0.011), "bob_run": rng.uniform(0.045, 0.06),
-        "sway": rng.uniform(0.012, 0.028), "knee_soft": rng.uniform(0.95, 0.97),
-        "crouch_run": rng.uniform(0.02, 0.05), "lean": rng.uniform(0.0, 3.0),
-        "twist": rng.uniform(3.0, 7.0), "roll": rng.uniform(2.0, 4.5),
-        "arm_swing": rng.uniform(19.0, 31.0), "elbow": rng.uniform(10.0, 25.0),
-        "abduct": rng.uniform(5.0, 12.0), "head_pitch": rng.uniform(-6.0, 6.0),
-        "smooth": rng.uniform(4.0, 7.0), "wave_hz": rng.uniform(1.2, 2.0),
-        "shift_period": rng.uniform(2.0, 4.0), "shift_phase": rng.uniform(0, 2 * np.pi),
-    }
+@dataclass
+class BodyParams:
+    """Body style of one motion (drawn by :func:`body_params`); angles in degrees unless named."""
+    clear: float  # swing-toe clearance scale (m)
+    pitch_off: float  # toe-off foot pitch (rad)
+    heel_rise: float  # share of a stance spent rolling over the toe before lift-off
+    stance_w: float  # foothold half-width as a share of the half hip width
+    step_jitter: float  # foothold noise (m, standard deviation)
+    bob: float  # walking pelvis bob amplitude (m)
+    bob_run: float  # running pelvis bob amplitude (m)
+    sway: float  # pelvis side sway (m)
+    knee_soft: float  # standing hip height as a share of the straight-leg height
+    crouch_run: float  # pelvis drop when running (m)
+    lean: float  # forward trunk lean
+    twist: float  # pelvis twist amplitude
+    roll: float  # pelvis roll amplitude
+    arm_swing: float  # arm swing amplitude
+    elbow: float  # elbow bend
+    abduct: float  # arm abduction
+    head_pitch: float
+    smooth: float  # Gaussian sigma (frames) of the program's controls (0: sharp, e.g. a jump)
+    wave_hz: float  # waving frequency (Hz)
+    shift_period: float  # weight-shift period while standing (s)
+    shift_phase: float  # (rad)
+    toe_fwd: float = 0.07  # toe ahead of the root's side offset in a foothold (m)
+    lower_win: int = 15  # frames a pelvis lowering for reach is spread over
+    torso_yaw: float = 0.0  # constant upper-trunk yaw (rad)
+
+
+def body_params(rng) -> BodyParams:
+    """A random body style (the draws in this order are part of the generated data set)."""
+    return BodyParams(
+        clear=rng.uniform(0.06, 0.11), pitch_off=np.deg2rad(rng.uniform(45, 60)), heel_rise=rng.uniform(0.4, 0.55),
+        stance_w=rng.uniform(0.7, 1.0), step_jitter=rng.uniform(0.0, 0.012),
+        bob=rng.uniform(0.006, 0.011), bob_run=rng.uniform(0.045, 0.06),
+        sway=rng.uniform(0.012, 0.028), knee_soft=rng.uniform(0.95, 0.97),
+        crouch_run=rng.uniform(0.02, 0.05), lean=rng.uniform(0.0, 3.0),
+        twist=rng.uniform(3.0, 7.0), roll=rng.uniform(2.0, 4.5),
+        arm_swing=rng.uniform(19.0, 31.0), elbow=rng.uniform(10.0, 25.0),
+        abduct=rng.uniform(5.0, 12.0), head_pitch=rng.uniform(-6.0, 6.0),
+        smooth=rng.uniform(4.0, 7.0), wave_hz=rng.uniform(1.2, 2.0),
+        shift_period=rng.uniform(2.0, 4.0), shift_phase=rng.uniform(0, 2 * np.pi),
+    )
+
+
+@dataclass
+class _Draw:
+    """The random source of one program: the generator, the turn side (+1 = left) and the body."""
+    rng: np.random.Generator
+    side: float
+    body: BodyParams
+
+    def U(self, lo, hi):
+        return self.rng.uniform(lo, hi)
+
+    def speed(self, cat):
+        return self.rng.uniform(*SPEEDS[cat])
+
+    def walk_cat(self):
+        return ["slow", "normal", "normal", "fast"][int(self.rng.integers(4))]
+
+    def walk_or_jog(self, p_walk):
+        return self.walk_cat() if self.rng.random() < p_walk else "jog"
+
+
+def _gait_word(cat):
+    return "walk" if cat != "jog" else "jog"
+
+
+# Each builder draws one action's segments and caption descriptors; it returns a Program without
+# body params (make_program adds them).
+def _walk(d: _Draw, action):
+    cat = d.walk_cat(); v = d.speed(cat); dur = d.U(3, 9)
+    drift = d.U(-0.08, 0.08)
+    return Program(action, [Segment(dur, v, 0, drift)], [("walk", {"speed": cat})])
+
+
+def _jog_run(d: _Draw, action):
+    v = d.speed(action); dur = d.U(2.5, 7)
+    return Program(action, [Segment(dur, v, 0, d.U(-0.06, 0.06))], [(action, {"speed": action})])
+
+
+def _walk_backward(d: _Draw, action):
+    v = d.speed("back"); dur = d.U(3, 8)
+    return Program(action, [Segment(dur, -v, 0, d.U(-0.05, 0.05))],
+                   [("backward", {"speed": "slow" if v < 0.7 else "normal"})])
+
+
+def _sidestep(d: _Draw, action):
+    v = d.speed("side"); dur = d.U(2.5, 6)
+    return Program(action, [Segment(dur, 0, d.side * v, 0)], [("sidestep", {"side": d.side})])
+
+
+def _turn_in_place(d: _Draw, action):
+    ang = float(d.rng.choice([np.pi / 2, np.pi / 2, np.pi, np.pi, 2 * np.pi, d.U(0.5, 2.8)]))
+    rate = d.U(1.2, 2.2)
+    pre = d.U(0.3, 1.0)
+    segs = [Segment(pre), Segment(ang / rate, 0, 0, d.side * rate), Segment(d.U(0.8, 2.0))]
+    return Program(action, segs, [("turn_place", {"side": d.side, "angle": ang})])
+
+
+def _arc_circle(d: _Draw, action):
+    cat = d.walk_or_jog(0.8)
+    v = d.speed(cat)
+    if action == "circle":
+        radius = d.U(1.2, 3.5) if cat != "jog" else d.U(2.5, 4.0)
+        rate = v / radius
+        dur = min(10.0, 2 * np.pi / rate * d.U(0.9, 1.1))
+    else:
+        rate = d.U(0.25, 0.9)
+        dur = d.U(3, 8)
+    return Program(action, [Segment(dur, v, 0, d.side * rate)], [(action, {"speed": cat, "side": d.side})])
+
+
+def _s_curve(d: _Draw, action):
+    side = d.side
+    cat = d.walk_cat(); v = d.speed(cat); rate = d.U(0.4, 0.9); dur = d.U(1.6, 3.0)
+    segs = [Segment(dur, v, 0, side * rate), Segment(dur, v, 0, -side * rate)]
+    if d.rng.random() < 0.4:
+        segs.append(Segment(dur, v, 0, side * rate))
+    return Program(action, segs, [("s_curve", {"speed": cat, "side": side})])
+
+
+def _zigzag(d: _Draw, action):
+    cat = d.walk_cat(); v = d.speed(cat); n = int(d.rng.integers(3, 6)); leg = d.U(1.0, 2.0)
+    turn = d.U(0.8, 1.4)
+    segs = []
+    sgn = d.side
+    for i in range(n):
+        segs.append(Segment(leg, v, 0, 0))
+        segs.append(Segment(0.5, v * 0.8, 0, sgn * turn / 0.5 * (1 if i == 0 else 2)))
+        sgn = -sgn
+    segs.append(Segment(leg, v, 0, 0))
+    d.body.smooth = 3.0
+    return Program(action, segs, [("zigzag", {"speed": cat})])
+
+
+def _start(d: _Draw, action):
+    cat = d.walk_or_jog(0.85); v = d.speed(cat)
+    segs = [Segment(d.U(0.8, 2.0)), Segment(d.U(2.5, 6.0), v, 0, d.U(-0.05, 0.05))]
+    return Program(action, segs, [("stand", {}), (_gait_word(cat), {"speed": cat})])
+
+
+def _stop(d: _Draw, action):
+    cat = d.walk_or_jog(0.85); v = d.speed(cat)
+    segs = [Segment(d.U(2.0, 5.0), v, 0, d.U(-0.05, 0.05)), Segment(d.U(1.2, 2.5))]
+    return Program(action, segs, [(_gait_word(cat), {"speed": cat}), ("stop", {})])
+
+
+def _stop_and_go(d: _Draw, action):
+    cat = d.walk_cat(); v = d.speed(cat)
+    segs = [Segment(d.U(1.5, 3.0), v), Segment(d.U(0.8, 1.8)), Segment(d.U(1.5, 3.0), d.speed(cat))]
+    return Program(action, segs, [("walk", {"speed": cat}), ("stop", {}), ("walk_again", {})])
+
+
+def _walk_turn(d: _Draw, action):
+    cat = d.walk_or_jog(0.85); v = d.speed(cat)
+    ang = d.U(0.5, np.pi)
+    rate = d.U(0.8, 1.6)
+    segs = [Segment(d.U(1.5, 3.5), v), Segment(ang / rate, v * d.U(0.6, 0.9), 0, d.side * rate),
+            Segment(d.U(1.0, 3.0), v)]
+    return Program(action, segs, [(_gait_word(cat), {"speed": cat}), ("turn", {"side": d.side, "angle": ang})])
+
+
+def _run_turn(d: _Draw, action):
+    v = d.speed("run" if d.rng.random() < 0.5 else "jog")
+    cat = _speed_word(v)
+    ang = d.U(0.6, 2.0); rate = d.U(0.6, 1.1)
+    segs = [Segment(d.U(1.2, 2.5), v), Segment(ang / rate, v * 0.85, 0, d.side * rate), Segment(d.U(0.8, 2.0), v)]
+    return Program(action, segs, [(cat, {"speed": cat}), ("turn", {"side": d.side, "angle": ang})])
+
+
+def _goto(d: _Draw, action):
+    """Turn toward an arbitrary direction (in place or on the way), then walk there (<= 10 m)."""
+    cat = d.walk_cat(); v = d.speed(cat)
+    ang = d.U(-np.pi, np.pi)
+    side = 1.0 if ang > 0 else -1.0
+    a = abs(ang)
+    if d.rng.random() < 0.5 and a > 0.6:
+        rate = d.U(1.3, 2.2)
+        segs = [Segment(d.U(0.2, 0.8)), Segment(a / rate, 0, 0, side * rate)]
+        dist = d.U(1.5, 8.5)
+        segs.append(Segment(dist / v, v))
+        if d.rng.random() < 0.4:
+            segs.append(Segment(d.U(0.8, 1.5)))
+        desc = [("turn_place", {"side": side, "angle": a}), ("walk", {"speed": cat})]
+        if len(segs) == 4:
+            desc.append(("stop", {}))
+        return Program(action, segs, desc)
+    rate = d.U(0.6, 1.4)
+    dist = d.U(1.5, 8.0)
+    segs = [Segment(d.U(0.3, 1.0), v * 0.8), Segment(a / rate, v * d.U(0.6, 0.9), 0, side * rate),
+            Segment(dist / v, v)]
+    return Program(action, segs, [("walk", {"speed": cat}), ("turn", {"side": side, "angle": a})])
+
+
+def _walk_style(d: _Draw, action):
+    style = ["wave_r", "wave_l", "arms_up", "hands_hips", "arms_out"][int(d.rng.integers(5))]
+    cat = ["slow", "normal", "normal"][int(d.rng.integers(3))]
+    v = d.speed(cat)
+    dur = d.U(3, 7)
+    if d.rng.random() < 0.2:
+        cat = "none"
+        segs = [Segment(dur)]
+    else:
+        segs = [Segment(dur, v, 0, d.U(-0.3, 0.3))]
+    return Program(action, segs, [("style", {"style": style, "speed": cat})], style=style)
+
+
+def _jump_pelvis_dy(t, t_c, t0, t1, depth, h):
+    """Pelvis height change of a standing jump: crouch, flight parabola, landing dip (m)."""
+    y = np.zeros_like(t)
+    m = (t >= t_c) & (t < t0)
+    u = (t[m] - t_c) / (t0 - t_c)
+    y[m] = -depth * np.sin(np.pi * np.clip(u / 0.75, 0, 1) * 0.5) ** 2 * (u < 0.75) + \
+        (u >= 0.75) * (-depth + depth * 1.2 * ((u - 0.75) / 0.25) ** 2)
+    m = (t >= t0) & (t < t1)
+    u = (t[m] - t0) / (t1 - t0)
+    y[m] = 0.2 * depth + h * 4 * u * (1 - u)
+    m = (t >= t1) & (t < t1 + 0.9)
+    u = (t[m] - t1) / 0.9
+    y[m] = -depth * 0.8 * np.sin(np.pi * u) * (1 - u) * 2.0 + 0.2 * depth * (1 - u) ** 8
+    return _smooth(y, 1.0)
+
+
+def _jump_lean(t, t_c, t1):
+    """Extra forward lean (rad) from the crouch to after the landing."""
+    y = np.zeros_like(t)
+    m = (t >= t_c) & (t < t1 + 0.8)
+    u = (t[m] - t_c) / (t1 + 0.8 - t_c)
+    y[m] = np.deg2rad(25) * np.sin(np.pi * u)
+    return y
+
+
+def _jump_arms(t, t_c, t0, t1):
+    """Arm swing (rad): back in the crouch, thrown forward at take-off, settling after."""
+    y = np.zeros_like(t)
+    m = (t >= t_c) & (t < t0)
+    u = (t[m] - t_c) / (t0 - t_c)
+    y[m] = -np.deg2rad(45) * np.sin(np.pi * 0.5 * u / 0.8) * (u < 0.8) + (u >= 0.8) * np.deg2rad(-45 + 600 * (u - 0.8))
+    m = (t >= t0) & (t < t1 + 0.6)
+    u = (t[m] - t0) / (t1 + 0.6 - t0)
+    y[m] = np.deg2rad(75) * (1 - u) ** 2
+    return _smooth(y, 1.0)
+
+
+def _jump(d: _Draw, action):
+    dist = d.U(0.4, 1.3)
+    t_c = d.U(0.8, 1.6)  # crouch start
+    t0 = t_c + d.U(0.35, 0.55)  # take-off
+    tf = d.U(0.3, 0.45)
+    t1 = t0 + tf
+    depth = d.U(0.12, 0.22)
+    h = 9.81 * tf * tf / 8.0 + 0.05
+    total = t1 + d.U(1.2, 2.5)
+    jump = {"takeoff": t0, "land": t1,
+            "pelvis_dy": functools.partial(_jump_pelvis_dy, t_c=t_c, t0=t0, t1=t1, depth=depth, h=h),
+            "lean": functools.partial(_jump_lean, t_c=t_c, t1=t1),
+            "arms": functools.partial(_jump_arms, t_c=t_c, t0=t0, t1=t1)}
+    segs = [Segment(t0), Segment(tf, dist / tf), Segment(total - t1)]
+    d.body.smooth = 0.0
+    return Program(action, segs, [("jump", {"dist": dist})], jump=jump)
+
+
+def _stand(d: _Draw, action):
+    segs = [Segment(d.U(2.5, 7))]
+    return Program(action, segs, [("stand_shift", {})], stand_sway=d.U(0.02, 0.05))
+
+
+PROGRAM_BUILDERS = {
+    "walk": _walk, "jog": _jog_run, "run": _jog_run, "walk_backward": _walk_backward, "sidestep": _sidestep,
+    "turn_in_place": _turn_in_place, "arc": _arc_circle, "circle": _arc_circle, "s_curve": _s_curve,
+    "zigzag": _zigzag, "start": _start, "stop": _stop, "stop_and_go": _stop_and_go, "walk_turn": _walk_turn,
+    "goto": _goto, "walk_style": _walk_style, "jump": _jump, "stand": _stand, "run_turn": _run_turn,
+}
+
+
+def _fit_length(segs) -> None:
+    """Scale the segments to at most 10 s in all, or extend the last one to just over 2 s."""
+    total = sum(s.dur for s in segs)
+    if total > 10.0:
+        k = 10.0 / total
+        for s in segs:
+            s.dur *= k
+    elif total < 2.0:
+        segs.append(Segment(2.0 - total + 0.1, segs[-1].fwd, segs[-1].lat, segs[-1].yaw_rate))
 
 
 def make_program(rng, action: str | None = None) -> Program:
@@ -600,196 +967,14 @@ def make_program(rng, action: str | None = None) -> Program:
         names = list(ACTION_WEIGHTS)
         w = np.array([ACTION_WEIGHTS[n] for n in names], float)
         action = names[int(rng.choice(len(names), p=w / w.sum()))]
-    P = _body_params(rng)
-    U = rng.uniform
-    side = 1.0 if rng.random() < 0.5 else -1.0  # +1 = left
-    segs, desc = [], []
-    style = "none"
-    jump = None
-    stand_sway = 0.0
-
-    def spd(cat):
-        return U(*SPEEDS[cat])
-
-    def wcat():
-        return ["slow", "normal", "normal", "fast"][int(rng.integers(4))]
-
-    if action == "walk":
-        cat = wcat(); v = spd(cat); d = U(3, 9)
-        drift = U(-0.08, 0.08)
-        segs = [Segment(d, v, 0, drift)]
-        desc = [("walk", {"speed": cat})]
-    elif action in ("jog", "run"):
-        v = spd(action); d = U(2.5, 7)
-        segs = [Segment(d, v, 0, U(-0.06, 0.06))]
-        desc = [(action, {"speed": action})]
-    elif action == "walk_backward":
-        v = spd("back"); d = U(3, 8)
-        segs = [Segment(d, -v, 0, U(-0.05, 0.05))]
-        desc = [("backward", {"speed": "slow" if v < 0.7 else "normal"})]
-    elif action == "sidestep":
-        v = spd("side"); d = U(2.5, 6)
-        segs = [Segment(d, 0, side * v, 0)]
-        desc = [("sidestep", {"side": side})]
-    elif action == "turn_in_place":
-        ang = float(rng.choice([np.pi / 2, np.pi / 2, np.pi, np.pi, 2 * np.pi, U(0.5, 2.8)]))
-        rate = U(1.2, 2.2)
-        d = ang / rate
-        pre = U(0.3, 1.0)
-        segs = [Segment(pre), Segment(d, 0, 0, side * rate), Segment(U(0.8, 2.0))]
-        desc = [("turn_place", {"side": side, "angle": ang})]
-    elif action in ("arc", "circle"):
-        cat = wcat() if rng.random() < 0.8 else "jog"
-        v = spd(cat)
-        if action == "circle":
-            radius = U(1.2, 3.5) if cat != "jog" else U(2.5, 4.0)
-            rate = v / radius
-            d = min(10.0, 2 * np.pi / rate * U(0.9, 1.1))
-        else:
-            rate = U(0.25, 0.9)
-            d = U(3, 8)
-        segs = [Segment(d, v, 0, side * rate)]
-        desc = [(action, {"speed": cat, "side": side})]
-    elif action == "s_curve":
-        cat = wcat(); v = spd(cat); rate = U(0.4, 0.9); d = U(1.6, 3.0)
-        segs = [Segment(d, v, 0, side * rate), Segment(d, v, 0, -side * rate)]
-        if rng.random() < 0.4:
-            segs.append(Segment(d, v, 0, side * rate))
-        desc = [("s_curve", {"speed": cat, "side": side})]
-    elif action == "zigzag":
-        cat = wcat(); v = spd(cat); n = int(rng.integers(3, 6)); leg = U(1.0, 2.0)
-        turn = U(0.8, 1.4)
-        segs = []
-        sgn = side
-        for i in range(n):
-            segs.append(Segment(leg, v, 0, 0))
-            segs.append(Segment(0.5, v * 0.8, 0, sgn * turn / 0.5 * (1 if i == 0 else 2)))
-            sgn = -sgn
-        segs.append(Segment(leg, v, 0, 0))
-        P["smooth"] = 3.0
-        desc = [("zigzag", {"speed": cat})]
-    elif action == "start":
-        cat = wcat() if rng.random() < 0.85 else "jog"; v = spd(cat)
-        segs = [Segment(U(0.8, 2.0)), Segment(U(2.5, 6.0), v, 0, U(-0.05, 0.05))]
-        desc = [("stand", {}), ("walk" if cat != "jog" else "jog", {"speed": cat})]
-    elif action == "stop":
-        cat = wcat() if rng.random() < 0.85 else "jog"; v = spd(cat)
-        segs = [Segment(U(2.0, 5.0), v, 0, U(-0.05, 0.05)), Segment(U(1.2, 2.5))]
-        desc = [("walk" if cat != "jog" else "jog", {"speed": cat}), ("stop", {})]
-    elif action == "stop_and_go":
-        cat = wcat(); v = spd(cat)
-        segs = [Segment(U(1.5, 3.0), v), Segment(U(0.8, 1.8)), Segment(U(1.5, 3.0), spd(cat))]
-        desc = [("walk", {"speed": cat}), ("stop", {}), ("walk_again", {})]
-    elif action == "walk_turn":
-        cat = wcat() if rng.random() < 0.85 else "jog"; v = spd(cat)
-        ang = U(0.5, np.pi)
-        rate = U(0.8, 1.6)
-        segs = [Segment(U(1.5, 3.5), v), Segment(ang / rate, v * U(0.6, 0.9), 0, side * rate),
-                Segment(U(1.0, 3.0), v)]
-        desc = [("walk" if cat != "jog" else "jog", {"speed": cat}), ("turn", {"side": side, "angle": ang})]
-    elif action == "run_turn":
-        v = spd("run" if rng.random() < 0.5 else "jog")
-        cat = _speed_word(v)
-        ang = U(0.6, 2.0); rate = U(0.6, 1.1)
-        segs = [Segment(U(1.2, 2.5), v), Segment(ang / rate, v * 0.85, 0, side * rate), Segment(U(0.8, 2.0), v)]
-        desc = [(cat, {"speed": cat}), ("turn", {"side": side, "angle": ang})]
-    elif action == "goto":
-        # turn toward an arbitrary direction (in place or on the way), then walk there (<= 10 m)
-        cat = wcat(); v = spd(cat)
-        ang = U(-np.pi, np.pi)
-        side = 1.0 if ang > 0 else -1.0
-        a = abs(ang)
-        if rng.random() < 0.5 and a > 0.6:
-            rate = U(1.3, 2.2)
-            segs = [Segment(U(0.2, 0.8)), Segment(a / rate, 0, 0, side * rate)]
-            dist = U(1.5, 8.5)
-            segs.append(Segment(dist / v, v))
-            if rng.random() < 0.4:
-                segs.append(Segment(U(0.8, 1.5)))
-            desc = [("turn_place", {"side": side, "angle": a}), ("walk", {"speed": cat})]
-            if len(segs) == 4:
-                desc.append(("stop", {}))
-        else:
-            rate = U(0.6, 1.4)
-            dist = U(1.5, 8.0)
-            segs = [Segment(U(0.3, 1.0), v * 0.8), Segment(a / rate, v * U(0.6, 0.9), 0, side * rate),
-                    Segment(dist / v, v)]
-            desc = [("walk", {"speed": cat}), ("turn", {"side": side, "angle": a})]
-    elif action == "walk_style":
-        style = ["wave_r", "wave_l", "arms_up", "hands_hips", "arms_out"][int(rng.integers(5))]
-        cat = ["slow", "normal", "normal"][int(rng.integers(3))]
-        v = spd(cat)
-        d = U(3, 7)
-        if rng.random() < 0.2:
-            v, cat = 0.0, "none"
-            segs = [Segment(d)]
-        else:
-            segs = [Segment(d, v, 0, U(-0.3, 0.3))]
-        desc = [("style", {"style": style, "speed": cat})]
-    elif action == "jump":
-        dist = U(0.4, 1.3)
-        t_c = U(0.8, 1.6)  # crouch start
-        t0 = t_c + U(0.35, 0.55)  # take-off
-        tf = U(0.3, 0.45)
-        t1 = t0 + tf
-        depth = U(0.12, 0.22)
-        h = 9.81 * tf * tf / 8.0 + 0.05
-        total = t1 + U(1.2, 2.5)
-
-        def pelvis_dy(t, t_c=t_c, t0=t0, t1=t1, depth=depth, h=h):
-            y = np.zeros_like(t)
-            m = (t >= t_c) & (t < t0)
-            u = (t[m] - t_c) / (t0 - t_c)
-            y[m] = -depth * np.sin(np.pi * np.clip(u / 0.75, 0, 1) * 0.5) ** 2 * (u < 0.75) + \
-                (u >= 0.75) * (-depth + depth * 1.2 * ((u - 0.75) / 0.25) ** 2)
-            m = (t >= t0) & (t < t1)
-            u = (t[m] - t0) / (t1 - t0)
-            y[m] = 0.2 * depth + h * 4 * u * (1 - u)
-            m = (t >= t1) & (t < t1 + 0.9)
-            u = (t[m] - t1) / 0.9
-            y[m] = -depth * 0.8 * np.sin(np.pi * u) * (1 - u) * 2.0 + 0.2 * depth * (1 - u) ** 8
-            return _smooth(y, 1.0)
-
-        def lean(t, t_c=t_c, t0=t0, t1=t1):
-            y = np.zeros_like(t)
-            m = (t >= t_c) & (t < t1 + 0.8)
-            u = (t[m] - t_c) / (t1 + 0.8 - t_c)
-            y[m] = np.deg2rad(25) * np.sin(np.pi * u)
-            return y
-
-        def arms(t, t_c=t_c, t0=t0, t1=t1):
-            y = np.zeros_like(t)
-            m = (t >= t_c) & (t < t0)
-            u = (t[m] - t_c) / (t0 - t_c)
-            y[m] = -np.deg2rad(45) * np.sin(np.pi * 0.5 * u / 0.8) * (u < 0.8) + (u >= 0.8) * np.deg2rad(-45 + 600 * (u - 0.8))
-            m = (t >= t0) & (t < t1 + 0.6)
-            u = (t[m] - t0) / (t1 + 0.6 - t0)
-            y[m] = np.deg2rad(75) * (1 - u) ** 2
-            return _smooth(y, 1.0)
-
-        jump = {"takeoff": t0, "land": t1, "pelvis_dy": pelvis_dy, "lean": lean, "arms": arms}
-        vj = dist / tf
-        segs = [Segment(t0), Segment(tf, vj), Segment(total - t1)]
-        P["smooth"] = 0.0
-        desc = [("jump", {"dist": dist})]
-    elif action == "stand":
-        d = U(2.5, 7)
-        segs = [Segment(d)]
-        stand_sway = U(0.02, 0.05)
-        desc = [("stand_shift", {})]
-    else:
+    if action not in PROGRAM_BUILDERS:
         raise ValueError(f"unknown action {action!r}")
-
-    # clip total length to 2..10 s
-    total = sum(s.dur for s in segs)
-    if total > 10.0:
-        k = 10.0 / total
-        for s in segs:
-            s.dur *= k
-    elif total < 2.0:
-        segs.append(Segment(2.0 - total + 0.1, segs[-1].fwd, segs[-1].lat, segs[-1].yaw_rate))
-    return Program(action=action, segments=segs, desc=desc, style=style, jump=jump,
-                   stand_sway=stand_sway, params=P)
+    body = body_params(rng)
+    side = 1.0 if rng.random() < 0.5 else -1.0  # +1 = left
+    prog = PROGRAM_BUILDERS[action](_Draw(rng, side, body), action)
+    _fit_length(prog.segments)
+    prog.params = body
+    return prog
 
 
 # ---------------------------------------------------------------------------------- one motion
@@ -822,7 +1007,6 @@ def generate_motion(seed: int, index: int, offsets=None, action: str | None = No
 
 # ------------------------------------------------------------------------------------- writer
 def _features(joints):
-    from gmd_ros.motion import representation as rep
     return np.asarray(rep.joints_to_features(joints, absolute=True), dtype=np.float32)
 
 
@@ -853,7 +1037,6 @@ def split_names(names, seed, frac=(0.85, 0.05, 0.10)):
 def write_dataset(out: str, num: int, seed: int = 0, workers: int = 2, progress: bool = True,
                   stats_max: int = 4000) -> dict:
     """Generate ``num`` motions into the HumanML3D layout at ``out``; returns summary stats."""
-    from gmd_ros.motion import representation as rep
     for d in ("new_joints", "new_joint_vecs", "texts"):
         os.makedirs(os.path.join(out, d), exist_ok=True)
     jobs = [(seed, i, out, False) for i in range(num)]
