@@ -72,6 +72,7 @@ from .maps import OccupancyGrid, SignedDistanceField, load_map
 from .motion import metrics as M
 from .motion.representation import features_to_joints, heading_to_yaw, root_from_features
 from .planner import Planner, PlannerSettings, load_settings
+from .resources import data_file
 from .types import FPS, Keyframe, MotionRequest, Pose2D, Status
 
 __all__ = [
@@ -81,13 +82,23 @@ __all__ = [
     "motion_direction_stats", "ABLATIONS", "main",
 ]
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_MAP = os.path.join(ROOT, "maps", "tb3_sandbox.yaml")
 HORIZON = 120          # frames: the published keyframe evaluation uses the first 6 s
 NUM_KEYFRAMES = 5
 THRESHOLDS = (0.2, 0.5)
 RUN, SLOW, BACK = "a person runs forward", "a person walks forward slowly", "a person walks backwards"
 MOVING_SPEED = 0.2     # m/s: frames slower than this do not count for the direction share
+
+
+def default_map() -> str:
+    """``maps/tb3_sandbox.yaml`` of the checkout, or of the ament install (``share/gmd_ros/maps``)."""
+    return data_file("maps", "tb3_sandbox.yaml")
+
+
+def __getattr__(name: str):
+    # DEFAULT_MAP is found when first read (a missing map is an error there, not at import)
+    if name == "DEFAULT_MAP":
+        return default_map()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # ============================================================================ models
@@ -143,6 +154,18 @@ def load_model_file(path: str, data_root: Optional[str] = None):
     return m, _model_steps(m)
 
 
+def _tiny_planner(settings: PlannerSettings) -> Planner:
+    """A planner over tiny random models.  They live in the checkout's test/tiny_models.py, so this
+    works from a checkout only."""
+    test_dir = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "test")
+    if not os.path.isfile(os.path.join(test_dir, "tiny_models.py")):
+        raise FileNotFoundError(f"--tiny needs the checkout's test/tiny_models.py (not found in {test_dir})")
+    if test_dir not in sys.path:
+        sys.path.insert(0, test_dir)
+    from tiny_models import tiny_motion_model, tiny_trajectory_model
+    return Planner(tiny_trajectory_model(), tiny_motion_model(), settings)
+
+
 def load_planner(models: Optional[str] = None, runs: Optional[str] = None, tiny: bool = False,
                  settings: Optional[PlannerSettings] = None, data_root: Optional[str] = None,
                  export: Optional[str] = None, trajectory: Optional[str] = None, motion: Optional[str] = None):
@@ -152,9 +175,7 @@ def load_planner(models: Optional[str] = None, runs: Optional[str] = None, tiny:
     ``last.pt``) and take precedence over ``models`` / ``runs`` for that model."""
     s = settings or PlannerSettings()
     if tiny:
-        sys.path.insert(0, os.path.join(ROOT, "test"))
-        from tiny_models import tiny_motion_model, tiny_trajectory_model
-        return Planner(tiny_trajectory_model(), tiny_motion_model(), s), {"models": "tiny random (smoke test)"}
+        return _tiny_planner(s), {"models": "tiny random (smoke test)"}
     if runs or trajectory or motion:
         d = models or os.environ.get("GMD_ROS_MODELS") or s.model_dir
         tp = trajectory or (os.path.join(runs, "trajectory", "last.pt") if runs
@@ -446,9 +467,11 @@ def evaluate_pairs(planner: Planner, sdf, pairs, candidates: int, duration: floa
                 rows=rows)
 
 
-def map_eval(planner: Planner, maps: Sequence[str] = (DEFAULT_MAP,), procedural: int = 2, pairs: int = 100,
+def map_eval(planner: Planner, maps: Optional[Sequence[str]] = None, procedural: int = 2, pairs: int = 100,
              candidates: int = 4, duration: float = 6.0, seed: int = 0, printer=print) -> dict:
-    """Collisions and goal reach on map files and ``procedural`` procedural maps (one rng for all)."""
+    """Collisions and goal reach on map files (default: :func:`default_map`) and ``procedural``
+    procedural maps (one rng for all)."""
+    maps = [default_map()] if maps is None else maps
     worlds = [(os.path.basename(m), load_map(m)) for m in maps]
     worlds += [(f"procedural-{k}", procedural_map(seed + k)) for k in range(procedural)]
     rng = np.random.default_rng(seed)
@@ -612,7 +635,7 @@ def _jsonable(o):
 
 
 # ============================================================================ CLI
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m gmd_ros.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--models", help="folder with trajectory.safetensors and motion.safetensors (default: models/)")
     ap.add_argument("--runs", help="evaluate the EMA of DIR/trajectory/last.pt and DIR/motion/last.pt instead")
@@ -638,25 +661,129 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, help="torch CPU threads (1 is faster on a busy machine)")
     ap.add_argument("--json", help="write every number (and per-sample rows) here")
-    a = ap.parse_args(argv)
+    return ap
+
+
+@dataclass(frozen=True)
+class RunSizes:
+    """How much each report runs (the full defaults, or ``--quick``'s, unless given)."""
+    num: int
+    div_inputs: int
+    div_repeats: int
+    text_samples: int
+    procedural: int
+    pairs: int
+    ablation_num: int
+
+    @classmethod
+    def from_args(cls, a) -> "RunSizes":
+        def size(v, full, quick):
+            return v if v is not None else (quick if a.quick else full)
+        return cls(num=size(a.num, 60, 8), div_inputs=size(a.diversity_inputs, 10, 2),
+                   div_repeats=1 if a.quick and a.diversity_repeats == 3 else a.diversity_repeats,
+                   text_samples=size(a.text_samples, 20, 3), procedural=size(a.procedural, 2, 1),
+                   pairs=size(a.pairs, 20, 3), ablation_num=size(a.ablation_num, 20, 3))
+
+
+def _keyframe_table_rows(rows, kf_summary, kf_sampled, in_time, retimed, gt) -> tuple:
+    """``(table rows, per-action rows)`` of the keyframe report."""
+    table_rows = [("ground truth (held-out motions)", dict(gt, avg_err=0.0, traj_err_20=0.0, traj_err_50=0.0,
+                                                           loc_err_20=0.0, loc_err_50=0.0)),
+                  ("GMD planner, all requests", kf_summary),
+                  ("  the same, keyframe_snap off (the sampler's own keyframe error)", kf_sampled or {}),
+                  ("  planned at the requested timing", in_time),
+                  ("  retimed by the planner (keyframes too fast)", retimed)]
+    by_action = {}
+    for r in rows:
+        by_action.setdefault(r["action"] or "?", []).append(r)
+    action_rows = [(f"  action {k}", summarize_keyframes(v)) for k, v in sorted(by_action.items())]
+    return table_rows, action_rows
+
+
+def keyframe_report(planner: Planner, a, sz: RunSizes, report: dict) -> tuple:
+    """The keyframe task on the held-out motions: printed tables, ``report["keyframes"]``; returns
+    ``(cases, summary, summary with keyframe_snap off or None)``."""
+    t0 = time.perf_counter()
+    settings = planner.settings
+    cases = make_keyframe_cases(a.data, a.split, sz.num, a.seed)
+    rows = run_keyframe_task(planner, cases, a.seed)
+    kf_summary = summarize_keyframes(rows)
+    div = keyframe_diversity(planner, cases[:sz.div_inputs], rows[:sz.div_inputs], sz.div_repeats, a.seed)
+    kf_summary.update(diversity=div["diversity"], diversity_inputs=div["inputs"],
+                      diversity_samples_per_input=div["samples_per_input"])
+    kf_sampled = None
+    if settings.keyframe_snap:  # the same requests without the snap: what the sampler reached
+        p_raw = Planner(planner.traj_model, planner.motion_model, replace(settings, keyframe_snap=False))
+        kf_sampled = summarize_keyframes(run_keyframe_task(p_raw, cases, a.seed))
+    in_time = summarize_keyframes([r for r in rows if r["planned"] and not r["retimed"]])
+    retimed = summarize_keyframes([r for r in rows if r["planned"] and r["retimed"]])
+    gt = ground_truth_row(cases)
+    table_rows, action_rows = _keyframe_table_rows(rows, kf_summary, kf_sampled, in_time, retimed, gt)
+    kf_time = time.perf_counter() - t0
+    print(f"\n## Keyframe task ({len(cases)} held-out motions of {a.data}/{a.split}.txt, "
+          f"{NUM_KEYFRAMES} keyframes in the first {HORIZON} frames; diversity over {div['inputs']} inputs "
+          f"x {div['samples_per_input']} seeds; {kf_time:.0f} s)\n")
+    print(keyframe_table(table_rows))
+    print("\nper action (all requests):\n")
+    print(keyframe_table(action_rows))
+    report["keyframes"] = dict(summary=kf_summary, sampled=kf_sampled, in_time=in_time, retimed=retimed,
+                               ground_truth=gt, by_action={k: s for k, s in action_rows}, seconds=kf_time,
+                               rows=[{k: v for k, v in r.items() if k != "xy"} for r in rows])
+    return cases, kf_summary, kf_sampled
+
+
+def ablation_report(planner: Planner, cases, a, sz: RunSizes, report: dict) -> None:
+    """Table 3's switches on the first ``ablation_num`` cases, each with ``keyframe_snap`` off."""
+    t0 = time.perf_counter()
+    ab_cases = cases[:sz.ablation_num]
+    n_div = min(sz.div_inputs, 5)
+    ab_rows = []
+    for label, ov in ABLATIONS:
+        s2 = replace(planner.settings, **{"keyframe_snap": False, **ov})  # Table 3 measures the sampler
+        p2 = Planner(planner.traj_model, planner.motion_model, s2)
+        rr = run_keyframe_task(p2, ab_cases, a.seed)
+        summ = summarize_keyframes(rr)
+        summ["diversity"] = keyframe_diversity(p2, ab_cases[:n_div], rr[:n_div], 1, a.seed)["diversity"]
+        ab_rows.append((label, summ))
+    print(f"\n## Table 3 ablations (keyframe_snap off in every row; {len(ab_cases)} samples per row, diversity over "
+          f"{min(n_div, len(ab_cases))} inputs x 2 seeds; {time.perf_counter() - t0:.0f} s)\n")
+    print(keyframe_table(ab_rows))
+    report["ablations"] = {k: s for k, s in ab_rows}
+
+
+def map_report(planner: Planner, a, sz: RunSizes, report: dict) -> dict:
+    """Collisions and goal reach on the maps (``--map`` or the default map) and procedural maps."""
+    t0 = time.perf_counter()
+    maps = a.map if a.map is not None else [default_map()]
+    print(f"\n## Maps ({sz.pairs} random free start/goal pairs per map, 1-4 m apart, random yaws, "
+          f"6 s, {a.candidates} candidates, text 'a person walks')\n")
+    maps_res = map_eval(planner, maps, sz.procedural, sz.pairs, a.candidates, 6.0, a.seed, printer=None)
+    print(map_table(maps_res))
+    print(f"\n({time.perf_counter() - t0:.0f} s)")
+    report["maps"] = maps_res
+    return maps_res
+
+
+def text_report(planner: Planner, a, sz: RunSizes, report: dict) -> dict:
+    """Text steering: speed and direction of text-only plans."""
+    t0 = time.perf_counter()
+    text_res = text_steering(planner, samples=sz.text_samples, seed=a.seed)
+    print(f"\n## Text steering ({sz.text_samples} text-only samples per prompt, 6 s, no goal; "
+          f"moving = root speed > {MOVING_SPEED} m/s; {time.perf_counter() - t0:.0f} s)\n")
+    print(text_table(text_res))
+    report["text"] = text_res
+    return text_res
+
+
+def main(argv=None) -> int:
+    a = _parser().parse_args(argv)
     try:
         sys.stdout.reconfigure(line_buffering=True)
     except (AttributeError, ValueError):
         pass
     if a.threads:
         torch.set_num_threads(a.threads)
-
-    def size(v, full, quick):
-        return v if v is not None else (quick if a.quick else full)
-
-    num = size(a.num, 60, 8)
-    div_inputs = size(a.diversity_inputs, 10, 2)
-    text_n = size(a.text_samples, 20, 3)
-    procedural = size(a.procedural, 2, 1)
-    pairs = size(a.pairs, 20, 3)
-    abl_n = size(a.ablation_num, 20, 3)
-    div_rep = 1 if a.quick and a.diversity_repeats == 3 else a.diversity_repeats
-
+    sz = RunSizes.from_args(a)
     settings = load_settings(a.config) if a.config else PlannerSettings()
     t_all = time.perf_counter()
     planner, desc = load_planner(a.models, a.runs, a.tiny, settings, a.data, a.export, a.trajectory, a.motion)
@@ -666,77 +793,14 @@ def main(argv=None) -> int:
     report = {"command": "python -m gmd_ros.evaluate " + " ".join(argv if argv is not None else sys.argv[1:]),
               "models": desc, "settings": {k: v for k, v in vars(settings).items()}, "data": a.data}
     kf_summary, text_res, maps_res, kf_sampled = {}, None, None, None
-
     if "keyframes" not in a.skip:
-        t0 = time.perf_counter()
-        cases = make_keyframe_cases(a.data, a.split, num, a.seed)
-        rows = run_keyframe_task(planner, cases, a.seed)
-        kf_summary = summarize_keyframes(rows)
-        div = keyframe_diversity(planner, cases[:div_inputs], rows[:div_inputs], div_rep, a.seed)
-        kf_summary.update(diversity=div["diversity"], diversity_inputs=div["inputs"],
-                          diversity_samples_per_input=div["samples_per_input"])
-        kf_sampled = None
-        if settings.keyframe_snap:  # the same requests without the snap: what the sampler reached
-            p_raw = Planner(planner.traj_model, planner.motion_model, replace(settings, keyframe_snap=False))
-            kf_sampled = summarize_keyframes(run_keyframe_task(p_raw, cases, a.seed))
-        in_time = summarize_keyframes([r for r in rows if r["planned"] and not r["retimed"]])
-        retimed = summarize_keyframes([r for r in rows if r["planned"] and r["retimed"]])
-        gt = ground_truth_row(cases)
-        table_rows = [("ground truth (held-out motions)", dict(gt, avg_err=0.0, traj_err_20=0.0, traj_err_50=0.0,
-                                                               loc_err_20=0.0, loc_err_50=0.0)),
-                      ("GMD planner, all requests", kf_summary),
-                      ("  the same, keyframe_snap off (the sampler's own keyframe error)", kf_sampled or {}),
-                      ("  planned at the requested timing", in_time),
-                      ("  retimed by the planner (keyframes too fast)", retimed)]
-        by_action = {}
-        for r in rows:
-            by_action.setdefault(r["action"] or "?", []).append(r)
-        action_rows = [(f"  action {k}", summarize_keyframes(v)) for k, v in sorted(by_action.items())]
-        kf_time = time.perf_counter() - t0
-        print(f"\n## Keyframe task ({len(cases)} held-out motions of {a.data}/{a.split}.txt, "
-              f"{NUM_KEYFRAMES} keyframes in the first {HORIZON} frames; diversity over {div['inputs']} inputs "
-              f"x {div['samples_per_input']} seeds; {kf_time:.0f} s)\n")
-        print(keyframe_table(table_rows))
-        print("\nper action (all requests):\n")
-        print(keyframe_table(action_rows))
-        report["keyframes"] = dict(summary=kf_summary, sampled=kf_sampled, in_time=in_time, retimed=retimed, ground_truth=gt,
-                                   by_action={k: s for k, s in action_rows}, seconds=kf_time,
-                                   rows=[{k: v for k, v in r.items() if k != "xy"} for r in rows])
+        cases, kf_summary, kf_sampled = keyframe_report(planner, a, sz, report)
         if a.ablations:
-            t0 = time.perf_counter()
-            ab_cases = cases[:abl_n]
-            ab_rows = []
-            for label, ov in ABLATIONS:
-                s2 = replace(settings, **{"keyframe_snap": False, **ov})  # Table 3 measures the sampler
-                p2 = Planner(planner.traj_model, planner.motion_model, s2)
-                rr = run_keyframe_task(p2, ab_cases, a.seed)
-                summ = summarize_keyframes(rr)
-                dv = keyframe_diversity(p2, ab_cases[:min(div_inputs, 5)], rr[:min(div_inputs, 5)], 1, a.seed)
-                summ["diversity"] = dv["diversity"]
-                ab_rows.append((label, summ))
-            print(f"\n## Table 3 ablations (keyframe_snap off in every row; {len(ab_cases)} samples per row, diversity over "
-                  f"{min(div_inputs, 5, len(ab_cases))} inputs x 2 seeds; {time.perf_counter() - t0:.0f} s)\n")
-            print(keyframe_table(ab_rows))
-            report["ablations"] = {k: s for k, s in ab_rows}
-
+            ablation_report(planner, cases, a, sz, report)
     if "maps" not in a.skip:
-        t0 = time.perf_counter()
-        maps = a.map if a.map is not None else [DEFAULT_MAP]
-        print(f"\n## Maps ({pairs} random free start/goal pairs per map, 1-4 m apart, random yaws, "
-              f"6 s, {a.candidates} candidates, text 'a person walks')\n")
-        maps_res = map_eval(planner, maps, procedural, pairs, a.candidates, 6.0, a.seed, printer=None)
-        print(map_table(maps_res))
-        print(f"\n({time.perf_counter() - t0:.0f} s)")
-        report["maps"] = maps_res
-
+        maps_res = map_report(planner, a, sz, report)
     if "text" not in a.skip:
-        t0 = time.perf_counter()
-        text_res = text_steering(planner, samples=text_n, seed=a.seed)
-        print(f"\n## Text steering ({text_n} text-only samples per prompt, 6 s, no goal; "
-              f"moving = root speed > {MOVING_SPEED} m/s; {time.perf_counter() - t0:.0f} s)\n")
-        print(text_table(text_res))
-        report["text"] = text_res
-
+        text_res = text_report(planner, a, sz, report)
     print("\n## Gates\n")
     g = gates(kf_summary, text_res, maps_res, kf_sampled)
     for name, val, ok in g:
