@@ -1,4 +1,4 @@
-"""The benchmark's request sets, on top of ``gmd_ros.evaluate`` (issue 10's evaluator).
+"""The benchmark's request sets, on top of ``gmd_ros.evaluate`` (the evaluator).
 
 Nothing is re-implemented here: the keyframe task (``make_keyframe_cases``, ``run_keyframe_task``,
 ``summarize_keyframes``, ``ground_truth_row``, ``keyframe_diversity``) and the goal task on maps

@@ -3,7 +3,7 @@
     python bench/planner_eval.py [--map ../shared/maps/tb3_sandbox.yaml] [--procedural 2] \
         [--pairs 100] [--candidates 4] [--model-dir models/] [--tiny] [--json out.json]
 
-Issue 5's gate (with the trained default models): 0 collisions and >= 95 % of goals reached
+The gate (with the trained default models): 0 collisions and >= 95 % of goals reached
 within 20 cm on tb3_sandbox and on procedural maps.  A pair is drawn with start and goal in free
 space with clearance (inflated SDF > 0.1 m), 1-4 m apart, random yaws; the planner runs with its
 default settings (config/planner.yaml).  Collision = any root point with inflated SDF <= 0.
@@ -24,8 +24,8 @@ from gmd_ros import evaluate as _ev  # noqa: E402
 from gmd_ros.planner import Planner, load_settings  # noqa: E402
 
 
-# The reusable core lives in gmd_ros.evaluate (issue 10's evaluation uses it too); these names
-# stay importable from here.
+# The reusable core lives in gmd_ros.evaluate (its map report uses it too); these names stay
+# importable from here.
 procedural_map = _ev.procedural_map
 sample_pairs = _ev.sample_pairs
 evaluate = _ev.evaluate_pairs

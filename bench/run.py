@@ -1,4 +1,4 @@
-"""gmd_ros benchmark suite (issue 7): latency, scaling, Table 3 ablation, memory, FLOPs.
+"""gmd_ros benchmark suite: latency, scaling, Table 3 ablation, memory, FLOPs.
 
     PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py            # full, <= 15 min on 2 cores
     PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py --quick    # about a minute
@@ -36,6 +36,7 @@ from config/train_*.yaml: latency, FLOPs and memory are valid, quality is not), 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import datetime as _dt
 import json
@@ -48,7 +49,8 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Optional
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -60,7 +62,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from gmd_ros.planner import Planner, load_settings  # noqa: E402
+from gmd_ros.planner import Planner, PlannerSettings, load_settings  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D  # noqa: E402
 
 import keyframe_task as kt  # noqa: E402
@@ -475,7 +477,7 @@ def plot(path, R):
     fig, ax = plt.subplots(2, 3, figsize=(16, 9))
     # (0,0) default vs published, by stage (grouped, log scale)
     a = ax[0, 0]
-    lat = R["latency"]
+    lat = R.latency
     groups = ["stage1", "stage2", "total"]
     width = 0.8 / max(1, len(lat))
     for j, r in enumerate(lat):
@@ -494,10 +496,10 @@ def plot(path, R):
     a.legend(fontsize=6, loc="upper left")
     # (0,1) steps
     a = ax[0, 1]
-    st = [r for r in R["scaling_steps"] if r["kind"] == "measured"]
+    st = [r for r in R.scaling_steps if r["kind"] == "measured"]
     if st:
         a.loglog([r["steps"] for r in st], [r["total"] for r in st], "o-", label="measured")
-    ex = [r for r in R["scaling_steps"] if r["kind"] != "measured"]
+    ex = [r for r in R.scaling_steps if r["kind"] != "measured"]
     for r in ex:
         meas_ = r["kind"].startswith("measured")
         a.loglog([r["steps"]], [r["total"]], "D" if meas_ else "s", mfc=None if meas_ else "none", ms=9,
@@ -507,7 +509,7 @@ def plot(path, R):
     a.legend(fontsize=7)
     # (0,2) frames
     a = ax[0, 2]
-    fr_ = R["scaling_frames"]
+    fr_ = R.scaling_frames
     a.plot([r["frames"] for r in fr_], [r["total"] for r in fr_], "o-", label="total")
     a.plot([r["frames"] for r in fr_], [r["stage1"] for r in fr_], ".--", label="stage 1")
     a.plot([r["frames"] for r in fr_], [r["stage2"] for r in fr_], ".--", label="stage 2")
@@ -516,19 +518,19 @@ def plot(path, R):
     a.legend(fontsize=7)
     # (1,0) candidates
     a = ax[1, 0]
-    c = R["scaling_candidates"]
+    c = R.scaling_candidates
     a.plot([r["candidates"] for r in c], [r["total"] for r in c], "o-")
     a.axhline(TARGET_LATENCY, color="r", ls="--", lw=1)
     a.set_xscale("log", base=2), a.set_xlabel("candidates (batch)"), a.set_ylabel("s per plan")
     a.set_title("latency vs candidates (default steps, 120 frames)")
     # (1,1) sdf
     a = ax[1, 1]
-    sd = R["scaling_sdf"]
+    sd = R.scaling_sdf
     a.loglog([r["n_cells"] for r in sd], [r["median_s"] for r in sd], "o-")
     a.set_xlabel("map cells"), a.set_ylabel("s"), a.set_title("SDF conversion (SignedDistanceField.from_grid)")
     # (1,2) sweep: latency vs keyframe error
     a = ax[1, 2]
-    sw = R.get("sweep") or []
+    sw = R.sweep
     if sw:
         for r in sw:
             a.scatter(r["latency_median"], r["avg_err"], c="C1" if r["candidates"] > 1 else "C0")
@@ -538,30 +540,29 @@ def plot(path, R):
         a.set_xscale("log"), a.set_xlabel("median s per plan"), a.set_ylabel("keyframe Avg. err (m)")
         a.set_title("cheaper settings: latency vs keyframe error")
     else:
-        abl = R.get("ablation") or []
+        abl = R.ablation
         rows = [r for r in abl if isinstance(r.get("avg_err"), float) and not math.isnan(r["avg_err"])]
         a.barh([r["setting"] for r in rows], [r["avg_err"] for r in rows])
         a.set_xlabel("keyframe Avg. err (m)"), a.set_title("Table 3 ablation")
         a.tick_params(axis="y", labelsize=7)
-    fig.suptitle(f"gmd_ros latency on {R['machine']['cpu']} ({R['machine']['torch threads']} threads) - "
-                 f"{R['provenance']['kind']} weights", fontsize=10)
+    fig.suptitle(f"gmd_ros latency on {R.machine['cpu']} ({R.machine['torch threads']} threads) - "
+                 f"{R.provenance['kind']} weights", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 # ------------------------------------------------------------------------------------ doc
-def write_doc(path, R, args):
-    m = R["machine"]
-    L = {r["setting"]: r for r in R["latency"]}
-    d = R["headline"]
+def _doc_head(R) -> list:
+    """Title, command, machine and models."""
+    m = R.machine
     lines = [
         "# gmd_ros benchmarks",
         "",
         f"Generated by `bench/run.py` on {m['date']} - do not edit by hand; rerun the command instead.",
         "",
         "```",
-        R["command"],
+        R.command,
         "```",
         "",
         "## Machine",
@@ -570,15 +571,20 @@ def write_doc(path, R, args):
         "",
         "## Models",
         "",
-        md_table([{"key": k, "value": v} for k, v in R["provenance"].items()], ["key", "value"]),
+        md_table([{"key": k, "value": v} for k, v in R.provenance.items()], ["key", "value"]),
         "",
     ]
-    if R["provenance"]["kind"] != "trained":
-        lines += [f"**{R['provenance']['weights']}**", ""]
-    lines += [
+    if R.provenance["kind"] != "trained":
+        lines += [f"**{R.provenance['weights']}**", ""]
+    return lines
+
+
+def _doc_latency(R) -> list:
+    """Targets, latency and quality."""
+    return [
         "## Targets against the measured numbers",
         "",
-        md_table(R["targets"], ["target", "goal", "measured", "met", "note"]),
+        md_table(R.targets, ["target", "goal", "measured", "met", "note"]),
         "",
         "## Latency per plan: default fast settings vs the published schedule",
         "",
@@ -588,9 +594,9 @@ def write_doc(path, R, args):
         "of the plan summed over threads (close to total x threads when both threads compute; with 1 "
         "thread on a busy machine it approximates the uncontended latency).",
         "",
-        md_table(R["latency"], ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
+        md_table(R.latency, ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
         "",
-        R["latency_note"],
+        R.latency_note,
         "",
         "## Quality of the same requests",
         "",
@@ -602,76 +608,93 @@ def write_doc(path, R, args):
         "`gmd_ros.evaluate`'s (a keyframe request the planner rejects counts as missing all keyframes; "
         "`retimed` = stretched to respect max_speed).",
         "",
-        md_table(R["quality"], ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
+        md_table(R.quality, ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
                                 "traj_err_50", "skating", "gt_skating", "retimed", "rejected", "goal_plans", "collisions",
                                 "reached_20cm", "median_goal_err"]),
         "",
+    ]
+
+
+def _doc_scaling(R) -> list:
+    return [
         "## Scaling",
         "",
         "Default settings unless varied; goal request on a map (obstacle guidance on), 1 candidate, 120 frames.",
         "",
         "### Frames",
         "",
-        md_table(R["scaling_frames"], ["frames", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
+        md_table(R.scaling_frames, ["frames", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
         "",
         "### Steps (stage 1 = stage 2 = steps)",
         "",
-        md_table(R["scaling_steps"], ["steps", "kind", "reps", "stage1", "stage2", "total", "cpu", "per_step_ms"]),
+        md_table(R.scaling_steps, ["steps", "kind", "reps", "stage1", "stage2", "total", "cpu", "per_step_ms"]),
         "",
-        R.get("steps_note", ""),
+        R.steps_note,
         "",
         "### Candidates (one batch)",
         "",
-        md_table(R["scaling_candidates"], ["candidates", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu", "per_candidate"]),
+        md_table(R.scaling_candidates, ["candidates", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu", "per_candidate"]),
         "",
         "### torch threads",
         "",
-        md_table(R["scaling_threads"], ["threads", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
+        md_table(R.scaling_threads, ["threads", "reps", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
         "",
         "### SDF conversion (two-sided EDT, `SignedDistanceField.from_grid`)",
         "",
-        md_table(R["scaling_sdf"], ["cells", "map_m", "occupied_share", "reps", "median_s", "ns_per_cell"]),
+        md_table(R.scaling_sdf, ["cells", "map_m", "occupied_share", "reps", "median_s", "ns_per_cell"]),
         "",
+    ]
+
+
+def _doc_rest(R) -> list:
+    """Ablation, memory, FLOPs, the sweep (when it ran), limitations and section times."""
+    lines = [
         "## Table 3 ablation (keyframe task)",
         "",
         "Same requests and seeds for every row; 1 candidate; default steps. FID and R-precision need the "
         "HumanML3D evaluator networks and are not computed.",
         "",
-        R.get("ablation_note", ""),
+        R.ablation_note,
         "",
-        md_table(R["ablation"], ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
+        md_table(R.ablation, ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
                                  "traj_err_50", "skating", "diversity", "latency_median", "note"]),
         "",
         "## Peak memory (RSS) of a planning process",
         "",
-        md_table(R["memory"], ["what", "frames", "candidates", "mb"]),
+        md_table(R.memory, ["what", "frames", "candidates", "mb"]),
         "",
         "## FLOPs and distance to the physical limit",
         "",
-        md_table(R["flops"], ["what", "value", "note"]),
+        md_table(R.flops, ["what", "value", "note"]),
         "",
     ]
-    if R.get("sweep"):
+    if R.sweep:
         lines += [
             "## Cheaper settings",
             "",
             "Run because a target is missed at the default (1 s per plan with the node's 4 candidates, or 100x "
             "against the published schedule); same requests and seeds as above, quality beside latency.",
             "",
-            R["sweep_note"],
+            R.sweep_note,
             "",
-            md_table(R["sweep"], ["steps_stage1", "steps_stage2", "candidates", "latency_median", "stage1", "stage2",
+            md_table(R.sweep, ["steps_stage1", "steps_stage2", "candidates", "latency_median", "stage1", "stage2",
                                   "avg_err", "loc_err_50", "traj_err_50", "skating", "collisions", "reached_20cm",
                                   "keeps_quality", "keeps_skating", "meets_1s", "speedup_vs_published"]),
             "",
             "**Measured options** (the recommendation is in the report / the lead's call):",
             "",
-            "\n".join("- " + x for x in R["recommendation"].split("; ")),
+            "\n".join("- " + x for x in R.recommendation.split("; ")),
             "",
         ]
-    lines += ["## Limitations", ""] + [f"- {x}" for x in R["limitations"]] + [""]
-    lines += [f"Section times (s): {json.dumps({k: round(v, 1) for k, v in R['section_seconds'].items()})}; "
-              f"whole run {R['wall_seconds']:.0f} s.", ""]
+    lines += ["## Limitations", ""] + [f"- {x}" for x in R.limitations] + [""]
+    lines += [f"Section times (s): {json.dumps({k: round(v, 1) for k, v in R.section_seconds.items()})}; "
+              f"whole run {R.wall_seconds:.0f} s.", ""]
+    return lines
+
+
+def write_doc(path, R, args):
+    """docs/benchmarks.md from the results."""
+    lines = _doc_head(R) + _doc_latency(R) + _doc_scaling(R) + _doc_rest(R)
     with open(path, "w") as f:
         f.write("\n".join(lines))
 
@@ -687,30 +710,30 @@ def contention_note(share, threads):
 
 
 def recommend(R, b1, b2):
-    """Marks the sweep rows and writes ``R["sweep_note"]`` / ``R["recommendation"]``.
+    """Marks the sweep rows and writes ``R.sweep_note`` / ``R.recommendation``.
 
-    ``keeps_quality`` (the lead's criterion: keyframe error and collisions at the default's level):
+    ``keeps_quality`` (keyframe error and collisions at the default's level):
     Avg. err <= 1.1 x ref + 2 cm, Loc. err(50 cm) <= ref + 0.05, collisions <= ref, reached(20 cm)
     >= ref - 0.10; ``keeps_skating`` additionally foot skating <= ref + 0.02."""
-    ref = next((r for r in R["sweep"] if r["steps_stage1"] == b1 and r["steps_stage2"] == b2 and r["candidates"] == 1),
+    ref = next((r for r in R.sweep if r["steps_stage1"] == b1 and r["steps_stage2"] == b2 and r["candidates"] == 1),
                None)
     if ref is None:  # the time budget skipped the default's own row: nothing to compare against
-        skipped = R.get("sweep_skipped") or []
-        R["sweep_note"] = ("The sweep did not run its reference row (the default, 1 candidate)"
+        skipped = R.sweep_skipped
+        R.sweep_note = ("The sweep did not run its reference row (the default, 1 candidate)"
                            + (f"; skipped for the time budget: {', '.join(skipped)}" if skipped else "")
                            + ". Rerun on an idle machine or with more budget.")
-        R["recommendation"] = "none: the sweep has no reference row"
+        R.recommendation = "none: the sweep has no reference row"
         return
-    for r in R["sweep"]:
+    for r in R.sweep:
         r["keeps_quality"] = bool(r["avg_err"] <= ref["avg_err"] * 1.10 + 0.02
                                   and r["loc_err_50"] <= ref["loc_err_50"] + 0.05
                                   and r["collisions"] <= ref["collisions"]
                                   and r["reached_20cm"] >= ref["reached_20cm"] - 0.10)
         r["keeps_skating"] = bool(r["keeps_quality"] and r["skating"] <= ref["skating"] + 0.02)
         r["meets_1s"] = bool(r["total"] <= TARGET_LATENCY)
-        r["speedup_vs_published"] = R["headline"]["published_s"] / r["total"] if R.get("headline") else float("nan")
-    skipped = R.get("sweep_skipped") or []
-    R["sweep_note"] = (f"Reference: the default {ref['setting']}. `keeps_quality` (keyframe error and collisions at the "
+        r["speedup_vs_published"] = R.headline["published_s"] / r["total"] if R.headline else float("nan")
+    skipped = R.sweep_skipped
+    R.sweep_note = (f"Reference: the default {ref['setting']}. `keeps_quality` (keyframe error and collisions at the "
                        f"default's level): Avg. err <= 1.1 x ref + 2 cm, Loc. err(50 cm) <= ref + 0.05, collisions <= ref, "
                        f"reached(20 cm) >= ref - 0.10. `keeps_skating`: that and foot skating <= ref + 0.02. "
                        f"{ref['kf_plans']} keyframe (keyframe_snap off: the sampler's own error) + {ref['goal_plans']} goal "
@@ -727,15 +750,92 @@ def recommend(R, b1, b2):
     for key, what in (("keeps_quality", "keeping keyframe error + collisions"),
                       ("keeps_skating", "also keeping foot skating")):
         for cand, label in ((1, "1 candidate"), (4, "4 candidates (node default)")):
-            ok = sorted([r for r in R["sweep"] if r[key] and r["candidates"] == cand], key=lambda r: r["total"])
+            ok = sorted([r for r in R.sweep if r[key] and r["candidates"] == cand], key=lambda r: r["total"])
             if ok:
                 parts.append(f"fastest {what}, {label}: {desc(ok[0])}")
-    R["recommendation"] = "; ".join(parts)
+    R.recommendation = "; ".join(parts)
 
 
-# ------------------------------------------------------------------------------------ main
-def main(argv=None):
-    ap = argparse.ArgumentParser(description="gmd_ros benchmark suite (issue 7)")
+# ------------------------------------------------------------------------------------ results
+@dataclass
+class BenchResults:
+    """Everything one run measured; ``results.json`` is :meth:`to_dict`, the doc and the plot read it."""
+    command: str
+    mode: str
+    machine: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+    evaluator: str = ""
+    latency: list = field(default_factory=list)
+    quality: list = field(default_factory=list)
+    latency_note: str = ""
+    scaling_frames: list = field(default_factory=list)
+    scaling_steps: list = field(default_factory=list)
+    steps_note: str = ""
+    scaling_candidates: list = field(default_factory=list)
+    scaling_threads: list = field(default_factory=list)
+    scaling_sdf: list = field(default_factory=list)
+    memory: list = field(default_factory=list)
+    ablation: list = field(default_factory=list)
+    ablation_note: str = ""
+    sweep: list = field(default_factory=list)
+    sweep_skipped: list = field(default_factory=list)
+    sweep_note: str = ""
+    recommendation: str = ""
+    matmul: list = field(default_factory=list)
+    flops: list = field(default_factory=list)
+    headline: dict = field(default_factory=dict)
+    base_steps: list = field(default_factory=list)
+    threads: Optional[int] = None
+    targets: list = field(default_factory=list)
+    limitations: list = field(default_factory=list)
+    section_seconds: dict = field(default_factory=dict)
+    wall_seconds: float = float("nan")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BenchResults":
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"results.json has keys this script does not know: {sorted(unknown)}")
+        return cls(**d)
+
+
+@dataclass
+class Bench:
+    """What the sections share: the arguments, the cached planner runs and the request sets."""
+    args: argparse.Namespace
+    quick: bool
+    run: Runner
+    base: PlannerSettings
+    cases: list
+    worlds: list
+    noproj: object
+    limitations: list = field(default_factory=list)
+
+
+@dataclass
+class DefaultRun:
+    """The default settings on every request: the rows, stage medians and per-step costs (s)."""
+    kf: dict
+    goal: dict
+    rows: list
+    medians: dict
+    c1: float
+    c2: float
+
+
+@contextlib.contextmanager
+def section(times: dict, name: str):
+    t = time.perf_counter()
+    log(f"== {name}")
+    yield
+    times[name] = time.perf_counter() - t
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description="gmd_ros benchmark suite")
     ap.add_argument("--quick", action="store_true", help="about a minute: fewer requests/reps, published extrapolated")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--config", default=os.path.join(ROOT, "config", "planner.yaml"))
@@ -757,335 +857,377 @@ def main(argv=None):
     ap.add_argument("--goals", type=int, help="goal-task requests")
     ap.add_argument("--_rss-child", dest="rss_child")
     ap.add_argument("--from-json", help="re-derive the recommendation, plot and doc from a results.json (no runs)")
-    args = ap.parse_args(argv)
-    if args.rss_child:
-        return rss_child(json.loads(args.rss_child))
-    if args.from_json:
-        with open(args.from_json) as f:
-            R = json.load(f)
-        out = os.path.dirname(os.path.abspath(args.from_json))
-        share = R["machine"].get("other processes' CPU during the run (% of all cores)", 0) / 100
-        R["limitations"] = [x for x in R["limitations"] if not x.startswith("other processes used")]
-        if share > 0.05:
-            R["limitations"].insert(0, contention_note(share, R.get("threads", R["machine"]["torch threads"])))
-        if R.get("sweep"):
-            recommend(R, *R["base_steps"])
-            for r in R["sweep"]:
-                r["speedup_vs_published"] = R["headline"]["published_s"] / r["total"]
-            write_csv(os.path.join(out, "sweep.csv"), R["sweep"])
-        plot(os.path.join(out, "latency.png"), R)
-        with open(args.from_json, "w") as f:
-            json.dump(R, f, indent=1)
-        if args.doc or out == os.path.join(HERE, "results"):
-            write_doc(args.doc or os.path.join(ROOT, "docs", "benchmarks.md"), R, args)
-        print("Recommendation:", R["recommendation"])
-        return 0
+    return ap.parse_args(argv)
 
-    torch.set_num_threads(args.threads)
-    q = args.quick
-    out = args.out or os.path.join(HERE, "results", "quick" if q else "")
-    os.makedirs(out, exist_ok=True)
-    doc = args.doc if args.doc else (None if q else os.path.join(ROOT, "docs", "benchmarks.md"))
-    n_kf = args.kf or (5 if q else 20)
-    n_goal = args.goals or (5 if q else 10)
-    pub_budget = args.published_budget if args.published_budget is not None else (0.0 if q else 300.0)
-    deadline = args.deadline
+
+def from_json(args) -> int:
+    """Recommendation, plot and doc again from a written results.json (no planning)."""
+    with open(args.from_json) as f:
+        R = BenchResults.from_dict(json.load(f))
+    out = os.path.dirname(os.path.abspath(args.from_json))
+    share = R.machine.get("other processes' CPU during the run (% of all cores)", 0) / 100
+    R.limitations = [x for x in R.limitations if not x.startswith("other processes used")]
+    if share > 0.05:
+        R.limitations.insert(0, contention_note(share, R.threads if R.threads is not None else R.machine["torch threads"]))
+    if R.sweep:
+        recommend(R, *R.base_steps)
+        for r in R.sweep:
+            r["speedup_vs_published"] = R.headline["published_s"] / r["total"]
+        write_csv(os.path.join(out, "sweep.csv"), R.sweep)
+    plot(os.path.join(out, "latency.png"), R)
+    with open(args.from_json, "w") as f:
+        json.dump(R.to_dict(), f, indent=1)
+    if args.doc or out == os.path.join(HERE, "results"):
+        write_doc(args.doc or os.path.join(ROOT, "docs", "benchmarks.md"), R, args)
+    print("Recommendation:", R.recommendation)
+    return 0
+
+
+# ------------------------------------------------------------------------------------ the sections
+def machine_section(args, q):
+    """Machine description (a warning when it is already busy) and the starting matmul rate."""
+    machine = machine_info(args.threads)
+    for k, v in machine.items():
+        print(f"  {k}: {v}")
+    if machine["CPU busy before the run (%)"] > 25:
+        msg = (f"the CPU was {machine['CPU busy before the run (%)']:.0f}% busy before the run "
+               f"({machine['other busy processes']}): timings are NOT representative")
+        log("WARNING: " + msg + " (the share used by other processes DURING the run is measured at the end)")
+    mm0 = matmul_rate(1.0 if q else 3.0)
+    log(f"matmul 2048^2 fp32: {mm0['gflops_median']:.1f} GFLOP/s median ({mm0['reps']} reps)")
+    return machine, mm0
+
+
+def load_section(args, q, R: BenchResults) -> Bench:
+    """Models, settings, request sets, and one warm-up plan of each task (text encoder, allocator)."""
+    traj, motion, noproj, prov = load_models(args)
+    R.provenance = prov
+    for k, v in prov.items():
+        print(f"  {k}: {v}")
+    base = load_settings(args.config)
+    run = Runner(traj, motion, base, noproj)
+    cases = kt.keyframe_cases(args.data, args.kf or (5 if q else 20))
     maps = args.map if args.map is not None else [kt.DEFAULT_MAP]
-    R = {"command": "PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py " + " ".join(sys.argv[1:] if argv is None else argv),
-         "mode": "quick" if q else "full"}
-    sec = {}
-    limitations = []
+    worlds = kt.goal_cases(args.goals or (5 if q else 10), base.body_radius, seed=0, maps=maps)
+    log(f"keyframe task: {len(cases)} held-out motions; "
+        f"goal task: {sum(len(w.pairs) for w in worlds)} pairs on {[w.name for w in worlds]}")
+    R.evaluator = "gmd_ros.evaluate (keyframe task, map pairs) via bench/keyframe_task.py"
+    run.planner({}).plan(cases[0].request(0))
+    w0 = worlds[0]
+    run.planner({}).plan(MotionRequest(start=w0.pairs[0][0], goal=w0.pairs[0][1], duration=6.0, seed=0), sdf=w0.sdf)
+    return Bench(args, q, run, base, cases, worlds, noproj)
 
-    def section(name):
-        class _S:
-            def __enter__(self_):
-                self_.t = time.perf_counter()
-                log(f"== {name}")
 
-            def __exit__(self_, *exc):
-                sec[name] = time.perf_counter() - self_.t
-        return _S()
+def default_section(b: Bench) -> DefaultRun:
+    kf_def = b.run.keyframe({}, b.cases)
+    goal_def = b.run.goal({}, b.worlds)
+    def_rows = kf_def["rows"] + goal_def["rows"]
+    dm = stage_medians(def_rows)
+    c1 = dm["stage1"] / b.base.steps_stage1
+    c2 = dm["stage2"] / b.base.steps_stage2
+    log(f"default ({b.base.steps_stage1}/{b.base.steps_stage2} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
+        f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
+    return DefaultRun(kf_def, goal_def, def_rows, dm, c1, c2)
 
-    with section("machine"):
-        R["machine"] = machine_info(args.threads)
-        for k, v in R["machine"].items():
-            print(f"  {k}: {v}")
-        if R["machine"]["CPU busy before the run (%)"] > 25:
-            msg = (f"the CPU was {R['machine']['CPU busy before the run (%)']:.0f}% busy before the run "
-                   f"({R['machine']['other busy processes']}): timings are NOT representative")
-            log("WARNING: " + msg + " (the share used by other processes DURING the run is measured at the end)")
-        mm0 = matmul_rate(1.0 if q else 3.0)
-        log(f"matmul 2048^2 fp32: {mm0['gflops_median']:.1f} GFLOP/s median ({mm0['reps']} reps)")
 
-    with section("load"):
-        traj, motion, noproj, prov = load_models(args)
-        R["provenance"] = prov
-        for k, v in prov.items():
-            print(f"  {k}: {v}")
-        base = load_settings(args.config)
-        run = Runner(traj, motion, base, noproj)
-        cases = kt.keyframe_cases(args.data, n_kf)
-        worlds = kt.goal_cases(n_goal, base.body_radius, seed=0, maps=maps)
-        log(f"keyframe task: {len(cases)} held-out motions; "
-            f"goal task: {sum(len(w.pairs) for w in worlds)} pairs on {[w.name for w in worlds]}")
-        R["evaluator"] = "gmd_ros.evaluate (keyframe task, map pairs) via bench/keyframe_task.py"
-        # warm-up: text encoder, allocator, respacing
-        run.planner({}).plan(cases[0].request(0))
-        w0 = worlds[0]
-        run.planner({}).plan(MotionRequest(start=w0.pairs[0][0], goal=w0.pairs[0][1], duration=6.0, seed=0), sdf=w0.sdf)
+def _published_measured(b: Bench, d: DefaultRun, n_pub: int):
+    """The published schedule on ``n_pub`` requests (half keyframe, half goal): its latency row,
+    the quality rows of it and of the default on the same subset, and the (keyframe, goal) counts."""
+    pub = {"steps_stage1": 1000, "steps_stage2": 1000}
+    n_k = (n_pub + 1) // 2
+    n_g = n_pub - n_k
+    ik = [i for i, r in enumerate(d.kf["rows"]) if r.get("planned")][:n_k]  # skip rejected requests
+    n_k = len(ik)
+    kf_pub = b.run.keyframe(pub, [b.cases[i] for i in ik], idx=ik)
+    gsub = goal_subset(b.worlds, n_g) if n_g else []
+    goal_pub = b.run.goal(pub, gsub) if n_g else None
+    prow = kf_pub["rows"] + (goal_pub["rows"] if goal_pub else [])
+    pm = stage_medians(prow)
+    lat = {"setting": "published (1000+1000 steps)", "kind": "measured", "plans": len(timed(prow)), **pm,
+           "ratio_vs_default": pm["total"] / d.medians["total"]}
+    kf_sub = b.run.keyframe({}, [b.cases[i] for i in ik], idx=ik)
+    goal_sub = b.run.goal({}, gsub) if n_g else None
+    qual = [quality_row(f"default ({b.base.steps_stage1}+{b.base.steps_stage2}), the published subset",
+                        kf=kf_sub, goal=goal_sub),
+            quality_row("published (1000+1000), the same subset", kf=kf_pub, goal=goal_pub)]
+    return lat, qual, n_k, n_g
 
-    # ---------------------------------------------------------------- default latency + quality
-    with section("default"):
-        kf_def = run.keyframe({}, cases)
-        goal_def = run.goal({}, worlds)
-        def_rows = kf_def["rows"] + goal_def["rows"]
-        dm = stage_medians(def_rows)
-        c1 = dm["stage1"] / base.steps_stage1
-        c2 = dm["stage2"] / base.steps_stage2
-        log(f"default ({base.steps_stage1}/{base.steps_stage2} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
-            f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
 
-    # ---------------------------------------------------------------- published schedule
-    with section("published"):
-        est = 1000 * c1 + 1000 * c2 + dm["select"] + (dm["cleanup"] if math.isfinite(dm["cleanup"]) else 0.0)
-        budget = pub_budget
-        n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
-        log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
-            f"{budget:.0f} s -> {n_pub} measured plan(s)")
-        pub = {"steps_stage1": 1000, "steps_stage2": 1000}
-        lat = [{"setting": f"default ({base.steps_stage1}+{base.steps_stage2} steps)", "kind": f"measured",
-                "plans": len(timed(def_rows)), **dm, "ratio_vs_default": 1.0}]
-        qual = [quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), all requests", kf=kf_def, goal=goal_def)]
-        if n_pub > 0:
-            n_k = (n_pub + 1) // 2
-            n_g = n_pub - n_k
-            ik = [i for i, r in enumerate(kf_def["rows"]) if r.get("planned")][:n_k]  # skip rejected requests
-            n_k = len(ik)
-            kf_pub = run.keyframe(pub, [cases[i] for i in ik], idx=ik)
-            gsub = goal_subset(worlds, n_g) if n_g else []
-            goal_pub = run.goal(pub, gsub) if n_g else None
-            prow = kf_pub["rows"] + (goal_pub["rows"] if goal_pub else [])
-            pm = stage_medians(prow)
-            lat.append({"setting": "published (1000+1000 steps)", "kind": "measured", "plans": len(timed(prow)), **pm,
-                        "ratio_vs_default": pm["total"] / dm["total"]})
-            kf_sub = run.keyframe({}, [cases[i] for i in ik], idx=ik)
-            goal_sub = run.goal({}, gsub) if n_g else None
-            qual.append(quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), the published subset",
-                                    kf=kf_sub, goal=goal_sub))
-            qual.append(quality_row("published (1000+1000), the same subset", kf=kf_pub, goal=goal_pub))
-            if n_pub < 10:
-                limitations.append(f"the published schedule was measured on {n_pub} plans (not 10): "
-                                   f"~{est:.0f} s each did not fit 10 times in the 15-minute budget")
-        lat.append({"setting": "published (1000+1000 steps)", "kind": "extrapolated (per-step costs x 1000)",
-                    "plans": 0, "stage1": 1000 * c1, "stage2": 1000 * c2, "select": dm["select"],
-                    "cleanup": dm["cleanup"], "total": est,
-                    "cpu": float("nan"),
-                    "ratio_vs_default": est / dm["total"]})
-        R["latency"], R["quality"] = lat, qual
-        meas = [r for r in lat if r["setting"].startswith("published") and r["kind"] == "measured"]
-        R["latency_note"] = (
-            f"Per-step cost at the default: stage 1 {c1 * 1e3:.2f} ms, stage 2 {c2 * 1e3:.2f} ms (from the default "
-            f"medians). " + (f"The published schedule was MEASURED on {meas[0]['plans']} plans "
-                             f"({n_k} keyframe + {n_g} goal requests); "
-                             f"the extrapolated row is shown beside it as a check."
-                             if meas else "The published schedule was NOT measured in this run: its row is an "
-                             "extrapolation from the measured per-step costs."))
-        if meas:
-            qual_note = "quality of the published schedule is on the measured subset only"
-            limitations.append(qual_note)
+def published_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
+    """Latency (and quality) of the default beside the published 1000 + 1000 step schedule:
+    measured within ``--published-budget``, and always extrapolated from the per-step costs."""
+    args, base, dm, c1, c2 = b.args, b.base, d.medians, d.c1, d.c2
+    est = 1000 * c1 + 1000 * c2 + dm["select"] + (dm["cleanup"] if math.isfinite(dm["cleanup"]) else 0.0)
+    budget = args.published_budget if args.published_budget is not None else (0.0 if b.quick else 300.0)
+    n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
+    log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
+        f"{budget:.0f} s -> {n_pub} measured plan(s)")
+    lat = [{"setting": f"default ({base.steps_stage1}+{base.steps_stage2} steps)", "kind": "measured",
+            "plans": len(timed(d.rows)), **dm, "ratio_vs_default": 1.0}]
+    qual = [quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), all requests", kf=d.kf, goal=d.goal)]
+    if n_pub > 0:
+        lat_pub, qual_pub, n_k, n_g = _published_measured(b, d, n_pub)
+        lat.append(lat_pub)
+        qual += qual_pub
+        if n_pub < 10:
+            b.limitations.append(f"the published schedule was measured on {n_pub} plans (not 10): "
+                                 f"~{est:.0f} s each did not fit 10 times in the 15-minute budget")
+    lat.append({"setting": "published (1000+1000 steps)", "kind": "extrapolated (per-step costs x 1000)",
+                "plans": 0, "stage1": 1000 * c1, "stage2": 1000 * c2, "select": dm["select"],
+                "cleanup": dm["cleanup"], "total": est,
+                "cpu": float("nan"),
+                "ratio_vs_default": est / dm["total"]})
+    R.latency, R.quality = lat, qual
+    meas = [r for r in lat if r["setting"].startswith("published") and r["kind"] == "measured"]
+    R.latency_note = (
+        f"Per-step cost at the default: stage 1 {c1 * 1e3:.2f} ms, stage 2 {c2 * 1e3:.2f} ms (from the default "
+        f"medians). " + (f"The published schedule was MEASURED on {meas[0]['plans']} plans "
+                         f"({n_k} keyframe + {n_g} goal requests); "
+                         f"the extrapolated row is shown beside it as a check."
+                         if meas else "The published schedule was NOT measured in this run: its row is an "
+                         "extrapolation from the measured per-step costs."))
+    if meas:
+        b.limitations.append("quality of the published schedule is on the measured subset only")
 
-    # ---------------------------------------------------------------- scaling
-    with section("scaling"):
-        w0 = worlds[-1]
-        s0, g0 = w0.pairs[0]
-        req0 = MotionRequest(text="a person walks forward", start=s0, goal=g0, duration=6.0, num_candidates=1, seed=7)
-        reps = 1 if q else 5
-        R["scaling_frames"] = []
-        for T in (60, 120, 196):
-            ts = run.time_request({}, replace(req0, duration=T / 20.0), w0.sdf, reps)
-            R["scaling_frames"].append({"frames": T, "reps": reps, **stage_medians(ts)})
-            log(f"frames {T}: {R['scaling_frames'][-1]['total']:.3f} s")
-        R["scaling_steps"] = []
-        for n in ((10, 20, 50) if q else (10, 20, 50, 100)):
-            ts = run.time_request({"steps_stage1": n, "steps_stage2": n}, req0, w0.sdf, reps if n < 100 else 2)
-            m_ = stage_medians(ts)
-            R["scaling_steps"].append({"steps": n, "kind": "measured", "reps": len(ts), **m_,
-                                       "per_step_ms": (m_["stage1"] + m_["stage2"]) / (2 * n) * 1e3})
-            log(f"steps {n}/{n}: {m_['total']:.3f} s")
-        xs = np.array([r["steps"] for r in R["scaling_steps"]], float)
-        fit = {}
-        for st_ in ("stage1", "stage2", "total"):
-            fit[st_] = np.polyfit(xs, [r[st_] for r in R["scaling_steps"]], 1)
-        ex = {st_: float(np.polyval(fit[st_], 1000)) for st_ in fit}
-        R["scaling_steps"].append({"steps": 1000, "kind": "extrapolated (linear fit)", "reps": 0, **ex,
-                                   "select": float("nan"), "per_step_ms": (fit["stage1"][0] + fit["stage2"][0]) / 2 * 1e3})
-        pm_ = [r for r in R["latency"] if r["setting"].startswith("published") and r["kind"] == "measured"]
-        if pm_:
-            R["scaling_steps"].append({"steps": 1000, "kind": f"measured: the published-schedule run ({pm_[0]['plans']} plans)",
-                                       "reps": pm_[0]["plans"], **{k: pm_[0][k] for k in STAGES},
-                                       "per_step_ms": (pm_[0]["stage1"] + pm_[0]["stage2"]) / 2000 * 1e3})
-        R["steps_note"] = (f"Linear fit over the measured points: total = {fit['total'][1]:.3f} s + "
-                           f"{fit['total'][0] * 1e3:.2f} ms x steps; the 'extrapolated' 1000-step row is that fit, NOT a measurement"
-                           + ("; the 'measured' 1000-step row is the published-schedule run (keyframe/goal requests)."
-                              if pm_ else "."))
-        R["scaling_candidates"] = []
-        for c in ((1, 4) if q else (1, 4, 16)):
-            ts = run.time_request({}, replace(req0, num_candidates=c), w0.sdf, reps if c < 16 else 2)
-            m_ = stage_medians(ts)
-            R["scaling_candidates"].append({"candidates": c, "reps": len(ts), **m_, "per_candidate": m_["total"] / c})
-            log(f"candidates {c}: {m_['total']:.3f} s")
-        R["scaling_threads"] = []
-        for th in sorted({1, 2, args.threads}):
-            torch.set_num_threads(th)
-            ts, t_th = [], time.perf_counter()
-            for k in range(reps):  # a thread count other than --threads stops after 20 s
-                ts += run.time_request({}, replace(req0, seed=req0.seed + k), w0.sdf, 1)
-                if th != args.threads and time.perf_counter() - t_th > 20:
-                    break
-            R["scaling_threads"].append({"threads": th, "reps": len(ts), **stage_medians(ts)})
-            log(f"threads {th}: {R['scaling_threads'][-1]['total']:.3f} s ({len(ts)} plans)")
-        torch.set_num_threads(args.threads)
-        R["scaling_sdf"] = sdf_scaling((100, 500, 1000, 2000) if q else (100, 250, 500, 1000, 2000, 4000))
 
-    # ---------------------------------------------------------------- FLOPs
-    with section("flops"):
-        p = run.planner({})
-        i_fl = next((i for i, r in enumerate(kf_def["rows"]) if r.get("planned") and not r.get("retimed")), 0)
-        f_def = count_flops(p, cases[i_fl].request(SEED + i_fl))
-        fl = [{"what": "FLOPs per plan, default (1 candidate, 120 frames)", "value": f_def,
-               "note": "torch.utils.flop_counter (matmul/conv/bmm; elementwise ops not counted)"}]
-        f_pub = None
-        if not q:
-            f_a = count_flops(run.planner({"steps_stage1": 2 * base.steps_stage1}), cases[i_fl].request(SEED + i_fl))
-            f_b = count_flops(run.planner({"steps_stage2": 2 * base.steps_stage2}), cases[i_fl].request(SEED + i_fl))
-            k1 = (f_a - f_def) / base.steps_stage1
-            k2 = (f_b - f_def) / base.steps_stage2
-            f_pub = f_def + (1000 - base.steps_stage1) * k1 + (1000 - base.steps_stage2) * k2
-            fl += [{"what": "FLOPs per stage-1 step", "value": k1, "note": "difference of two counted plans"},
-                   {"what": "FLOPs per stage-2 step", "value": k2, "note": "difference of two counted plans"},
-                   {"what": "FLOPs per plan, published schedule (1000+1000)", "value": f_pub,
-                    "note": "extrapolated from the counted per-step FLOPs"}]
-        log(f"FLOPs per default plan: {f_def / 1e9:.2f} GFLOP")
+def _scaling_request(b: Bench):
+    w0 = b.worlds[-1]
+    s0, g0 = w0.pairs[0]
+    req0 = MotionRequest(text="a person walks forward", start=s0, goal=g0, duration=6.0, num_candidates=1, seed=7)
+    return req0, w0.sdf
 
-    # ---------------------------------------------------------------- RSS
-    with section("memory"):
-        cfgs = [{"frames": 120, "candidates": 1}] + ([] if q else [{"frames": 120, "candidates": 4},
-                                                                  {"frames": 196, "candidates": 16}])
-        rss = run_rss(args, cfgs)
-        R["memory"] = [{"what": "RSS after imports", "mb": rss["rss_after_import_mb"]},
-                       {"what": "RSS after loading both models", "mb": rss["rss_after_load_mb"]},
-                       {"what": "RSS after a warm-up plan (text encoder loaded)", "mb": rss["configs"][0]["rss_before_plan_mb"]}]
-        for c in rss["configs"]:
-            R["memory"].append({"what": "peak RSS while planning (psutil, 2 ms)", "frames": c["frames"],
-                                "candidates": c["candidates"], "mb": c["peak_rss_during_plan_mb"]})
-        R["memory"].append({"what": "ru_maxrss of the process (whole life)", "mb": rss["ru_maxrss_mb"]})
-        log(f"peak RSS: {max(c['peak_rss_during_plan_mb'] for c in rss['configs']):.0f} MB")
 
-    # ---------------------------------------------------------------- ablation
-    with section("ablation"):
-        n_abl = len(cases)
-        variants = list(kt.ev.ABLATIONS)  # gmd_ros.evaluate's Table 3 switches
-        n_div, div_rep = (3, 2) if not q else (0, 0)
-        if q:
-            variants = [v for v in variants if v[0] in ("two stage, tau=100 (default)", "two stage, tau=900",
-                                                        "single stage, tau=100", "two stage, no dense guidance")]
-            n_abl = min(3, len(cases))
-        R["ablation"] = []
-        R["ablation_note"] = (f"{n_abl} keyframe requests per row, keyframe_snap off (the sampler's own keyframe "
-                              f"error, as gmd_ros.evaluate)" + (
-            f"; trajectory diversity = RMS distance to the mean of {div_rep + 1} samples (other seeds) of the "
-            f"first {n_div} requests (gmd_ros.evaluate.keyframe_diversity)" if n_div else "; diversity not computed"))
-        for label, ov in variants:
-            ov = sampler_only(ov)
-            res = run.keyframe(ov, cases[:n_abl])
-            extra = {"latency_median": res["summary"]["latency_median"], "note": ""}
-            if n_div:
-                dv = kt.ev.keyframe_diversity(run.planner(ov), cases[:n_div], res["rows"][:n_div], div_rep, SEED)
-                extra["diversity"] = dv["diversity"]
-            R["ablation"].append(quality_row(label, kf=res, extra=extra))
-            log(f"ablation {label}: avg err {res['summary']['avg_err']:.3f} m, loc50 {res['summary']['loc_err_50']:.2f}"
-                + (f", diversity {extra['diversity']:.3f}" if n_div else ""))
-        if noproj is not None:
-            res = run.keyframe(sampler_only({"_noproj": True}), cases[:n_abl])
-            R["ablation"].append(quality_row("two stage, tau=100, emphasis projection OFF (x)", kf=res,
-                                             extra={"latency_median": res["summary"]["latency_median"],
-                                                    "note": args.noproj_model or "tiny no-projection model"}))
-        else:
-            R["ablation"].append({"setting": "emphasis projection off (x instead of x^proj)",
-                                  "note": "n/a: needs a motion model trained without projection"})
+def _scaling_steps(b: Bench, R: BenchResults, req0, sdf, reps) -> None:
+    """Latency against steps (measured), the 1000-step point from a linear fit, and the measured
+    published run when there is one."""
+    R.scaling_steps = []
+    for n in ((10, 20, 50) if b.quick else (10, 20, 50, 100)):
+        ts = b.run.time_request({"steps_stage1": n, "steps_stage2": n}, req0, sdf, reps if n < 100 else 2)
+        m_ = stage_medians(ts)
+        R.scaling_steps.append({"steps": n, "kind": "measured", "reps": len(ts), **m_,
+                                "per_step_ms": (m_["stage1"] + m_["stage2"]) / (2 * n) * 1e3})
+        log(f"steps {n}/{n}: {m_['total']:.3f} s")
+    xs = np.array([r["steps"] for r in R.scaling_steps], float)
+    fit = {}
+    for st_ in ("stage1", "stage2", "total"):
+        fit[st_] = np.polyfit(xs, [r[st_] for r in R.scaling_steps], 1)
+    ex = {st_: float(np.polyval(fit[st_], 1000)) for st_ in fit}
+    R.scaling_steps.append({"steps": 1000, "kind": "extrapolated (linear fit)", "reps": 0, **ex,
+                            "select": float("nan"), "per_step_ms": (fit["stage1"][0] + fit["stage2"][0]) / 2 * 1e3})
+    pm_ = [r for r in R.latency if r["setting"].startswith("published") and r["kind"] == "measured"]
+    if pm_:
+        R.scaling_steps.append({"steps": 1000, "kind": f"measured: the published-schedule run ({pm_[0]['plans']} plans)",
+                                "reps": pm_[0]["plans"], **{k: pm_[0][k] for k in STAGES},
+                                "per_step_ms": (pm_[0]["stage1"] + pm_[0]["stage2"]) / 2000 * 1e3})
+    R.steps_note = (f"Linear fit over the measured points: total = {fit['total'][1]:.3f} s + "
+                    f"{fit['total'][0] * 1e3:.2f} ms x steps; the 'extrapolated' 1000-step row is that fit, NOT a measurement"
+                    + ("; the 'measured' 1000-step row is the published-schedule run (keyframe/goal requests)."
+                       if pm_ else "."))
 
-    # ---------------------------------------------------------------- cheaper settings
-    default_total = dm["total"]
+
+def _scaling_threads(b: Bench, R: BenchResults, req0, sdf, reps) -> None:
+    """Latency against torch threads; a thread count other than ``--threads`` stops after 20 s."""
+    R.scaling_threads = []
+    for th in sorted({1, 2, b.args.threads}):
+        torch.set_num_threads(th)
+        ts, t_th = [], time.perf_counter()
+        for k in range(reps):
+            ts += b.run.time_request({}, replace(req0, seed=req0.seed + k), sdf, 1)
+            if th != b.args.threads and time.perf_counter() - t_th > 20:
+                break
+        R.scaling_threads.append({"threads": th, "reps": len(ts), **stage_medians(ts)})
+        log(f"threads {th}: {R.scaling_threads[-1]['total']:.3f} s ({len(ts)} plans)")
+    torch.set_num_threads(b.args.threads)
+
+
+def scaling_section(b: Bench, R: BenchResults) -> None:
+    """Latency against frames, steps, candidates and threads on one goal request; SDF conversion
+    time against map size."""
+    req0, sdf = _scaling_request(b)
+    reps = 1 if b.quick else 5
+    R.scaling_frames = []
+    for T in (60, 120, 196):
+        ts = b.run.time_request({}, replace(req0, duration=T / 20.0), sdf, reps)
+        R.scaling_frames.append({"frames": T, "reps": reps, **stage_medians(ts)})
+        log(f"frames {T}: {R.scaling_frames[-1]['total']:.3f} s")
+    _scaling_steps(b, R, req0, sdf, reps)
+    R.scaling_candidates = []
+    for c in ((1, 4) if b.quick else (1, 4, 16)):
+        ts = b.run.time_request({}, replace(req0, num_candidates=c), sdf, reps if c < 16 else 2)
+        m_ = stage_medians(ts)
+        R.scaling_candidates.append({"candidates": c, "reps": len(ts), **m_, "per_candidate": m_["total"] / c})
+        log(f"candidates {c}: {m_['total']:.3f} s")
+    _scaling_threads(b, R, req0, sdf, reps)
+    R.scaling_sdf = sdf_scaling((100, 500, 1000, 2000) if b.quick else (100, 250, 500, 1000, 2000, 4000))
+
+
+def flops_section(b: Bench, d: DefaultRun):
+    """``(rows, FLOPs of a default plan)``; full mode adds the per-step FLOPs (from plans with the
+    steps doubled) and the published schedule's, extrapolated."""
+    base = b.base
+    p = b.run.planner({})
+    i_fl = next((i for i, r in enumerate(d.kf["rows"]) if r.get("planned") and not r.get("retimed")), 0)
+    req = b.cases[i_fl].request(SEED + i_fl)
+    f_def = count_flops(p, req)
+    fl = [{"what": "FLOPs per plan, default (1 candidate, 120 frames)", "value": f_def,
+           "note": "torch.utils.flop_counter (matmul/conv/bmm; elementwise ops not counted)"}]
+    if not b.quick:
+        f_a = count_flops(b.run.planner({"steps_stage1": 2 * base.steps_stage1}), req)
+        f_b = count_flops(b.run.planner({"steps_stage2": 2 * base.steps_stage2}), req)
+        k1 = (f_a - f_def) / base.steps_stage1
+        k2 = (f_b - f_def) / base.steps_stage2
+        f_pub = f_def + (1000 - base.steps_stage1) * k1 + (1000 - base.steps_stage2) * k2
+        fl += [{"what": "FLOPs per stage-1 step", "value": k1, "note": "difference of two counted plans"},
+               {"what": "FLOPs per stage-2 step", "value": k2, "note": "difference of two counted plans"},
+               {"what": "FLOPs per plan, published schedule (1000+1000)", "value": f_pub,
+                "note": "extrapolated from the counted per-step FLOPs"}]
+    log(f"FLOPs per default plan: {f_def / 1e9:.2f} GFLOP")
+    return fl, f_def
+
+
+def memory_section(b: Bench) -> list:
+    cfgs = [{"frames": 120, "candidates": 1}] + ([] if b.quick else [{"frames": 120, "candidates": 4},
+                                                                     {"frames": 196, "candidates": 16}])
+    rss = run_rss(b.args, cfgs)
+    rows = [{"what": "RSS after imports", "mb": rss["rss_after_import_mb"]},
+            {"what": "RSS after loading both models", "mb": rss["rss_after_load_mb"]},
+            {"what": "RSS after a warm-up plan (text encoder loaded)", "mb": rss["configs"][0]["rss_before_plan_mb"]}]
+    for c in rss["configs"]:
+        rows.append({"what": "peak RSS while planning (psutil, 2 ms)", "frames": c["frames"],
+                     "candidates": c["candidates"], "mb": c["peak_rss_during_plan_mb"]})
+    rows.append({"what": "ru_maxrss of the process (whole life)", "mb": rss["ru_maxrss_mb"]})
+    log(f"peak RSS: {max(c['peak_rss_during_plan_mb'] for c in rss['configs']):.0f} MB")
+    return rows
+
+
+def ablation_section(b: Bench, R: BenchResults) -> None:
+    """gmd_ros.evaluate's Table 3 switches on the keyframe task (quick: four rows, three requests)."""
+    q, cases = b.quick, b.cases
+    n_abl = len(cases)
+    variants = list(kt.ev.ABLATIONS)
+    n_div, div_rep = (3, 2) if not q else (0, 0)
+    if q:
+        variants = [v for v in variants if v[0] in ("two stage, tau=100 (default)", "two stage, tau=900",
+                                                    "single stage, tau=100", "two stage, no dense guidance")]
+        n_abl = min(3, len(cases))
+    R.ablation = []
+    R.ablation_note = (f"{n_abl} keyframe requests per row, keyframe_snap off (the sampler's own keyframe "
+                       f"error, as gmd_ros.evaluate)" + (
+        f"; trajectory diversity = RMS distance to the mean of {div_rep + 1} samples (other seeds) of the "
+        f"first {n_div} requests (gmd_ros.evaluate.keyframe_diversity)" if n_div else "; diversity not computed"))
+    for label, ov in variants:
+        ov = sampler_only(ov)
+        res = b.run.keyframe(ov, cases[:n_abl])
+        extra = {"latency_median": res["summary"]["latency_median"], "note": ""}
+        if n_div:
+            dv = kt.ev.keyframe_diversity(b.run.planner(ov), cases[:n_div], res["rows"][:n_div], div_rep, SEED)
+            extra["diversity"] = dv["diversity"]
+        R.ablation.append(quality_row(label, kf=res, extra=extra))
+        log(f"ablation {label}: avg err {res['summary']['avg_err']:.3f} m, loc50 {res['summary']['loc_err_50']:.2f}"
+            + (f", diversity {extra['diversity']:.3f}" if n_div else ""))
+    if b.noproj is not None:
+        res = b.run.keyframe(sampler_only({"_noproj": True}), cases[:n_abl])
+        R.ablation.append(quality_row("two stage, tau=100, emphasis projection OFF (x)", kf=res,
+                                      extra={"latency_median": res["summary"]["latency_median"],
+                                             "note": b.args.noproj_model or "tiny no-projection model"}))
+    else:
+        R.ablation.append({"setting": "emphasis projection off (x instead of x^proj)",
+                           "note": "n/a: needs a motion model trained without projection"})
+
+
+def _wants_sweep(b: Bench, R: BenchResults, default_total: float) -> bool:
+    """``--sweep on``, or (auto, full mode) when a target is missed: 1 s at 1 or at the node's 4
+    candidates, or 100x against the published schedule."""
+    args, q = b.args, b.quick
     do_sweep = args.sweep == "on" or (args.sweep == "auto" and not q and default_total > TARGET_LATENCY)
-    R["sweep"] = []
     if args.sweep == "auto" and not q:
-        # the node's default is 4 candidates: sweep too when that misses the target
-        c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
-        pub_rows = [r for r in R["latency"] if r["setting"].startswith("published")]
+        c4 = [r for r in R.scaling_candidates if r["candidates"] == 4]
+        pub_rows = [r for r in R.latency if r["setting"].startswith("published")]
         do_sweep = (do_sweep or bool(c4 and c4[0]["total"] > TARGET_LATENCY)
                     or bool(pub_rows and pub_rows[0]["total"] / default_total < TARGET_SPEEDUP))
-    with section("sweep"):
-        if do_sweep:
-            b1, b2 = base.steps_stage1, base.steps_stage2
-            half = lambda n: max(1, n // 2)  # noqa: E731
-            cheaper = list(dict.fromkeys([(max(1, b1 // 4), b2), (half(b1), b2), (half(b1), half(b2)),
-                                          (max(1, b1 // 4), half(b2))]))
-            plan_list = [((b1, b2), 1)] + [(sc, 1) for sc in cheaper]
-            if not q:
-                plan_list += [((b1, b2), 4)] + [(sc, 4) for sc in cheaper]
-            n_swk = min(len(cases), 3 if q else 20)
-            n_swg = 3 if q else 10
-            wsub = goal_subset(worlds, n_swg)
-            cf = {r["candidates"]: r["total"] / R["scaling_candidates"][0]["total"] for r in R["scaling_candidates"]}
-            R["sweep_skipped"] = []
-            for (s1, s2), c in plan_list:
-                ov = {} if (s1, s2) == (b1, b2) else {"steps_stage1": s1, "steps_stage2": s2}
-                est_c = (n_swk + n_swg) * (s1 * c1 + s2 * c2) * cf.get(c, c)
-                if not q and elapsed() + est_c > deadline:
-                    R["sweep_skipped"].append(f"{s1}/{s2} x{c}")
-                    log(f"sweep {s1}/{s2} x{c}: skipped (estimated {est_c:.0f} s would pass the time budget)")
-                    continue
-                kf = run.keyframe(sampler_only(ov), cases[:n_swk], candidates=c)
-                gl = run.goal(ov, wsub, candidates=c)
-                rows = kf["rows"] + gl["rows"]
-                r = quality_row(f"{s1}/{s2} x{c}", kf=kf, goal=gl)
-                r.update(steps_stage1=s1, steps_stage2=s2, candidates=c, **stage_medians(rows))
-                r["latency_median"] = r["total"]
-                R["sweep"].append(r)
-                log(f"sweep {s1}/{s2} x{c}: {r['total']:.3f} s, avg err {r['avg_err']:.3f}, "
-                    f"collisions {r['collisions']}/{r['goal_plans']}, reached {r['reached_20cm']:.2f}")
-            recommend(R, base.steps_stage1, base.steps_stage2)
-            log("recommendation: " + R["recommendation"])
-        else:
-            R["recommendation"] = (f"the default meets the 1 s target ({default_total:.3f} s): keep it"
-                                   if default_total <= TARGET_LATENCY else "sweep not run")
+    return do_sweep
 
-    # ---------------------------------------------------------------- closing numbers
-    mm1 = matmul_rate(1.0 if q else 2.0)
-    R["matmul"] = [dict(mm0, when="start"), dict(mm1, when="end")]
+
+def _sweep_plan(b: Bench):
+    """The sweep's ((stage-1 steps, stage-2 steps), candidates) rows, the default first."""
+    b1, b2 = b.base.steps_stage1, b.base.steps_stage2
+    half = lambda n: max(1, n // 2)  # noqa: E731
+    cheaper = list(dict.fromkeys([(max(1, b1 // 4), b2), (half(b1), b2), (half(b1), half(b2)),
+                                  (max(1, b1 // 4), half(b2))]))
+    plan_list = [((b1, b2), 1)] + [(sc, 1) for sc in cheaper]
+    if not b.quick:
+        plan_list += [((b1, b2), 4)] + [(sc, 4) for sc in cheaper]
+    return plan_list
+
+
+def sweep_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
+    """Cheaper step / candidate settings with their quality, when a target is missed (rows that
+    would pass ``--deadline`` are skipped), and the recommendation."""
+    q, default_total = b.quick, d.medians["total"]
+    R.sweep = []
+    if not _wants_sweep(b, R, default_total):
+        R.recommendation = (f"the default meets the 1 s target ({default_total:.3f} s): keep it"
+                            if default_total <= TARGET_LATENCY else "sweep not run")
+        return
+    b1, b2 = b.base.steps_stage1, b.base.steps_stage2
+    n_swk = min(len(b.cases), 3 if q else 20)
+    n_swg = 3 if q else 10
+    wsub = goal_subset(b.worlds, n_swg)
+    cf = {r["candidates"]: r["total"] / R.scaling_candidates[0]["total"] for r in R.scaling_candidates}
+    R.sweep_skipped = []
+    for (s1, s2), c in _sweep_plan(b):
+        ov = {} if (s1, s2) == (b1, b2) else {"steps_stage1": s1, "steps_stage2": s2}
+        est_c = (n_swk + n_swg) * (s1 * d.c1 + s2 * d.c2) * cf.get(c, c)
+        if not q and elapsed() + est_c > b.args.deadline:
+            R.sweep_skipped.append(f"{s1}/{s2} x{c}")
+            log(f"sweep {s1}/{s2} x{c}: skipped (estimated {est_c:.0f} s would pass the time budget)")
+            continue
+        kf = b.run.keyframe(sampler_only(ov), b.cases[:n_swk], candidates=c)
+        gl = b.run.goal(ov, wsub, candidates=c)
+        r = quality_row(f"{s1}/{s2} x{c}", kf=kf, goal=gl)
+        r.update(steps_stage1=s1, steps_stage2=s2, candidates=c, **stage_medians(kf["rows"] + gl["rows"]))
+        r["latency_median"] = r["total"]
+        R.sweep.append(r)
+        log(f"sweep {s1}/{s2} x{c}: {r['total']:.3f} s, avg err {r['avg_err']:.3f}, "
+            f"collisions {r['collisions']}/{r['goal_plans']}, reached {r['reached_20cm']:.2f}")
+    recommend(R, b1, b2)
+    log("recommendation: " + R.recommendation)
+
+
+# ------------------------------------------------------------------------------------ closing numbers
+def flops_rows(b: Bench, d: DefaultRun, R: BenchResults, fl, f_def, mm0) -> None:
+    """The FLOP rows against the matmul rate measured at the start and (now) at the end."""
+    mm1 = matmul_rate(1.0 if b.quick else 2.0)
+    R.matmul = [dict(mm0, when="start"), dict(mm1, when="end")]
     rate = (mm0["gflops_median"] + mm1["gflops_median"]) / 2 * 1e9
-    ach = f_def / dm["total"]
-    R["flops"] = fl + [
+    total = d.medians["total"]
+    ach = f_def / total
+    R.flops = fl + [
         {"what": "matmul rate, 2048x2048 fp32 (GFLOP/s), start / end", "value": f"{mm0['gflops_median']:.1f} / {mm1['gflops_median']:.1f}",
-         "note": f"torch.mm loop, {args.threads} threads, same run"},
+         "note": f"torch.mm loop, {b.args.threads} threads, same run"},
         {"what": "achieved rate at the default (GFLOP/s)", "value": ach / 1e9,
-         "note": f"counted FLOPs / median plan latency {dm['total']:.3f} s"},
+         "note": f"counted FLOPs / median plan latency {total:.3f} s"},
         {"what": "achieved fraction of the matmul rate", "value": ach / rate, "note": "1.0 = matmul speed"},
         {"what": "lower bound on a plan at the matmul rate (s)", "value": f_def / rate,
          "note": "counted FLOPs / matmul rate"},
     ]
-    pub_meas = [r for r in R["latency"] if r["setting"].startswith("published") and r["kind"] == "measured"]
-    pub_t = pub_meas[0]["total"] if pub_meas else R["latency"][-1]["total"]
+
+
+def targets(b: Bench, d: DefaultRun, R: BenchResults) -> None:
+    """The headline numbers and the targets table."""
+    args, dm = b.args, d.medians
+    pub_meas = [r for r in R.latency if r["setting"].startswith("published") and r["kind"] == "measured"]
+    pub_t = pub_meas[0]["total"] if pub_meas else R.latency[-1]["total"]
     pub_kind = "measured" if pub_meas else "extrapolated"
-    R["headline"] = {"default_s": dm["total"], "published_s": pub_t, "published_kind": pub_kind}
-    R["base_steps"] = [base.steps_stage1, base.steps_stage2]
-    R["threads"] = args.threads
-    for r in R.get("sweep") or []:
+    R.headline = {"default_s": dm["total"], "published_s": pub_t, "published_kind": pub_kind}
+    R.base_steps = [b.base.steps_stage1, b.base.steps_stage2]
+    R.threads = args.threads
+    for r in R.sweep:
         r["speedup_vs_published"] = pub_t / r["total"]
-    R["targets"] = [
-        {"target": f"latency per plan, default settings, {args.threads} threads on {R['machine']['cores usable (affinity)']} cores", "goal": f"<= {TARGET_LATENCY:.1f} s",
+    R.targets = [
+        {"target": f"latency per plan, default settings, {args.threads} threads on {R.machine['cores usable (affinity)']} cores", "goal": f"<= {TARGET_LATENCY:.1f} s",
          "measured": f"{dm['total']:.3f} s", "met": dm["total"] <= TARGET_LATENCY,
-         "note": f"median of {len(timed(def_rows))} plans, 1 candidate, 120 frames"},
+         "note": f"median of {len(timed(d.rows))} plans, 1 candidate, 120 frames"},
         {"target": "speed-up vs the published schedule on this machine", "goal": f">= {TARGET_SPEEDUP:.0f}x",
          "measured": f"{pub_t / dm['total']:.0f}x", "met": pub_t / dm["total"] >= TARGET_SPEEDUP,
          "note": f"published {pub_t:.1f} s ({pub_kind}) / default {dm['total']:.3f} s"},
@@ -1094,16 +1236,20 @@ def main(argv=None):
          "met": PUBLISHED_GPU_SECONDS / dm["total"] >= TARGET_SPEEDUP,
          "note": "different hardware and model sizes: context only"},
     ]
-    c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
+    c4 = [r for r in R.scaling_candidates if r["candidates"] == 4]
     if c4:
-        R["targets"].append({"target": "latency, node default (4 candidates)", "goal": f"<= {TARGET_LATENCY:.1f} s",
-                             "measured": f"{c4[0]['total']:.3f} s", "met": c4[0]["total"] <= TARGET_LATENCY,
-                             "note": f"scaling section, median of {c4[0]['reps']}"})
-    limitations += [
+        R.targets.append({"target": "latency, node default (4 candidates)", "goal": f"<= {TARGET_LATENCY:.1f} s",
+                          "measured": f"{c4[0]['total']:.3f} s", "met": c4[0]["total"] <= TARGET_LATENCY,
+                          "note": f"scaling section, median of {c4[0]['reps']}"})
+
+
+def limitations(b: Bench, R: BenchResults) -> None:
+    """The limitations list, with the other processes' CPU share measured over the whole run."""
+    lim = b.limitations + [
         "2 CPU cores, one process; latencies are wall-clock medians (perf_counter) of Planner.plan, "
         "text encoding included (LRU-cached per caption)",
         "quality is measured on the procedural data/synth set (not HumanML3D) with few requests "
-        f"({len(cases)} keyframe, {sum(len(w.pairs) for w in worlds)} goal): differences of a few percent are noise",
+        f"({len(b.cases)} keyframe, {sum(len(w.pairs) for w in b.worlds)} goal): differences of a few percent are noise",
         "FLOPs count only matmul/conv/bmm (torch's FLOP counter); the 2048^2 matmul rate is an empirical "
         "ceiling, not the chip's theoretical peak",
         "FID and R-precision of Table 3 are not computed (they need the HumanML3D evaluator networks); "
@@ -1111,60 +1257,109 @@ def main(argv=None):
         "the published schedule keeps our other settings (guidance clip, text encoder, model sizes): it is the same "
         "planner with 1000+1000 steps, not the published implementation",
     ]
-    if prov["kind"] != "trained":
-        limitations.insert(0, prov["weights"])
-    R["limitations"] = limitations
-    R["section_seconds"] = sec
-    R["wall_seconds"] = elapsed()
+    if R.provenance["kind"] != "trained":
+        lim.insert(0, R.provenance["weights"])
+    R.limitations = lim
+    R.wall_seconds = elapsed()
     b1, m1 = _busy_seconds()
     other = max(0.0, (b1 - BUSY_START[0]) - (m1 - BUSY_START[1]))
     share = other / max(1e-9, elapsed() * (os.cpu_count() or 1))
-    R["machine"]["other processes' CPU during the run (% of all cores)"] = round(100 * share, 1)
+    R.machine["other processes' CPU during the run (% of all cores)"] = round(100 * share, 1)
     log(f"other processes used {other:.0f} CPU-s during the run ({100 * share:.1f}% of the machine)")
     if share > 0.05:
-        limitations.insert(0, contention_note(share, args.threads))
+        lim.insert(0, contention_note(share, b.args.threads))
 
-    # ---------------------------------------------------------------- print + write
+
+# ------------------------------------------------------------------------------------ print + write
+PRINTED = [
+    ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
+    ("Quality", "quality", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20", "traj_err_50",
+                            "skating", "gt_skating", "goal_plans", "collisions", "reached_20cm"]),
+    ("Scaling: frames", "scaling_frames", ["frames", "reps", "stage1", "stage2", "total"]),
+    ("Scaling: steps", "scaling_steps", ["steps", "kind", "reps", "stage1", "stage2", "total", "per_step_ms"]),
+    ("Scaling: candidates", "scaling_candidates", ["candidates", "reps", "stage1", "stage2", "total", "per_candidate"]),
+    ("Scaling: threads", "scaling_threads", ["threads", "reps", "stage1", "stage2", "total"]),
+    ("Scaling: SDF", "scaling_sdf", ["cells", "reps", "median_s", "ns_per_cell"]),
+    ("Table 3 ablation", "ablation", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_50",
+                                      "skating", "latency_median", "note"]),
+    ("Memory (MB)", "memory", ["what", "frames", "candidates", "mb"]),
+    ("FLOPs", "flops", ["what", "value", "note"]),
+    ("Targets", "targets", ["target", "goal", "measured", "met", "note"]),
+    ("Cheaper settings", "sweep", ["setting", "latency_median", "avg_err", "loc_err_50", "traj_err_50", "skating",
+                                   "collisions", "reached_20cm", "keeps_quality", "keeps_skating", "meets_1s"]),
+]
+CSV_TABLES = ("latency", "quality", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads",
+              "scaling_sdf", "ablation", "memory", "flops", "sweep", "targets", "matmul")
+
+
+def print_results(R: BenchResults) -> None:
     print()
-    for title, key, cols in [
-        ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
-        ("Quality", "quality", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20", "traj_err_50",
-                                "skating", "gt_skating", "goal_plans", "collisions", "reached_20cm"]),
-        ("Scaling: frames", "scaling_frames", ["frames", "reps", "stage1", "stage2", "total"]),
-        ("Scaling: steps", "scaling_steps", ["steps", "kind", "reps", "stage1", "stage2", "total", "per_step_ms"]),
-        ("Scaling: candidates", "scaling_candidates", ["candidates", "reps", "stage1", "stage2", "total", "per_candidate"]),
-        ("Scaling: threads", "scaling_threads", ["threads", "reps", "stage1", "stage2", "total"]),
-        ("Scaling: SDF", "scaling_sdf", ["cells", "reps", "median_s", "ns_per_cell"]),
-        ("Table 3 ablation", "ablation", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_50",
-                                          "skating", "latency_median", "note"]),
-        ("Memory (MB)", "memory", ["what", "frames", "candidates", "mb"]),
-        ("FLOPs", "flops", ["what", "value", "note"]),
-        ("Targets", "targets", ["target", "goal", "measured", "met", "note"]),
-        ("Cheaper settings", "sweep", ["setting", "latency_median", "avg_err", "loc_err_50", "traj_err_50", "skating",
-                                       "collisions", "reached_20cm", "keeps_quality", "keeps_skating", "meets_1s"]),
-    ]:
-        if R.get(key):
-            print(f"## {title}\n{md_table(R[key], cols)}\n")
-    print(R["latency_note"])
-    print(R.get("steps_note", ""))
-    print("Recommendation:", R["recommendation"])
-    for key in ("latency", "quality", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads", "scaling_sdf",
-                "ablation", "memory", "flops", "sweep", "targets", "matmul"):
-        if R.get(key):
-            write_csv(os.path.join(out, f"{key}.csv"), R[key])
-    write_csv(os.path.join(out, "machine.csv"), [{"key": k, "value": v} for k, v in R["machine"].items()])
+    for title, key, cols in PRINTED:
+        if getattr(R, key):
+            print(f"## {title}\n{md_table(getattr(R, key), cols)}\n")
+    print(R.latency_note)
+    print(R.steps_note)
+    print("Recommendation:", R.recommendation)
+
+
+def write_results(b: Bench, R: BenchResults, out: str, doc: Optional[str]) -> None:
+    """CSV tables, every cached plan (plans.csv), the plot, results.json and the doc."""
+    for key in CSV_TABLES:
+        if getattr(R, key):
+            write_csv(os.path.join(out, f"{key}.csv"), getattr(R, key))
+    write_csv(os.path.join(out, "machine.csv"), [{"key": k, "value": v} for k, v in R.machine.items()])
     plan_rows = []
-    for k, v in run.cache.items():
+    for k, v in b.run.cache.items():
         plan_rows.append({"task": k[0], "settings": json.dumps(dict(k[1])), "candidates": k[2], "case": k[3],
                           **{s: v.get(s) for s in STAGES}, "status": v.get("status")})
     write_csv(os.path.join(out, "plans.csv"), plan_rows)
     plot(os.path.join(out, "latency.png"), R)
     with open(os.path.join(out, "results.json"), "w") as f:
-        json.dump(R, f, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+        json.dump(R.to_dict(), f, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     if doc:
-        write_doc(doc, R, args)
+        write_doc(doc, R, b.args)
         log(f"wrote {doc}")
     log(f"wrote {out}/*.csv, latency.png, results.json; whole run {elapsed():.0f} s")
+
+
+# ------------------------------------------------------------------------------------ main
+def main(argv=None):
+    args = parse_args(argv)
+    if args.rss_child:
+        return rss_child(json.loads(args.rss_child))
+    if args.from_json:
+        return from_json(args)
+    torch.set_num_threads(args.threads)
+    q = args.quick
+    out = args.out or os.path.join(HERE, "results", "quick" if q else "")
+    os.makedirs(out, exist_ok=True)
+    doc = args.doc if args.doc else (None if q else os.path.join(ROOT, "docs", "benchmarks.md"))
+    R = BenchResults(command="PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/run.py "
+                     + " ".join(sys.argv[1:] if argv is None else argv), mode="quick" if q else "full")
+    sec = R.section_seconds
+    with section(sec, "machine"):
+        R.machine, mm0 = machine_section(args, q)
+    with section(sec, "load"):
+        b = load_section(args, q, R)
+    with section(sec, "default"):
+        d = default_section(b)
+    with section(sec, "published"):
+        published_section(b, d, R)
+    with section(sec, "scaling"):
+        scaling_section(b, R)
+    with section(sec, "flops"):
+        fl, f_def = flops_section(b, d)
+    with section(sec, "memory"):
+        R.memory = memory_section(b)
+    with section(sec, "ablation"):
+        ablation_section(b, R)
+    with section(sec, "sweep"):
+        sweep_section(b, d, R)
+    flops_rows(b, d, R, fl, f_def, mm0)
+    targets(b, d, R)
+    limitations(b, R)
+    print_results(R)
+    write_results(b, R, out, doc)
     return 0
 
 

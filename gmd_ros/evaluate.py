@@ -1,4 +1,4 @@
-"""Evaluate the planner and its models on the held-out split (issue 10).
+"""Evaluate the planner and its models on the held-out split.
 
     python -m gmd_ros.evaluate [--models DIR | --runs DIR] [--data data/synth] [--num N] [--quick]
                                [--ablations] [--json out.json]
@@ -594,7 +594,7 @@ def text_table(res: dict) -> str:
 
 
 def gates(kf: dict, text: Optional[dict], maps: Optional[dict], kf_sampled: Optional[dict] = None) -> list:
-    """``(name, value, passed)`` for the issue's gates.  ``kf_sampled``: the keyframe task with
+    """``(name, value, passed)`` for the acceptance gates.  ``kf_sampled``: the keyframe task with
     ``keyframe_snap`` off (the sampler's own keyframe errors), judged beside the default's."""
     g = []
     if kf:

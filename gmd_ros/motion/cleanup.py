@@ -588,9 +588,8 @@ def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: f
     ``ground_mode="robust"`` (default) puts the floor at the median of the per-frame lowest foot
     point rather than at the single lowest point: a jittery generated clip with one foot 18 cm
     under the floor would otherwise be lifted by 18 cm and float above the ground for the rest of
-    the clip, which also hides its skating from the metric (feet above 5 cm never count; measured on
-    the 1-hour models: per-clip grounding alone gives skating ~0.01 with the toes floating ~19 cm
-    up on median).  Feet still under the floor are then lifted by the foot method (no toe below the
+    the clip, which also hides its skating from the metric (feet above 5 cm never count; see
+    docs/evaluation.md, "Foot skating").  Feet still under the floor are then lifted by the foot method (no toe below the
     floor after :func:`plant_feet`; no ankle/toe after :func:`lock_feet`'s floor constraint)."""
     if method not in ("plant", "lock"):
         raise ValueError(f"method must be 'plant' or 'lock', got {method!r}")
