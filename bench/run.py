@@ -762,12 +762,15 @@ class BenchResults:
     """Everything one run measured; ``results.json`` is :meth:`to_dict`, the doc and the plot read it."""
     command: str
     mode: str
+    # machine and models
     machine: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     evaluator: str = ""
+    # the default against the published schedule: latency rows, quality rows
     latency: list = field(default_factory=list)
     quality: list = field(default_factory=list)
     latency_note: str = ""
+    # scaling tables
     scaling_frames: list = field(default_factory=list)
     scaling_steps: list = field(default_factory=list)
     steps_note: str = ""
@@ -775,16 +778,19 @@ class BenchResults:
     scaling_threads: list = field(default_factory=list)
     scaling_sdf: list = field(default_factory=list)
     memory: list = field(default_factory=list)
+    # Table 3 ablation
     ablation: list = field(default_factory=list)
     ablation_note: str = ""
+    # cheaper settings
     sweep: list = field(default_factory=list)
     sweep_skipped: list = field(default_factory=list)
     sweep_note: str = ""
     recommendation: str = ""
+    # closing numbers
     matmul: list = field(default_factory=list)
     flops: list = field(default_factory=list)
-    headline: dict = field(default_factory=dict)
-    base_steps: list = field(default_factory=list)
+    headline: dict = field(default_factory=dict)  # default_s, published_s, published_kind
+    base_steps: list = field(default_factory=list)  # the default's (stage 1, stage 2) steps
     threads: Optional[int] = None
     targets: list = field(default_factory=list)
     limitations: list = field(default_factory=list)
