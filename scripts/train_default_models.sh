@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
 # Reproduce the embedded default models from scratch (CPU is fine; add --device cuda to the
-# training lines on a GPU). Writes data/synth (2.9 GB, ~5 min on 2 cores), trains both models and
-# copies the EMA weights to models/. The shipped models took ~73 min (trajectory, 12000 steps) and
-# ~83 min (motion, 10000 steps) trained side by side, one torch thread each, on 2 cores; this script
-# runs them one after the other. Run after scripts/setup.sh:  . ./env.sh && scripts/train_default_models.sh
+# training lines on a GPU). Writes data/synth (2.9 GB; docs/data.md), trains both models one after
+# the other and copies the EMA weights to models/ (training times of the shipped models: README.md,
+# "Embedded default models"). Run after scripts/setup.sh:  . ./env.sh && scripts/train_default_models.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1
