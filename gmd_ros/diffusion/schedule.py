@@ -39,6 +39,7 @@ __all__ = [
     "cosine_alphas_cumprod",
     "linear_alphas_cumprod",
     "space_timesteps",
+    "space_timesteps_published",
     "Chain",
     "NoiseSchedule",
     "Respaced",
@@ -72,8 +73,11 @@ def linear_alphas_cumprod(T: int = 1000) -> torch.Tensor:
     return torch.cumprod(1.0 - betas, 0)
 
 
-def space_timesteps(T: int, steps: Union[int, Iterable[int], str]) -> list:
+def space_timesteps(T: int, steps: Union[int, Iterable[int], str], rule: str = "project") -> list:
     """Which original steps a respaced chain keeps, ascending.
+
+    ``rule="published"`` applies the published GMD implementation's rule instead
+    (:func:`space_timesteps_published`); the default ``"project"`` is described here.
 
     ``steps`` an int ``n``: ``n`` evenly spaced steps from 0 to ``T-1`` inclusive
     (``round(k (T-1)/(n-1))``); ``"ddimN"``: the DDIM stride ``range(0, T, T//N)``; ``"quadN"``:
@@ -81,6 +85,10 @@ def space_timesteps(T: int, steps: Union[int, Iterable[int], str]) -> list:
     low noise, where a few-step chain otherwise leaves frame-to-frame jitter); an iterable: exactly
     those original steps.
     """
+    if rule == "published":
+        return space_timesteps_published(T, steps)
+    if rule != "project":
+        raise ValueError(f"respacing rule must be 'project' or 'published', got {rule!r}")
     if isinstance(steps, str):
         if steps.startswith("quad"):
             n = int(steps[4:])
@@ -113,6 +121,43 @@ def space_timesteps(T: int, steps: Union[int, Iterable[int], str]) -> list:
     if not kept or kept[0] < 0 or kept[-1] >= T:
         raise ValueError(f"respaced steps must lie in [0, {T - 1}], got {kept[:3]}..{kept[-3:]}")
     return kept
+
+
+def space_timesteps_published(T: int, sections: Union[int, Iterable[int], str]) -> list:
+    """The published implementation's respacing (guided-diffusion's rule), ascending.
+
+    ``sections``: an int ``n``, a list of counts or a string ``"10,15,20"``: the ``T`` steps are
+    cut into ``len(sections)`` nearly equal parts (the first ``T % len`` one step longer) and each
+    part keeps its count of steps by *accumulating* a fractional stride
+    ``(size - 1) / (count - 1)`` from the part's start and rounding (Python's ``round``).  A part
+    of count 1 keeps its first step, so ``n = 1`` keeps ``[0]``.  The accumulated stride can round
+    differently from the ``k * stride`` of the project rule (e.g. n = 7, 13).  ``"ddimN"``: the
+    smallest integer stride ``s`` with ``len(range(0, T, s)) == N``.
+    """
+    if isinstance(sections, str):
+        if sections.startswith("ddim"):
+            n = int(sections[4:])
+            for stride in range(1, T):
+                if len(range(0, T, stride)) == n:
+                    return list(range(0, T, stride))
+            raise ValueError(f"cannot keep exactly {n} of {T} steps with an integer stride")
+        sections = [int(c) for c in sections.split(",")]
+    counts = [int(sections)] if isinstance(sections, int) else [int(c) for c in sections]
+    if not counts or min(counts) < 0:
+        raise ValueError(f"respacing section counts must be non-negative, got {counts}")
+    base, extra = divmod(T, len(counts))
+    kept, start = set(), 0
+    for k, count in enumerate(counts):
+        size = base + (1 if k < extra else 0)
+        if size < count:
+            raise ValueError(f"cannot keep {count} steps of a section of {size}")
+        stride = 1.0 if count <= 1 else (size - 1) / (count - 1)
+        pos = 0.0
+        for _ in range(count):
+            kept.add(start + round(pos))
+            pos += stride
+        start += size
+    return sorted(kept)
 
 
 def _extract(arr: torch.Tensor, i: Index, x: torch.Tensor) -> torch.Tensor:
@@ -269,9 +314,9 @@ class NoiseSchedule(Chain):
         self.T = T
         self.kind = kind
 
-    def respace(self, steps: Union[int, Iterable[int], str]) -> Respaced:
-        """Chain over ``space_timesteps(T, steps)``; ``respace(T)`` equals the full chain."""
-        return Respaced(self.alphas_cumprod, space_timesteps(self.T, steps))
+    def respace(self, steps: Union[int, Iterable[int], str], rule: str = "project") -> Respaced:
+        """Chain over ``space_timesteps(T, steps, rule)``; ``respace(T)`` equals the full chain."""
+        return Respaced(self.alphas_cumprod, space_timesteps(self.T, steps, rule))
 
     def __repr__(self) -> str:
         return f"NoiseSchedule(T={self.T}, kind={self.kind!r})"

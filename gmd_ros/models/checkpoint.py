@@ -8,7 +8,8 @@ model, the :class:`~gmd_ros.models.projection.EmphasisProjection`.
 Files: ``*.safetensors`` (tensors; the JSON config in the header's ``__metadata__["gmd_ros"]``)
 or a torch file (``{"format", "config" (JSON str), "state_dict"}``) read with
 ``torch.load(weights_only=True)``.  Every failure to read one raises :class:`CheckpointError`
-naming the file.
+naming the file.  The authors' published GMD checkpoints are converted into this format first by
+``python -m gmd_ros.models.import_gmd`` (:mod:`gmd_ros.models.import_gmd`).
 """
 from __future__ import annotations
 
@@ -21,15 +22,18 @@ from typing import Dict, List, Optional, Sequence, Union
 import torch
 import torch.nn as nn
 
-from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_forward
+from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_combine, cfg_forward
 from gmd_ros.models.projection import EmphasisProjection
-from gmd_ros.models.unet import TemporalUNet, UNetConfig
+from gmd_ros.models.unet import TemporalUNet, UNetConfig, autocast_denoiser
 
 __all__ = ["CheckpointError", "ModelConfig", "GMDModel", "build_model", "save_model", "load_model",
            "FORMAT"]
 
 FORMAT = "gmd_ros.checkpoint/1"
 META_KEY = "gmd_ros"
+IMPORT_COMMAND = ("python -m gmd_ros.models.import_gmd --checkpoint model.pt --args args.json "
+                  "--mean Mean_abs_3d.npy --std Std_abs_3d.npy [--proj rand_proj.npy "
+                  "--inv-proj inv_rand_proj.npy] --out DIR")
 
 
 class CheckpointError(ValueError):
@@ -44,12 +48,16 @@ class ModelConfig:
     "motion" (263 channels, emphasis-projected; predicts x0).  ``dims`` are the indices of the
     263-d absolute-root feature the model's channels are (``range(4)`` or ``range(263)``).
     ``clip_x0`` clamps predicted x0 (+-6 for the trajectory model, as published).
+    ``text_tokens``: the CLIP token context the model was trained with (22 published; ``None`` =
+    the encoder's default).  The frame padding is ``unet.pad_to``; an imported projection has
+    ``projection["basis"] == "imported"``.
     """
 
     kind: str = "trajectory"
     prediction: str = "epsilon"
     unet: UNetConfig = field(default_factory=UNetConfig)
     text_encoder: str = "all-MiniLM-L6-v2"
+    text_tokens: Optional[int] = None
     dims: List[int] = field(default_factory=lambda: list(range(4)))
     clip_x0: Optional[float] = 6.0
     diffusion_steps: int = 1000
@@ -113,6 +121,13 @@ class GMDModel(nn.Module):
             projection = EmphasisProjection(**config.projection)
         self.projection = projection
         self.schedule = NoiseSchedule(config.diffusion_steps, config.noise_schedule)
+        # runtime settings (not stored in the checkpoint).  fp16_autocast: run the denoiser under
+        # CUDA fp16 autocast, as the published sampler does (unet.autocast_denoiser).
+        # cfg_batched: the conditional and unconditional halves of classifier-free guidance in one
+        # batch (faster); False runs them as two forwards, as the published sampler does, which
+        # reproduces its outputs exactly (a different batch size changes the float rounding)
+        self.fp16_autocast = False
+        self.cfg_batched = True
 
     # ---- descriptive properties
     @property
@@ -138,7 +153,7 @@ class GMDModel(nn.Module):
     def text_encoder(self):
         """The (cached) :class:`~gmd_ros.models.text.TextEncoder` this model was trained with."""
         from gmd_ros.models.text import get_text_encoder
-        return get_text_encoder(self.config.text_encoder)
+        return get_text_encoder(self.config.text_encoder, context_length=self.config.text_tokens)
 
     def encode_text(self, texts: Sequence[str]) -> torch.Tensor:
         return self.text_encoder().encode(list(texts)).to(self.mean.device)
@@ -170,7 +185,9 @@ class GMDModel(nn.Module):
 
         ``t`` are original timesteps (B,).  An epsilon model's output is converted with
         ``x0 = (x_t - sqrt(1-abar_t) eps) / sqrt(abar_t)`` and clamped to ``+-clip_x0``.
-        Frames that are not a multiple of ``2**(levels-1)`` are zero-padded and cropped back.
+        Frames are zero-padded the model's way (:meth:`TemporalUNet.pad`) and cropped back.
+        With ``fp16_autocast`` the network runs under CUDA fp16 autocast (output in float32);
+        ``cfg_batched=False`` runs the two guidance halves as separate forwards.
         Differentiable in ``x_t`` (dense guidance backpropagates through it).
         """
         T = x_t.shape[-1]
@@ -178,7 +195,12 @@ class GMDModel(nn.Module):
         t = t.reshape(-1).to(x_t.device)
         if t.shape[0] == 1 and x_t.shape[0] > 1:
             t = t.expand(x_t.shape[0])
-        out = cfg_forward(self.net, x_in, t, text_emb, guidance)[..., :T]
+        net = autocast_denoiser(self.net, self.fp16_autocast)
+        if self.cfg_batched or text_emb is None or guidance is None or guidance == 1.0:
+            out = cfg_forward(net, x_in, t, text_emb, guidance)
+        else:
+            out = cfg_combine(net(x_in, t, text_emb, None), net(x_in, t, None, None), float(guidance))
+        out = out[..., :T]
         if self.config.prediction == "epsilon":
             out = self.schedule.eps_to_x0(x_t, out, t)
         elif self.config.prediction == "v":
@@ -241,9 +263,11 @@ def _read_torch(path: Path):
                               f"needs unsafe unpickling): {e}") from e
     if not isinstance(obj, dict):
         raise CheckpointError(f"{path}: torch file holds {type(obj).__name__}, not a gmd_ros checkpoint")
-    if "model_avg" in obj or ("model" in obj and "state_dict" not in obj):
+    published = "model_avg" in obj or ("model" in obj and "state_dict" not in obj) or \
+        "unet.time_mlp.0.weight" in obj
+    if published:
         raise CheckpointError(f"{path}: looks like a published GMD checkpoint (model/model_avg); "
-                              "convert it with the importer first")
+                              f"convert it with the importer first: {IMPORT_COMMAND}")
     if obj.get("format") != FORMAT or "state_dict" not in obj or "config" not in obj:
         raise CheckpointError(f"{path}: torch file is not a {FORMAT} checkpoint")
     return obj["config"], obj["state_dict"]

@@ -17,6 +17,14 @@ ResidualTemporalBlock: ``blocks.0.block1.{0,2}`` Conv1d(k5)+GroupNorm then AdaGN
 ``x * (1 + scale) + shift`` from ``time_mlp.1`` (Mish, zero-initialised Linear(d, 2*out)), Mish;
 ``blocks.1.block.{0,2}`` Conv1d(k5, zero-initialised)+GroupNorm+Mish; ``residual_conv`` 1x1 when
 the width changes.  No attention (slot ``.2`` of each level is an Identity, as published).
+
+Frames: the input is right-padded with zeros (:meth:`TemporalUNet.pad`) to a multiple of
+``2**(levels-1)``, or to the fixed length ``UNetConfig.pad_to`` when set.  GroupNorm statistics
+include the padded frames, so a model must be run with the padding it was trained with: the
+published GMD models always pad to 224 frames (``pad_to=224``).
+
+:func:`autocast_denoiser` runs a denoiser under fp16 autocast (the published sampler does so on
+CUDA) and hands back float32.
 """
 from __future__ import annotations
 
@@ -28,7 +36,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-__all__ = ["UNetConfig", "TemporalUNet", "ResidualTemporalBlock", "sinusoidal_embedding"]
+__all__ = ["UNetConfig", "TemporalUNet", "ResidualTemporalBlock", "sinusoidal_embedding",
+           "autocast_denoiser", "AutocastDenoiser"]
 
 
 @dataclass
@@ -38,7 +47,9 @@ class UNetConfig:
     ``widths`` are the per-level channel widths after the input (published trajectory model:
     ``[64, 128, 256]``, motion model ``[1024] * 4``).  ``emb_dim`` is the conditioning width ``d``
     (512 published), ``time_mlp_dim`` the hidden width of ``unet.time_mlp`` (4 d published),
-    ``text_dim`` the text encoder's feature size (512 CLIP, 384 MiniLM).
+    ``text_dim`` the text encoder's feature size (512 CLIP, 384 MiniLM).  ``pad_to``: the fixed
+    frame count every input is padded to (224 for the published models); ``None`` pads to the
+    next multiple of ``2**(levels-1)``.
     """
 
     in_channels: int = 4
@@ -49,6 +60,7 @@ class UNetConfig:
     groups: int = 8
     kernel_size: int = 5
     max_period: float = 10000.0
+    pad_to: Optional[int] = None
 
     @property
     def levels(self) -> int:
@@ -76,6 +88,8 @@ class UNetConfig:
                 raise ValueError(f"width {w} is not divisible by groups={self.groups}")
         if self.emb_dim % 2:
             raise ValueError("emb_dim must be even (sinusoidal embedding)")
+        if self.pad_to is not None and (int(self.pad_to) < 1 or int(self.pad_to) % self.frame_multiple):
+            raise ValueError(f"pad_to={self.pad_to} must be a positive multiple of {self.frame_multiple}")
 
 
 def sinusoidal_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
@@ -238,7 +252,13 @@ class TemporalUNet(nn.Module):
 
     # ---- frame padding helpers
     def pad_frames(self, T: int) -> int:
-        """Smallest length >= T that is a multiple of ``2**(levels-1)``."""
+        """``pad_to`` when set (``T`` may not exceed it), else the smallest multiple of
+        ``2**(levels-1)`` that is >= T."""
+        if self.cfg.pad_to is not None:
+            if int(T) > self.cfg.pad_to:
+                raise ValueError(f"{T} frames exceed this model's fixed input length "
+                                 f"(pad_to={self.cfg.pad_to} frames)")
+            return int(self.cfg.pad_to)
         m = self.cfg.frame_multiple
         return ((int(T) + m - 1) // m) * m
 
@@ -268,6 +288,9 @@ class TemporalUNet(nn.Module):
         if x.shape[-1] % self.cfg.frame_multiple:
             raise ValueError(f"frames {x.shape[-1]} not a multiple of {self.cfg.frame_multiple}; "
                              "use TemporalUNet.pad()")
+        if self.cfg.pad_to is not None and x.shape[-1] != self.cfg.pad_to:
+            raise ValueError(f"frames {x.shape[-1]}: this model runs on inputs padded to exactly "
+                             f"{self.cfg.pad_to} frames; use TemporalUNet.pad()")
         t = t.reshape(-1).to(x.device)
         if t.shape[0] == 1 and x.shape[0] > 1:
             t = t.expand(x.shape[0])
@@ -276,3 +299,28 @@ class TemporalUNet(nn.Module):
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+class AutocastDenoiser:
+    """``net`` called under ``torch.autocast(device_type, dtype)``; the output is cast to float32.
+
+    The published sampler runs the UNet this way (CUDA, fp16); the classifier-free combination and
+    the diffusion maths that follow stay in float32.  An input on another device type is an error
+    (autocast would silently not apply).
+    """
+
+    def __init__(self, net, dtype: torch.dtype = torch.float16, device_type: str = "cuda"):
+        self.net, self.dtype, self.device_type = net, dtype, device_type
+
+    def __call__(self, x: torch.Tensor, *args, **kwargs) -> torch.Tensor:
+        if x.device.type != self.device_type:
+            raise ValueError(f"{self.dtype} autocast is set for {self.device_type} but the input is on "
+                             f"{x.device.type}; turn the autocast option off on this device")
+        with torch.autocast(device_type=self.device_type, dtype=self.dtype):
+            out = self.net(x, *args, **kwargs)
+        return out.float()
+
+
+def autocast_denoiser(net, enabled: bool, dtype: torch.dtype = torch.float16, device_type: str = "cuda"):
+    """``net`` itself when not ``enabled``, else an :class:`AutocastDenoiser` around it."""
+    return AutocastDenoiser(net, dtype, device_type) if enabled else net
