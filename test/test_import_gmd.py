@@ -312,3 +312,23 @@ def test_fp16_autocast_setting_is_consumed_by_predict_x0(imported):
             model.predict_x0(ref["x"], torch.from_numpy(ref["t"]), None, None)
     finally:
         model.fp16_autocast = False
+
+
+def test_imported_models_plan_through_the_planner(imported, monkeypatch):
+    """Both imported models load through Planner.from_files (the path the CLI and node use) and
+    run a full two-stage plan.  CLIP weights are not available here: the CLIP encoder the models
+    name is stood in for by a deterministic 512-d encoder."""
+    from gmd_ros.models import text as text_mod
+    from gmd_ros.planner import Planner, PlannerSettings
+    from gmd_ros.types import MotionRequest, Pose2D, Status
+
+    stand_in = text_mod.HashingTextEncoder(512)
+    monkeypatch.setitem(text_mod._ENCODERS, "clip-ViT-B/32@cpu@22", stand_in)
+    d = imported["dir"]
+    settings = PlannerSettings(steps_stage1=4, steps_stage2=3)
+    planner = Planner.from_files(str(d / "trajectory.safetensors"), str(d / "motion.safetensors"), settings)
+    result = planner.plan(MotionRequest(text="a person walks forward", start=Pose2D(0.0, 0.0, 0.0),
+                                        goal=Pose2D(1.0, 0.0, 0.0), duration=3.0, num_candidates=1, seed=0))
+    assert result.status == Status.OK, result.message
+    assert result.joints.shape == (60, 22, 3) and np.isfinite(result.joints).all()
+    assert np.hypot(*(result.root[-1, :2] - [1.0, 0.0])) < settings.goal_tolerance
