@@ -332,3 +332,29 @@ def test_imported_models_plan_through_the_planner(imported, monkeypatch):
     assert result.status == Status.OK, result.message
     assert result.joints.shape == (60, 22, 3) and np.isfinite(result.joints).all()
     assert np.hypot(*(result.root[-1, :2] - [1.0, 0.0])) < settings.goal_tolerance
+
+
+PUBLISHED_MULTS = {"trajectory": [0.125, 0.25, 0.5], "motion": [2, 2, 2, 2]}
+
+
+def published_args(kind: str) -> dict:
+    """The fixture's args.json at the published sizes (latent 512, the released multipliers)."""
+    args = json.loads((FIX / kind / "args.json").read_text())
+    args.update(latent_dim=512, dim_mults=PUBLISHED_MULTS[kind])
+    return args
+
+
+@pytest.mark.parametrize("kind", ["trajectory", "motion"])
+def test_published_sizes_give_the_released_key_list(kind):
+    """args.json at the released sizes -> exactly the released checkpoints' keys and shapes."""
+    from gmd_ros.models.import_gmd import PE_KEYS, config_from_args
+
+    cfg = config_from_args(published_args(kind))
+    with torch.device("meta"):
+        net = TemporalUNet(cfg.unet)
+    ours = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+    ours.update({k: (5000, 1, 512) for k in PE_KEYS})
+    lines = (Path(__file__).parent / "data" / "gmd-checkpoint-keys" / f"{kind}.txt").read_text().split("\n")
+    released = {k: tuple(int(n) for n in shape.split("x")) for k, shape, _ in
+                (line.split() for line in lines if line.strip())}
+    assert ours == released and len(ours) == {"trajectory": 156, "motion": 198}[kind]
