@@ -215,6 +215,8 @@ def test_refusals_name_the_problem(tmp_path, imported):
         import_published(ckpt, _edited_args(tmp_path, "trajectory", arch="trans_enc"), **kw)
     with pytest.raises(ImportGMDError, match="unet_adagn"):
         import_published(ckpt, _edited_args(tmp_path, "trajectory", unet_adagn=False), **kw)
+    with pytest.raises(ImportGMDError, match="noise_schedule"):
+        import_published(ckpt, _edited_args(tmp_path, "trajectory", noise_schedule="sqrt"), **kw)
     with pytest.raises(ImportGMDError, match="shape"):  # widths that are not the checkpoint's
         import_published(ckpt, _edited_args(tmp_path, "trajectory", dim_mults=[2, 2, 4]), **kw)
     with pytest.raises(ImportGMDError, match="--proj"):

@@ -90,6 +90,9 @@ def _check_args(args: dict) -> None:
     if float(args.get("cond_mask_prob", 0.0)) <= 0:
         raise ImportGMDError("args.json: cond_mask_prob=0: the model was not trained for "
                              "classifier-free guidance")
+    if args.get("noise_schedule", "cosine") not in ("cosine", "linear"):
+        raise ImportGMDError(f"args.json: noise_schedule={args['noise_schedule']!r} is not supported "
+                             "(cosine or linear)")
     if int(args.get("num_frames", PUBLISHED_PAD_TO)) > PUBLISHED_PAD_TO:
         raise ImportGMDError(f"args.json: num_frames={args['num_frames']} exceeds the published "
                              f"UNet's fixed {PUBLISHED_PAD_TO}-frame input")
