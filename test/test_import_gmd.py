@@ -250,8 +250,9 @@ def test_bad_timestep_table_and_cli_exit_code(tmp_path, capsys):
 def test_load_model_refusal_names_the_real_command(tmp_path):
     pub = tmp_path / "model000500000.pt"
     shutil.copy(FIX / "trajectory" / "model.pt", pub)
-    with pytest.raises(CheckpointError, match="python -m gmd_ros.models.import_gmd --checkpoint"):
+    with pytest.raises(CheckpointError, match="python -m gmd_ros.models.import_gmd --checkpoint") as err:
         load_model(pub)
+    assert f"--checkpoint {pub} --args args.json" in str(err.value)
     bare = tmp_path / "bare.pt"
     torch.save(torch.load(pub, weights_only=True)["model_avg"], bare)
     with pytest.raises(CheckpointError, match="import_gmd"):

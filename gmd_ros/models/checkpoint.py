@@ -31,7 +31,7 @@ __all__ = ["CheckpointError", "ModelConfig", "GMDModel", "build_model", "save_mo
 
 FORMAT = "gmd_ros.checkpoint/1"
 META_KEY = "gmd_ros"
-IMPORT_COMMAND = ("python -m gmd_ros.models.import_gmd --checkpoint model.pt --args args.json "
+IMPORT_COMMAND = ("python -m gmd_ros.models.import_gmd --checkpoint {checkpoint} --args args.json "
                   "--mean Mean_abs_3d.npy --std Std_abs_3d.npy [--proj rand_proj.npy "
                   "--inv-proj inv_rand_proj.npy] --out DIR")
 
@@ -267,7 +267,7 @@ def _read_torch(path: Path):
         "unet.time_mlp.0.weight" in obj
     if published:
         raise CheckpointError(f"{path}: looks like a published GMD checkpoint (model/model_avg); "
-                              f"convert it with the importer first: {IMPORT_COMMAND}")
+                              "convert it with the importer first: " + IMPORT_COMMAND.format(checkpoint=path))
     if obj.get("format") != FORMAT or "state_dict" not in obj or "config" not in obj:
         raise CheckpointError(f"{path}: torch file is not a {FORMAT} checkpoint")
     return obj["config"], obj["state_dict"]
