@@ -95,6 +95,29 @@ class MotionRequest:
     def num_frames(self) -> int:
         return int(round(self.duration * FPS))
 
+    def validate(self, limits) -> None:
+        """Raise PlanningError(INVALID_REQUEST) naming what is wrong; ``limits`` has
+        ``max_duration`` (s), ``min_frames`` and ``max_candidates``
+        (:class:`gmd_ros.planning.settings.LimitSettings`).  Map checks are the planner's."""
+        def bad(message: str) -> PlanningError:
+            return PlanningError(Status.INVALID_REQUEST, message)
+
+        if not math.isfinite(self.duration) or self.duration <= 0:
+            raise bad(f"duration must be > 0 s, got {self.duration}")
+        if self.duration > limits.max_duration + 1e-9:
+            raise bad(f"duration {self.duration} s exceeds the limit {limits.max_duration} s")
+        if self.num_frames < limits.min_frames:
+            raise bad(f"duration {self.duration} s gives fewer than {limits.min_frames} frames")
+        if not 1 <= int(self.num_candidates) <= limits.max_candidates:
+            raise bad(f"num_candidates must be in 1..{limits.max_candidates}, got {self.num_candidates}")
+        prev = 0.0
+        for k, kf in enumerate(self.keyframes):
+            if kf.t <= prev:
+                raise bad(f"keyframe {k} at t={kf.t} s is not after {prev} s (keyframes must be in order)")
+            if kf.t > self.duration + 1e-9:
+                raise bad(f"keyframe {k} at t={kf.t} s is past the duration {self.duration} s")
+            prev = kf.t
+
 
 @dataclass
 class MotionResult:
@@ -102,6 +125,8 @@ class MotionResult:
     message: str
     joints: np.ndarray = field(default_factory=lambda: np.zeros((0, 22, 3), np.float32))  # map frame, z up
     root: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))  # x, y, yaw (map frame)
+    # (T, 22, 4) wxyz global joint rotations, map frame (of the rest pose facing +x)
+    rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 22, 4), np.float32))
     features: np.ndarray = field(default_factory=lambda: np.zeros((0, 263), np.float32))  # model frame
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
     costs: dict[str, float] = field(default_factory=dict)  # goal terms of the chosen candidate

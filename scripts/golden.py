@@ -83,24 +83,6 @@ CASES = [
 assert len(CASES) == 20
 
 
-_OLD = {("ablation", "two_stage"): "two_stage", ("ablation", "p2p_imputation"): "p2p_imputation",
-        ("ablation", "emphasis_projection"): "emphasis_projection", ("imputation", "heading"): "impute_heading",
-        ("post", "foot_cleanup_method"): "foot_cleanup_method", ("post", "keyframe_snap"): "keyframe_snap",
-        ("post", "trajectory_smoothing"): "trajectory_smoothing", ("stage1", "steps"): "steps_stage1",
-        ("stage2", "steps"): "steps_stage2"}
-
-
-def _old_flat(grouped):
-    flat = {}
-    for group, values in grouped.items():
-        for k, v in values.items():
-            if k == "guidance":
-                flat["dense_guidance"] = v["dense"]
-            else:
-                flat[_OLD[(group, k)]] = v
-    return flat
-
-
 def golden_map():
     """15 x 15 m (origin (-7.5, -7.5)), walls on the border and a 1 x 1.2 m box at x 1..2, y -0.6..0.6."""
     a = np.zeros((300, 300), np.int8)
@@ -136,7 +118,7 @@ def run_cases(kind: str, cases=CASES) -> dict:
     out = {}
     try:
         for case in cases:
-            planner = make(case.model, load_settings(None, **_old_flat(case.settings)))
+            planner = make(case.model, load_settings(None, **case.settings))
             if planner is None:
                 continue
             r = planner.plan(case.request, sdf=sdf if case.use_map else None)

@@ -2,7 +2,7 @@
 import pytest
 import torch
 
-from gmd_ros.diffusion.schedule import (GMDScheduler, NoiseSchedule, cfg_combine, cfg_forward, sample,
+from gmd_ros.diffusion.schedule import (NoiseSchedule, cfg_combine, cfg_forward, sample,
                                         space_timesteps)
 from gmd_ros.models.checkpoint import ModelConfig, build_model
 from gmd_ros.models.unet import UNetConfig
@@ -89,15 +89,20 @@ def test_ddpm_step_last_is_noise_free(sched):
     assert torch.allclose(r.posterior_mean(x0, xt, 0), x0, atol=1e-6)
 
 
-def test_scheduler_object_matches_functions(sched):
+def test_reverse_step_is_the_one_update(sched):
+    """step() is reverse_step() from the posterior mean; a batch of chain indices steps each sample
+    at its own level (no noise where the index is 0)."""
     r = sched.respace(10)
-    s = GMDScheduler(r, prediction_type="epsilon", clip_x0=6.0)
-    xt, eps, noise = torch.randn(2, 4, 8), torch.randn(2, 4, 8), torch.randn(2, 4, 8)
-    out = s.step(eps, 5, xt, noise=noise)
-    x0 = r.eps_to_x0(xt, eps, 5).clamp(-6, 6)
-    assert torch.allclose(out.pred_original_sample, x0)
-    assert torch.allclose(out.prev_sample, r.step(x0, xt, 5, noise=noise))
-    assert torch.equal(s.timesteps, r.timesteps)
+    x0, xt, noise = torch.randn(2, 4, 8), torch.randn(2, 4, 8), torch.randn(2, 4, 8)
+    mean = r.posterior_mean(x0, xt, 5)
+    expected = mean + r.posterior_variance[5].sqrt().float() * noise
+    assert torch.allclose(r.reverse_step(mean, 5, noise), expected, atol=1e-6)
+    assert torch.equal(r.step(x0, xt, 5, noise=noise), r.reverse_step(mean, 5, noise))
+    assert torch.equal(r.reverse_step(mean, 0, noise), mean)
+    idx = torch.tensor([5, 0])
+    batched = r.reverse_step(r.posterior_mean(x0, xt, idx), idx, noise)
+    assert torch.allclose(batched[0], r.step(x0, xt, 5, noise=noise)[0], atol=1e-6)
+    assert torch.allclose(batched[1], r.posterior_mean(x0, xt, 0)[1], atol=1e-6)
 
 
 def test_oracle_sampling_recovers_x0(sched):

@@ -1,7 +1,8 @@
 """GMD guided and imputed reverse steps (paper Sec. 3.2, 4.1, 4.2; Algorithm 1).
 
-Small named functions, one per equation, and one loop (:func:`guided_sample`) that composes them
-per step of a *respaced* chain (:class:`gmd_ros.diffusion.schedule.Respaced`):
+Small named functions, one per equation, two imputation strategies and one loop
+(:func:`guided_sample`) that composes them per step of a *respaced* chain
+(:class:`gmd_ros.diffusion.schedule.Respaced`):
 
 * :func:`dense_goal_gradient`      Eq. 7  gradient of ``G(P f(x_t))`` w.r.t. ``x_t`` through the
                                           denoiser (dense signal propagation), or w.r.t. x0 only.
@@ -11,6 +12,10 @@ per step of a *respaced* chain (:class:`gmd_ros.diffusion.schedule.Respaced`):
 * :func:`impute_sample`            Eq. 3  ``(1-M) x_{t-1} + M y_{t-1}``, ``y`` noised to the previous level.
 * :func:`impute_x0`                Eq. 5  ``(1-M) x0 + M y``.
 * :func:`impute_x0_projected`      Eq. 6  ``A((1-M) A^-1 x0proj + M y)`` (Algorithm 1 line 18).
+* :class:`SampleImputer`           Eq. 3 on the sample after each step (stage 1, lines 4-10).
+* :class:`X0Imputer`               Eq. 5/6 on the prediction plus masked guidance Eq. 8 / 9-10
+                                          (stage 2, lines 15-24).
+  Both impute the point-to-point line while t >= tau (Sec. 5.2), then their target.
 
 Conventions: model space is ``(B, C, T)``; a projected model's ``x_proj = x_norm @ A`` over the
 channel axis.  ``y`` and masks ``M`` always live in *unprojected, normalised* model space
@@ -28,7 +33,7 @@ import torch
 from ..types import PlanningError, Status
 
 __all__ = [
-    "GuidanceSettings", "ModelSpace", "Imputation", "Canceled",
+    "GuidanceSettings", "ModelSpace", "Denoiser", "Imputation", "Canceled", "Imputer", "SampleImputer", "X0Imputer",
     "dense_goal_gradient", "classifier_guidance", "masked_guidance", "masked_guidance_projected",
     "impute_sample", "impute_x0", "impute_x0_projected", "normalize_gradient", "guided_sample",
 ]
@@ -44,24 +49,19 @@ class Canceled(PlanningError):
 # ----------------------------------------------------------------------------------------------
 @dataclass
 class GuidanceSettings:
-    """Per-stage guidance / imputation settings.
+    """Classifier guidance of one stage (Eq. 2).
 
     ``scale``: s of Eq. 2 (the published 100 is for 1000 steps with the 1000-step Sigma; here Sigma
     is the respaced one, so the same s gives a comparable total push).  ``max_step``: the guidance
     shift ``s Sigma grad`` is clipped per sample to this RMS (normalised units) for stability with
     few, large steps (``None`` = no clipping, the published behaviour).  ``dense``: Eq. 7 through
     the denoiser (False: gradient w.r.t. x0 only).  ``min_t``: no guidance for original t < min_t.
-    ``impute_min_t``: no (keyframe) imputation below it.  ``cfg``: classifier-free guidance weight.
     """
 
     scale: float = 100.0
-    max_step: Optional[float] = 1.0
+    max_step: Optional[float] = 0.1
     dense: bool = True
     min_t: int = 20
-    impute_min_t: int = 20
-    masked: bool = True
-    cfg: Optional[float] = 2.5
-    enabled: bool = True
 
 
 # ----------------------------------------------------------------------------------------------
@@ -110,11 +110,12 @@ class ModelSpace:
         return self.project(xn.transpose(1, 2))
 
     def root(self, x: torch.Tensor):
-        """Model space -> (heading r (B,T), ground xz (B,T,2) metres) (differentiable)."""
+        """Model space -> (ground xz (B,T,2) metres, heading r (B,T)) (differentiable), the order
+        the goal functions take."""
         xn = self.unproject(x)
         h = xn[:, self.ch_heading] * self.std[self.ch_heading].to(xn) + self.mean[self.ch_heading].to(xn)
         xz = torch.stack([xn[:, c] * self.std[c].to(xn) + self.mean[c].to(xn) for c in self.ch_xz], -1)
-        return h, xz
+        return xz, h
 
     def imputation_values(self, imp: "Imputation", T: int, device, dtype):
         """``P_z^x y`` and the mask ``M`` in unprojected normalised space, both (B, C, T)."""
@@ -130,6 +131,17 @@ class ModelSpace:
             y[:, c] = (imp.heading.to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
             m[:, c] = imp.heading_mask.to(device)
         return y, m
+
+
+class Denoiser:
+    """A model in its space bound to a text embedding (or None) and a classifier-free guidance
+    weight: ``denoiser(x_t, t) -> x0`` in model space (``t`` the (B,) original timesteps)."""
+
+    def __init__(self, space: ModelSpace, text_emb: Optional[torch.Tensor] = None, cfg: Optional[float] = 2.5):
+        self.space, self.text_emb, self.cfg = space, text_emb, cfg
+
+    def __call__(self, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        return self.space.model.predict_x0(x_t, t, self.text_emb, self.cfg)
 
 
 @dataclass
@@ -245,86 +257,119 @@ def impute_x0_projected(x0_proj: torch.Tensor, y: torch.Tensor, mask: torch.Tens
 
 
 # ----------------------------------------------------------------------------------------------
+# imputation strategies
+# ----------------------------------------------------------------------------------------------
+class Imputer:
+    """When and what to impute, and the hooks :func:`guided_sample` calls at each step (this base
+    imputes nothing at any step: it applies no targets).
+
+    ``line`` (e.g. the point-to-point trajectory, Sec. 5.2) is the target while the original
+    t >= ``tau``, then ``target`` (keyframes and the start, or stage 1's whole trajectory) while
+    t >= ``min_t``; either may be None.  ``targets(t, like)`` gives that step's ``(y, M)``
+    (unprojected normalised, (B, C, T)) or None; the hooks get it (None: nothing imputed)."""
+
+    def __init__(self, space: Optional[ModelSpace] = None, target: Optional["Imputation"] = None,
+                 line: Optional["Imputation"] = None, tau: int = 100, min_t: int = 0):
+        self.space, self.target, self.line, self.tau, self.min_t = space, target, line, tau, min_t
+        self._values: dict = {}
+
+    def targets(self, t: int, like: torch.Tensor):
+        if self.line is not None and t >= self.tau:
+            return self._model_values("line", self.line, like)
+        if self.target is not None and t >= self.min_t and bool(self.target.mask.any()):
+            return self._model_values("target", self.target, like)
+        return None
+
+    def _model_values(self, name: str, imp: "Imputation", like: torch.Tensor):
+        key = (name, like.device, like.dtype)
+        if key not in self._values:
+            self._values[key] = self.space.imputation_values(imp, like.shape[-1], like.device, like.dtype)
+        return self._values[key]
+
+    def impute_x0(self, x0, targets):
+        return x0
+
+    def guide(self, mu, grad, variance, guidance: GuidanceSettings, targets):
+        return classifier_guidance(mu, grad, variance, guidance.scale, guidance.max_step)  # Eq. 2
+
+    def impute_sample(self, x_prev, targets, chain, i: int, generator):
+        return x_prev
+
+
+class SampleImputer(Imputer):
+    """Eq. 3 on ``x_{t-1}`` after an unmasked guided step (stage 1, Algorithm 1 lines 4-10)."""
+
+    def impute_sample(self, x_prev, targets, chain, i: int, generator):
+        if targets is None:
+            return x_prev
+        y, mask = targets
+        return impute_sample(x_prev, y, mask, chain, i, generator, self.space.projection)  # Eq. 3
+
+
+class X0Imputer(Imputer):
+    """Eq. 5/6 on the x0 prediction, and guidance only where nothing is imputed (Eq. 8, or
+    Eq. 9-10 under the emphasis projection): stage 2, Algorithm 1 lines 15-24."""
+
+    def impute_x0(self, x0, targets):
+        y, mask = targets
+        return impute_x0_projected(x0, y, mask, self.space.projection)  # Eq. 6 (Eq. 5 without projection)
+
+    def guide(self, mu, grad, variance, guidance: GuidanceSettings, targets):
+        if targets is None:
+            return super().guide(mu, grad, variance, guidance, targets)
+        _, mask = targets
+        proj = self.space.projection
+        if proj is not None:
+            return masked_guidance_projected(mu, grad, mask, proj, variance, guidance.scale, guidance.max_step)
+        return masked_guidance(mu, grad, mask, variance, guidance.scale, guidance.max_step)  # Eq. 8
+
+
+# ----------------------------------------------------------------------------------------------
 # the loop
 # ----------------------------------------------------------------------------------------------
-def guided_sample(space: ModelSpace, chain, shape, text_emb: Optional[torch.Tensor],
-                  goal: Optional[Callable], settings: GuidanceSettings,
-                  imputation_at: Optional[Callable[[int], Optional[Imputation]]] = None,
-                  impute_mode: str = "sample", generator: Optional[torch.Generator] = None,
-                  should_cancel: Optional[Callable[[], bool]] = None,
-                  progress: Optional[Callable[[int, int], None]] = None, device=None,
-                  x_T: Optional[torch.Tensor] = None) -> torch.Tensor:
-    """Run one stage of Algorithm 1 down a respaced chain; returns x_0 in model space (B, C, T).
+def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optional[Callable] = None,
+                  guidance: Optional[GuidanceSettings] = None, imputer: Optional[Imputer] = None,
+                  callback: Optional[Callable[[int, int], None]] = None,
+                  generator: Optional[torch.Generator] = None) -> torch.Tensor:
+    """Run one stage of Algorithm 1 from ``x_T`` down a respaced chain; returns x_0 in model space.
 
-    ``goal(heading (B,T), xz (B,T,2)) -> (B,)`` costs (canonical metres).  ``imputation_at(t)``
-    gives what to impute at original step t (or None).  ``impute_mode``:
-    ``"sample"`` Eq. 3 on x_{t-1} after unmasked guidance (stage 1, lines 4-10), or ``"x0"``
-    Eq. 5/6 on the prediction before the posterior mean plus masked guidance Eq. 8/9-10
-    (stage 2, lines 15-24).
+    ``goal(xz (B,T,2), heading (B,T)) -> (B,)`` costs (canonical metres), guided per ``guidance``
+    while the original t >= ``guidance.min_t``; ``imputer`` the imputation strategy (None: none);
+    ``callback(k, n)`` runs before step k of n and once after the last (k = n), e.g. to report
+    progress or to raise :class:`Canceled`; ``generator`` draws the step noise.
     """
-    if impute_mode not in ("sample", "x0"):
-        raise ValueError(f"impute_mode must be 'sample' or 'x0', got {impute_mode!r}")
-    model = space.model
-    if device is None:
-        device = space.mean.device if x_T is None else x_T.device
-    if x_T is None:
-        x = torch.randn(tuple(shape), generator=generator).to(device)
-    else:
-        x = x_T.to(device)
-    B, C, T = x.shape
-    proj = space.projection
+    guidance = guidance or GuidanceSettings()
+    imputer = imputer or Imputer()
+    space = denoiser.space
+    x = x_T
+    B = x.shape[0]
     n = len(chain)
 
-    def predict(x_in, t_b):
-        return model.predict_x0(x_in, t_b, text_emb, settings.cfg)
-
     def goal_of_x0(x0):
-        h, xz = space.root(x0)
-        return goal(h, xz)
+        return goal(*space.root(x0))
 
     for k, i in enumerate(chain.indices):
-        if should_cancel is not None and should_cancel():
-            raise Canceled("planning canceled")
+        if callback is not None:
+            callback(k, n)
         t = int(chain.timestep_map[i])
-        t_b = torch.full((B,), t, dtype=torch.long, device=device)
-        guide = settings.enabled and goal is not None and t >= settings.min_t and settings.scale != 0
-        # x0 imputation (stage 2, the whole trajectory) applies at every step; sample imputation
-        # (stage 1 keyframes) stops below impute_min_t
-        imp = None
-        if imputation_at is not None and (impute_mode == "x0" or t >= settings.impute_min_t):
-            imp = imputation_at(t)
-        if guide:
-            x0, _, grad = dense_goal_gradient(lambda z: predict(z, t_b), x, goal_of_x0, settings.dense)
+        t_b = torch.full((B,), t, dtype=torch.long, device=x.device)
+        targets = imputer.targets(t, x)
+        if goal is not None and t >= guidance.min_t and guidance.scale != 0:
+            x0, _, grad = dense_goal_gradient(lambda z: denoiser(z, t_b), x, goal_of_x0, guidance.dense)  # Eq. 7
         else:
             with torch.no_grad():
-                x0 = predict(x, t_b)
+                x0 = denoiser(x, t_b)
             grad = None
-        var = chain.variance(i, x)
-        y = mask = None
-        if imp is not None:
-            y, mask = space.imputation_values(imp, T, device, x.dtype)
         with torch.no_grad():
-            if impute_mode == "x0" and imp is not None:
-                x0 = impute_x0_projected(x0, y, mask, proj)  # Eq. 6 (Eq. 5 without projection)
+            if targets is not None:
+                x0 = imputer.impute_x0(x0, targets)
             mu = chain.posterior_mean(x0, x, i)  # Eq. 1
             if grad is not None:
-                if impute_mode == "x0" and imp is not None and settings.masked:
-                    if proj is not None:
-                        mu = masked_guidance_projected(mu, grad, mask, proj, var, settings.scale,
-                                                       settings.max_step)  # Eq. 9-10
-                    else:
-                        mu = masked_guidance(mu, grad, mask, var, settings.scale, settings.max_step)  # Eq. 8
-                else:
-                    mu = classifier_guidance(mu, grad, var, settings.scale, settings.max_step)  # Eq. 2
-            if i > 0:
-                noise = torch.randn(x.shape, generator=generator, dtype=x.dtype).to(device)
-                x_prev = mu + var.sqrt() * noise
-            else:
-                x_prev = mu
-            if impute_mode == "sample" and imp is not None:
-                x_prev = impute_sample(x_prev, y, mask, chain, i, generator, proj)  # Eq. 3
+                mu = imputer.guide(mu, grad, chain.variance(i, x), guidance, targets)
+            noise = torch.randn(x.shape, generator=generator, dtype=x.dtype).to(x.device) if i > 0 else None
+            x_prev = chain.reverse_step(mu, i, noise)
+            x_prev = imputer.impute_sample(x_prev, targets, chain, i, generator)
         x = x_prev.detach()
-        if progress is not None:
-            progress(k + 1, n)
+    if callback is not None:
+        callback(n, n)
     return x
-

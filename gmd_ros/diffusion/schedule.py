@@ -28,7 +28,6 @@ Everything is plain torch; the chain constants are float64 and cast to the input
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Callable, Iterable, Optional, Sequence, Union
 
 import torch
@@ -42,8 +41,6 @@ __all__ = [
     "Chain",
     "NoiseSchedule",
     "Respaced",
-    "StepOutput",
-    "GMDScheduler",
     "cfg_combine",
     "cfg_forward",
     "sample",
@@ -145,10 +142,6 @@ class Chain:
         self.sqrt_recipm1_alphas_cumprod = (1.0 / ab - 1.0).sqrt()
         # Eq. 1 (fixed-small variance, "Sigma_t = (1-abar_{t-1})/(1-abar_t) beta_t")
         self.posterior_variance = self.betas * (1.0 - self.alphas_cumprod_prev) / (1.0 - ab)
-        pv = self.posterior_variance
-        # log variance clipped at i=0 (variance 0 there), as in improved/guided diffusion
-        self.posterior_log_variance_clipped = torch.log(
-            torch.cat([pv[1:2] if pv.numel() > 1 else pv.new_ones(1), pv[1:]]))
         self.posterior_mean_coef1 = self.betas * self.alphas_cumprod_prev.sqrt() / (1.0 - ab)
         self.posterior_mean_coef2 = (1.0 - self.alphas_cumprod_prev) * self.alphas.sqrt() / (1.0 - ab)
 
@@ -214,18 +207,27 @@ class Chain:
         """Fixed-small posterior variance ``Sigma_i`` (Eq. 1), broadcast like ``like``."""
         return _extract(self.posterior_variance, i, like)
 
+    def reverse_step(self, mean: torch.Tensor, i: Index, noise: Optional[torch.Tensor] = None,
+                     generator: Optional[torch.Generator] = None) -> torch.Tensor:
+        """The one ancestral step: ``x_{i-1} = mean + sqrt(Sigma_i) z`` (``mean`` itself at i = 0).
+
+        ``mean`` is the posterior mean (Eq. 1), possibly shifted by guidance (Eq. 2, 8, 10)."""
+        if isinstance(i, int) or (isinstance(i, torch.Tensor) and i.ndim == 0):
+            if int(i) == 0:
+                return mean
+            if noise is None:
+                noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+            return mean + self.variance(i, mean).sqrt() * noise
+        if noise is None:
+            noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+        nonzero = (i.to(mean.device) != 0).to(mean.dtype).reshape(-1, *([1] * (mean.ndim - 1)))
+        return mean + nonzero * self.variance(i, mean).sqrt() * noise
+
     def step(self, x0: torch.Tensor, x_t: torch.Tensor, i: Index,
              noise: Optional[torch.Tensor] = None,
              generator: Optional[torch.Generator] = None) -> torch.Tensor:
-        """One DDPM ancestral step: ``x_{i-1} = mu_i(x_0, x_i) + sqrt(Sigma_i) z`` (no noise at i=0)."""
-        mean = self.posterior_mean(x0, x_t, i)
-        if noise is None:
-            noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype, device=x_t.device)
-        std = (0.5 * _extract(self.posterior_log_variance_clipped, i, x_t)).exp()
-        nonzero = (torch.as_tensor(i, device=x_t.device) != 0).to(x_t.dtype)
-        if nonzero.ndim > 0:
-            nonzero = nonzero.reshape(-1, *([1] * (x_t.ndim - 1)))
-        return mean + nonzero * std * noise
+        """One DDPM step without guidance: :meth:`reverse_step` from the posterior mean of (x0, x_t)."""
+        return self.reverse_step(self.posterior_mean(x0, x_t, i), i, noise, generator)
 
     def ddim_step(self, x0: torch.Tensor, x_t: torch.Tensor, i: Index, eta: float = 0.0,
                   noise: Optional[torch.Tensor] = None,
@@ -275,51 +277,6 @@ class NoiseSchedule(Chain):
 
     def __repr__(self) -> str:
         return f"NoiseSchedule(T={self.T}, kind={self.kind!r})"
-
-
-# --------------------------------------------------------------------------- diffusers-style
-@dataclass
-class StepOutput:
-    prev_sample: torch.Tensor
-    pred_original_sample: torch.Tensor
-
-
-class GMDScheduler:
-    """Diffusers-style wrapper: ``for i in sched.indices: out = sched.step(model_out, i, x)``.
-
-    ``prediction_type`` says what ``model_output`` is ("x0" or "epsilon"); ``method`` is "ddpm"
-    (ancestral, fixed-small variance) or "ddim" (with ``eta``).  ``clip_x0`` clamps x0 if set.
-    """
-
-    def __init__(self, chain: Chain, prediction_type: str = "x0", method: str = "ddpm",
-                 eta: float = 0.0, clip_x0: Optional[float] = None):
-        if prediction_type not in ("x0", "epsilon"):
-            raise ValueError(f"prediction_type must be x0|epsilon, got {prediction_type!r}")
-        if method not in ("ddpm", "ddim"):
-            raise ValueError(f"method must be ddpm|ddim, got {method!r}")
-        self.chain, self.prediction_type, self.method = chain, prediction_type, method
-        self.eta, self.clip_x0 = eta, clip_x0
-
-    @property
-    def timesteps(self) -> torch.Tensor:
-        return self.chain.timesteps
-
-    @property
-    def indices(self) -> list:
-        return self.chain.indices
-
-    def step(self, model_output: torch.Tensor, i: Index, sample: torch.Tensor,
-             generator: Optional[torch.Generator] = None,
-             noise: Optional[torch.Tensor] = None) -> StepOutput:
-        x0 = model_output if self.prediction_type == "x0" else \
-            self.chain.eps_to_x0(sample, model_output, i)
-        if self.clip_x0 is not None:
-            x0 = x0.clamp(-self.clip_x0, self.clip_x0)
-        if self.method == "ddpm":
-            prev = self.chain.step(x0, sample, i, noise=noise, generator=generator)
-        else:
-            prev = self.chain.ddim_step(x0, sample, i, eta=self.eta, noise=noise, generator=generator)
-        return StepOutput(prev, x0)
 
 
 # --------------------------------------------------------------------------- CFG + sampling

@@ -1,0 +1,125 @@
+"""Best of N and the result: the hard collision check and goal costs pick a candidate; its joints
+are cleaned up, given global rotations and turned into the map frame."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+
+from .. import frames
+from ..diffusion.sampling import ModelSpace
+from ..motion import skeleton
+from ..motion.metrics import foot_contact_shares, foot_skating_ratio
+from ..motion.representation import features_to_joints, heading_to_yaw
+from ..types import MotionResult, PlanningError, Status
+from .problem import PlanProblem
+from .settings import PlannerSettings, PostSettings
+
+__all__ = ["Selection", "select", "to_result", "global_rotations"]
+
+
+@dataclass
+class Selection:
+    """Every candidate's root, costs and validity (tensors over the batch) and the chosen index."""
+
+    best: int
+    features: torch.Tensor      # (B, T, 263)
+    xz: torch.Tensor            # (B, T, 2) canonical
+    heading: torch.Tensor       # (B, T) r
+    terms: dict                 # goal term name -> (B,)
+    total: torch.Tensor
+    keyframe_error: torch.Tensor
+    keyframe_error_sampled: torch.Tensor
+    clearance: torch.Tensor
+    collides: torch.Tensor
+    valid: torch.Tensor
+
+
+@torch.no_grad()
+def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settings: PlannerSettings,
+           keyframe_error_sampled: Optional[torch.Tensor] = None) -> Selection:
+    """A candidate is valid when every root point clears the inflated obstacles by more than the
+    collision margin and it meets its keyframes (before and after the snap) within the goal
+    tolerance; the best valid one by goal cost wins (else the best invalid, colliding ones last)."""
+    sel = settings.selection
+    feats = space.features(x)  # (B, T, 263)
+    xz, heading = space.root(x)
+    if not torch.isfinite(feats).all():
+        raise PlanningError(Status.MODEL_ERROR, "the motion model produced non-finite values")
+    B = x.shape[0]
+    goal = problem.goal(settings.goals, sdf)
+    terms = goal.terms(xz, heading) if goal is not None else {}
+    total = goal(xz, heading) if goal is not None else torch.zeros(B)
+    kf_err = problem.keyframe_error(xz)
+    kf_err_sampled = kf_err if keyframe_error_sampled is None else keyframe_error_sampled
+    if sdf is not None:
+        clearance = sdf(frames.canonical_to_map(xz, problem.start)).min(-1).values
+    else:
+        clearance = torch.full((B,), float("inf"))
+    collides = clearance <= sel.collision_margin
+    misses = torch.maximum(kf_err, kf_err_sampled) > sel.goal_tolerance  # no snap by more than that
+    valid = ~(collides | misses)
+    rank = total + 1e6 * (~valid).float() + 1e3 * collides.float()
+    return Selection(int(torch.argmin(rank)), feats, xz, heading, terms, total, kf_err, kf_err_sampled,
+                     clearance, collides, valid)
+
+
+def global_rotations(joints_map: np.ndarray) -> np.ndarray:
+    """(T, 22, 4) wxyz global joint rotations in the map frame (of the rest pose facing +x) from
+    map-frame joint positions (T, 22, 3), by the skeleton's IK."""
+    local = skeleton.rotations_from_positions(frames.ros_to_hml(np.asarray(joints_map, np.float64)))
+    glob = [local[:, 0]]
+    for j in range(1, len(skeleton.JOINT_NAMES)):
+        glob.append(skeleton.quat_mul(glob[skeleton.PARENTS[j]], local[:, j]))
+    glob = np.stack(glob, axis=1)  # HumanML3D axes
+    # the same rotation in ROS axes: permute the vector part
+    return np.concatenate([glob[..., :1], frames.hml_to_ros(glob[..., 1:])], axis=-1)
+
+
+def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings, timings: dict):
+    """Canonical features of one candidate -> (map-frame joints, rotations, foot costs)."""
+    joints_c = features_to_joints(features, absolute=True)
+    T = problem.T
+    skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
+    if post.foot_cleanup:
+        from ..motion.cleanup import clean_motion
+        tf = time.perf_counter()
+        joints_c = clean_motion(joints_c, method=post.foot_cleanup_method)
+        timings["cleanup"] = time.perf_counter() - tf
+    costs = dict(foot_skating_raw=skate_raw,
+                 foot_skating=float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0,
+                 foot_support=float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0)
+    joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), problem.start).astype(np.float32)
+    tr = time.perf_counter()
+    rotations = global_rotations(joints).astype(np.float32) if len(joints) else np.zeros((0, 22, 4), np.float32)
+    timings["rotations"] = time.perf_counter() - tr
+    return joints, rotations, costs
+
+
+def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, timings: dict,
+              t0: float) -> MotionResult:
+    """The chosen candidate as a map-frame MotionResult (status OK, or NO_VALID_PLAN saying why)."""
+    b, start = sel.best, problem.start
+    f_best = sel.features[b].cpu().numpy().astype(np.float32)
+    joints, rotations, foot = _post_process(f_best, problem, settings.post, timings)
+    xy = frames.canonical_to_map(sel.xz[b].cpu().numpy().astype(np.float64), start)
+    yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(sel.heading[b].cpu().numpy()), np.float64), start)
+    root = np.concatenate([xy, np.asarray(yaw).reshape(-1, 1)], -1).astype(np.float32)
+    kf_err, kf_sampled = float(sel.keyframe_error[b]), float(sel.keyframe_error_sampled[b])
+    costs = {k: float(v[b]) for k, v in sel.terms.items()}
+    costs.update(total=float(sel.total[b]), goal_error=kf_err, goal_error_sampled=kf_sampled,
+                 min_clearance=float(sel.clearance[b]), valid_candidates=float(sel.valid.sum()),
+                 colliding_candidates=float(sel.collides.sum()), **foot)
+    timings["total"] = time.perf_counter() - t0
+    B, T = problem.B, problem.T
+    if not bool(sel.valid[b]):
+        why = "collides with an obstacle" if bool(sel.collides[b]) else \
+            f"misses the goal by {max(kf_err, kf_sampled):.2f} m (> {settings.selection.goal_tolerance} m)"
+        status, msg = Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}"
+    else:
+        status, msg = Status.OK, f"planned {T} frames, best of {B} (goal error {kf_err:.3f} m)"
+    return MotionResult(status, msg, joints=joints, root=root, rotations=rotations, features=f_best,
+                        timings=timings, costs=costs, text=problem.request.text)

@@ -1,0 +1,221 @@
+"""Planner settings grouped by concern (``config/planner.yaml`` documents every key).
+
+``PlannerSettings(stage1, stage2, ablation, imputation, goals, selection, limits, post, models)``;
+each stage is ``StageSettings(steps, cfg, guidance)`` and its ``guidance`` is the
+:class:`~gmd_ros.diffusion.sampling.GuidanceSettings` that the sampler takes as it is.
+
+A setting has a dotted name, ``group.key`` (``stage1.guidance.scale``): :func:`load_settings`
+reads the grouped YAML, :meth:`PlannerSettings.updated` takes changes by dotted name or as nested
+dicts, :func:`flatten` lists every leaf by its dotted name (the node's ROS parameters).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional
+
+from ..diffusion.sampling import GuidanceSettings
+from ..models.loading import ModelSettings, share_file
+
+__all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSettings", "SelectionSettings",
+           "LimitSettings", "PostSettings", "PlannerSettings", "load_settings", "flatten", "unflatten",
+           "settings_from_dict", "default_config_path"]
+
+
+@dataclass
+class StageSettings:
+    """One stage of Algorithm 1: respaced steps, classifier-free guidance weight, goal guidance."""
+
+    steps: int = 20
+    cfg: float = 2.5
+    guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
+
+
+@dataclass
+class AblationSettings:
+    """Table 3's switches (dense guidance is per stage: ``stageN.guidance.dense``)."""
+
+    two_stage: bool = True
+    emphasis_projection: bool = True
+    p2p_imputation: bool = True
+
+
+@dataclass
+class ImputationSettings:
+    """Eq. 3 / Sec. 5.2: the p2p line while the original t >= ``tau``, keyframes while t >= ``min_t``;
+    ``start``: frame 0 at the canonical origin facing +z; ``heading``: stage 2 also takes the
+    stage-1 heading (else the motion model's own)."""
+
+    tau: int = 100
+    min_t: int = 20
+    start: bool = True
+    heading: bool = False
+
+
+@dataclass
+class GoalSettings:
+    """Weights of the goal terms (Eq. 11-13 + heading); ``safe_distance`` is c of Eq. 13 (metres
+    beyond the inflated obstacles)."""
+
+    keyframe_weight: float = 1.0
+    obstacle_weight: float = 5.0
+    heading_weight: float = 1.0
+    trajectory_weight: float = 1.0
+    safe_distance: float = 0.1
+
+
+@dataclass
+class SelectionSettings:
+    """Best of N: a candidate farther than ``goal_tolerance`` (m) from its goal/keyframes, or with a
+    root point within ``collision_margin`` of the inflated obstacles, is invalid."""
+
+    goal_tolerance: float = 0.5
+    collision_margin: float = 0.0
+
+
+@dataclass
+class LimitSettings:
+    """What a request may ask, and how long goals are handled (``long_goals``: extend the duration,
+    then segments; segments only; or reject)."""
+
+    max_duration: float = 9.8
+    min_frames: int = 8
+    max_candidates: int = 32
+    max_speed: float = 1.6
+    max_keyframe_speed: float = 4.0
+    long_goals: str = "extend"
+    max_segments: int = 5
+
+
+@dataclass
+class PostSettings:
+    """Post-processing of the sampled motion (``gmd_ros.motion.cleanup``): stage-1 path smoothing
+    (Gaussian sigma in frames, 0 = off) and keyframe snap; foot clean-up of the chosen joints."""
+
+    trajectory_smoothing: float = 1.5
+    keyframe_snap: bool = True
+    keyframe_snap_sigma: float = 6.0
+    foot_cleanup: bool = True
+    foot_cleanup_method: str = "plant"
+
+
+def _stage1() -> StageSettings:
+    return StageSettings(steps=20)
+
+
+def _stage2() -> StageSettings:
+    return StageSettings(steps=10)
+
+
+@dataclass
+class PlannerSettings:
+    stage1: StageSettings = field(default_factory=_stage1)
+    stage2: StageSettings = field(default_factory=_stage2)
+    ablation: AblationSettings = field(default_factory=AblationSettings)
+    imputation: ImputationSettings = field(default_factory=ImputationSettings)
+    goals: GoalSettings = field(default_factory=GoalSettings)
+    selection: SelectionSettings = field(default_factory=SelectionSettings)
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    post: PostSettings = field(default_factory=PostSettings)
+    models: ModelSettings = field(default_factory=ModelSettings)
+
+    def validate(self) -> None:
+        lim, post = self.limits, self.post
+        if self.stage1.steps < 1 or self.stage2.steps < 1:
+            raise ValueError("stage1.steps and stage2.steps must be >= 1")
+        if lim.long_goals not in ("extend", "segments", "reject"):
+            raise ValueError(f"limits.long_goals must be extend|segments|reject, got {lim.long_goals!r}")
+        if lim.max_duration <= 0 or lim.max_candidates < 1:
+            raise ValueError("limits.max_duration and limits.max_candidates must be positive")
+        if not (lim.max_speed > 0 and lim.max_keyframe_speed > 0):
+            raise ValueError("limits.max_speed and limits.max_keyframe_speed must be positive (m/s)")
+        if post.foot_cleanup_method not in ("plant", "lock"):
+            raise ValueError(f"post.foot_cleanup_method must be plant|lock, got {post.foot_cleanup_method!r}")
+        if not post.trajectory_smoothing >= 0:
+            raise ValueError(f"post.trajectory_smoothing must be >= 0 frames, got {post.trajectory_smoothing}")
+
+    def updated(self, changes: Mapping[str, Any]) -> "PlannerSettings":
+        """A copy with ``changes`` applied: dotted names (``{"stage1.steps": 4}``) or nested dicts."""
+        return settings_from_dict(_merge(dataclasses.asdict(self), unflatten(changes)))
+
+
+# ----------------------------------------------------------------------------------------------
+def unflatten(values: Mapping[str, Any]) -> dict:
+    """``{"a.b": 1, "c": {"d": 2}}`` -> ``{"a": {"b": 1}, "c": {"d": 2}}``."""
+    out: dict = {}
+    for key, v in values.items():
+        *groups, leaf = str(key).split(".")
+        node = out
+        for g in groups:
+            node = node.setdefault(g, {})
+        node[leaf] = _merge(node.get(leaf, {}), unflatten(v)) if isinstance(v, Mapping) else v
+    return out
+
+
+def _merge(base: dict, changes: dict) -> dict:
+    out = dict(base)
+    for k, v in changes.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _build(cls, values: Mapping[str, Any], prefix: str):
+    if not isinstance(values, Mapping):
+        raise ValueError(f"planner setting {prefix.rstrip('.')!r} is a group: give a mapping, got {values!r}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ValueError(f"unknown planner setting {prefix + unknown[0]!r} "
+                         f"({prefix.rstrip('.') or 'planner'} has {', '.join(known)})")
+    kw = {}
+    for name, v in values.items():
+        sub = _group_type(known[name])
+        kw[name] = _build(sub, v, f"{prefix}{name}.") if sub is not None else v
+    return cls(**kw)
+
+
+def _group_type(f: dataclasses.Field):
+    if f.default_factory is dataclasses.MISSING:
+        return None
+    value = f.default_factory()
+    return type(value) if dataclasses.is_dataclass(value) else None
+
+
+def settings_from_dict(values: Mapping[str, Any]) -> PlannerSettings:
+    """Nested (or dotted) values -> validated PlannerSettings; an unknown key is named in the error.
+    A group given in part keeps the defaults of its other keys."""
+    merged = _merge(dataclasses.asdict(PlannerSettings()), unflatten(values))
+    s = _build(PlannerSettings, merged, "")
+    s.validate()
+    return s
+
+
+def flatten(settings: PlannerSettings) -> dict:
+    """Every leaf setting by its dotted name, ``{"stage1.steps": 20, ...}``."""
+    def walk(d: dict, prefix: str):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from walk(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v
+    return dict(walk(dataclasses.asdict(settings), ""))
+
+
+def default_config_path() -> str:
+    """``config/planner.yaml`` of a checkout, or ``share/gmd_ros/config/planner.yaml`` of an install."""
+    return share_file(os.path.join("config", "planner.yaml"))
+
+
+def load_settings(path: Optional[str] = None, **groups: Mapping[str, Any]) -> PlannerSettings:
+    """PlannerSettings from a grouped YAML file (under ``planner:`` or at the top) plus overrides
+    per group (``load_settings(path, stage1={"steps": 4})``)."""
+    data: dict = {}
+    if path:
+        import yaml
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+        data = data.get("planner", data)
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: the planner settings must be a mapping, got {data!r}")
+    return settings_from_dict(_merge(unflatten(data), unflatten(groups)))

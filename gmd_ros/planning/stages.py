@@ -1,0 +1,126 @@
+"""The two stages of Algorithm 1 on a :class:`~gmd_ros.planning.problem.PlanProblem`.
+
+Stage 1 (lines 1-11): the trajectory model samples the root with dense guidance toward the goal
+(Eq. 2, 7) and keyframe imputation on the sample (Eq. 3), the p2p route while t >= tau (Sec. 5.2);
+the path is then smoothed and snapped to the keyframes.  Stage 2 (lines 12-25): the motion model
+imputes that trajectory into its x0 prediction (Eq. 6) with masked guidance (Eq. 9-10).  Without
+stage 1 (the single-stage ablation) the motion model imputes the keyframes and the p2p route into
+its x0 prediction itself.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import torch
+
+from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
+from ..motion.cleanup import smooth_path, snap_to_keyframes
+from .problem import PlanProblem
+from .settings import PlannerSettings, StageSettings
+
+__all__ = ["Trajectory", "TrajectoryStage", "MotionStage"]
+
+Callback = Optional[Callable[[int, int], None]]
+
+
+@dataclass
+class Trajectory:
+    """Stage 1's output: ground path ``xz`` (B, T, 2) canonical metres (smoothed, snapped),
+    ``heading`` r (B, T), and ``keyframe_error`` (B,) what the sampler reached before the snap
+    (None without keyframes)."""
+
+    xz: torch.Tensor
+    heading: torch.Tensor
+    keyframe_error: Optional[torch.Tensor]
+
+
+class _Stage:
+    def __init__(self, model, stage: StageSettings, settings: PlannerSettings, device, use_projection=True):
+        self.model = model.to(device).eval()
+        self.space = ModelSpace(self.model, use_projection=use_projection)
+        self.chain = self.model.schedule.respace(stage.steps)
+        self.stage, self.settings, self.device = stage, settings, device
+
+    def _sample(self, problem: PlanProblem, goal, imputer, callback: Callback) -> torch.Tensor:
+        text = problem.request.text
+        emb = self.model.encode_text([text]).to(self.device).expand(problem.B, -1) if text else None
+        shape = (problem.B, self.space.C, problem.T)
+        x_T = torch.randn(shape, generator=problem.generator).to(self.device)
+        return guided_sample(Denoiser(self.space, emb, self.stage.cfg), x_T, self.chain, goal=goal,
+                             guidance=self.stage.guidance, imputer=imputer, callback=callback,
+                             generator=problem.generator)
+
+    def keyframe_imputer(self, problem: PlanProblem, sdf, kind=SampleImputer) -> Imputer:
+        """Keyframes (and the start) for t >= min_t, the p2p route for t >= tau (Sec. 5.2), imputed
+        into the sample (``SampleImputer``, Eq. 3) or into x0 (``X0Imputer``, Eq. 5/6)."""
+        imp = self.settings.imputation
+        B, T = problem.B, problem.T
+        kxz = torch.zeros(B, T, 2)
+        kmask = torch.zeros(B, T, dtype=torch.bool)
+        for f, p in zip(problem.kf_frames, problem.kf_xz):
+            kxz[:, f] = p
+            kmask[:, f] = True
+        hmask = torch.zeros(B, T, dtype=torch.bool)
+        if imp.start:
+            kmask[:, 0] = True
+            hmask[:, 0] = True
+        heading = torch.zeros(B, T)
+        line = None
+        if self.settings.ablation.p2p_imputation and problem.kf_frames:
+            route = problem.route(sdf)[None].expand(B, T, 2)
+            line = Imputation(route, torch.ones(B, T, dtype=torch.bool), heading, hmask)
+        return kind(self.space, Imputation(kxz, kmask, heading, hmask), line, imp.tau, imp.min_t)
+
+
+class TrajectoryStage(_Stage):
+    """Algorithm 1, lines 1-11, plus the path post-processes of ``settings.post``."""
+
+    def __init__(self, model, settings: PlannerSettings, device):
+        super().__init__(model, settings.stage1, settings, device)
+
+    def run(self, problem: PlanProblem, sdf=None, callback: Callback = None) -> Trajectory:
+        goal = problem.goal(self.settings.goals, sdf)
+        z_model = self._sample(problem, goal, self.keyframe_imputer(problem, sdf), callback)
+        xz, heading = self.space.root(z_model)
+        post = self.settings.post
+        xz = smooth_path(xz.detach(), post.trajectory_smoothing, keep=problem.kf_frames)
+        err = None
+        if problem.kf_frames:  # what the sampler itself reached, before the keyframes are made exact
+            err = problem.keyframe_error(xz)
+            if post.keyframe_snap:
+                xz = snap_to_keyframes(xz, problem.kf_frames, problem.kf_xz, post.keyframe_snap_sigma)
+        return Trajectory(xz, heading.detach(), err)
+
+
+class MotionStage(_Stage):
+    """Algorithm 1, lines 12-25 (or the single-stage ablation when ``trajectory`` is None)."""
+
+    def __init__(self, model, settings: PlannerSettings, device):
+        super().__init__(model, settings.stage2, settings, device,
+                         use_projection=settings.ablation.emphasis_projection)
+
+    def run(self, problem: PlanProblem, trajectory: Optional[Trajectory], sdf=None,
+            callback: Callback = None) -> torch.Tensor:
+        """x_0 of the motion model, (B, C, T) model space."""
+        if trajectory is None:
+            goal = problem.goal(self.settings.goals, sdf)
+            return self._sample(problem, goal, self.keyframe_imputer(problem, sdf, X0Imputer), callback)
+        goal = problem.goal(self.settings.goals, sdf, keyframes=False, trajectory=trajectory.xz)
+        target = self._trajectory_target(problem, trajectory)
+        return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback)  # every step
+
+    def _trajectory_target(self, problem: PlanProblem, trajectory: Trajectory) -> Imputation:
+        """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame; the start heading, and with
+        ``imputation.heading`` the stage-1 heading (relative to its first frame) at every frame."""
+        imp = self.settings.imputation
+        B, T = problem.B, problem.T
+        hmask = torch.zeros(B, T, dtype=torch.bool)
+        hval = torch.zeros(B, T)
+        if imp.heading:
+            h1 = trajectory.heading
+            hmask[:] = True
+            hval = h1 - h1[:, :1] if imp.start else h1
+        if imp.start:
+            hmask[:, 0] = True
+        return Imputation(trajectory.xz, torch.ones(B, T, dtype=torch.bool), hval, hmask)
