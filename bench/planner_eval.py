@@ -48,13 +48,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     ov = {}
     if args.device:
-        ov["device"] = args.device
+        ov["models"] = {"device": args.device}
     if args.steps:
-        ov.update(steps_stage1=args.steps[0], steps_stage2=args.steps[1])
+        ov.update(stage1={"steps": args.steps[0]}, stage2={"steps": args.steps[1]})
     settings = load_settings(args.config, **ov)
     if args.tiny:
-        sys.path.insert(0, os.path.join(ROOT, "test"))
-        from tiny_models import tiny_motion_model, tiny_trajectory_model
+        from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
         planner = Planner(tiny_trajectory_model(), tiny_motion_model(), settings)
     else:
         planner = Planner.from_default(settings, model_dir=args.model_dir)

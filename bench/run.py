@@ -48,7 +48,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -60,6 +60,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from gmd_ros.maps import MapSettings  # noqa: E402
 from gmd_ros.planner import Planner, load_settings  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D  # noqa: E402
 
@@ -75,7 +76,7 @@ SEED = 1000                     # request i of a set is planned with seed SEED +
 def sampler_only(ov: dict) -> dict:
     """Settings overrides with ``keyframe_snap`` off: the sampler's own keyframe error (with the
     snap every row's is 0), as gmd_ros.evaluate measures its Table 3 rows."""
-    return {"keyframe_snap": False, **ov}
+    return {"post.keyframe_snap": False, **ov}
 
 
 # ------------------------------------------------------------------------------------ utilities
@@ -221,10 +222,10 @@ def load_models(args):
     prov = {}
     noproj = None
     if args.tiny:
-        from tiny_models import tiny_motion_model, tiny_trajectory_model
+        from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
         traj, motion = tiny_trajectory_model(), tiny_motion_model()
         noproj = tiny_motion_model(projection=False)
-        prov["weights"] = "TINY RANDOM models (test/tiny_models.py): smoke test only, no number here means anything"
+        prov["weights"] = "TINY RANDOM models (gmd_ros/models/tiny.py): smoke test only, no number here means anything"
         prov["kind"] = "tiny"
     elif args.random_weights:
         from gmd_ros.train import load_config
@@ -289,11 +290,11 @@ class Runner:
         if k not in self._planners:
             ov2 = dict(ov)
             use_noproj = ov2.pop("_noproj", False)
-            s = replace(self.base, **ov2)
+            s = self.base.updated(ov2)
             motion = self.noproj if use_noproj else self.motion
             if use_noproj:
-                s = replace(s, emphasis_projection=False)
-            self._planners[k] = Planner(self.traj if s.two_stage else None, motion, s)
+                s = s.updated({"ablation.emphasis_projection": False})
+            self._planners[k] = Planner(self.traj if s.ablation.two_stage else None, motion, s)
         return self._planners[k]
 
     def keyframe(self, ov, cases, candidates=1, idx=None):
@@ -825,7 +826,7 @@ def main(argv=None):
         base = load_settings(args.config)
         run = Runner(traj, motion, base, noproj)
         cases = kt.keyframe_cases(args.data, n_kf)
-        worlds = kt.goal_cases(n_goal, base.body_radius, seed=0, maps=maps)
+        worlds = kt.goal_cases(n_goal, MapSettings().body_radius, seed=0, maps=maps)
         log(f"keyframe task: {len(cases)} held-out motions; "
             f"goal task: {sum(len(w.pairs) for w in worlds)} pairs on {[w.name for w in worlds]}")
         R["evaluator"] = "gmd_ros.evaluate (keyframe task, map pairs) via bench/keyframe_task.py"
@@ -840,9 +841,9 @@ def main(argv=None):
         goal_def = run.goal({}, worlds)
         def_rows = kf_def["rows"] + goal_def["rows"]
         dm = stage_medians(def_rows)
-        c1 = dm["stage1"] / base.steps_stage1
-        c2 = dm["stage2"] / base.steps_stage2
-        log(f"default ({base.steps_stage1}/{base.steps_stage2} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
+        c1 = dm["stage1"] / base.stage1.steps
+        c2 = dm["stage2"] / base.stage2.steps
+        log(f"default ({base.stage1.steps}/{base.stage2.steps} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
             f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
 
     # ---------------------------------------------------------------- published schedule
@@ -852,10 +853,10 @@ def main(argv=None):
         n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
         log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
             f"{budget:.0f} s -> {n_pub} measured plan(s)")
-        pub = {"steps_stage1": 1000, "steps_stage2": 1000}
-        lat = [{"setting": f"default ({base.steps_stage1}+{base.steps_stage2} steps)", "kind": f"measured",
+        pub = {"stage1.steps": 1000, "stage2.steps": 1000}
+        lat = [{"setting": f"default ({base.stage1.steps}+{base.stage2.steps} steps)", "kind": f"measured",
                 "plans": len(timed(def_rows)), **dm, "ratio_vs_default": 1.0}]
-        qual = [quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), all requests", kf=kf_def, goal=goal_def)]
+        qual = [quality_row(f"default ({base.stage1.steps}+{base.stage2.steps}), all requests", kf=kf_def, goal=goal_def)]
         if n_pub > 0:
             n_k = (n_pub + 1) // 2
             n_g = n_pub - n_k
@@ -870,7 +871,7 @@ def main(argv=None):
                         "ratio_vs_default": pm["total"] / dm["total"]})
             kf_sub = run.keyframe({}, [cases[i] for i in ik], idx=ik)
             goal_sub = run.goal({}, gsub) if n_g else None
-            qual.append(quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), the published subset",
+            qual.append(quality_row(f"default ({base.stage1.steps}+{base.stage2.steps}), the published subset",
                                     kf=kf_sub, goal=goal_sub))
             qual.append(quality_row("published (1000+1000), the same subset", kf=kf_pub, goal=goal_pub))
             if n_pub < 10:
@@ -907,7 +908,7 @@ def main(argv=None):
             log(f"frames {T}: {R['scaling_frames'][-1]['total']:.3f} s")
         R["scaling_steps"] = []
         for n in ((10, 20, 50) if q else (10, 20, 50, 100)):
-            ts = run.time_request({"steps_stage1": n, "steps_stage2": n}, req0, w0.sdf, reps if n < 100 else 2)
+            ts = run.time_request({"stage1.steps": n, "stage2.steps": n}, req0, w0.sdf, reps if n < 100 else 2)
             m_ = stage_medians(ts)
             R["scaling_steps"].append({"steps": n, "kind": "measured", "reps": len(ts), **m_,
                                        "per_step_ms": (m_["stage1"] + m_["stage2"]) / (2 * n) * 1e3})
@@ -956,11 +957,11 @@ def main(argv=None):
                "note": "torch.utils.flop_counter (matmul/conv/bmm; elementwise ops not counted)"}]
         f_pub = None
         if not q:
-            f_a = count_flops(run.planner({"steps_stage1": 2 * base.steps_stage1}), cases[i_fl].request(SEED + i_fl))
-            f_b = count_flops(run.planner({"steps_stage2": 2 * base.steps_stage2}), cases[i_fl].request(SEED + i_fl))
-            k1 = (f_a - f_def) / base.steps_stage1
-            k2 = (f_b - f_def) / base.steps_stage2
-            f_pub = f_def + (1000 - base.steps_stage1) * k1 + (1000 - base.steps_stage2) * k2
+            f_a = count_flops(run.planner({"stage1.steps": 2 * base.stage1.steps}), cases[i_fl].request(SEED + i_fl))
+            f_b = count_flops(run.planner({"stage2.steps": 2 * base.stage2.steps}), cases[i_fl].request(SEED + i_fl))
+            k1 = (f_a - f_def) / base.stage1.steps
+            k2 = (f_b - f_def) / base.stage2.steps
+            f_pub = f_def + (1000 - base.stage1.steps) * k1 + (1000 - base.stage2.steps) * k2
             fl += [{"what": "FLOPs per stage-1 step", "value": k1, "note": "difference of two counted plans"},
                    {"what": "FLOPs per stage-2 step", "value": k2, "note": "difference of two counted plans"},
                    {"what": "FLOPs per plan, published schedule (1000+1000)", "value": f_pub,
@@ -1026,7 +1027,7 @@ def main(argv=None):
                     or bool(pub_rows and pub_rows[0]["total"] / default_total < TARGET_SPEEDUP))
     with section("sweep"):
         if do_sweep:
-            b1, b2 = base.steps_stage1, base.steps_stage2
+            b1, b2 = base.stage1.steps, base.stage2.steps
             half = lambda n: max(1, n // 2)  # noqa: E731
             cheaper = list(dict.fromkeys([(max(1, b1 // 4), b2), (half(b1), b2), (half(b1), half(b2)),
                                           (max(1, b1 // 4), half(b2))]))
@@ -1039,7 +1040,7 @@ def main(argv=None):
             cf = {r["candidates"]: r["total"] / R["scaling_candidates"][0]["total"] for r in R["scaling_candidates"]}
             R["sweep_skipped"] = []
             for (s1, s2), c in plan_list:
-                ov = {} if (s1, s2) == (b1, b2) else {"steps_stage1": s1, "steps_stage2": s2}
+                ov = {} if (s1, s2) == (b1, b2) else {"stage1.steps": s1, "stage2.steps": s2}
                 est_c = (n_swk + n_swg) * (s1 * c1 + s2 * c2) * cf.get(c, c)
                 if not q and elapsed() + est_c > deadline:
                     R["sweep_skipped"].append(f"{s1}/{s2} x{c}")
@@ -1054,7 +1055,7 @@ def main(argv=None):
                 R["sweep"].append(r)
                 log(f"sweep {s1}/{s2} x{c}: {r['total']:.3f} s, avg err {r['avg_err']:.3f}, "
                     f"collisions {r['collisions']}/{r['goal_plans']}, reached {r['reached_20cm']:.2f}")
-            recommend(R, base.steps_stage1, base.steps_stage2)
+            recommend(R, base.stage1.steps, base.stage2.steps)
             log("recommendation: " + R["recommendation"])
         else:
             R["recommendation"] = (f"the default meets the 1 s target ({default_total:.3f} s): keep it"
@@ -1078,7 +1079,7 @@ def main(argv=None):
     pub_t = pub_meas[0]["total"] if pub_meas else R["latency"][-1]["total"]
     pub_kind = "measured" if pub_meas else "extrapolated"
     R["headline"] = {"default_s": dm["total"], "published_s": pub_t, "published_kind": pub_kind}
-    R["base_steps"] = [base.steps_stage1, base.steps_stage2]
+    R["base_steps"] = [base.stage1.steps, base.stage2.steps]
     R["threads"] = args.threads
     for r in R.get("sweep") or []:
         r["speedup_vs_published"] = pub_t / r["total"]

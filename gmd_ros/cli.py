@@ -16,6 +16,8 @@ import sys
 
 import numpy as np
 
+from .maps import MapSettings, load_map, sdf_from_grid
+from .planning.settings import default_config_path
 from .types import Keyframe, MotionRequest, PlanningError, Pose2D, Status
 
 
@@ -32,27 +34,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--candidates", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="out")
-    p.add_argument("--config", default=os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                                    "config", "planner.yaml"))
+    p.add_argument("--config", default=default_config_path(), help="planner YAML (default: %(default)s)")
     p.add_argument("--model-dir", help="directory with trajectory/motion checkpoints (default: models/)")
     p.add_argument("--steps", nargs=2, type=int, metavar=("STAGE1", "STAGE2"))
-    p.add_argument("--unknown", choices=["obstacle", "free"], default="obstacle")
-    p.add_argument("--occupied-threshold", type=int, default=65)
-    p.add_argument("--inflation", type=float, help="body radius (default: the config's body_radius)")
+    p.add_argument("--unknown", choices=["obstacle", "free"], default=MapSettings.unknown)
+    p.add_argument("--occupied-threshold", type=int, default=MapSettings.occupied_threshold)
+    p.add_argument("--inflation", type=float, default=MapSettings.body_radius, help="body radius (m)")
     p.add_argument("--device", default=None)
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .maps import SignedDistanceField, load_map
     from .planner import Planner, load_settings
 
     overrides = {}
     if args.steps:
-        overrides.update(steps_stage1=args.steps[0], steps_stage2=args.steps[1])
+        overrides.update(stage1={"steps": args.steps[0]}, stage2={"steps": args.steps[1]})
     if args.device:
-        overrides["device"] = args.device
+        overrides["models"] = {"device": args.device}
     settings = load_settings(args.config if args.config and os.path.isfile(args.config) else None, **overrides)
     os.makedirs(args.out, exist_ok=True)
     result_path = os.path.join(args.out, "result.json")
@@ -60,9 +60,7 @@ def main(argv=None) -> int:
         sdf = None
         if args.map:
             grid = load_map(args.map)
-            sdf = SignedDistanceField.from_grid(
-                grid, occupied_threshold=args.occupied_threshold, unknown=args.unknown,
-                inflation=settings.body_radius if args.inflation is None else args.inflation)
+            sdf = sdf_from_grid(grid, MapSettings(args.occupied_threshold, args.unknown, args.inflation))
         request = MotionRequest(
             text=args.text, start=Pose2D(*args.start), goal=Pose2D(*args.goal) if args.goal else None,
             keyframes=tuple(Keyframe(t, x, y) for t, x, y in args.keyframe), duration=args.duration,

@@ -61,17 +61,19 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
 import numpy as np
 import torch
 
 from . import frames
-from .maps import OccupancyGrid, SignedDistanceField, load_map
+from .maps import OccupancyGrid, SignedDistanceField, load_map, sdf_from_grid
+from .models.loading import model_dir
 from .motion import metrics as M
 from .motion.representation import features_to_joints, heading_to_yaw, root_from_features
 from .planner import Planner, PlannerSettings, load_settings
+from .planning.settings import flatten
 from .types import FPS, Keyframe, MotionRequest, Pose2D, Status
 
 __all__ = [
@@ -152,14 +154,13 @@ def load_planner(models: Optional[str] = None, runs: Optional[str] = None, tiny:
     ``last.pt``) and take precedence over ``models`` / ``runs`` for that model."""
     s = settings or PlannerSettings()
     if tiny:
-        sys.path.insert(0, os.path.join(ROOT, "test"))
-        from tiny_models import tiny_motion_model, tiny_trajectory_model
+        from .models.tiny import tiny_motion_model, tiny_trajectory_model
         return Planner(tiny_trajectory_model(), tiny_motion_model(), s), {"models": "tiny random (smoke test)"}
     if runs or trajectory or motion:
-        d = models or os.environ.get("GMD_ROS_MODELS") or s.model_dir
+        d = model_dir(s.models, models)
         tp = trajectory or (os.path.join(runs, "trajectory", "last.pt") if runs
-                            else os.path.join(d, s.trajectory_model_file))
-        mp = motion or (os.path.join(runs, "motion", "last.pt") if runs else os.path.join(d, s.motion_model_file))
+                            else os.path.join(d, s.models.trajectory_file))
+        mp = motion or (os.path.join(runs, "motion", "last.pt") if runs else os.path.join(d, s.models.motion_file))
         traj, st1 = load_model_file(tp, data_root)
         mot, st2 = load_model_file(mp, data_root)
         if export:
@@ -173,7 +174,7 @@ def load_planner(models: Optional[str] = None, runs: Optional[str] = None, tiny:
                 desc[k] += " (EMA of a training state: intermediate checkpoint)"
         return Planner(traj, mot, s), desc
     p = Planner.from_default(s, model_dir=models)
-    d = models or os.environ.get("GMD_ROS_MODELS") or s.model_dir
+    d = model_dir(s.models, models)
     return p, {"models": os.path.abspath(d), "trajectory_steps": _model_steps(p.traj_model),
                "motion_steps": _model_steps(p.motion_model)}
 
@@ -364,15 +365,15 @@ def ground_truth_row(cases: Sequence[KeyframeCase]) -> dict:
 # Table 3's conditioning rows (paper Sec. 6.4) as PlannerSettings switches; the default is
 # "two stage, tau = 100".  Emphasis projection cannot be switched off for a model trained with it.
 ABLATIONS = [
-    ("single stage, tau=0", dict(two_stage=False, tau=0)),
-    ("single stage, tau=100", dict(two_stage=False, tau=100)),
-    ("two stage, tau=100 (default)", dict()),
-    ("two stage, tau=300", dict(tau=300)),
-    ("two stage, tau=500", dict(tau=500)),
-    ("two stage, tau=700", dict(tau=700)),
-    ("two stage, tau=900", dict(tau=900)),
-    ("two stage, no p2p", dict(p2p_imputation=False)),
-    ("two stage, no dense guidance", dict(dense_guidance=False)),
+    ("single stage, tau=0", {"ablation.two_stage": False, "imputation.tau": 0}),
+    ("single stage, tau=100", {"ablation.two_stage": False, "imputation.tau": 100}),
+    ("two stage, tau=100 (default)", {}),
+    ("two stage, tau=300", {"imputation.tau": 300}),
+    ("two stage, tau=500", {"imputation.tau": 500}),
+    ("two stage, tau=700", {"imputation.tau": 700}),
+    ("two stage, tau=900", {"imputation.tau": 900}),
+    ("two stage, no p2p", {"ablation.p2p_imputation": False}),
+    ("two stage, no dense guidance", {"stage1.guidance.dense": False, "stage2.guidance.dense": False}),
 ]
 
 
@@ -454,7 +455,7 @@ def map_eval(planner: Planner, maps: Sequence[str] = (DEFAULT_MAP,), procedural:
     rng = np.random.default_rng(seed)
     report = {}
     for name, grid in worlds:
-        sdf = SignedDistanceField.from_grid(grid, inflation=planner.settings.body_radius)
+        sdf = sdf_from_grid(grid)
         res = evaluate_pairs(planner, sdf, sample_pairs(sdf, pairs, rng), candidates, duration, seed)
         res["pass"] = res["collisions"] == 0 and res["reached_share"] >= 0.95
         if printer is not None:
@@ -662,9 +663,9 @@ def main(argv=None) -> int:
     planner, desc = load_planner(a.models, a.runs, a.tiny, settings, a.data, a.export, a.trajectory, a.motion)
     print(f"models: {desc}")
     print(f"planner settings: {'defaults (PlannerSettings())' if not a.config else a.config}; "
-          f"steps {settings.steps_stage1}+{settings.steps_stage2}")
+          f"steps {settings.stage1.steps}+{settings.stage2.steps}")
     report = {"command": "python -m gmd_ros.evaluate " + " ".join(argv if argv is not None else sys.argv[1:]),
-              "models": desc, "settings": {k: v for k, v in vars(settings).items()}, "data": a.data}
+              "models": desc, "settings": flatten(settings), "data": a.data}
     kf_summary, text_res, maps_res, kf_sampled = {}, None, None, None
 
     if "keyframes" not in a.skip:
@@ -676,8 +677,8 @@ def main(argv=None) -> int:
         kf_summary.update(diversity=div["diversity"], diversity_inputs=div["inputs"],
                           diversity_samples_per_input=div["samples_per_input"])
         kf_sampled = None
-        if settings.keyframe_snap:  # the same requests without the snap: what the sampler reached
-            p_raw = Planner(planner.traj_model, planner.motion_model, replace(settings, keyframe_snap=False))
+        if settings.post.keyframe_snap:  # the same requests without the snap: what the sampler reached
+            p_raw = Planner(planner.traj_model, planner.motion_model, settings.updated({"post.keyframe_snap": False}))
             kf_sampled = summarize_keyframes(run_keyframe_task(p_raw, cases, a.seed))
         in_time = summarize_keyframes([r for r in rows if r["planned"] and not r["retimed"]])
         retimed = summarize_keyframes([r for r in rows if r["planned"] and r["retimed"]])
@@ -707,7 +708,7 @@ def main(argv=None) -> int:
             ab_cases = cases[:abl_n]
             ab_rows = []
             for label, ov in ABLATIONS:
-                s2 = replace(settings, **{"keyframe_snap": False, **ov})  # Table 3 measures the sampler
+                s2 = settings.updated({"post.keyframe_snap": False, **ov})  # Table 3 measures the sampler
                 p2 = Planner(planner.traj_model, planner.motion_model, s2)
                 rr = run_keyframe_task(p2, ab_cases, a.seed)
                 summ = summarize_keyframes(rr)

@@ -438,10 +438,24 @@ class SignedDistanceField:
         return OccupancyGrid.from_array(vis, self.resolution, self.origin, self.frame_id)
 
 
-def sdf_from_grid(grid: OccupancyGrid, **kw) -> SignedDistanceField:
-    return SignedDistanceField.from_grid(grid, **kw)
+@dataclass
+class MapSettings:
+    """How an occupancy grid becomes the planner's SDF: cells >= ``occupied_threshold`` are
+    obstacles, unknown cells (-1) count as ``unknown`` ('obstacle' or 'free'), and obstacles are
+    inflated by ``body_radius`` (m), the radius of the walking body."""
+
+    occupied_threshold: int = 65
+    unknown: str = "obstacle"
+    body_radius: float = 0.25
+
+
+def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None) -> SignedDistanceField:
+    """The SDF every caller of the planner uses (:class:`MapSettings` defaults unless given)."""
+    s = settings or MapSettings()
+    return SignedDistanceField.from_grid(grid, occupied_threshold=s.occupied_threshold, unknown=s.unknown,
+                                         inflation=s.body_radius)
 
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
-__all__ = ["OccupancyGrid", "SignedDistanceField", "MapError", "load_map", "image_to_occupancy",
+__all__ = ["OccupancyGrid", "SignedDistanceField", "MapError", "MapSettings", "load_map", "image_to_occupancy",
            "sdf_from_grid", "UNKNOWN"]

@@ -26,7 +26,7 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, TOP)
 
 from gmd_ros.evaluate import DEFAULT_MAP, load_planner, motion_direction_stats  # noqa: E402
-from gmd_ros.maps import SignedDistanceField, load_map  # noqa: E402
+from gmd_ros.maps import load_map, sdf_from_grid  # noqa: E402
 from gmd_ros.motion.export import render_gif, render_png  # noqa: E402
 from gmd_ros.types import Keyframe, MotionRequest, Pose2D  # noqa: E402
 
@@ -74,7 +74,7 @@ def main(argv=None) -> int:
                                  motion=a.motion)
     os.makedirs(a.out, exist_ok=True)
     grid = load_map(DEFAULT_MAP)
-    sdf = SignedDistanceField.from_grid(grid, inflation=planner.settings.body_radius)
+    sdf = sdf_from_grid(grid)
     lines = []
     for k, (text, start, goal, kfs, dur, cand, on_map) in enumerate(SAMPLES):
         if a.only and k not in a.only:
@@ -115,8 +115,8 @@ def main(argv=None) -> int:
         "# Gallery of generated motions",
         "",
         "Each sample is one `Planner.plan` at the planner's default settings (`PlannerSettings()`: "
-        f"{planner.settings.steps_stage1} + {planner.settings.steps_stage2}",
-        f"respaced steps, CFG {planner.settings.cfg_scale:g}), rendered with `gmd_ros.motion.export` (PNG: top-down root path and",
+        f"{planner.settings.stage1.steps} + {planner.settings.stage2.steps}",
+        f"respaced steps, CFG {planner.settings.stage1.cfg:g}), rendered with `gmd_ros.motion.export` (PNG: top-down root path and",
         "poses plus a side view; GIF: stick figure at 10 fps). Map frame, metres; yaw in radians.",
         "The last sample plans on `maps/tb3_sandbox.yaml` (obstacles inflated by the body radius, best of 4",
         "candidates); the others have no map. Samples without a goal are text-only requests.",

@@ -24,19 +24,19 @@ TOP = os.path.dirname(HERE)
 
 # Cheap tiny-model planner settings: a plan of 0.4-1.5 s with 1-2 candidates takes ~10-30 ms on an
 # idle core (~80 ms on the 2 shared, busy cores these tests were sized on).
-FAST = dict(steps_stage1=2, steps_stage2=1, impute_min_t=0, goal_tolerance=50.0, dense_guidance=False,
-            cfg_scale=1.0)
+FAST = {"stage1.steps": 2, "stage2.steps": 1, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
+        "stage1.guidance.dense": False, "stage2.guidance.dense": False, "stage1.cfg": 1.0, "stage2.cfg": 1.0}
 CALLBACKS = ("_on_map", "_on_service", "_on_action", "_on_goal_pose", "_on_initial_pose", "_on_playback")
 
 
-def tiny_planner(**overrides):
+def tiny_planner(overrides=None):
+    """A tiny-model planner with the FAST settings and ``overrides`` (dotted names)."""
     from tiny_models import tiny_motion_model, tiny_trajectory_model
 
     from gmd_ros.planner import Planner, PlannerSettings
 
-    settings = dict(FAST)
-    settings.update(overrides)
-    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings(**settings))
+    settings = PlannerSettings().updated({**FAST, **(overrides or {})})
+    return Planner(tiny_trajectory_model(), tiny_motion_model(), settings)
 
 
 def make_recording_node_class():

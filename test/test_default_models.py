@@ -11,9 +11,10 @@ import pytest
 import torch
 
 from gmd_ros import frames
-from gmd_ros.maps import SignedDistanceField, load_map
+from gmd_ros.maps import load_map, sdf_from_grid
 from gmd_ros.motion import metrics
-from gmd_ros.planner import DEFAULT_MODEL_DIR, Planner, PlannerSettings
+from gmd_ros.models.loading import ModelSettings
+from gmd_ros.planner import Planner, PlannerSettings
 from gmd_ros.types import Keyframe, MotionRequest, Pose2D, Status
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -28,12 +29,11 @@ def planner():
 
 @pytest.fixture(scope="module")
 def sandbox():
-    return SignedDistanceField.from_grid(load_map(os.path.join(TOP, "maps", "tb3_sandbox.yaml")),
-                                         inflation=PlannerSettings().body_radius)
+    return sdf_from_grid(load_map(os.path.join(TOP, "maps", "tb3_sandbox.yaml")))
 
 
 def test_embedded_models_are_shipped_and_small():
-    files = [os.path.join(DEFAULT_MODEL_DIR, f) for f in ("trajectory.safetensors", "motion.safetensors")]
+    files = [os.path.join(ModelSettings().dir, f) for f in ("trajectory.safetensors", "motion.safetensors")]
     assert all(os.path.isfile(f) for f in files), files
     assert sum(os.path.getsize(f) for f in files) <= 50 * 2 ** 20
 
@@ -79,7 +79,7 @@ def test_reach_is_per_axis_forward_runs_are_planned_backward_ones_rejected(plann
     def req(d):
         kf = Keyframe(5.0, start.x + d * ahead[0], start.y + d * ahead[1])
         return MotionRequest(text="a person runs forward", start=start, keyframes=(kf,), duration=6.0, seed=0)
-    assert planner._reach() < 13.0                          # beyond the every-direction radius ...
+    assert planner.reach.radius() < 13.0                          # beyond the every-direction radius ...
     res = planner.plan(req(13.0))                           # ... but within the forward reach
     assert res.status == Status.OK, res.message
     res = planner.plan(req(-13.0))

@@ -20,7 +20,7 @@ from gmd_ros import evaluate as ev  # noqa: E402
 from gmd_ros.planner import Planner, PlannerSettings  # noqa: E402
 
 torch.set_num_threads(1)
-FAST = dict(steps_stage1=3, steps_stage2=2)
+FAST = {"stage1.steps": 3, "stage2.steps": 2}
 ACTIONS = ["walk", "walk_backward", "stand"]
 
 
@@ -60,7 +60,7 @@ def data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def planner():
-    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings(**FAST))
+    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings().updated(FAST))
 
 
 def test_keyframe_cases_follow_the_ground_truth(data):

@@ -17,13 +17,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TOP = os.path.dirname(HERE)
 
 
-def tiny_planner(**overrides):
+def tiny_planner(overrides=None):
+    """A tiny-model planner; ``overrides`` by dotted setting name."""
     from gmd_ros.planner import Planner, PlannerSettings
     from tiny_models import tiny_motion_model, tiny_trajectory_model
 
-    settings = dict(steps_stage1=6, steps_stage2=4, impute_min_t=0, goal_tolerance=50.0)
-    settings.update(overrides)
-    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings(**settings))
+    settings = {"stage1.steps": 6, "stage2.steps": 4, "imputation.min_t": 0, "selection.goal_tolerance": 50.0}
+    settings.update(overrides or {})
+    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings().updated(settings))
 
 
 def open_grid_msg(size_m=8.0, res=0.1, frame="map"):
@@ -208,7 +209,7 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
     from gmd_ros.types import Status
 
-    h = Harness(ros_context, tiny_planner(steps_stage1=40, steps_stage2=40), {"require_map": False, "playback": False})
+    h = Harness(ros_context, tiny_planner({"stage1.steps": 40, "stage2.steps": 40}), {"require_map": False, "playback": False})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
         assert client.wait_for_server(timeout_sec=10.0)
@@ -273,8 +274,11 @@ def test_config_yaml_matches_declared_parameters(ros_context):
     try:
         declared = {name for name in node._parameters}
         assert set(values) <= declared, sorted(set(values) - declared)
-        settings = node.planner_settings()
-        assert settings.steps_stage1 == values["planner.steps_stage1"]
+        from gmd_ros.planning.settings import load_settings
+
+        settings = node.planner_settings()  # planner_config '' = config/planner.yaml, device from the node
+        assert settings == load_settings(os.path.join(TOP, "config", "planner.yaml")).updated(
+            {"models.device": values["device"]})
         assert node.p("default_duration") == values["default_duration"]
     finally:
         node.destroy_node()

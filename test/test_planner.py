@@ -1,14 +1,22 @@
 """Planner.plan (Algorithm 1) with tiny random models: well-formed results, statuses, switches."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from gmd_ros.maps import OccupancyGrid, SignedDistanceField
 from gmd_ros.planner import Planner, PlannerSettings, load_settings
+from gmd_ros.planning.settings import flatten, settings_from_dict
 from gmd_ros.types import Keyframe, MotionRequest, PlanningError, Pose2D, Status
 from tiny_models import tiny_motion_model, tiny_trajectory_model
 
-FAST = dict(steps_stage1=4, steps_stage2=3)
+FAST = {"stage1.steps": 4, "stage2.steps": 3}
+
+
+def fast(**changes):
+    """FAST settings with ``changes`` (dotted names, ``__`` for the dot)."""
+    return PlannerSettings().updated({**FAST, **{k.replace("__", "."): v for k, v in changes.items()}})
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +26,7 @@ def models():
 
 @pytest.fixture(scope="module")
 def planner(models):
-    return Planner(models[0], models[1], PlannerSettings(**FAST))
+    return Planner(models[0], models[1], fast())
 
 
 @pytest.fixture(scope="module")
@@ -123,29 +131,30 @@ def test_timed_keyframes_keep_their_times_up_to_running_pace(planner):
 
 
 def test_long_goal_segments(models):
-    p = Planner(*models, PlannerSettings(**FAST, max_duration=2.0))
+    p = Planner(*models, fast(limits__max_duration=2.0))
     r = p.plan(MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0, seed=0))
     assert r.status == Status.OK, r.message
     assert "segments" in r.message
     assert np.linalg.norm(r.root[-1, :2] - [5.0, 0.0]) < 0.25
-    rej = Planner(*models, PlannerSettings(**FAST, max_duration=2.0, long_goals="reject"))
+    rej = Planner(*models, fast(limits__max_duration=2.0, limits__long_goals="reject"))
     assert rej.plan(MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0)).status == Status.INVALID_REQUEST
 
 
 def test_ablation_switches(models):
     traj, motion = models
     req = MotionRequest(goal=Pose2D(1.0, 0.5, 0.0), duration=1.5, seed=0)
-    single = Planner(None, motion, PlannerSettings(**FAST, two_stage=False))
+    single = Planner(None, motion, fast(ablation__two_stage=False))
     r = single.plan(req)
     # (keyframes are imputed only for t >= 20, so a random model may drift off: NO_VALID_PLAN)
     assert r.status in (Status.OK, Status.NO_VALID_PLAN) and "stage1" not in r.timings
     assert r.joints.shape == (30, 22, 3) and "stage2" in r.timings
-    for kw in (dict(dense_guidance=False), dict(p2p_imputation=False), dict(tau=1000)):
-        assert Planner(traj, motion, PlannerSettings(**FAST, **kw)).plan(req).joints.shape == (30, 22, 3)
-    noproj = Planner(traj, tiny_motion_model(projection=False), PlannerSettings(**FAST, emphasis_projection=False))
+    for kw in (dict(stage1__guidance__dense=False, stage2__guidance__dense=False), dict(ablation__p2p_imputation=False),
+               dict(imputation__tau=1000)):
+        assert Planner(traj, motion, fast(**kw)).plan(req).joints.shape == (30, 22, 3)
+    noproj = Planner(traj, tiny_motion_model(projection=False), fast(ablation__emphasis_projection=False))
     assert noproj.plan(req).status == Status.OK
     with pytest.raises(ValueError):
-        Planner(traj, motion, PlannerSettings(**FAST, emphasis_projection=False))
+        Planner(traj, motion, fast(ablation__emphasis_projection=False))
 
 
 def test_stage1_post_processes_are_applied(models):
@@ -153,25 +162,26 @@ def test_stage1_post_processes_are_applied(models):
     lowers frame-to-frame jitter; impute_heading hands the stage-1 heading to the motion model."""
     kfs = (Keyframe(t=0.5, x=0.6, y=0.2), Keyframe(t=1.2, x=1.2, y=-0.3))
     req = MotionRequest(keyframes=kfs, duration=1.5, seed=3)
-    base = dict(FAST, trajectory_smoothing=0.0, keyframe_snap=False, impute_heading=False)
-    raw = Planner(*models, PlannerSettings(**base)).plan(req)
-    snapped = Planner(*models, PlannerSettings(**dict(base, keyframe_snap=True))).plan(req)
+    base = dict(post__trajectory_smoothing=0.0, post__keyframe_snap=False, imputation__heading=False)
+    raw = Planner(*models, fast(**base)).plan(req)
+    snapped = Planner(*models, fast(**dict(base, post__keyframe_snap=True))).plan(req)
     assert raw.ok and snapped.ok, (raw.message, snapped.message)
     assert snapped.costs["goal_error"] < 1e-3 < raw.costs["goal_error"]
     assert snapped.costs["goal_error_sampled"] == pytest.approx(raw.costs["goal_error"], abs=1e-5)
-    smooth = Planner(*models, PlannerSettings(**dict(base, trajectory_smoothing=2.0))).plan(req)
+    smooth = Planner(*models, fast(**dict(base, post__trajectory_smoothing=2.0))).plan(req)
     jitter = lambda r: np.abs(np.diff(r.root[:, :2], 2, axis=0)).mean()  # noqa: E731
     assert jitter(smooth) < 0.5 * jitter(raw)
-    p = Planner(*models, PlannerSettings(**dict(base, impute_heading=True)))
+    p = Planner(*models, fast(**dict(base, imputation__heading=True)))
     seen = {}
-    root = p.traj_space.root
+    space = p.trajectory_stage.space
+    root = space.root
 
     def spy(z):
-        h, xz = root(z)
+        xz, h = root(z)
         seen["h"] = h.detach()
-        return h, xz
+        return xz, h
 
-    p.traj_space.root = spy
+    space.root = spy
     r = p.plan(MotionRequest(keyframes=kfs, duration=1.5, seed=3, num_candidates=1))
     h1 = (seen["h"][0] - seen["h"][0, 0]).numpy()
     np.testing.assert_allclose(r.features[:, 0], h1, atol=1e-4)
@@ -181,10 +191,22 @@ def test_settings_yaml_and_from_default(tmp_path):
     import os
     cfg = os.path.join(os.path.dirname(__file__), "..", "config", "planner.yaml")
     s = load_settings(cfg)
-    assert s == PlannerSettings(**{k: getattr(s, k) for k in s.__dataclass_fields__})
-    assert s.steps_stage1 >= 1 and s.tau == 100
-    with pytest.raises(ValueError):
+    assert s == PlannerSettings()  # the file documents the defaults
+    assert s.stage1.steps == 20 and s.imputation.tau == 100
+    assert load_settings(cfg, stage1={"steps": 3}).stage1 == replace(s.stage1, steps=3)
+    assert s.updated({"stage2.guidance.scale": 5.0}).stage2.guidance.scale == 5.0
+    assert s.updated({"stage2.guidance.scale": 5.0}).stage1 == s.stage1
+    with pytest.raises(ValueError, match="'no_such_key'"):
         load_settings(None, no_such_key=1)
+    with pytest.raises(ValueError, match="'stage1.stepz'"):
+        load_settings(None, stage1={"stepz": 1})
+    with pytest.raises(ValueError, match="'steps_stage1'"):  # the flat names of before are unknown
+        s.updated({"steps_stage1": 4})
+    with pytest.raises(ValueError, match="limits.long_goals"):
+        s.updated({"limits.long_goals": "teleport"})
+    flat = flatten(s)
+    assert flat["stage1.guidance.scale"] == 100.0 and flat["post.foot_cleanup_method"] == "plant"
+    assert settings_from_dict(flat) == s
     with pytest.raises(PlanningError) as e:
         Planner.from_default(model_dir=str(tmp_path))
     assert e.value.status == Status.MODEL_ERROR

@@ -99,12 +99,12 @@ def test_good_checkpoints_load_with_the_limit_parameters(ros_context, models):
     from gmd_ros.types import MotionRequest, Pose2D, Status
 
     _d, traj, motion = models
-    params = {"trajectory_model": traj, "motion_model": motion, "planner.max_candidates": 3,
-              "planner.max_duration": 2.0, "planner.steps_stage1": 2, "planner.steps_stage2": 1}
+    params = {"trajectory_model": traj, "motion_model": motion, "planner.limits.max_candidates": 3,
+              "planner.limits.max_duration": 2.0, "planner.stage1.steps": 2, "planner.stage2.steps": 1}
     node = GmdPlannerNode(context=ros_context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     try:
         s = node._planner.settings
-        assert (s.max_candidates, s.max_duration) == (3, 2.0)
+        assert (s.limits.max_candidates, s.limits.max_duration) == (3, 2.0)
         base = dict(text="walk", start=Pose2D(), goal=Pose2D(0.5, 0.1, 0.0), seed=1)
         r = node._planner.plan(MotionRequest(duration=1.0, num_candidates=4, **base))
         assert r.status == Status.INVALID_REQUEST and "num_candidates must be in 1..3" in r.message
@@ -284,8 +284,8 @@ def test_sigint_during_a_long_plan_shuts_down_promptly(models, ros_context):
 
     _d, traj, motion = models
     ns = f"/sigint{os.getpid()}"
-    proc = start_node_process(traj, motion, namespace=ns, **{"planner.steps_stage1": 500,
-                                                            "planner.steps_stage2": 500})
+    proc = start_node_process(traj, motion, namespace=ns, **{"planner.stage1.steps": 500,
+                                                            "planner.stage2.steps": 500})
     c = Caller(ros_context, "sigint_client", f"{ns}/generate_motion")
     try:
         assert c.wait(90.0, proc), "the node never came up"

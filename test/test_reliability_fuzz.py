@@ -56,7 +56,7 @@ def ctx():
 @pytest.fixture(scope="module")
 def served(ctx):
     """A node with the room map (8 x 8 m, a box at (2, 2), a walled pocket at (-2, 2))."""
-    h = NodeHarness(ctx, tiny_planner(max_candidates=MAX_CANDIDATES), NODE_PARAMS)
+    h = NodeHarness(ctx, tiny_planner({"limits.max_candidates": MAX_CANDIDATES}), NODE_PARAMS)
     h.publish_map(grid_msg(room_map()))
     assert h.node._sdf is not None and h.node._sdf.width == 80, h.node.error_logs
     yield h

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 import torch
 
-from gmd_ros.diffusion.sampling import (GuidanceSettings, Imputation, ModelSpace, classifier_guidance,
+from gmd_ros.diffusion.sampling import (Denoiser, GuidanceSettings, Imputation, Imputer, ModelSpace,
+                                        SampleImputer, X0Imputer, classifier_guidance,
                                         dense_goal_gradient, guided_sample, impute_sample, impute_x0,
                                         impute_x0_projected, masked_guidance, masked_guidance_projected)
 from gmd_ros.goals import KeyframeGoal, ObstacleGoal
@@ -40,7 +41,7 @@ def test_sdf_gradient_flows_back_to_x_t_through_the_denoiser(traj):
     goal = ObstacleGoal(obstacle_sdf(), start, safe_distance=0.3)
 
     def goal_of_x0(x0):
-        _, xz = space.root(x0)
+        xz, _ = space.root(x0)
         # put the predicted path through the obstacle so the cost is active
         return goal(xz + torch.tensor([0.0, 1.2]))
 
@@ -62,7 +63,7 @@ def test_dense_propagation_spreads_sparse_keyframe_signal(traj):
     x_t = torch.randn(1, 4, T, generator=torch.Generator().manual_seed(1))
     t = torch.full((1,), 500, dtype=torch.long)
     kf = KeyframeGoal([20], [[1.0, 2.0]])
-    goal_of_x0 = lambda x0: kf(space.root(x0)[1])  # noqa: E731
+    goal_of_x0 = lambda x0: kf(space.root(x0)[0])  # noqa: E731
     predict = lambda x: traj.predict_x0(x, t, None, None)  # noqa: E731
     _, _, dense = dense_goal_gradient(predict, x_t, goal_of_x0, dense=True)
     _, _, sparse = dense_goal_gradient(predict, x_t, goal_of_x0, dense=False)
@@ -96,10 +97,10 @@ def test_keyframe_imputation_places_keyframes_exactly_in_x0(traj, motion):
             out = impute_x0(x0, y, m)  # Eq. 5
         else:
             out = impute_x0_projected(x0, y, m, space.projection)  # Eq. 6
-        _, got = space.root(out)
+        got, _ = space.root(out)
         for f, p in targets.items():
             assert torch.allclose(got[:, f], torch.tensor(p).expand(B, 2), atol=1e-4)
-        _, before = space.root(x0)
+        before, _ = space.root(x0)
         keep = [f for f in range(T) if f not in targets]
         assert torch.allclose(got[:, keep], before[:, keep], atol=1e-4)
 
@@ -153,6 +154,22 @@ def test_impute_sample_eq3_noises_to_previous_level(traj):
     assert torch.equal(impute_sample(x, y, m2, chain, i), x)
 
 
+def _run(space, chain, shape, seed, **kw):
+    """guided_sample from x_T ~ N(0, I) drawn with the seed's generator (which then draws the steps)."""
+    g = torch.Generator().manual_seed(seed)
+    return guided_sample(Denoiser(space, None, cfg=None), torch.randn(shape, generator=g), chain, generator=g, **kw)
+
+
+class RecordingImputer(SampleImputer):
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.seen = []
+
+    def targets(self, t, like):
+        self.seen.append(t)
+        return super().targets(t, like)
+
+
 @pytest.mark.parametrize("steps", [10, 4])
 def test_respaced_stage1_loop_hits_keyframes_and_guidance_helps(traj, steps):
     space = ModelSpace(traj)
@@ -160,27 +177,38 @@ def test_respaced_stage1_loop_hits_keyframes_and_guidance_helps(traj, steps):
     B = 3
     frames_, pts = [10, T - 1], torch.tensor([[0.5, 1.0], [1.0, 2.5]])
     kf = KeyframeGoal(frames_, pts)
-    goal = lambda h, xz: kf(xz)  # noqa: E731
+    goal = lambda xz, h: kf(xz)  # noqa: E731
     xz = torch.zeros(B, T, 2)
     mask = torch.zeros(B, T, dtype=torch.bool)
     xz[:, frames_] = pts
     mask[:, frames_] = True
-    imp = Imputation(xz, mask)
-    seen = []
-    gs = GuidanceSettings(scale=100.0, impute_min_t=0, cfg=None)
-    out = guided_sample(space, chain, (B, 4, T), None, goal, gs, lambda t: (seen.append(t), imp)[1],
-                        "sample", torch.Generator().manual_seed(0))
-    _, got = space.root(out)
+    imputer = RecordingImputer(space, Imputation(xz, mask), min_t=0)
+    gs = GuidanceSettings(scale=100.0, max_step=1.0)
+    out = _run(space, chain, (B, 4, T), 0, goal=goal, guidance=gs, imputer=imputer)
+    got, _ = space.root(out)
     assert torch.allclose(got[:, frames_], pts.expand(B, 2, 2), atol=1e-3)  # Eq. 3 at the last step
+    seen = imputer.seen
     assert seen == sorted(seen, reverse=True) and len(seen) == steps  # original t, descending
     # guidance alone (no imputation) lowers the keyframe cost vs. unguided sampling, same seed
     # (random weights saturate the x0 clamp; an analytic denoiser shows the behaviour)
     space = ModelSpace(GaussianDenoiser(traj))
-    plain = guided_sample(space, chain, (B, 4, T), None, goal, GuidanceSettings(enabled=False, cfg=None),
-                          None, "sample", torch.Generator().manual_seed(0))
-    guided = guided_sample(space, chain, (B, 4, T), None, goal, GuidanceSettings(scale=100.0, cfg=None),
-                           None, "sample", torch.Generator().manual_seed(0))
-    assert kf(space.root(guided)[1]).mean() < kf(space.root(plain)[1]).mean()
+    plain = _run(space, chain, (B, 4, T), 0)
+    guided = _run(space, chain, (B, 4, T), 0, goal=goal, guidance=gs)
+    assert kf(space.root(guided)[0]).mean() < kf(space.root(plain)[0]).mean()
+
+
+def test_keyframes_below_min_t_and_the_line_above_tau(traj):
+    """The imputer's schedule: the line while t >= tau, then the keyframes while t >= min_t."""
+    space = ModelSpace(traj)
+    B = 1
+    kf = Imputation(torch.ones(B, T, 2), torch.zeros(B, T, dtype=torch.bool).index_fill_(1, torch.tensor([5]), True))
+    line = Imputation(torch.zeros(B, T, 2), torch.ones(B, T, dtype=torch.bool))
+    imp = SampleImputer(space, kf, line, tau=100, min_t=20)
+    like = torch.zeros(B, 4, T)
+    assert imp.targets(100, like)[1][:, 1].all()          # the whole line
+    assert imp.targets(99, like)[1][:, 1].sum() == 1      # the keyframe only
+    assert imp.targets(19, like) is None
+    assert Imputer().targets(500, like) is None
 
 
 def test_stage2_loop_imputes_trajectory_under_projection(motion):
@@ -188,19 +216,19 @@ def test_stage2_loop_imputes_trajectory_under_projection(motion):
     chain = motion.schedule.respace(5)
     B = 2
     z = torch.cumsum(torch.full((B, T, 2), 0.05), 1)
-    imp = Imputation(z, torch.ones(B, T, dtype=torch.bool))
-    out = guided_sample(space, chain, (B, 263, T), None, None, GuidanceSettings(cfg=None), lambda t: imp,
-                        "x0", torch.Generator().manual_seed(0))
-    _, got = space.root(out)
+    imputer = X0Imputer(space, Imputation(z, torch.ones(B, T, dtype=torch.bool)))
+    out = _run(space, chain, (B, 263, T), 0, imputer=imputer)
+    got, _ = space.root(out)
     assert torch.allclose(got, z, atol=1e-3)  # x_0 = x~_0 at the last step (posterior coef1 = 1)
 
 
-def test_reproducible_with_seed(traj):
+def test_reproducible_with_seed_and_callback_sees_every_step(traj):
     space = ModelSpace(traj)
     chain = traj.schedule.respace(5)
-    run = lambda s: guided_sample(space, chain, (2, 4, T), None, None, GuidanceSettings(cfg=None), None,  # noqa: E731
-                                  "sample", torch.Generator().manual_seed(s))
+    calls = []
+    run = lambda s: _run(space, chain, (2, 4, T), s, callback=lambda k, n: calls.append((k, n)))  # noqa: E731
     assert torch.equal(run(3), run(3)) and not torch.equal(run(3), run(4))
+    assert calls[:6] == [(k, 5) for k in range(6)]  # before each step and after the last
 
 
 def test_projection_cannot_be_switched_off_for_projected_model(motion):

@@ -16,7 +16,6 @@ and any beyond that are answered BUSY at once.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import threading
 import time
@@ -35,7 +34,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from gmd_ros.action import GenerateMotion as GenerateMotionAction
-from gmd_ros.maps import SignedDistanceField
+from gmd_ros.maps import MapSettings, SignedDistanceField, sdf_from_grid
 from gmd_ros.msg import MotionPlan
 from gmd_ros.ros import convert
 from gmd_ros.ros.worker import Busy, Job, PlanWorker
@@ -56,6 +55,8 @@ NODE_PARAMETERS = {
     "require_map": True,             # False: plan in open space until a map arrives
     "occupied_threshold": 65,
     "unknown_policy": "obstacle",    # 'obstacle' or 'free' for -1 cells
+    "body_radius": 0.25,             # SDF inflation (m)
+    "planner_config": "",            # planner settings YAML; '' = share/gmd_ros/config/planner.yaml
     "default_text": "a person walks forward",
     "default_duration": 6.0,
     "default_candidates": 4,
@@ -73,7 +74,7 @@ NODE_PARAMETERS = {
 
 
 # Planner settings the node sets through its own parameters instead (model paths, device).
-_NOT_PARAMETERS = {"device", "model_dir", "trajectory_model_file", "motion_model_file"}
+_NOT_PARAMETERS = ("models.",)
 
 
 class GmdPlannerNode(Node):
@@ -81,20 +82,19 @@ class GmdPlannerNode(Node):
         """``planner``: an object with ``plan(request, sdf, progress, should_cancel)``; by default the
         Planner is built from the model parameters (a bad checkpoint fails here, naming the file)."""
         super().__init__(node_name, **kwargs)
-        from gmd_ros.planner import PlannerSettings
+        from gmd_ros.planning.settings import default_config_path, flatten, load_settings
 
         for name, default in NODE_PARAMETERS.items():
             self.declare_parameter(name, default)
-        # Every planner setting is a parameter "planner.<field>", default from the dataclass.
+        # Every planner setting is a parameter "planner.<group>.<key>", default from planner_config.
+        self._file_settings = load_settings(self.p("planner_config") or default_config_path())
         self._settings_fields = []
-        for f in dataclasses.fields(PlannerSettings):
-            default = f.default if f.default is not dataclasses.MISSING else (
-                f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-            if f.name in _NOT_PARAMETERS:
+        for name, default in flatten(self._file_settings).items():
+            if name.startswith(_NOT_PARAMETERS):
                 continue
             if isinstance(default, (bool, int, float, str)):
-                self.declare_parameter(f"planner.{f.name}", default)
-                self._settings_fields.append(f.name)
+                self.declare_parameter(f"planner.{name}", default)
+                self._settings_fields.append(name)
         if int(self.p("torch_threads")) > 0:
             import torch
 
@@ -147,10 +147,8 @@ class GmdPlannerNode(Node):
 
     def planner_settings(self):
         """The PlannerSettings these parameters describe."""
-        from gmd_ros.planner import PlannerSettings
-
         values = {n: self.p(f"planner.{n}") for n in self._settings_fields}
-        return PlannerSettings(device=self.p("device"), **values)
+        return self._file_settings.updated({**values, "models.device": self.p("device")})
 
     def _load_planner(self):
         from gmd_ros.planner import Planner
@@ -170,9 +168,8 @@ class GmdPlannerNode(Node):
                                                    f"parameter {self._resolver.map_frame!r}")
             grid = convert.grid_from_msg(msg)
             t0 = time.perf_counter()
-            sdf = SignedDistanceField.from_grid(
-                grid, occupied_threshold=int(self.p("occupied_threshold")), unknown=self.p("unknown_policy"),
-                inflation=float(self.p("planner.body_radius")) if "body_radius" in self._settings_fields else 0.0)
+            sdf = sdf_from_grid(grid, MapSettings(int(self.p("occupied_threshold")), self.p("unknown_policy"),
+                                                  float(self.p("body_radius"))))
             dt = time.perf_counter() - t0
         except Exception as exc:  # noqa: BLE001 -- a bad map never takes the node down
             message = exc.message if isinstance(exc, PlanningError) else f"{type(exc).__name__}: {exc}"
