@@ -230,3 +230,47 @@ def test_cli_end_to_end(tmp_path, models):
     res = json.loads((out / "result.json").read_text())
     assert rc == res["status"] and res["frames"] == 30 and (out / "motion.npz").exists()
     assert np.loadtxt(out / "root.csv", delimiter=",", skiprows=1).shape == (30, 3)
+
+
+def test_result_carries_global_rotations_in_the_map_frame(planner):
+    """result.rotations (T, 22, 4) wxyz, map frame: a joint's global rotation turns each child's
+    rest bone (ROS axes) onto the planned bone (checked where the parent has one child: the IK
+    solves those exactly)."""
+    from gmd_ros import frames
+    from gmd_ros.motion import skeleton
+
+    r = planner.plan(MotionRequest(start=Pose2D(1.0, 2.0, 0.7), goal=Pose2D(2.0, 3.0, 0.0), duration=1.5, seed=0))
+    assert r.ok, r.message
+    assert r.rotations.shape == (r.joints.shape[0], 22, 4) and r.rotations.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(r.rotations, axis=-1), 1.0, atol=1e-5)
+    rest = frames.hml_to_ros(skeleton.rest_offsets())
+    children = {p: [j for j, q in enumerate(skeleton.PARENTS) if q == p] for p in range(22)}
+    checked = 0
+    for j in range(1, 22):
+        p = skeleton.PARENTS[j]
+        if len(children[p]) != 1:
+            continue
+        bone = r.joints[:, j] - r.joints[:, p]
+        pred = skeleton.quat_rotate(r.rotations[:, p].astype(np.float64), np.broadcast_to(rest[j], bone.shape))
+        cos = (bone * pred).sum(-1) / np.linalg.norm(bone, axis=-1) / np.linalg.norm(pred, axis=-1)
+        assert cos.min() > 0.99, (j, cos.min())
+        checked += 1
+    assert checked >= 15
+
+
+def test_split_request_keeps_extends_or_segments():
+    from gmd_ros.planning.long_goals import split_request
+    from gmd_ros.planning.settings import LimitSettings
+
+    lim = LimitSettings()
+    near = MotionRequest(goal=Pose2D(2.0, 0.0, 0.0), duration=3.0, seed=1)
+    assert split_request(near, lim) == [near]
+    far = MotionRequest(goal=Pose2D(8.0, 0.0, 0.0), duration=3.0, seed=1)  # 5 s at 1.6 m/s
+    (ext,) = split_request(far, lim)
+    assert ext.duration == 5.0 and ext.goal == far.goal
+    very_far = MotionRequest(goal=Pose2D(30.0, 0.0, 0.0), duration=3.0, seed=1)
+    segs = split_request(very_far, lim)
+    assert len(segs) == 3 and segs[-1].goal == very_far.goal and [s.seed for s in segs] == [2, 3, 4]
+    assert all(not s.use_goal_heading for s in segs[:-1]) and segs[0].goal.x == pytest.approx(10.0)
+    with pytest.raises(PlanningError, match="reach"):
+        split_request(far, replace(lim, long_goals="reject"))
