@@ -5,7 +5,7 @@ gmd_planner:
     trajectory_model: ""  # '' = the embedded default (share/gmd_ros/models)
     motion_model: ""
     device: "cpu"
-    torch_threads: 1  # intra-op threads; 2 threads on a 2-core box were ~70x slower (docs/benchmarks.md)
+    torch_threads: 1  # intra-op threads (docs/benchmarks.md times the choices)
     map_frame: "map"
     static_frames: [""]  # "frame_id x y yaw" (the frame's pose in the map frame)
     require_map: true  # False: plan in open space until a map arrives

@@ -3,13 +3,13 @@
 # `planner_config` parameter) and takes single keys as parameters `planner.<group>.<key>`.
 planner:
   # Stage 1 (Algorithm 1, lines 1-11): the small epsilon trajectory model, guided with backprop.
-  # The published 1000 + 1000 steps take ~110 s on a big GPU.
+  # (The published schedule is 1000 + 1000 steps; docs/benchmarks.md compares the costs.)
   stage1:
     steps: 20               # respaced sampling steps
     cfg: 2.5                # classifier-free guidance weight (published)
     guidance:               # classifier guidance (Eq. 2) with the respaced posterior variance
       scale: 100.0
-      max_step: 0.1         # per-sample RMS clip of s*Sigma*grad, normalised units (1.0 made 20-step paths jump ~0.5 m/frame)
+      max_step: 0.1         # per-sample RMS clip of s*Sigma*grad, normalised units: keeps few-step paths smooth
       dense: true           # Eq. 7: gradient through the denoiser (Table 3 switch)
       min_t: 20             # no guidance below t = 20 (published)
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
