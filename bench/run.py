@@ -238,17 +238,19 @@ def load_models(args):
                            "FLOPs and memory are valid; every quality number is meaningless")
         prov["kind"] = "random"
     else:
-        tp = args.trajectory_model or os.path.join(args.model_dir, "trajectory.safetensors")
-        mp = args.motion_model or os.path.join(args.model_dir, "motion.safetensors")
+        from gmd_ros.models.loading import ModelSettings, load_checked, model_dir
+        d, names = model_dir(folder=args.model_dir), ModelSettings()
+        tp = args.trajectory_model or os.path.join(d, names.trajectory_file)
+        mp = args.motion_model or os.path.join(d, names.motion_file)
         for p in (tp, mp):
             if not os.path.isfile(p):
                 raise SystemExit(f"model file {p} not found (train first, or use --random-weights / --tiny)")
-        def _load(p):
+        def _load(p, kind):
             if p.endswith(".pt"):  # a training state (intermediate checkpoint): EMA weights
                 m, _ = __import__("gmd_ros.evaluate", fromlist=["x"]).model_from_training_state(p, args.data)
                 return m
-            return load_model(p)
-        traj, motion = _load(tp), _load(mp)
+            return load_checked(p, kind)
+        traj, motion = _load(tp, "trajectory"), _load(mp, "motion")
         for k, p, m in (("trajectory", tp, traj), ("motion", mp, motion)):
             st = os.stat(p)
             info = getattr(m.config, "info", {}) or {}
@@ -742,7 +744,7 @@ def main(argv=None):
     ap.add_argument("--config", default=os.path.join(ROOT, "config", "planner.yaml"))
     ap.add_argument("--data", default=os.path.join(ROOT, "data", "synth"))
     ap.add_argument("--map", action="append", default=None)
-    ap.add_argument("--model-dir", default=os.path.join(ROOT, "models"))
+    ap.add_argument("--model-dir", help="checkpoint folder (default: $GMD_ROS_MODELS, else the embedded models/)")
     ap.add_argument("--trajectory-model")
     ap.add_argument("--motion-model")
     ap.add_argument("--noproj-model", help="a motion model trained WITHOUT emphasis projection (ablation)")

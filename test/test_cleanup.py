@@ -240,11 +240,12 @@ def test_planner_records_raw_and_cleaned_skating():
     traj, motion = tiny_trajectory_model(), tiny_motion_model()
     req = MotionRequest(text="a person walks forward", start=Pose2D(0, 0, 0), goal=Pose2D(1.5, 0.5, 0),
                         duration=2.0, num_candidates=2, seed=0)
-    on = Planner(traj, motion, PlannerSettings(steps_stage1=3, steps_stage2=2)).plan(req)
+    on = Planner(traj, motion, PlannerSettings().updated({"stage1.steps": 3, "stage2.steps": 2})).plan(req)
     assert on.ok, on.message
     assert {"foot_skating_raw", "foot_skating"} <= set(on.costs)
     assert 0 <= on.costs["foot_skating"] <= 1 and 0 <= on.costs["foot_skating_raw"] <= 1
-    off = Planner(traj, motion, PlannerSettings(steps_stage1=3, steps_stage2=2, foot_cleanup=False)).plan(req)
+    off = Planner(traj, motion, PlannerSettings().updated(
+        {"stage1.steps": 3, "stage2.steps": 2, "post.foot_cleanup": False})).plan(req)
     assert off.costs["foot_skating"] == off.costs["foot_skating_raw"]
     assert np.allclose(on.features, off.features)  # features stay raw
     assert np.allclose(on.root, off.root)
