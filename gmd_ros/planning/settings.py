@@ -110,6 +110,8 @@ def _stage2() -> StageSettings:
 
 @dataclass
 class PlannerSettings:
+    """Every planner setting, one group per concern (the module docstring lists the groups)."""
+
     stage1: StageSettings = field(default_factory=_stage1)
     stage2: StageSettings = field(default_factory=_stage2)
     ablation: AblationSettings = field(default_factory=AblationSettings)
