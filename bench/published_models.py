@@ -82,7 +82,7 @@ def main() -> None:
         motion = import_published(*write_published("motion", d, 1), f["mean"], f["std"], f["proj"], f["inv_proj"])
         print(f"wrote + imported both in {time.perf_counter() - t0:.1f} s: trajectory "
               f"{traj.num_parameters():,}, motion {motion.num_parameters():,} parameters")
-    s = PlannerSettings(device=a.device, steps_stage1=a.steps[0], steps_stage2=a.steps[1])
+    s = PlannerSettings().updated({"models.device": a.device, "stage1.steps": a.steps[0], "stage2.steps": a.steps[1]})
     planner = Planner(traj, motion, s)
     planner.traj_model.fp16_autocast = planner.motion_model.fp16_autocast = a.fp16
     req = MotionRequest(text="a person walks forward", start=Pose2D(0, 0, 0), goal=Pose2D(2, 0, 0),

@@ -54,7 +54,7 @@ from typing import Optional
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-for _p in (ROOT, HERE, os.path.join(ROOT, "test")):
+for _p in (ROOT, HERE):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -62,6 +62,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from gmd_ros.maps import MapSettings  # noqa: E402
 from gmd_ros.planner import Planner, PlannerSettings, load_settings  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D  # noqa: E402
 
@@ -77,7 +78,7 @@ SEED = 1000                     # request i of a set is planned with seed SEED +
 def sampler_only(ov: dict) -> dict:
     """Settings overrides with ``keyframe_snap`` off: the sampler's own keyframe error (with the
     snap every row's is 0), as gmd_ros.evaluate measures its Table 3 rows."""
-    return {"keyframe_snap": False, **ov}
+    return {"post.keyframe_snap": False, **ov}
 
 
 # ------------------------------------------------------------------------------------ utilities
@@ -223,10 +224,10 @@ def load_models(args):
     prov = {}
     noproj = None
     if args.tiny:
-        from tiny_models import tiny_motion_model, tiny_trajectory_model
+        from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
         traj, motion = tiny_trajectory_model(), tiny_motion_model()
         noproj = tiny_motion_model(projection=False)
-        prov["weights"] = "TINY RANDOM models (test/tiny_models.py): smoke test only, no number here means anything"
+        prov["weights"] = "TINY RANDOM models (gmd_ros/models/tiny.py): smoke test only, no number here means anything"
         prov["kind"] = "tiny"
     elif args.random_weights:
         from gmd_ros.train import load_config
@@ -239,17 +240,19 @@ def load_models(args):
                            "FLOPs and memory are valid; every quality number is meaningless")
         prov["kind"] = "random"
     else:
-        tp = args.trajectory_model or os.path.join(args.model_dir, "trajectory.safetensors")
-        mp = args.motion_model or os.path.join(args.model_dir, "motion.safetensors")
+        from gmd_ros.models.loading import ModelSettings, load_checked, model_dir
+        d, names = model_dir(folder=args.model_dir), ModelSettings()
+        tp = args.trajectory_model or os.path.join(d, names.trajectory_file)
+        mp = args.motion_model or os.path.join(d, names.motion_file)
         for p in (tp, mp):
             if not os.path.isfile(p):
                 raise SystemExit(f"model file {p} not found (train first, or use --random-weights / --tiny)")
-        def _load(p):
+        def _load(p, kind):
             if p.endswith(".pt"):  # a training state (intermediate checkpoint): EMA weights
                 m, _ = __import__("gmd_ros.evaluate", fromlist=["x"]).model_from_training_state(p, args.data)
                 return m
-            return load_model(p)
-        traj, motion = _load(tp), _load(mp)
+            return load_checked(p, kind)
+        traj, motion = _load(tp, "trajectory"), _load(mp, "motion")
         for k, p, m in (("trajectory", tp, traj), ("motion", mp, motion)):
             st = os.stat(p)
             info = getattr(m.config, "info", {}) or {}
@@ -291,11 +294,11 @@ class Runner:
         if k not in self._planners:
             ov2 = dict(ov)
             use_noproj = ov2.pop("_noproj", False)
-            s = replace(self.base, **ov2)
+            s = self.base.updated(ov2)
             motion = self.noproj if use_noproj else self.motion
             if use_noproj:
-                s = replace(s, emphasis_projection=False)
-            self._planners[k] = Planner(self.traj if s.two_stage else None, motion, s)
+                s = s.updated({"ablation.emphasis_projection": False})
+            self._planners[k] = Planner(self.traj if s.ablation.two_stage else None, motion, s)
         return self._planners[k]
 
     def keyframe(self, ov, cases, candidates=1, idx=None):
@@ -847,7 +850,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--config", default=os.path.join(ROOT, "config", "planner.yaml"))
     ap.add_argument("--data", default=os.path.join(ROOT, "data", "synth"))
     ap.add_argument("--map", action="append", default=None)
-    ap.add_argument("--model-dir", default=os.path.join(ROOT, "models"))
+    ap.add_argument("--model-dir", help="checkpoint folder (default: $GMD_ROS_MODELS, else the embedded models/)")
     ap.add_argument("--trajectory-model")
     ap.add_argument("--motion-model")
     ap.add_argument("--noproj-model", help="a motion model trained WITHOUT emphasis projection (ablation)")
@@ -914,7 +917,7 @@ def load_section(args, q, R: BenchResults) -> Bench:
     run = Runner(traj, motion, base, noproj)
     cases = kt.keyframe_cases(args.data, args.kf or (5 if q else 20))
     maps = args.map if args.map is not None else [kt.DEFAULT_MAP]
-    worlds = kt.goal_cases(args.goals or (5 if q else 10), base.body_radius, seed=0, maps=maps)
+    worlds = kt.goal_cases(args.goals or (5 if q else 10), MapSettings().body_radius, seed=0, maps=maps)
     log(f"keyframe task: {len(cases)} held-out motions; "
         f"goal task: {sum(len(w.pairs) for w in worlds)} pairs on {[w.name for w in worlds]}")
     R.evaluator = "gmd_ros.evaluate (keyframe task, map pairs) via bench/keyframe_task.py"
@@ -929,9 +932,9 @@ def default_section(b: Bench) -> DefaultRun:
     goal_def = b.run.goal({}, b.worlds)
     def_rows = kf_def["rows"] + goal_def["rows"]
     dm = stage_medians(def_rows)
-    c1 = dm["stage1"] / b.base.steps_stage1
-    c2 = dm["stage2"] / b.base.steps_stage2
-    log(f"default ({b.base.steps_stage1}/{b.base.steps_stage2} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
+    c1 = dm["stage1"] / b.base.stage1.steps
+    c2 = dm["stage2"] / b.base.stage2.steps
+    log(f"default ({b.base.stage1.steps}/{b.base.stage2.steps} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
         f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
     return DefaultRun(kf_def, goal_def, def_rows, dm, c1, c2)
 
@@ -939,7 +942,7 @@ def default_section(b: Bench) -> DefaultRun:
 def _published_measured(b: Bench, d: DefaultRun, n_pub: int):
     """The published schedule on ``n_pub`` requests (half keyframe, half goal): its latency row,
     the quality rows of it and of the default on the same subset, and the (keyframe, goal) counts."""
-    pub = {"steps_stage1": 1000, "steps_stage2": 1000}
+    pub = {"stage1.steps": 1000, "stage2.steps": 1000}
     n_k = (n_pub + 1) // 2
     n_g = n_pub - n_k
     ik = [i for i, r in enumerate(d.kf["rows"]) if r.get("planned")][:n_k]  # skip rejected requests
@@ -953,7 +956,7 @@ def _published_measured(b: Bench, d: DefaultRun, n_pub: int):
            "ratio_vs_default": pm["total"] / d.medians["total"]}
     kf_sub = b.run.keyframe({}, [b.cases[i] for i in ik], idx=ik)
     goal_sub = b.run.goal({}, gsub) if n_g else None
-    qual = [quality_row(f"default ({b.base.steps_stage1}+{b.base.steps_stage2}), the published subset",
+    qual = [quality_row(f"default ({b.base.stage1.steps}+{b.base.stage2.steps}), the published subset",
                         kf=kf_sub, goal=goal_sub),
             quality_row("published (1000+1000), the same subset", kf=kf_pub, goal=goal_pub)]
     return lat, qual, n_k, n_g
@@ -968,9 +971,9 @@ def published_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
     log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
         f"{budget:.0f} s -> {n_pub} measured plan(s)")
-    lat = [{"setting": f"default ({base.steps_stage1}+{base.steps_stage2} steps)", "kind": "measured",
+    lat = [{"setting": f"default ({base.stage1.steps}+{base.stage2.steps} steps)", "kind": "measured",
             "plans": len(timed(d.rows)), **dm, "ratio_vs_default": 1.0}]
-    qual = [quality_row(f"default ({base.steps_stage1}+{base.steps_stage2}), all requests", kf=d.kf, goal=d.goal)]
+    qual = [quality_row(f"default ({base.stage1.steps}+{base.stage2.steps}), all requests", kf=d.kf, goal=d.goal)]
     if n_pub > 0:
         lat_pub, qual_pub, n_k, n_g = _published_measured(b, d, n_pub)
         lat.append(lat_pub)
@@ -1008,7 +1011,7 @@ def _scaling_steps(b: Bench, R: BenchResults, req0, sdf, reps) -> None:
     published run when there is one."""
     R.scaling_steps = []
     for n in ((10, 20, 50) if b.quick else (10, 20, 50, 100)):
-        ts = b.run.time_request({"steps_stage1": n, "steps_stage2": n}, req0, sdf, reps if n < 100 else 2)
+        ts = b.run.time_request({"stage1.steps": n, "stage2.steps": n}, req0, sdf, reps if n < 100 else 2)
         m_ = stage_medians(ts)
         R.scaling_steps.append({"steps": n, "kind": "measured", "reps": len(ts), **m_,
                                 "per_step_ms": (m_["stage1"] + m_["stage2"]) / (2 * n) * 1e3})
@@ -1078,11 +1081,11 @@ def flops_section(b: Bench, d: DefaultRun):
     fl = [{"what": "FLOPs per plan, default (1 candidate, 120 frames)", "value": f_def,
            "note": "torch.utils.flop_counter (matmul/conv/bmm; elementwise ops not counted)"}]
     if not b.quick:
-        f_a = count_flops(b.run.planner({"steps_stage1": 2 * base.steps_stage1}), req)
-        f_b = count_flops(b.run.planner({"steps_stage2": 2 * base.steps_stage2}), req)
-        k1 = (f_a - f_def) / base.steps_stage1
-        k2 = (f_b - f_def) / base.steps_stage2
-        f_pub = f_def + (1000 - base.steps_stage1) * k1 + (1000 - base.steps_stage2) * k2
+        f_a = count_flops(b.run.planner({"stage1.steps": 2 * base.stage1.steps}), req)
+        f_b = count_flops(b.run.planner({"stage2.steps": 2 * base.stage2.steps}), req)
+        k1 = (f_a - f_def) / base.stage1.steps
+        k2 = (f_b - f_def) / base.stage2.steps
+        f_pub = f_def + (1000 - base.stage1.steps) * k1 + (1000 - base.stage2.steps) * k2
         fl += [{"what": "FLOPs per stage-1 step", "value": k1, "note": "difference of two counted plans"},
                {"what": "FLOPs per stage-2 step", "value": k2, "note": "difference of two counted plans"},
                {"what": "FLOPs per plan, published schedule (1000+1000)", "value": f_pub,
@@ -1156,7 +1159,7 @@ def _wants_sweep(b: Bench, R: BenchResults, default_total: float) -> bool:
 
 def _sweep_plan(b: Bench):
     """The sweep's ((stage-1 steps, stage-2 steps), candidates) rows, the default first."""
-    b1, b2 = b.base.steps_stage1, b.base.steps_stage2
+    b1, b2 = b.base.stage1.steps, b.base.stage2.steps
     half = lambda n: max(1, n // 2)  # noqa: E731
     cheaper = list(dict.fromkeys([(max(1, b1 // 4), b2), (half(b1), b2), (half(b1), half(b2)),
                                   (max(1, b1 // 4), half(b2))]))
@@ -1175,14 +1178,14 @@ def sweep_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
         R.recommendation = (f"the default meets the 1 s target ({default_total:.3f} s): keep it"
                             if default_total <= TARGET_LATENCY else "sweep not run")
         return
-    b1, b2 = b.base.steps_stage1, b.base.steps_stage2
+    b1, b2 = b.base.stage1.steps, b.base.stage2.steps
     n_swk = min(len(b.cases), 3 if q else 20)
     n_swg = 3 if q else 10
     wsub = goal_subset(b.worlds, n_swg)
     cf = {r["candidates"]: r["total"] / R.scaling_candidates[0]["total"] for r in R.scaling_candidates}
     R.sweep_skipped = []
     for (s1, s2), c in _sweep_plan(b):
-        ov = {} if (s1, s2) == (b1, b2) else {"steps_stage1": s1, "steps_stage2": s2}
+        ov = {} if (s1, s2) == (b1, b2) else {"stage1.steps": s1, "stage2.steps": s2}
         est_c = (n_swk + n_swg) * (s1 * d.c1 + s2 * d.c2) * cf.get(c, c)
         if not q and elapsed() + est_c > b.args.deadline:
             R.sweep_skipped.append(f"{s1}/{s2} x{c}")
@@ -1226,7 +1229,7 @@ def targets(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     pub_t = pub_meas[0]["total"] if pub_meas else R.latency[-1]["total"]
     pub_kind = "measured" if pub_meas else "extrapolated"
     R.headline = {"default_s": dm["total"], "published_s": pub_t, "published_kind": pub_kind}
-    R.base_steps = [b.base.steps_stage1, b.base.steps_stage2]
+    R.base_steps = [b.base.stage1.steps, b.base.stage2.steps]
     R.threads = args.threads
     for r in R.sweep:
         r["speedup_vs_published"] = pub_t / r["total"]

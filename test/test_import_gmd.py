@@ -328,13 +328,13 @@ def test_imported_models_plan_through_the_planner(imported, monkeypatch):
     stand_in = text_mod.HashingTextEncoder(512)
     monkeypatch.setitem(text_mod._ENCODERS, "clip-ViT-B/32@cpu@22", stand_in)
     d = imported["dir"]
-    settings = PlannerSettings(steps_stage1=4, steps_stage2=3)
+    settings = PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3})
     planner = Planner.from_files(str(d / "trajectory.safetensors"), str(d / "motion.safetensors"), settings)
     result = planner.plan(MotionRequest(text="a person walks forward", start=Pose2D(0.0, 0.0, 0.0),
                                         goal=Pose2D(1.0, 0.0, 0.0), duration=3.0, num_candidates=1, seed=0))
     assert result.status == Status.OK, result.message
     assert result.joints.shape == (60, 22, 3) and np.isfinite(result.joints).all()
-    assert np.hypot(*(result.root[-1, :2] - [1.0, 0.0])) < settings.goal_tolerance
+    assert np.hypot(*(result.root[-1, :2] - [1.0, 0.0])) < settings.selection.goal_tolerance
 
 
 PUBLISHED_MULTS = {"trajectory": [0.125, 0.25, 0.5], "motion": [2, 2, 2, 2]}

@@ -2,7 +2,7 @@
 
 A small, briefly trained motion model lets the feet slide while they are on the ground (foot
 skating) and sink below the floor.  This module is a *post-process* on joint positions: it does not
-change the model or its features, and a planner that uses it (``PlannerSettings.foot_cleanup``)
+change the model or its features, and a planner that uses it (``PlannerSettings.post.foot_cleanup``)
 keeps the raw features and records the skating ratio before and after (``foot_skating_raw`` /
 ``foot_skating`` in ``MotionResult.costs``), so the clean-up is visible, not hidden.
 
