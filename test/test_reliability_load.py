@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import pytest
 
@@ -73,13 +74,60 @@ def test_load_no_lost_responses(node_process, ctx):
     assert r["sequential_s"] < 150.0 and r["concurrent_s"] < 150.0
 
 
+# SIGINT -> exit: the node's own shutdown work is well under a CPU-second (measured ~0.5 s), but on
+# two cores shared with other jobs its wall time ranges from ~1.5 s to more than 15 s.  The bound is
+# therefore on the CPU time the node spends after SIGINT (independent of the machine's load), and the
+# wall-clock limit only tells a hang (the node never exits) from a slow exit.
+SHUTDOWN_CPU_S = 10.0
+SHUTDOWN_HANG_S = 90.0
+
+
+def _cpu_s(ps) -> float:
+    t = ps.cpu_times()
+    return t.user + t.system
+
+
+def _hang_report(ps) -> str:
+    """What the node's threads are doing (state and kernel wait channel) when it does not exit."""
+    lines = []
+    for t in ps.threads():
+        try:
+            with open(f"/proc/{ps.pid}/task/{t.id}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+            with open(f"/proc/{ps.pid}/task/{t.id}/wchan") as f:
+                wchan = f.read().strip()
+        except OSError:
+            state, wchan = "?", "?"
+        lines.append(f"thread {t.id}: state {state}, wchan {wchan}, cpu {t.user_time + t.system_time:.2f} s")
+    return "\n".join(lines)
+
+
 def test_sigint_after_load_exits_cleanly(node_process):
+    import psutil
+
     proc, _ = node_process
     assert proc.poll() is None
+    ps = psutil.Process(proc.pid)
     rss = rss_mb(proc.pid)
+    cpu0 = _cpu_s(ps)
+    cpu = 0.0
+    t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
-    rc = proc.wait(15)
+    while proc.poll() is None and time.monotonic() - t0 < SHUTDOWN_HANG_S:
+        try:
+            cpu = _cpu_s(ps) - cpu0  # sampled while it runs: after the exit it cannot be read
+        except psutil.NoSuchProcess:
+            break
+        time.sleep(0.05)
+    wall = time.monotonic() - t0
+    if proc.poll() is None:
+        report = _hang_report(ps)
+        pytest.fail(f"the node did not exit within {SHUTDOWN_HANG_S:.0f} s of SIGINT ({cpu:.2f} s CPU since; "
+                    f"load {os.getloadavg()}):\n{report}\n{node_output(proc)[-3000:]}")
+    rc = proc.wait(5)
     err = node_output(proc)
-    print(f"\nnode RSS at SIGINT {rss:.1f} MB; exit code {rc}")
+    print(f"\nnode RSS at SIGINT {rss:.1f} MB; exit code {rc} after {wall:.2f} s wall, {cpu:.2f} s CPU "
+          f"(load {os.getloadavg()[0]:.1f})")
     assert rc == 0, err[-3000:]
     assert "Traceback" not in err, err[-3000:]
+    assert cpu < SHUTDOWN_CPU_S, f"shutdown took {cpu:.2f} s of CPU ({wall:.2f} s wall)"
