@@ -252,6 +252,7 @@ class SignedDistanceField:
         self.frame_id = frame_id
         self._tensor = torch.from_numpy(self.values)  # shares memory
         self._cache: dict = {}
+        self.unknown_cells: Optional[np.ndarray] = None  # (height, width) bool: unknown cells counted as obstacles
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
@@ -286,7 +287,10 @@ class SignedDistanceField:
             sdf = np.where(occ, -(inside_d - 0.5), outside_d - 0.5)
             sdf *= np.float32(res)
         sdf -= np.float32(inflation)
-        return cls(sdf, res, grid.origin, inflation=inflation, outside=outside, frame_id=grid.frame_id)
+        field = cls(sdf, res, grid.origin, inflation=inflation, outside=outside, frame_id=grid.frame_id)
+        if unknown == "obstacle" and bool((a < 0).any()):
+            field.unknown_cells = a < 0
+        return field
 
     # -- geometry ------------------------------------------------------------------------------
     @property
@@ -357,6 +361,17 @@ class SignedDistanceField:
         local = frames.map_to_local(xy, self.origin.x, self.origin.y, self.origin.yaw)
         wx, wy = self.size_m
         return (local[..., 0] >= 0) & (local[..., 0] < wx) & (local[..., 1] >= 0) & (local[..., 1] < wy)
+
+    def on_unknown_cell(self, xy_map) -> np.ndarray:
+        """Whether map-frame points (..., 2) lie on a cell the grid left unknown (-1), counted as an obstacle."""
+        xy = np.asarray(xy_map, dtype=np.float64)
+        if self.unknown_cells is None:
+            return np.zeros(xy.shape[:-1], bool)
+        local = frames.map_to_local(xy, self.origin.x, self.origin.y, self.origin.yaw)
+        ij = np.floor(local / self.resolution).astype(np.int64)
+        i = np.clip(ij[..., 0], 0, self.width - 1)
+        j = np.clip(ij[..., 1], 0, self.height - 1)
+        return self.contains(xy) & self.unknown_cells[j, i]
 
     def is_free(self, xy_map, margin: float = 0.0) -> np.ndarray:
         """Inside the map and (inflated) distance > margin."""

@@ -248,13 +248,18 @@ class Planner:
         with torch.no_grad():
             d = float(sdf(torch.tensor(xy, dtype=torch.float32)))
         if d <= 0.0:
-            raise PlanningError(occupied, f"{what} ({p.x:.2f}, {p.y:.2f}) is occupied "
+            unknown = hasattr(sdf, "on_unknown_cell") and bool(sdf.on_unknown_cell(xy))
+            state = "on an unknown map cell (unknown cells count as obstacles)" if unknown else "occupied"
+            raise PlanningError(occupied, f"{what} ({p.x:.2f}, {p.y:.2f}) is {state} "
                                           f"(inflated clearance {d:.2f} m)")
 
     # ------------------------------------------------------------------------------------------
-    def plan(self, request: MotionRequest, sdf=None, progress: Optional[Callable[[float], None]] = None,
+    def plan(self, request: MotionRequest, sdf=None, progress: Optional[Callable[[float, str], None]] = None,
              should_cancel: Optional[Callable[[], bool]] = None) -> MotionResult:
-        """Plan a motion; never raises for planning errors (the status says what went wrong)."""
+        """Plan a motion; never raises for planning errors (the status says what went wrong).
+
+        ``progress(fraction, stage)``: the share of denoising steps done and the running stage,
+        "trajectory" or "motion"."""
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
@@ -360,7 +365,7 @@ class Planner:
         start = segs[0].start
         for k, seg in enumerate(segs):
             seg = replace(seg, start=start)
-            sub_prog = None if progress is None else (lambda f, k=k: progress((k + f) / len(segs)))
+            sub_prog = None if progress is None else (lambda f, stage, k=k: progress((k + f) / len(segs), stage))
             r = self._plan_one(seg, sdf, sub_prog, should_cancel, time.perf_counter())
             if not r.ok:
                 r.message = f"segment {k + 1}/{len(segs)}: {r.message}"
@@ -489,10 +494,10 @@ class Planner:
         n1 = s.steps_stage1 if s.two_stage else 0
         n_total = n1 + s.steps_stage2
 
-        def prog(offset):
+        def prog(offset, stage):
             if progress is None:
                 return None
-            return lambda k, n: progress(min(1.0, (offset + k) / n_total))
+            return lambda k, n: progress(min(1.0, (offset + k) / n_total), stage)
 
         # ---- stage 1: trajectory (lines 1-11)
         z = None
@@ -507,7 +512,7 @@ class Planner:
             goal_fn1 = None if goal1 is None else (lambda h, xz: goal1(xz, h))
             text1 = self._text(self.traj_model, request.text, B)
             z_model = guided_sample(self.traj_space, self.chain1, (B, self.traj_space.C, T), text1, goal_fn1,
-                                    gs1, imp1, "sample", g, should_cancel, prog(0), self.device)
+                                    gs1, imp1, "sample", g, should_cancel, prog(0, "trajectory"), self.device)
             h1, z = self.traj_space.root(z_model)
             h1 = h1.detach()
             z = smooth_path(z.detach(), s.trajectory_smoothing, keep=kf_frames)
@@ -539,7 +544,7 @@ class Planner:
         goal_fn2 = None if goal2 is None else (lambda h, xz: goal2(xz, h))
         text2 = self._text(self.motion_model, request.text, B)
         x = guided_sample(self.motion_space, self.chain2, (B, self.motion_space.C, T), text2, goal_fn2,
-                          gs2, imp2, "x0", g, should_cancel, prog(n1), self.device)
+                          gs2, imp2, "x0", g, should_cancel, prog(n1, "motion"), self.device)
         timings["stage2"] = time.perf_counter() - tb
 
         # ---- selection (best of N)

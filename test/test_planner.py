@@ -32,8 +32,8 @@ def sdf():
 def test_plan_returns_well_formed_result(planner):
     req = MotionRequest(text="a person walks forward", start=Pose2D(1.0, -2.0, 0.3), goal=Pose2D(2.5, -1.0, 1.0),
                         duration=2.0, num_candidates=2, seed=0)
-    fr = []
-    r = planner.plan(req, progress=fr.append)
+    fr, stages = [], []
+    r = planner.plan(req, progress=lambda f, stage: (fr.append(f), stages.append(stage)))
     assert r.status == Status.OK, r.message
     T = req.num_frames
     assert r.joints.shape == (T, 22, 3) and r.root.shape == (T, 3) and r.features.shape == (T, 263)
@@ -46,6 +46,7 @@ def test_plan_returns_well_formed_result(planner):
     assert r.costs["goal_error"] < 0.2
     assert np.allclose(r.joints[:, 0, :2], r.root[:, :2], atol=1e-4)  # pelvis over the root
     assert fr and fr == sorted(fr) and fr[-1] == pytest.approx(1.0)
+    assert stages == sorted(stages, key=['trajectory', 'motion'].index) and set(stages) == {'trajectory', 'motion'}
     assert r.text == req.text
 
 

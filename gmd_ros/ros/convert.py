@@ -70,8 +70,9 @@ def pose_to_2d(pose: Pose, what: str) -> Pose2D:
 def request_from_msg(req, resolver: FrameResolver, default_start: Pose2D, defaults: dict) -> MotionRequest:
     """A GenerateMotion request (service or action goal) -> MotionRequest, in the map frame.
 
-    ``defaults``: text, duration, num_candidates. Raises PlanningError(INVALID_REQUEST) with a
-    specific message for malformed input.
+    Only parses: poses and frames (which the planner cannot know) raise PlanningError
+    (INVALID_REQUEST) here; the planner validates the request itself. ``defaults``: text,
+    duration, num_candidates for the fields left at 0 / empty.
     """
     start = default_start
     if req.use_start:
@@ -81,24 +82,19 @@ def request_from_msg(req, resolver: FrameResolver, default_start: Pose2D, defaul
     if req.use_goal:
         goal = resolver.to_map(req.goal.header.frame_id, pose_to_2d(req.goal.pose, "goal"), "goal")
         kf_frame = req.goal.header.frame_id or resolver.map_frame
-    duration = float(req.duration)
-    if duration == 0.0:
-        duration = float(defaults["duration"])
-    if not math.isfinite(duration) or duration <= 0.0:
-        raise PlanningError(Status.INVALID_REQUEST, f"duration must be > 0 s, got {req.duration!r}")
     keyframes = []
     for i, k in enumerate(req.keyframes):
-        values = (k.time_from_start, k.x, k.y) + ((k.yaw,) if k.has_yaw else ())
-        if not all(math.isfinite(v) for v in values):
-            raise PlanningError(Status.INVALID_REQUEST, f"keyframe {i} has a non-finite value")
-        p = resolver.to_map(kf_frame, Pose2D(k.x, k.y, k.yaw if k.has_yaw else 0.0), f"keyframe {i}")
-        keyframes.append(Keyframe(t=k.time_from_start, x=p.x, y=p.y, yaw=p.yaw if k.has_yaw else None))
+        try:
+            p = resolver.to_map(kf_frame, Pose2D(k.x, k.y, k.yaw if k.has_yaw else 0.0), f"keyframe {i}")
+            keyframes.append(Keyframe(t=k.time_from_start, x=p.x, y=p.y, yaw=p.yaw if k.has_yaw else None))
+        except PlanningError as exc:
+            raise PlanningError(exc.status, f"keyframe {i}: {exc.message}") from None
     if goal is None and not keyframes:
         raise PlanningError(Status.INVALID_REQUEST, "the request has neither a goal (use_goal) nor keyframes")
-    n = int(req.num_candidates) or int(defaults["num_candidates"])
     seed = None if int(req.seed) < 0 else int(req.seed)
     return MotionRequest(text=req.text or defaults["text"], start=start, goal=goal, keyframes=tuple(keyframes),
-                         duration=duration, num_candidates=n, seed=seed,
+                         duration=float(req.duration) or float(defaults["duration"]),
+                         num_candidates=int(req.num_candidates) or int(defaults["num_candidates"]), seed=seed,
                          use_goal_heading=bool(req.use_goal_heading) if req.use_goal else False)
 
 
@@ -205,6 +201,17 @@ def fill_plan(plan, result: MotionResult, frame_id: str, stamp: Time, request: O
     names = sorted(result.costs)
     plan.cost_names = names
     plan.cost_values = [float(result.costs[k]) for k in names]
+
+
+def without_joints(plan):
+    """A copy of a MotionPlan message without its joint sequence (the slim response)."""
+    slim = type(plan)()
+    for name in type(plan).get_fields_and_field_types():
+        if name != "joints":
+            setattr(slim, name, getattr(plan, name))
+    slim.joints.header = plan.joints.header
+    slim.joints.joint_names = plan.joints.joint_names
+    return slim
 
 
 # -- rviz markers ----------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 import threading
 import time
 from typing import Optional
@@ -26,18 +27,21 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from gmd_ros.action import GenerateMotion as GenerateMotionAction
 from gmd_ros.maps import SignedDistanceField
 from gmd_ros.msg import MotionPlan
-from gmd_ros.ros import convert
+from gmd_ros.ros import convert, params
+from gmd_ros.ros.params import NODE_PARAMETERS, PREFIX, ParameterError
 from gmd_ros.ros.worker import Busy, Job, PlanWorker
 from gmd_ros.srv import GenerateMotion
 from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
@@ -45,79 +49,59 @@ from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, St
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
 
-# Node parameters that are not planner settings: name -> default (types follow the defaults).
-NODE_PARAMETERS = {
-    "trajectory_model": "",          # '' = the embedded default (share/gmd_ros/models)
-    "motion_model": "",
-    "device": "cpu",
-    "torch_threads": 1,              # intra-op threads; 2 threads on a 2-core box were ~70x slower (docs/benchmarks.md)
-    "map_frame": "map",
-    "static_frames": [""],           # "frame_id x y yaw" (the frame's pose in the map frame)
-    "require_map": True,             # False: plan in open space until a map arrives
-    "occupied_threshold": 65,
-    "unknown_policy": "obstacle",    # 'obstacle' or 'free' for -1 cells
-    "default_text": "a person walks forward",
-    "default_duration": 6.0,
-    "default_candidates": 4,
-    "start_x": 0.0,
-    "start_y": 0.0,
-    "start_yaw": 0.0,
-    "max_queue": 2,
-    "plan_timeout": 60.0,            # seconds a service call waits for its plan
-    "max_map_cells": 16_000_000,
-    "max_text_length": 1000,
-    "max_keyframes": 32,
-    "publish_sdf": True,
-    "playback": True,
-}
+SHUTDOWN_MESSAGE = "the planner node is shutting down"
 
 
-# Planner settings the node sets through its own parameters instead (model paths, device).
-_NOT_PARAMETERS = {"device", "model_dir", "trajectory_model_file", "motion_model_file"}
+@dataclasses.dataclass(frozen=True)
+class Applied:
+    """What a parameter set changes in the running node; applied on the worker between plans."""
+
+    planner: object
+    resolver: convert.FrameResolver
+    map_settings: tuple  # (occupied_threshold, unknown_policy, inflation) of the SDF conversion
+    torch_threads: int
 
 
 class GmdPlannerNode(Node):
     def __init__(self, planner=None, node_name: str = "gmd_planner", **kwargs):
-        """``planner``: an object with ``plan(request, sdf, progress, should_cancel)``; by default the
-        Planner is built from the model parameters (a bad checkpoint fails here, naming the file)."""
+        """``planner``: a Planner (or an object with ``plan(request, sdf, progress, should_cancel)``
+        and ``settings``); by default it is loaded from the model parameters (a bad checkpoint
+        fails here, naming the file). Bad parameter values fail here, naming the parameter."""
         super().__init__(node_name, **kwargs)
-        from gmd_ros.planner import PlannerSettings
-
-        for name, default in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default)
-        # Every planner setting is a parameter "planner.<field>", default from the dataclass.
-        self._settings_fields = []
-        for f in dataclasses.fields(PlannerSettings):
-            default = f.default if f.default is not dataclasses.MISSING else (
-                f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-            if f.name in _NOT_PARAMETERS:
-                continue
-            if isinstance(default, (bool, int, float, str)):
-                self.declare_parameter(f"planner.{f.name}", default)
-                self._settings_fields.append(f.name)
-        if int(self.p("torch_threads")) > 0:
-            import torch
-
-            torch.set_num_threads(int(self.p("torch_threads")))
+        self._worker = None
         try:
-            self._resolver = convert.FrameResolver(
-                self.p("map_frame"), convert.parse_static_frames([e for e in self.p("static_frames") if e.strip()]))
-            self._planner = planner if planner is not None else self._load_planner()
+            template = self._declare_parameters(planner)
+            values = self._values()
+            changed = [n for n, v in values.items() if v != self._defaults[n]]
+            settings, _ = params.check(values, template, changed)
+            if planner is None:
+                planner = self._load_planner(settings)
+            applied = self._prepare(values, changed, planner, rebuild=getattr(planner, "settings", None) != settings)
         except BaseException:
             # A half-built node stays registered with its context, whose shutdown would call
-            # destroy_node() on it: release it now (bad checkpoint / static_frames at start-up).
-            self._worker = None
+            # destroy_node() on it: release it now (bad checkpoint / parameter at start-up).
             super().destroy_node()
             raise
-
         self._lock = threading.Lock()
+        self._applied = applied
+        self._planner = applied.planner
+        self._resolver = applied.resolver
+        self._set_torch_threads(applied.torch_threads)
+        self._grid = None  # the last accepted map, converted again when its settings change
         self._sdf: Optional[SignedDistanceField] = None
         self._map_error = "no map received yet"
         self._start = Pose2D(self.p("start_x"), self.p("start_y"), self.p("start_yaw"))
         self._last_result: Optional[MotionResult] = None
         self._playback_frame = 0
+        self._shutting_down = threading.Event()
+        self._active = 0  # service/action callbacks running (answered before a shutdown ends)
         self._worker = PlanWorker(max_queue=int(self.p("max_queue")))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._create_interfaces()
+        self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
 
+    def _create_interfaces(self) -> None:
         self._serve_group = ReentrantCallbackGroup()
         self._topic_group = MutuallyExclusiveCallbackGroup()
         self.pub_path = self.create_publisher(Path, "gmd/path", LATCHED)
@@ -134,29 +118,101 @@ class GmdPlannerNode(Node):
                                  callback_group=self._topic_group)
         self.create_service(GenerateMotion, "generate_motion", self._on_service, callback_group=self._serve_group)
         self._action = ActionServer(self, GenerateMotionAction, "plan_motion", execute_callback=self._on_action,
-                                    goal_callback=lambda _goal: GoalResponse.ACCEPT,
+                                    goal_callback=self._on_goal_request,
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
                                     callback_group=self._serve_group)
         if self.p("playback"):
             self.create_timer(0.05, self._on_playback, callback_group=self._topic_group)
-        self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
 
     # -- parameters ------------------------------------------------------------------------------
     def p(self, name: str):
         return self.get_parameter(name).value
 
-    def planner_settings(self):
-        """The PlannerSettings these parameters describe."""
+    def _declare_parameters(self, planner):
+        """Declare the node's and the planner's parameters; returns the PlannerSettings whose
+        values are the planner parameters' defaults (the given planner's own settings)."""
         from gmd_ros.planner import PlannerSettings
 
-        values = {n: self.p(f"planner.{n}") for n in self._settings_fields}
-        return PlannerSettings(device=self.p("device"), **values)
+        self._defaults = dict(NODE_PARAMETERS)
+        for name, default in NODE_PARAMETERS.items():
+            self.declare_parameter(name, default, params.descriptor(name, default))
+        template = getattr(planner, "settings", None) if planner is not None else None
+        if template is None:
+            template = PlannerSettings(device=self.p("device"))
+        self._template = template
+        for name, _path, default in params.settings_leaves(template):
+            self._defaults[name] = default
+            self.declare_parameter(name, default, params.descriptor(name, default))
+        return template
 
-    def _load_planner(self):
+    def _values(self) -> dict:
+        return {name: self.p(name) for name in self._defaults}
+
+    def planner_settings(self):
+        """The PlannerSettings the current parameter values describe."""
+        return params.check(self._values(), self._template, [])[0]
+
+    def _load_planner(self, settings):
         from gmd_ros.planner import Planner
 
         return Planner.from_files(self.p("trajectory_model") or None, self.p("motion_model") or None,
-                                  settings=self.planner_settings())
+                                  settings=settings)
+
+    def _prepare(self, values: dict, names, planner, rebuild: bool) -> Applied:
+        """The node state ``values`` describe; raises ParameterError naming the parameter (one of
+        ``names``, those being set, where the planner refuses the combination)."""
+        settings, static = params.check(values, self._template, names)
+        if rebuild:
+            try:  # the same models with other settings (schedules respaced, spaces rebuilt)
+                planner = type(planner)(planner.traj_model, planner.motion_model, settings)
+            except (AttributeError, TypeError, ValueError) as exc:
+                named = [n for n in names if n.startswith(PREFIX + ".")]
+                raise ParameterError(named or [PREFIX], f"the planner cannot take these settings: {exc}") from None
+        inflation = float(values.get(f"{PREFIX}.body_radius", 0.0))
+        return Applied(planner=planner, resolver=convert.FrameResolver(values["map_frame"], static),
+                       map_settings=(int(values["occupied_threshold"]), values["unknown_policy"], inflation),
+                       torch_threads=int(values["torch_threads"]))
+
+    def _on_set_parameters(self, changes) -> SetParametersResult:
+        """Validate a ``ros2 param set``: the whole candidate configuration, refused with a reason
+        naming the parameter. Accepted changes reach the planner between plans."""
+        values = self._values()
+        for prm in changes:
+            values[prm.name] = prm.value
+        names = [prm.name for prm in changes]
+        try:
+            rebuild = any(n.startswith(PREFIX + ".") for n in names)
+            self._pending = self._prepare(values, names, self._applied.planner, rebuild)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, changes) -> None:
+        applied = self._pending
+        try:
+            self._worker.run_between(lambda _job: self._apply(applied))
+        except Busy:  # shutting down: nothing left to apply to
+            pass
+        self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value!r}" for p in changes))
+
+    def _apply(self, applied: Applied) -> None:
+        """On the worker thread, between plans."""
+        previous, self._applied = self._applied, applied
+        self._planner, self._resolver = applied.planner, applied.resolver
+        if applied.torch_threads != previous.torch_threads:
+            self._set_torch_threads(applied.torch_threads)
+        if applied.map_settings != previous.map_settings:
+            with self._lock:
+                grid = self._grid
+            if grid is not None:
+                self._convert_map(grid)
+
+    @staticmethod
+    def _set_torch_threads(n: int) -> None:
+        if n > 0:
+            import torch
+
+            torch.set_num_threads(n)
 
     # -- map ---------------------------------------------------------------------------------------
     def _on_map(self, msg: OccupancyGridMsg) -> None:
@@ -169,23 +225,35 @@ class GmdPlannerNode(Node):
                 raise PlanningError(Status.NO_MAP, f"map frame {msg.header.frame_id!r} is not the map_frame "
                                                    f"parameter {self._resolver.map_frame!r}")
             grid = convert.grid_from_msg(msg)
-            t0 = time.perf_counter()
-            sdf = SignedDistanceField.from_grid(
-                grid, occupied_threshold=int(self.p("occupied_threshold")), unknown=self.p("unknown_policy"),
-                inflation=float(self.p("planner.body_radius")) if "body_radius" in self._settings_fields else 0.0)
-            dt = time.perf_counter() - t0
         except Exception as exc:  # noqa: BLE001 -- a bad map never takes the node down
-            message = exc.message if isinstance(exc, PlanningError) else f"{type(exc).__name__}: {exc}"
-            self.get_logger().error(f"map rejected, keeping the previous one: {message}")
-            with self._lock:
-                if self._sdf is None:
-                    self._map_error = f"the last map was rejected: {message}"
+            self._map_rejected(exc)
             return
-        with self._lock:  # a plan in progress keeps the SDF object it started with
-            self._sdf, self._map_error = sdf, ""
-        self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution} m -> SDF in {dt * 1e3:.0f} ms")
+        self._convert_map(grid)
+
+    def _convert_map(self, grid) -> None:
+        """The SDF of ``grid`` with the applied map settings; a plan in progress keeps its own."""
+        threshold, unknown, inflation = self._applied.map_settings
+        try:
+            t0 = time.perf_counter()
+            sdf = SignedDistanceField.from_grid(grid, occupied_threshold=threshold, unknown=unknown,
+                                                inflation=inflation)
+            dt = time.perf_counter() - t0
+        except Exception as exc:  # noqa: BLE001
+            self._map_rejected(exc)
+            return
+        with self._lock:
+            self._grid, self._sdf, self._map_error = grid, sdf, ""
+        self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution:.4g} m -> SDF in "
+                               f"{dt * 1e3:.0f} ms")
         if self.p("publish_sdf"):
             self.pub_sdf.publish(convert.grid_to_msg(sdf.to_grid(), self.get_clock().now().to_msg()))
+
+    def _map_rejected(self, exc: Exception) -> None:
+        message = exc.message if isinstance(exc, PlanningError) else f"{type(exc).__name__}: {exc}"
+        self.get_logger().error(f"map rejected, keeping the previous one: {message}")
+        with self._lock:
+            if self._sdf is None:
+                self._map_error = f"the last map was rejected: {message}"
 
     def _on_initial_pose(self, msg: PoseWithCovarianceStamped) -> None:
         try:
@@ -199,11 +267,12 @@ class GmdPlannerNode(Node):
         self.get_logger().info(f"start set to ({pose.x:.2f}, {pose.y:.2f}, {pose.yaw:.2f})")
 
     # -- planning ----------------------------------------------------------------------------------
-    def _defaults(self) -> dict:
+    def _defaults_for_requests(self) -> dict:
         return {"text": self.p("default_text"), "duration": self.p("default_duration"),
                 "num_candidates": self.p("default_candidates")}
 
     def _check_limits(self, req: MotionRequest) -> None:
+        """The node's own limits (the planner validates the rest of the request)."""
         if len(req.text) > int(self.p("max_text_length")):
             raise PlanningError(Status.INVALID_REQUEST, f"text has {len(req.text)} characters, more than "
                                                         f"max_text_length={self.p('max_text_length')}")
@@ -214,27 +283,26 @@ class GmdPlannerNode(Node):
     def _to_request(self, msg) -> MotionRequest:
         with self._lock:
             start = self._start
-        req = convert.request_from_msg(msg, self._resolver, start, self._defaults())
+        req = convert.request_from_msg(msg, self._resolver, start, self._defaults_for_requests())
         self._check_limits(req)
         return req
 
-    def _run_plan(self, req: MotionRequest, job: Job, progress=None) -> MotionResult:
-        """Runs on the worker thread; the SDF is the one current when the plan starts."""
+    def _run_plan(self, req: MotionRequest, job: Job, progress=None):
+        """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
+        the ones current when the plan starts."""
         with self._lock:
             sdf, map_error = self._sdf, self._map_error
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
+        planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
-        result = self._planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
+        result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
-        if result.ok:
-            # the response reuses the published message: converting the joints (IK + 22 x T
-            # transforms) is the node's costliest step after planning; once per plan is enough
-            result.plan_msg = self._publish(result, req)
-        return result
+        return result, (self._publish(result, req, frame) if result.ok else None)
 
-    def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None) -> MotionResult:
-        """Plan on the worker; always returns a MotionResult (errors become a status)."""
+    def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None):
+        """Plan on the worker: ``(result, plan message or None)``; errors become a status."""
+        t0 = time.perf_counter()
         try:
             job = self._worker.submit(lambda j: self._run_plan(req, j, progress))
             if job_box is not None:
@@ -243,62 +311,71 @@ class GmdPlannerNode(Node):
                 return job.wait(timeout=float(self.p("plan_timeout")))
             except TimeoutError:
                 job.cancel()
-                return MotionResult(Status.TIMEOUT, f"no plan within plan_timeout={self.p('plan_timeout')} s")
+                result = MotionResult(Status.TIMEOUT, f"no plan within plan_timeout={self.p('plan_timeout')} s")
         except Busy as exc:
-            return MotionResult(Status.BUSY, str(exc))
+            result = MotionResult(Status.BUSY, str(exc))
         except PlanningError as exc:
-            return MotionResult(exc.status, exc.message)
+            result = MotionResult(exc.status, exc.message)
         except Exception as exc:  # noqa: BLE001 -- the node answers every request
             self.get_logger().error(f"planning failed: {type(exc).__name__}: {exc}")
-            return MotionResult(Status.UNKNOWN, f"internal error: {type(exc).__name__}: {exc}")
+            result = MotionResult(Status.UNKNOWN, f"internal error: {type(exc).__name__}: {exc}")
+        result.timings["total"] = time.perf_counter() - t0
+        return result, None
 
-    def _answer(self, msg, response):
-        """Fill a service response / action result from a request message."""
+    def _plan_message(self, msg, on_progress=None, job_box=None):
+        """Parse and plan a request message: ``(result, plan message or None)``."""
+        t0 = time.perf_counter()
+        with self._lock:
+            self._active += 1
         try:
             req = self._to_request(msg)
         except PlanningError as exc:
-            result, req = MotionResult(exc.status, exc.message), None
+            return MotionResult(exc.status, exc.message, timings={"total": time.perf_counter() - t0}), None
         else:
-            result = self._submit_and_wait(req)
-        self._fill_response(response, result, req)
-        return response
+            result, plan = self._submit_and_wait(req, on_progress, job_box)
+            if self._shutting_down.is_set() and not result.ok:
+                result.message = f"{SHUTDOWN_MESSAGE}: {result.message}"
+            return result, plan
+        finally:
+            with self._lock:
+                self._active -= 1
 
-    def _fill_response(self, response, result: MotionResult, req: Optional[MotionRequest]) -> None:
+    def _fill_response(self, response, result: MotionResult, plan: Optional[MotionPlan], slim: bool) -> None:
         response.success = result.ok
         response.error_code = int(result.status)
         response.error_msg = result.message
-        if result.ok:
-            plan = getattr(result, "plan_msg", None)
-            if plan is not None:
-                response.plan = plan
-            else:
-                convert.fill_plan(response.plan, result, self._resolver.map_frame,
-                                  self.get_clock().now().to_msg(), req)
+        if plan is not None:
+            response.plan = convert.without_joints(plan) if slim else plan
         else:
+            response.plan.planning_time = convert.duration_msg(float(result.timings.get("total", 0.0)))
+        if not result.ok:
             self.get_logger().warning(f"request failed: {result.status.name}: {result.message}")
 
     def _on_service(self, request, response):
         try:
-            return self._answer(request, response)
+            result, plan = self._plan_message(request)
+            self._fill_response(response, result, plan, bool(request.omit_joints))
         except Exception as exc:  # noqa: BLE001 -- never let an exception escape a callback
             response.success, response.error_code = False, int(Status.UNKNOWN)
             response.error_msg = f"internal error: {type(exc).__name__}: {exc}"
-            return response
+        return response
+
+    def _on_goal_request(self, _goal) -> GoalResponse:
+        """Refuse a goal at once when the queue is full or the node is stopping (a goal accepted
+        here can still be answered BUSY if other requests fill the queue before it runs)."""
+        if self._shutting_down.is_set() or not self._worker.has_room():
+            self.get_logger().warning("plan_motion goal rejected: the planner is busy or shutting down")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
 
     def _on_action(self, goal_handle):
-        result_msg = GenerateMotionAction.Result()
-        try:
-            req = self._to_request(goal_handle.request)
-        except PlanningError as exc:
-            self._fill_response(result_msg, MotionResult(exc.status, exc.message), None)
-            goal_handle.abort()
-            return result_msg
+        jobs: list = []
 
         def progress(fraction: float, stage: str = "") -> None:
-            fb = GenerateMotionAction.Feedback(progress=float(fraction), stage=str(stage))
-            goal_handle.publish_feedback(fb)
+            if self._shutting_down.is_set():
+                return  # the feedback publisher may be gone already
+            goal_handle.publish_feedback(GenerateMotionAction.Feedback(progress=float(fraction), stage=str(stage)))
 
-        jobs: list = []
         watcher_stop = threading.Event()
 
         def watch_cancel():  # forwards the client's cancel request to the running job
@@ -310,10 +387,11 @@ class GmdPlannerNode(Node):
         watcher = threading.Thread(target=watch_cancel, daemon=True)
         watcher.start()
         try:
-            result = self._submit_and_wait(req, progress=progress, job_box=jobs)
+            result, plan = self._plan_message(goal_handle.request, progress, jobs)
         finally:
             watcher_stop.set()
-        self._fill_response(result_msg, result, req)
+        result_msg = GenerateMotionAction.Result()
+        self._fill_response(result_msg, result, plan, bool(goal_handle.request.omit_joints))
         if result.status == Status.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.ok:
@@ -323,25 +401,26 @@ class GmdPlannerNode(Node):
         return result_msg
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
-        """rviz's 2D Goal Pose: plan from the current start with the default text, publish the result."""
+        """rviz's 2D Goal Pose: plan from the current start to the clicked pose and heading with the
+        default text; the result is published."""
         try:
             goal = self._resolver.to_map(msg.header.frame_id, convert.pose_to_2d(msg.pose, "goal_pose"), "goal_pose")
             with self._lock:
                 start = self._start
             req = MotionRequest(text=self.p("default_text"), start=start, goal=goal,
                                 duration=float(self.p("default_duration")),
-                                num_candidates=int(self.p("default_candidates")))
+                                num_candidates=int(self.p("default_candidates")), use_goal_heading=True)
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
-        result = self._submit_and_wait(req)
+        result, _plan = self._submit_and_wait(req)
         if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- output ------------------------------------------------------------------------------------
-    def _publish(self, result: MotionResult, req: MotionRequest) -> MotionPlan:
+    def _publish(self, result: MotionResult, req: MotionRequest, frame: str) -> MotionPlan:
+        """Publish a plan on every output topic; returns its MotionPlan (built once per plan)."""
         stamp = self.get_clock().now().to_msg()
-        frame = self._resolver.map_frame
         plan = MotionPlan()
         convert.fill_plan(plan, result, frame, stamp, req)
         self.pub_path.publish(plan.path)
@@ -366,36 +445,61 @@ class GmdPlannerNode(Node):
                                                    self.get_clock().now().to_msg(), "gmd_playback", 0))
         self.pub_playback.publish(arr)
 
+    # -- shutdown ----------------------------------------------------------------------------------
+    def begin_shutdown(self) -> None:
+        """Stop planning: the running plan is cancelled and queued ones are answered, each with a
+        shutdown message, while the node can still send them."""
+        self._shutting_down.set()
+        if self._worker is not None:
+            self._worker.shutdown()
+
+    def active_requests(self) -> int:
+        """Service and action callbacks still running."""
+        with self._lock:
+            return self._active
+
     def destroy_node(self):
         if getattr(self, "_worker", None) is not None:
             self._worker.shutdown()
         return super().destroy_node()
 
 
+def _spin_until_signal(node: GmdPlannerNode, executor) -> None:
+    """Spin until SIGINT/SIGTERM, then answer the running requests before the context goes."""
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_a: stop.set())
+    while not stop.is_set() and rclpy.ok(context=executor.context):
+        executor.spin_once(timeout_sec=0.1)
+    node.get_logger().info("shutting down")
+    node.begin_shutdown()
+    end = time.monotonic() + 3.0  # the cancelled plan's response or action result goes out
+    while time.monotonic() < end and node.active_requests():
+        executor.spin_once(timeout_sec=0.05)
+    end = min(end, time.monotonic() + 0.3)  # an action result waits for the client's get_result
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+
+
 def main(args=None) -> int:
-    rclpy.init(args=args)
+    # The node handles SIGINT itself: rclpy's handler would shut the context down at once, and a
+    # running action could then neither publish nor report its result.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = GmdPlannerNode()
-    except Exception as exc:  # a missing/corrupt checkpoint: a clear start-up error
-        print(f"gmd_planner: failed to start: {exc}", flush=True)
+    except Exception as exc:  # a missing/corrupt checkpoint or a bad parameter: a clear start-up error
+        rclpy.logging.get_logger("gmd_planner").fatal(f"failed to start: {exc}")
         rclpy.try_shutdown()
         return 1
     executor = MultiThreadedExecutor(num_threads=int(node.p("max_queue")) + 4)
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        _spin_until_signal(node, executor)
+    except ExternalShutdownException:
         pass
-    except Exception:
-        # rclpy's SIGINT handler shuts the context down; if that lands while the executor builds
-        # its wait set, rclpy raises RCLError ("context is not valid") instead of
-        # ExternalShutdownException. After a shutdown that is a clean exit; otherwise a real error.
-        if rclpy.ok():
-            raise
     finally:
-        # Cancel the running plan first: executor.shutdown() waits for every callback, and a
-        # service callback waits for its plan (up to plan_timeout).
-        node._worker.shutdown()
+        node.begin_shutdown()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -16,8 +16,9 @@ class Busy(Exception):
 
 
 class Job:
-    def __init__(self, fn: Callable[["Job"], Any]):
+    def __init__(self, fn: Callable[["Job"], Any], holds_slot: bool = True):
         self._fn = fn
+        self.holds_slot = holds_slot  # False: a task between plans, outside the queue limit
         self._done = threading.Event()
         self._result: Any = None
         self._error: Optional[BaseException] = None
@@ -76,6 +77,24 @@ class PlanWorker:
             self._queue.put(job)
         return job
 
+    def has_room(self) -> bool:
+        """Whether a submit now would be accepted (a hint: another caller may take the slot)."""
+        with self._submit_lock:
+            if self._stopped or not self._slots.acquire(blocking=False):
+                return False
+            self._slots.release()
+            return True
+
+    def run_between(self, fn: Callable[[Job], Any]) -> Job:
+        """Run ``fn`` on the worker thread after the jobs already queued, before any later one
+        (never during a plan); it does not count against ``max_queue``."""
+        with self._submit_lock:
+            if self._stopped:
+                raise Busy("the planner is shutting down")
+            job = Job(fn, holds_slot=False)
+            self._queue.put(job)
+        return job
+
     def _loop(self) -> None:
         while True:
             job = self._queue.get()
@@ -89,7 +108,8 @@ class PlanWorker:
                     job.run()
             finally:
                 self._current = None
-                self._slots.release()
+                if job.holds_slot:
+                    self._slots.release()
 
     def shutdown(self, timeout: float = 5.0, cancel_running: bool = True) -> None:
         """Stop after the running job; jobs still queued are answered with Busy.
