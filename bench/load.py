@@ -37,6 +37,9 @@ def main() -> int:
     ap.add_argument("--max-queue", type=int, default=2)
     ap.add_argument("--trajectory", default="", help="checkpoint (default: a tiny random model)")
     ap.add_argument("--motion", default="")
+    ap.add_argument("--call-timeout", type=float, default=60.0, help="seconds without a reply = a lost reply")
+    ap.add_argument("--settle", type=float, default=0.0,
+                    help="seconds each client waits after wait_for_service before its first call")
     ap.add_argument("--json", default="", help="also write the numbers here")
     args = ap.parse_args()
 
@@ -64,7 +67,7 @@ def main() -> int:
             warm.call(cheap_request(i, args.duration), 60.0)
         warm.close()
         r = run_load(ctx, f"{ns}/generate_motion", args.sequential, args.clients, args.per_client, pid=proc.pid,
-                     call_timeout=60.0, deadline_s=1800.0, duration=args.duration)
+                     call_timeout=args.call_timeout, deadline_s=1800.0, duration=args.duration, settle_s=args.settle)
         print(format_load(r))
         s, c = r["sequential_counts"], r["concurrent_counts"]
         lost = s["lost"] + c["lost"]

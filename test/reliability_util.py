@@ -316,7 +316,7 @@ class Caller:
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
-        self.cli = self.node.create_client(GenerateMotion, service)
+        self.cli = self.node.create_client(GenerateMotion, service, qos_profile=client_qos())
 
     def wait(self, timeout=60.0, proc=None):
         end = time.monotonic() + timeout
@@ -343,6 +343,13 @@ class Caller:
         self.executor.shutdown()
         self.node.destroy_node()
         self.thread.join(5.0)
+
+
+def client_qos():
+    """Service client QoS for many clients in one process: keep every reply until it is taken."""
+    from gmd_ros.ros.node import SERVICE_QOS
+
+    return SERVICE_QOS
 
 
 def rss_mb(pid) -> float:
@@ -410,6 +417,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
     callers = [Caller(ctx, f"load_c{k}_{os.getpid()}", service) for k in range(clients)]
     ccounts = {"calls": 0, "ok": 0, "busy": 0, "other": 0, "lost": 0}
     clat: list = []
+    lost_calls: list = []
     lock = threading.Lock()
     barrier = threading.Barrier(clients)
     end = time.monotonic() + deadline_s
@@ -418,9 +426,10 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
         assert c.wait(30.0)
         time.sleep(settle_s)  # discovery of the client's response reader by the server
         barrier.wait(60.0)
-        done = 0
+        done = n = 0
         i = 1000 * (k + 1)
         while done < per_client and time.monotonic() < end:
+            n += 1
             t = time.perf_counter()
             res = c.call(cheap_request(i, duration), call_timeout)
             dt = time.perf_counter() - t
@@ -430,6 +439,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
                 clat.append(dt)
                 if res is None:
                     ccounts["lost"] += 1
+                    lost_calls.append({"client": k, "call": n, "after_s": round(time.perf_counter() - t0, 2)})
                 elif res.success:
                     ccounts["ok"] += 1
                     done += 1
@@ -455,6 +465,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
     out["concurrent_counts"] = ccounts
     out["concurrent_latency"] = _stats(clat)
     out["other_errors"] = other[:10]
+    out["lost_calls"] = lost_calls[:20]
     if pid is not None:
         out["rss_after_mb"] = rss_mb(pid)
         out["rss_growth_mb"] = out["rss_after_mb"] - out["rss_before_mb"]

@@ -49,6 +49,12 @@ from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, St
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
 
+# Service QoS: keep every request and reply until it is taken. With the default (keep last 10) a
+# burst of more than 10 unread samples drops the oldest without an error. Clients that share one
+# process need the same on their side (bench/load.py, README "Under load").
+SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
+
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
 
 
@@ -116,7 +122,8 @@ class GmdPlannerNode(Node):
                                  callback_group=self._serve_group)
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_initial_pose, 10,
                                  callback_group=self._topic_group)
-        self.create_service(GenerateMotion, "generate_motion", self._on_service, callback_group=self._serve_group)
+        self.create_service(GenerateMotion, "generate_motion", self._on_service, qos_profile=SERVICE_QOS,
+                            callback_group=self._serve_group)
         self._action = ActionServer(self, GenerateMotionAction, "plan_motion", execute_callback=self._on_action,
                                     goal_callback=self._on_goal_request,
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
