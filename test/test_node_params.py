@@ -1,0 +1,167 @@
+"""The node's parameters over real rclpy: descriptors, refused sets with their reason, accepted sets
+that change the next plan, and start-up errors that name the parameter (issue 19, item 1)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reliability_util import NodeHarness, grid_msg, motion_request, tiny_planner
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def served(ros_context):
+    h = NodeHarness(ros_context, tiny_planner(), {"require_map": False, "playback": False, "publish_sdf": False})
+    yield h
+    assert not h.node.escaped, h.node.escaped
+    h.close()
+
+
+def param_client(h):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(h.client, f"{h.namespace}/gmd_planner")
+    assert client.wait_for_services(timeout_sec=10.0)
+    return client
+
+
+def set_remote(h, client, **values):
+    """``ros2 param set`` through the parameter service: the SetParametersResult per value."""
+    from rclpy.parameter import Parameter
+
+    fut = client.set_parameters([Parameter(k.replace("__", "."), value=v) for k, v in values.items()])
+    assert h.wait_for(fut.done, 10.0)
+    return fut.result().results
+
+
+def action_plan(h, req):
+    """Plan through the action: (result, [(progress, stage)])."""
+    from rclpy.action import ActionClient
+
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+
+    client = getattr(h, "_action_client", None) or ActionClient(h.client, GenerateMotionAction, "plan_motion")
+    h._action_client = client
+    assert client.wait_for_server(timeout_sec=10.0)
+    goal = GenerateMotionAction.Goal()
+    for name in GenerateMotionAction.Goal.get_fields_and_field_types():
+        setattr(goal, name, getattr(req, name))
+    feedback = []
+    fut = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(
+        (m.feedback.progress, m.feedback.stage)))
+    assert h.wait_for(fut.done, 10.0)
+    handle = fut.result()
+    assert handle.accepted
+    res = handle.get_result_async()
+    assert h.wait_for(res.done, 60.0)
+    return res.result().result, feedback
+
+
+@pytest.mark.parametrize("name, value, fragment", [
+    ("planner.steps_stage1", -3, "out of range"),
+    ("planner.foot_cleanup_method", "bogus", "not one of plant, lock"),
+    ("planner.long_goals", "sometimes", "not one of extend, segments, reject"),
+    ("unknown_policy", "maybe", "not one of obstacle, free"),
+    ("plan_timeout", -1.0, "must be > 0"),
+    ("plan_timeout", 0.0, "must be > 0"),
+    ("static_frames", ["odom 1 2"], "must be 'frame_id x y yaw'"),
+    ("map_frame", " ", "must not be empty"),
+    ("device", "cuda", "read-only"),
+    ("max_queue", 9, "read-only"),
+])
+def test_a_bad_value_is_refused_with_a_reason_naming_the_parameter(served, name, value, fragment):
+    client = param_client(served)
+    before = served.node.p(name)
+    [result] = set_remote(served, client, **{name.replace(".", "__"): value})
+    assert not result.successful
+    assert name in result.reason and fragment in result.reason, result.reason
+    assert served.node.p(name) == before
+    assert served.call(motion_request()).success  # the node still plans with the old values
+
+
+def test_descriptors_carry_ranges_choices_and_read_only(served):
+    client = param_client(served)
+    fut = client.describe_parameters(["planner.steps_stage1", "planner.cfg_scale", "unknown_policy", "device",
+                                      "plan_timeout"])
+    assert served.wait_for(fut.done, 10.0)
+    steps, cfg, unknown, device, timeout = fut.result().descriptors
+    assert (steps.integer_range[0].from_value, steps.integer_range[0].to_value) == (1, 10000)
+    assert cfg.floating_point_range[0].from_value == 0.0
+    assert "one of: obstacle, free" in unknown.description
+    assert device.read_only and not steps.read_only
+    assert "(> 0)" in timeout.description
+
+
+def test_a_good_value_changes_the_next_plan(served):
+    client = param_client(served)
+    result, feedback = action_plan(served, motion_request(seed=1))
+    assert result.success, result.error_msg
+    assert [s for _, s in feedback].count("trajectory") == 2  # FAST: 2 + 1 steps
+    assert all(r.successful for r in set_remote(served, client, planner__steps_stage1=5, planner__steps_stage2=3))
+    result, feedback = action_plan(served, motion_request(seed=1))
+    assert result.success, result.error_msg
+    stages = [s for _, s in feedback]
+    assert (stages.count("trajectory"), stages.count("motion")) == (5, 3), feedback
+
+
+def test_map_frame_and_static_frames_take_effect(served):
+    from gmd_ros.types import Status
+
+    client = param_client(served)
+    req = motion_request()
+    req.start.header.frame_id = req.goal.header.frame_id = "odom"
+    res = served.call(req)
+    assert res.error_code == Status.INVALID_REQUEST and "odom" in res.error_msg
+    assert all(r.successful for r in set_remote(served, client, map_frame="odom"))
+    res = served.call(req)
+    assert res.success, res.error_msg
+    assert res.plan.header.frame_id == "odom"
+    assert all(r.successful for r in set_remote(served, client, static_frames=["base 1.0 0.0 0.0"]))
+    req.start.header.frame_id = req.goal.header.frame_id = "base"
+    res = served.call(req)
+    assert res.success, res.error_msg
+    x0 = res.plan.path.poses[0].pose.position.x
+    assert x0 == pytest.approx(1.0, abs=0.05)  # (0, 0) in "base" is (1, 0) in odom
+
+
+def test_unknown_policy_converts_the_last_map_again(served):
+    from gmd_ros.types import Status
+
+    client = param_client(served)
+    assert all(r.successful for r in set_remote(served, client, require_map=True))
+    served.publish_map(grid_msg(np.full((40, 40), -1, np.int8), origin=(-2.0, -2.0)))
+    res = served.call(motion_request(goal=(0.5, 0.2), duration=0.5))
+    assert res.error_code == Status.START_OCCUPIED and "unknown map cell" in res.error_msg, res.error_msg
+    assert all(r.successful for r in set_remote(served, client, unknown_policy="free"))
+    res = served.call(motion_request(goal=(0.5, 0.2), duration=0.5))  # the same map, not sent again
+    assert res.success, res.error_msg
+
+
+def test_start_up_errors_name_the_parameter(ros_context):
+    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.parameter import Parameter
+
+    from gmd_ros.ros.node import GmdPlannerNode
+    from gmd_ros.ros.params import ParameterError
+
+    def build(**values):
+        GmdPlannerNode(planner=tiny_planner(), context=ros_context,
+                       parameter_overrides=[Parameter(k.replace("__", "."), value=v) for k, v in values.items()])
+
+    with pytest.raises(ParameterError, match="unknown_policy: 'maybe' is not one of obstacle, free"):
+        build(unknown_policy="maybe")
+    with pytest.raises(InvalidParameterValueException, match="planner.steps_stage1"):
+        build(planner__steps_stage1=-3)
+    with pytest.raises(ParameterError, match="static_frames"):
+        build(static_frames=["odom 1"])
+
+
+def test_main_logs_a_bad_parameter_and_exits_1(capfd):
+    from gmd_ros.ros.node import main
+
+    rc = main(["gmd_planner", "--ros-args", "-p", "unknown_policy:=maybe", "-p", "require_map:=false"])
+    err = capfd.readouterr().err
+    assert rc == 1
+    assert "[FATAL]" in err and "failed to start" in err and "unknown_policy" in err, err
+    assert "Traceback" not in err
