@@ -220,9 +220,9 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
             return g
 
         # 1. runs to the end with feedback
-        feedback = []
-        fut = client.send_goal_async(goal_from(motion_request()), feedback_callback=lambda m: feedback.append(
-            m.feedback.progress))
+        feedback, stages = [], []
+        fut = client.send_goal_async(goal_from(motion_request()), feedback_callback=lambda m: (
+            feedback.append(m.feedback.progress), stages.append(m.feedback.stage)))
         assert h.wait_for(fut.done, 10.0)
         handle = fut.result()
         assert handle.accepted
@@ -232,6 +232,11 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
         assert result.success, result.error_msg
         assert feedback and max(feedback) == pytest.approx(1.0, abs=0.05)
         assert all(b >= a - 1e-6 for a, b in zip(feedback, feedback[1:]))  # monotone
+        # each feedback names its stage: 40 trajectory steps, then 40 motion steps
+        assert stages[0] == "trajectory" and stages[-1] == "motion", stages
+        assert stages == sorted(stages, key=["trajectory", "motion"].index)
+        split = stages.index("motion")
+        assert feedback[split - 1] == pytest.approx(0.5, abs=1e-6)
 
         # 2. cancelled after the first feedback
         seen = threading.Event()
@@ -247,6 +252,85 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
         assert (result.success, result.error_code) == (False, Status.CANCELED)
         # still serving afterwards
         assert h.call(motion_request(seed=5)).success
+    finally:
+        h.close()
+
+
+def test_failed_and_slim_responses(harness):
+    from rclpy.serialization import serialize_message
+
+    from gmd_ros.types import Status
+
+    bad = motion_request(keyframes=[(3.0, 1.0, 0.0), (1.0, 0.5, 0.0)])  # refused by the planner
+    res = harness.call(bad)
+    assert res.error_code == Status.INVALID_REQUEST
+    assert res.plan.planning_time.sec > 0 or res.plan.planning_time.nanosec > 0  # the real time, not 0
+    full = harness.call(motion_request(seed=7))
+    slim_req = motion_request(seed=7)
+    slim_req.omit_joints = True
+    slim = harness.call(slim_req)
+    assert full.success and slim.success, (full.error_msg, slim.error_msg)
+    assert len(full.plan.joints.points) == 80 and len(slim.plan.joints.points) == 0
+    assert slim.plan.joints.joint_names == full.plan.joints.joint_names
+    assert len(slim.plan.path.poses) == 80 and slim.plan.goal_error >= 0.0
+    big, small = len(serialize_message(full)), len(serialize_message(slim))
+    assert small < big / 10, (small, big)
+
+
+def test_action_goal_is_rejected_when_the_queue_is_full(ros_context):
+    from rclpy.action import ActionClient
+
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+
+    h = Harness(ros_context, tiny_planner(steps_stage1=200, steps_stage2=200),
+                {"require_map": False, "playback": False, "max_queue": 0})
+    try:
+        client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
+        assert client.wait_for_server(timeout_sec=10.0)
+        first = client.send_goal_async(GenerateMotionAction.Goal(use_goal=True, goal=pose(1.0, 0.0), duration=4.0,
+                                                                 num_candidates=1, seed=1))
+        assert h.wait_for(first.done, 10.0) and first.result().accepted
+        assert h.wait_for(lambda: not h.node._worker.has_room(), 10.0)
+        second = client.send_goal_async(GenerateMotionAction.Goal(use_goal=True, goal=pose(1.0, 0.0), duration=4.0,
+                                                                  num_candidates=1, seed=2))
+        assert h.wait_for(second.done, 10.0)
+        assert not second.result().accepted  # rejected in goal_callback, not accepted then aborted
+        cancel = first.result().cancel_goal_async()
+        assert h.wait_for(cancel.done, 10.0)
+    finally:
+        h.close()
+
+
+def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context):
+    """rviz's 2D Goal Pose steers the final heading (use_goal_heading). The embedded models hold a
+    heading with impute_heading and heading_weight 10 (the defaults miss by up to 0.7 rad)."""
+    from geometry_msgs.msg import PoseStamped
+
+    from gmd_ros.msg import MotionPlan
+    from gmd_ros.planner import DEFAULT_MODEL_DIR, Planner, PlannerSettings
+    from gmd_ros.ros.node import LATCHED
+
+    if not os.path.isfile(os.path.join(DEFAULT_MODEL_DIR, "motion.safetensors")):
+        pytest.skip(f"no embedded default models in {DEFAULT_MODEL_DIR}")
+    planner = Planner.from_default(PlannerSettings(impute_heading=True, heading_weight=10.0))
+    h = Harness(ros_context, planner, {"require_map": False, "playback": False, "default_duration": 5.0,
+                                       "default_candidates": 2, "start_x": 0.5, "start_y": -0.5})
+    try:
+        got = []
+        h.client.create_subscription(MotionPlan, "gmd/plan", got.append, LATCHED)
+        goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
+        assert h.wait_for(lambda: goal_pub.get_subscription_count() > 0)
+        goal_pub.publish(pose(2.0, 0.5, 1.571))
+        assert h.wait_for(lambda: got, 120.0), "no plan published for goal_pose"
+        plan = got[0]
+        end = plan.path.poses[-1].pose.orientation
+        yaw = math.atan2(2.0 * (end.w * end.z + end.x * end.y), 1.0 - 2.0 * (end.y ** 2 + end.z ** 2))
+        print(f"\ngoal_pose yaw 1.571: final yaw {yaw:.3f}, heading_error {plan.heading_error:.3f} rad, "
+              f"goal_error {plan.goal_error:.3f} m")
+        assert plan.heading_error < math.radians(10.0), plan.heading_error
+        assert abs(yaw - 1.571) < math.radians(10.0)
+        first = plan.path.poses[0].pose.position
+        assert math.hypot(first.x - 0.5, first.y + 0.5) < 0.05  # the start parameter (see the issue's note)
     finally:
         h.close()
 
