@@ -120,17 +120,17 @@ def test_good_checkpoints_load_with_the_limit_parameters(ros_context, models):
 
 
 @pytest.mark.parametrize("kind", ["missing", "truncated"])
-def test_main_prints_a_start_up_error_naming_the_file(models, tmp_path, capsys, kind):
+def test_main_logs_a_start_up_error_naming_the_file(models, tmp_path, capfd, kind):
     from gmd_ros.ros.node import main
 
     _d, traj, motion = models
     bad = _damage(motion, tmp_path / "motion_bad.safetensors", kind)
     rc = main(["gmd_planner", "--ros-args", "-p", f"trajectory_model:={traj}", "-p", f"motion_model:={bad}",
                "-p", "require_map:=false"])
-    out = capsys.readouterr().out
+    err = capfd.readouterr().err  # the ROS logger (and /rosout), not print()
     assert rc == 1
-    assert "gmd_planner: failed to start:" in out and bad in out, out
-    assert "Traceback" not in out
+    assert "[FATAL]" in err and "[gmd_planner]: failed to start:" in err and bad in err, err
+    assert "Traceback" not in err
 
 
 # ---------------------------------------------------------------------------------- map swapped mid-plan
@@ -302,8 +302,51 @@ def test_sigint_during_a_long_plan_shuts_down_promptly(models, ros_context):
         assert rc == 0, err[-3000:]
         assert took < 10.0, took  # not the plan's duration (or plan_timeout)
         assert "Traceback" not in err, err[-3000:]
-        if fut.done():  # the running plan was cancelled, not left to finish
-            assert fut.result().error_code == Status.CANCELED
+        assert fut.done(), "the running request got no answer before the node exited"
+        assert fut.result().error_code == Status.CANCELED, fut.result().error_msg  # cancelled, not left to finish
+        assert "shutting down" in fut.result().error_msg
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        c.close()
+
+
+def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_context):
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+    from gmd_ros.types import Status
+
+    _d, traj, motion = models
+    ns = f"/sigact{os.getpid()}"
+    proc = start_node_process(traj, motion, namespace=ns, **{"planner.steps_stage1": 500,
+                                                            "planner.steps_stage2": 500})
+    c = Caller(ros_context, "sigint_action_client", f"{ns}/generate_motion")
+    try:
+        assert c.wait(90.0, proc), "the node never came up"
+        client = ActionClient(c.node, GenerateMotionAction, f"{ns}/plan_motion")
+        assert client.wait_for_server(timeout_sec=10.0)
+        req = motion_request(duration=6.0, candidates=4)
+        goal = GenerateMotionAction.Goal()
+        for name in GenerateMotionAction.Goal.get_fields_and_field_types():
+            setattr(goal, name, getattr(req, name))
+        seen = threading.Event()
+        sent = client.send_goal_async(goal, feedback_callback=lambda _m: seen.set())
+        assert NodeHarness.wait_for(sent.done, 10.0) and sent.result().accepted
+        result = sent.result().get_result_async()
+        assert NodeHarness.wait_for(seen.is_set, 30.0), "no feedback from the running goal"
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(20)
+        err = node_output(proc)
+        assert rc == 0, err[-3000:]
+        assert "Traceback" not in err and "invalid" not in err, err[-3000:]
+        assert NodeHarness.wait_for(result.done, 5.0), "the goal got no result before the node exited"
+        res = result.result()
+        print(f"\nSIGINT during an action: status {res.status}, {res.result.error_code}: {res.result.error_msg}")
+        assert res.status in (GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
+        assert res.result.error_code == Status.CANCELED and "shutting down" in res.result.error_msg
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -103,7 +103,7 @@ def test_nonfinite_keyframe_is_invalid(served, index, attr, value):
     req = motion_request(keyframes=[(0.5, 0.3, 0.1), (1.0, 0.6, 0.2)])
     req.keyframes[index].has_yaw = True
     setattr(req.keyframes[index], attr, value)
-    expect(ask(served, req), S().INVALID_REQUEST, f"keyframe {index} has a non-finite value")
+    expect(ask(served, req), S().INVALID_REQUEST, f"keyframe {index}: ", "must be finite")
 
 
 @settings(max_examples=12, **COMMON)
@@ -402,7 +402,8 @@ def test_map_of_only_unknown_cells(mapped):
     send_map(mapped, grid_msg(unknown, origin=(-2.0, -2.0)))
     assert mapped.node._sdf is not None and mapped.node._sdf.width == 40  # accepted: unknown = obstacle
     assert float(mapped.node._sdf.values.max()) < 0
-    expect(ask(mapped, motion_request(goal=(0.5, 0.2))), S().START_OCCUPIED, "start (0.00, 0.00) is occupied")
+    expect(ask(mapped, motion_request(goal=(0.5, 0.2))), S().START_OCCUPIED,
+           "start (0.00, 0.00) is on an unknown map cell")
     mapped.node.set_parameters([Parameter("unknown_policy", value="free")])
     try:
         send_map(mapped, grid_msg(unknown, origin=(-2.0, -2.0)))

@@ -89,6 +89,7 @@ class GmdPlannerNode(Node):
             super().destroy_node()
             raise
         self._lock = threading.Lock()
+        self._map_lock = threading.RLock()  # one map conversion at a time
         self._applied = applied
         self._planner = applied.planner
         self._resolver = applied.resolver
@@ -209,10 +210,11 @@ class GmdPlannerNode(Node):
         if applied.torch_threads != previous.torch_threads:
             self._set_torch_threads(applied.torch_threads)
         if applied.map_settings != previous.map_settings:
-            with self._lock:
-                grid = self._grid
-            if grid is not None:
-                self._convert_map(grid)
+            with self._map_lock:  # the latest map: one arriving now waits, then uses the new settings
+                with self._lock:
+                    grid = self._grid
+                if grid is not None:
+                    self._convert_map(grid)
 
     @staticmethod
     def _set_torch_threads(n: int) -> None:
@@ -238,18 +240,20 @@ class GmdPlannerNode(Node):
         self._convert_map(grid)
 
     def _convert_map(self, grid) -> None:
-        """The SDF of ``grid`` with the applied map settings; a plan in progress keeps its own."""
-        threshold, unknown, inflation = self._applied.map_settings
-        try:
-            t0 = time.perf_counter()
-            sdf = SignedDistanceField.from_grid(grid, occupied_threshold=threshold, unknown=unknown,
-                                                inflation=inflation)
-            dt = time.perf_counter() - t0
-        except Exception as exc:  # noqa: BLE001
-            self._map_rejected(exc)
-            return
-        with self._lock:
-            self._grid, self._sdf, self._map_error = grid, sdf, ""
+        """The SDF of ``grid`` with the applied map settings; a plan in progress keeps its own.
+        Conversions take turns, so a map and a settings change never overwrite each other's SDF."""
+        with self._map_lock:
+            threshold, unknown, inflation = self._applied.map_settings
+            try:
+                t0 = time.perf_counter()
+                sdf = SignedDistanceField.from_grid(grid, occupied_threshold=threshold, unknown=unknown,
+                                                    inflation=inflation)
+                dt = time.perf_counter() - t0
+            except Exception as exc:  # noqa: BLE001
+                self._map_rejected(exc)
+                return
+            with self._lock:
+                self._grid, self._sdf, self._map_error = grid, sdf, ""
         self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution:.4g} m -> SDF in "
                                f"{dt * 1e3:.0f} ms")
         if self.p("publish_sdf"):
