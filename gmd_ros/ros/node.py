@@ -82,7 +82,9 @@ class GmdPlannerNode(Node):
             settings, _ = params.check(values, template, changed)
             if planner is None:
                 planner = self._load_planner(settings)
-            applied = self._prepare(values, changed, planner, rebuild=getattr(planner, "settings", None) != settings)
+            # a planner without settings (a test double) keeps its own; sets of planner.* are refused
+            rebuild = hasattr(planner, "settings") and planner.settings != settings
+            applied = self._prepare(values, changed, planner, rebuild)
         except BaseException:
             # A half-built node stays registered with its context, whose shutdown would call
             # destroy_node() on it: release it now (bad checkpoint / parameter at start-up).
