@@ -131,8 +131,9 @@ class GmdPlannerNode(Node):
                                     goal_callback=self._on_goal_request,
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
                                     callback_group=self._serve_group)
+        self._playback_timer = None
         if self.p("playback"):
-            self.create_timer(0.05, self._on_playback, callback_group=self._topic_group)
+            self._playback_timer = self.create_timer(0.05, self._on_playback, callback_group=self._topic_group)
 
     # -- parameters ------------------------------------------------------------------------------
     def p(self, name: str):
@@ -463,6 +464,8 @@ class GmdPlannerNode(Node):
         """Stop planning: the running plan is cancelled and queued ones are answered, each with a
         shutdown message, while the node can still send them."""
         self._shutting_down.set()
+        if getattr(self, "_playback_timer", None) is not None:
+            self._playback_timer.cancel()
         if self._worker is not None:
             self._worker.shutdown()
 
