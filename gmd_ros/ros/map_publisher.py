@@ -26,7 +26,7 @@ class MapPublisher(Node):
         self.msg = grid_to_msg(grid, self.get_clock().now().to_msg())
         self.pub = self.create_publisher(OccupancyGridMsg, "map", LATCHED)
         self.pub.publish(self.msg)
-        self.get_logger().info(f"published {path}: {grid.width}x{grid.height} cells at {grid.resolution} m")
+        self.get_logger().info(f"published {path}: {grid.width}x{grid.height} cells at {grid.resolution:.4g} m")
 
 
 def main(args=None) -> int:
