@@ -4,7 +4,9 @@
 Starts ``python -m gmd_ros.ros.node`` on tiny random checkpoints (or --trajectory/--motion files),
 sends ``--sequential`` requests from one client, then ``--clients`` concurrent client nodes that
 each need ``--per-client`` successful plans (BUSY answers counted and retried), and prints the
-counts (ok / busy / other / lost), latencies and the node's RSS before and after.
+counts (ok / busy / other / lost), latencies, the node's RSS before and after, and the lost calls.
+The clients create their service clients with the node's SERVICE_QOS (keep all): with the
+default depth of 10, replies were lost without an error under 16 clients.
 
     . ./env.sh && python bench/load.py --sequential 1000 --clients 16 --per-client 10
 """

@@ -1,7 +1,7 @@
 """Load (issue 8): the node as a real process on tiny checkpoints, called over loopback DDS.
 
-200 sequential requests, then 8 concurrent client nodes that each need 3 successful plans
-(BUSY answers are counted and retried): every call must get a response (zero lost), sequential
+200 sequential requests, then 16 concurrent client nodes (in this one process) that each need 3
+successful plans (BUSY answers are counted and retried): every call must get a response (zero lost), sequential
 calls are never BUSY, and the node's RSS before and after is reported (and bounded).  Sized for
 CI (well under a minute on two busy cores); bench/load.py runs the same thing bigger.
 """
@@ -16,7 +16,7 @@ from reliability_util import format_load, node_output, rss_mb, run_load, start_n
 
 pytestmark = pytest.mark.ros
 
-SEQUENTIAL, CLIENTS, PER_CLIENT = 200, 8, 3
+SEQUENTIAL, CLIENTS, PER_CLIENT = 200, 16, 3
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_load_no_lost_responses(node_process, ctx):
     print("\n" + format_load(r))
     s, c = r["sequential_counts"], r["concurrent_counts"]
     assert s == {"calls": SEQUENTIAL, "ok": SEQUENTIAL, "busy": 0, "other": 0, "lost": 0}, (s, r["other_errors"])
-    assert c["lost"] == 0 and c["other"] == 0, (c, r["other_errors"])
+    assert c["lost"] == 0 and c["other"] == 0, (c, r["other_errors"], r["lost_calls"])
     assert c["ok"] == CLIENTS * PER_CLIENT  # every client got all its plans
     assert c["calls"] == c["ok"] + c["busy"]  # every call answered: a plan or BUSY
     assert proc.poll() is None, "the node process died"

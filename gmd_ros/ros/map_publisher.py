@@ -34,7 +34,7 @@ def main(args=None) -> int:
     try:
         node = MapPublisher()
     except Exception as exc:
-        print(f"map_publisher: {exc}", flush=True)
+        rclpy.logging.get_logger("map_server").fatal(f"failed to start: {exc}")
         rclpy.try_shutdown()
         return 1
     try:
