@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import array
+import contextlib
 import math
 import os
 import subprocess
@@ -181,6 +182,17 @@ class NodeHarness:
         self.thread.join(5.0)
 
 
+@contextlib.contextmanager
+def serving(ctx, params, planner=None):
+    """A NodeHarness on a tiny planner; on exit, no callback may have let an exception escape."""
+    h = NodeHarness(ctx, planner or tiny_planner(), params)
+    try:
+        yield h
+        assert not h.node.escaped, h.node.escaped
+    finally:
+        h.close()
+
+
 # ------------------------------------------------------------------------------------ messages
 def pose(x, y, yaw=0.0, frame="map"):
     from geometry_msgs.msg import PoseStamped
@@ -203,6 +215,16 @@ def motion_request(goal=(1.0, 0.3), keyframes=(), start=(0.0, 0.0), duration=1.5
         req.use_goal, req.goal = True, pose(*goal)
     req.keyframes = [Keyframe(time_from_start=float(t), x=float(x), y=float(y)) for t, x, y in keyframes]
     return req
+
+
+def action_goal(req):
+    """The plan_motion goal with the fields of a GenerateMotion service request."""
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+
+    goal = GenerateMotionAction.Goal()
+    for name in GenerateMotionAction.Goal.get_fields_and_field_types():
+        setattr(goal, name, getattr(req, name))
+    return goal
 
 
 def grid_msg(array2d=None, res=0.1, origin=(-4.0, -4.0), frame="map", width=None, height=None, data=None):

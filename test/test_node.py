@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 import yaml
-from reliability_util import pose
+from reliability_util import action_goal, pose
 
 pytestmark = pytest.mark.ros
 
@@ -213,15 +213,9 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
         assert client.wait_for_server(timeout_sec=10.0)
 
-        def goal_from(req):
-            g = GenerateMotionAction.Goal()
-            for name in GenerateMotionAction.Goal.get_fields_and_field_types():
-                setattr(g, name, getattr(req, name))
-            return g
-
         # 1. runs to the end with feedback
         feedback, stages = [], []
-        fut = client.send_goal_async(goal_from(motion_request()), feedback_callback=lambda m: (
+        fut = client.send_goal_async(action_goal(motion_request()), feedback_callback=lambda m: (
             feedback.append(m.feedback.progress), stages.append(m.feedback.stage)))
         assert h.wait_for(fut.done, 10.0)
         handle = fut.result()
@@ -240,7 +234,7 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
 
         # 2. cancelled after the first feedback
         seen = threading.Event()
-        fut = client.send_goal_async(goal_from(motion_request(seed=4)), feedback_callback=lambda m: seen.set())
+        fut = client.send_goal_async(action_goal(motion_request(seed=4)), feedback_callback=lambda m: seen.set())
         assert h.wait_for(fut.done, 10.0)
         handle = fut.result()
         assert h.wait_for(seen.is_set, 30.0)

@@ -5,17 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reliability_util import NodeHarness, grid_msg, motion_request, tiny_planner
+from reliability_util import action_goal, grid_msg, motion_request, serving, tiny_planner
 
 pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
 def served(ros_context):
-    h = NodeHarness(ros_context, tiny_planner(), {"require_map": False, "playback": False, "publish_sdf": False})
-    yield h
-    assert not h.node.escaped, h.node.escaped
-    h.close()
+    with serving(ros_context, {"require_map": False, "playback": False, "publish_sdf": False}) as h:
+        yield h
 
 
 def param_client(h):
@@ -44,11 +42,8 @@ def action_plan(h, req):
     client = getattr(h, "_action_client", None) or ActionClient(h.client, GenerateMotionAction, "plan_motion")
     h._action_client = client
     assert client.wait_for_server(timeout_sec=10.0)
-    goal = GenerateMotionAction.Goal()
-    for name in GenerateMotionAction.Goal.get_fields_and_field_types():
-        setattr(goal, name, getattr(req, name))
     feedback = []
-    fut = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(
+    fut = client.send_goal_async(action_goal(req), feedback_callback=lambda m: feedback.append(
         (m.feedback.progress, m.feedback.stage)))
     assert h.wait_for(fut.done, 10.0)
     handle = fut.result()

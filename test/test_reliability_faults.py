@@ -2,6 +2,7 @@
 SIGINT during a plan, and the limits exposed as parameters."""
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import signal
@@ -12,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from reliability_util import (Caller, NodeHarness, grid_msg, motion_request, node_output, room_map,
+from reliability_util import (Caller, NodeHarness, action_goal, grid_msg, motion_request, node_output, room_map,
                               start_node_process,
                               tiny_planner, write_tiny_models)
 
@@ -279,16 +280,28 @@ def test_client_that_disappears_mid_call_leaves_the_node_unaffected(ros_context)
 
 
 # ---------------------------------------------------------------------------------- SIGINT mid-plan
+@contextlib.contextmanager
+def long_plan_node(models, ctx, tag):
+    """The node as a process whose plans take hundreds of steps, and a Caller: (proc, ns, caller)."""
+    _d, traj, motion = models
+    ns = f"/{tag}{os.getpid()}"
+    proc = start_node_process(traj, motion, namespace=ns, **{"planner.steps_stage1": 500,
+                                                            "planner.steps_stage2": 500})
+    c = Caller(ctx, f"{tag}_client", f"{ns}/generate_motion")
+    try:
+        assert c.wait(90.0, proc), "the node never came up"
+        yield proc, ns, c
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        c.close()
+
+
 def test_sigint_during_a_long_plan_shuts_down_promptly(models, ros_context):
     from gmd_ros.types import Status
 
-    _d, traj, motion = models
-    ns = f"/sigint{os.getpid()}"
-    proc = start_node_process(traj, motion, namespace=ns, **{"planner.steps_stage1": 500,
-                                                            "planner.steps_stage2": 500})
-    c = Caller(ros_context, "sigint_client", f"{ns}/generate_motion")
-    try:
-        assert c.wait(90.0, proc), "the node never came up"
+    with long_plan_node(models, ros_context, "sigint") as (proc, _ns, c):
         fut = c.cli.call_async(motion_request(duration=6.0, candidates=4))
         time.sleep(2.0)  # the long plan is running (hundreds of steps at ~0.1 s)
         assert proc.poll() is None and not fut.done()
@@ -305,11 +318,6 @@ def test_sigint_during_a_long_plan_shuts_down_promptly(models, ros_context):
         assert fut.done(), "the running request got no answer before the node exited"
         assert fut.result().error_code == Status.CANCELED, fut.result().error_msg  # cancelled, not left to finish
         assert "shutting down" in fut.result().error_msg
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        c.close()
 
 
 def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_context):
@@ -319,19 +327,10 @@ def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_con
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
     from gmd_ros.types import Status
 
-    _d, traj, motion = models
-    ns = f"/sigact{os.getpid()}"
-    proc = start_node_process(traj, motion, namespace=ns, **{"planner.steps_stage1": 500,
-                                                            "planner.steps_stage2": 500})
-    c = Caller(ros_context, "sigint_action_client", f"{ns}/generate_motion")
-    try:
-        assert c.wait(90.0, proc), "the node never came up"
+    with long_plan_node(models, ros_context, "sigact") as (proc, ns, c):
         client = ActionClient(c.node, GenerateMotionAction, f"{ns}/plan_motion")
         assert client.wait_for_server(timeout_sec=10.0)
-        req = motion_request(duration=6.0, candidates=4)
-        goal = GenerateMotionAction.Goal()
-        for name in GenerateMotionAction.Goal.get_fields_and_field_types():
-            setattr(goal, name, getattr(req, name))
+        goal = action_goal(motion_request(duration=6.0, candidates=4))
         seen = threading.Event()
         sent = client.send_goal_async(goal, feedback_callback=lambda _m: seen.set())
         assert NodeHarness.wait_for(sent.done, 10.0) and sent.result().accepted
@@ -347,8 +346,3 @@ def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_con
         print(f"\nSIGINT during an action: status {res.status}, {res.result.error_code}: {res.result.error_msg}")
         assert res.status in (GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
         assert res.result.error_code == Status.CANCELED and "shutting down" in res.result.error_msg
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        c.close()
