@@ -9,15 +9,17 @@ Topics (defaults; all relative names, so a namespace moves them):
        transient local, so a late rviz still sees the last result
   pub  gmd/playback (visualization_msgs/MarkerArray): the skeleton replayed in real time at 20 Hz
   srv  generate_motion (gmd_ros/srv/GenerateMotion)
-  act  plan_motion (gmd_ros/action/GenerateMotion): progress feedback, cancellable
+  act  plan_motion (gmd_ros/action/GenerateMotion): progress + stage feedback, cancellable
 
 Planning runs on one worker thread; at most ``max_queue`` requests wait behind the running one,
-and any beyond that are answered BUSY at once.
+and any beyond that are answered BUSY at once (an action goal is rejected). Parameters
+(gmd_ros.ros.params) are validated on every set; accepted changes are applied on the worker
+thread between plans. SIGINT/SIGTERM cancel the running plan and answer every request before
+the node exits.
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 import signal
 import threading
 import time
