@@ -160,3 +160,47 @@ def test_main_logs_a_bad_parameter_and_exits_1(capfd):
     assert rc == 1
     assert "[FATAL]" in err and "failed to start" in err and "unknown_policy" in err, err
     assert "Traceback" not in err
+
+
+def test_nested_settings_become_dotted_parameters():
+    """The walk over the PlannerSettings tree: a nested group is planner.<group>.<field>, skipped
+    groups stay out, values are laid over nested copies, and a refused combination names the
+    parameter being set."""
+    from dataclasses import dataclass, field
+
+    from gmd_ros.ros import params
+
+    @dataclass
+    class Stage:
+        steps: int = 20
+        guidance: float = 100.0
+
+    @dataclass
+    class Models:
+        device: str = "cpu"
+
+    @dataclass
+    class Settings:
+        stage1: Stage = field(default_factory=Stage)
+        stage2: Stage = field(default_factory=lambda: Stage(10))
+        long_goals: str = "extend"
+        models: Models = field(default_factory=Models)
+
+        def validate(self):
+            if self.stage2.steps > self.stage1.steps:
+                raise ValueError("stage 2 may not take more steps than stage 1")
+
+    template = Settings()
+    leaves = {name: value for name, _path, value in params.settings_leaves(template)}
+    assert leaves == {"planner.stage1.steps": 20, "planner.stage1.guidance": 100.0, "planner.stage2.steps": 10,
+                      "planner.stage2.guidance": 100.0, "planner.long_goals": "extend"}
+    changed = params.with_values(template, {("stage2", "steps"): 4, ("long_goals",): "reject"})
+    assert (changed.stage2.steps, changed.stage1.steps, changed.long_goals) == (4, 20, "reject")
+    assert template.stage2.steps == 10  # the template is not modified
+
+    values = {"map_frame": "map", "static_frames": [""], **leaves, "planner.stage2.steps": 30}
+    with pytest.raises(params.ParameterError, match=r"parameter planner\.stage2\.steps: stage 2 may not"):
+        params.check(values, template, ["planner.stage2.steps"])
+    values["planner.stage2.steps"] = 5
+    settings, _ = params.check(values, template, ["planner.stage2.steps"])
+    assert settings.stage2.steps == 5
