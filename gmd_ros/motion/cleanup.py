@@ -64,10 +64,12 @@ become the clean-up's (stepping timed by the model's slow, low toe frames), not 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
+from gmd_ros.motion.ik import two_bone_ik, unit as _unit
 from gmd_ros.motion.skeleton import NUM_JOINTS, check_array
 from gmd_ros.types import FPS
 
@@ -231,46 +233,6 @@ def detect_contacts(
 # ----------------------------------------------------------------------------- IK
 
 
-def _unit(v: np.ndarray, eps: float = 1e-12) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), eps)
-
-
-def two_bone_ik(hip, target, knee_ref, l1, l2, forward=None, max_extension: float = 0.9995,
-                bias: float = 0.01):
-    """Analytic two-bone IK: ``(knee, ankle)`` for hips ``(N, 3)`` reaching for ``target (N, 3)``.
-
-    Bone lengths ``l1`` (hip-knee) and ``l2`` (knee-ankle), scalars or ``(N,)``, are kept exactly.
-    The knee lies in the plane through hip, target and ``knee_ref`` on ``knee_ref``'s side; a
-    ``bias`` (metres) toward ``forward (N, 3)`` keeps a straight reference leg from flipping.  The
-    hip-ankle distance is clamped to ``[|l1 - l2|, max_extension * (l1 + l2)]`` (unreachable
-    targets: the ankle stops on the hip->target line)."""
-    hip, target, knee_ref = (np.asarray(a, np.float64) for a in (hip, target, knee_ref))
-    l1 = np.broadcast_to(np.asarray(l1, np.float64), hip.shape[:-1])
-    l2 = np.broadcast_to(np.asarray(l2, np.float64), hip.shape[:-1])
-    d = target - hip
-    dist = np.linalg.norm(d, axis=-1)
-    u = _unit(d)
-    u = np.where(dist[..., None] > 1e-9, u, np.array([0.0, -1.0, 0.0]))
-    lo = np.abs(l1 - l2) + 1e-6
-    hi = np.maximum(max_extension * (l1 + l2), lo)
-    dc = np.clip(dist, lo, hi)
-    ankle = hip + u * dc[..., None]
-    pole = knee_ref - hip
-    if forward is not None:
-        f = np.asarray(forward, np.float64)
-        pole = pole + bias * _unit(f - (f * u).sum(-1, keepdims=True) * u)
-    perp = pole - (pole * u).sum(-1, keepdims=True) * u
-    # degenerate plane (reference knee on the hip-target line and no forward): any perpendicular
-    alt = np.cross(u, np.array([1.0, 0.0, 0.0]))
-    alt = np.where(np.linalg.norm(alt, axis=-1, keepdims=True) > 1e-6, alt, np.cross(u, np.array([0.0, 0.0, 1.0])))
-    n = np.where(np.linalg.norm(perp, axis=-1, keepdims=True) > 1e-9, perp, alt)
-    n = _unit(n)
-    a = (l1 ** 2 + dc ** 2 - l2 ** 2) / (2 * dc)
-    hgt = np.sqrt(np.maximum(l1 ** 2 - a ** 2, 0.0))
-    knee = hip + u * a[..., None] + n * hgt[..., None]
-    return knee, ankle
-
-
 def _reach_fraction(hip, target, fallback, reach) -> np.ndarray:
     """Smallest s in [0, 1] with |target + s (fallback - target) - hip| <= reach (1 if none)."""
     p = target - hip
@@ -328,6 +290,100 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3 - 2 * x)
 
 
+def _contact_flags(j: np.ndarray, contacts, detect_kwargs: dict) -> np.ndarray:
+    """``(T, 2)`` contact flags: a bool ``(T, 2)`` array as it is, else :func:`detect_contacts`."""
+    T = j.shape[0]
+    if contacts is not None and np.asarray(contacts).dtype == bool:
+        flags = np.asarray(contacts)
+        if flags.shape != (T, 2):
+            raise ValueError(f"bool contacts must have shape ({T}, 2), got {flags.shape}")
+        return flags
+    return detect_contacts(j, contacts, **detect_kwargs)
+
+
+def _contact_pins(j, leg, runs, foot_len, anchor, blend, floor):
+    """Pin weight ``w (T,)`` and pinned toe / ankle ``(T, 3)`` of one leg over its contact ``runs``.
+
+    Each run pins the anchor frame's toe on the floor and the ankle at the anchor's toe->ankle
+    direction (never below the toe) and ``foot_len``; the weight is 1 inside a run and ramps down
+    by smoothstep over ``blend`` frames outside it; where ramps overlap the heavier pin wins."""
+    _, _, an, to = leg
+    T = j.shape[0]
+    t_idx = np.arange(T)
+    w = np.zeros(T)
+    pin_toe = np.zeros((T, 3))
+    pin_ank = np.zeros((T, 3))
+    for s, e in runs:
+        a = (s + e) // 2 if anchor == "middle" else s
+        ptoe = j[a, to].copy()
+        ptoe[1] = floor
+        dvec = j[a, an] - j[a, to]
+        dvec[1] = max(dvec[1], 0.0)
+        pank = ptoe + _unit(dvec) * foot_len
+        wi = np.ones(T)
+        before = t_idx < s
+        after = t_idx > e
+        wi[before] = _smoothstep(1.0 - (s - t_idx[before]) / (blend + 1.0))
+        wi[after] = _smoothstep(1.0 - (t_idx[after] - e) / (blend + 1.0))
+        take = wi > w
+        w[take] = wi[take]
+        pin_toe[take] = ptoe
+        pin_ank[take] = pank
+    return w, pin_toe, pin_ank
+
+
+@dataclass(frozen=True)
+class _LockOptions:
+    anchor: str
+    blend: int
+    floor: float
+    max_extension: float
+    floor_constraint: bool
+
+
+def _lock_leg(j, out, k, flags, lengths, fwd, o: _LockOptions):
+    """Re-solve leg ``k`` of ``out`` in the frames it is pinned (or, with the floor constraint,
+    under the floor); every other frame is left as it is.  ``lengths``: the clip's ``(T, 2, 3)``
+    leg bone lengths."""
+    hi, kn, an, to = LEGS[k]
+    floor, max_extension, floor_constraint = o.floor, o.max_extension, o.floor_constraint
+    mean_len = lengths.mean(axis=0)  # (2, 3)
+    w, pin_toe, pin_ank = _contact_pins(j, LEGS[k], _intervals(flags[:, k]), mean_len[k, 2], o.anchor, o.blend, floor)
+    below = j[:, [an, to], 1].min(axis=1) < floor - 1e-9
+    m = (w > 0) | (below & floor_constraint)
+    if not m.any():
+        return
+    wm = w[m, None]
+    # the frame's own foot, lifted above the floor if it is under it (floor constraint)
+    own_ank, own_toe = j[m, an].copy(), j[m, to].copy()
+    if floor_constraint:
+        lift0 = np.maximum(floor - np.minimum(own_ank[:, 1], own_toe[:, 1]), 0.0)
+        own_ank[:, 1] += lift0
+        own_toe[:, 1] += lift0
+    tgt_ank = (1 - wm) * own_ank + wm * pin_ank[m]
+    tgt_toe = (1 - wm) * own_toe + wm * pin_toe[m]
+    # bone lengths: the clip means in contact, blended in the ramps; a leg re-solved only to
+    # lift it above the floor also takes the means (generated frames' own lengths jitter)
+    wl = np.where(below[m] & (w[m] == 0), 1.0, w[m])
+    l1, l2, l3 = ((1 - wl) * lengths[m, k, i] + wl * mean_len[k, i] for i in range(3))
+    # unreachable pin: slide the target back toward the frame's own ankle only as far as
+    # needed (the foot stays near the floor instead of being lifted along the hip line)
+    shift = _reach_fraction(j[m, hi], tgt_ank, own_ank, max_extension * (l1 + l2))[:, None]
+    tgt_ank = tgt_ank + shift * (own_ank - tgt_ank)
+    tgt_toe = tgt_toe + shift * (own_toe - tgt_toe)
+    # the ramps outside a contact never pull a foot down (a lowered swing foot would skate)
+    ramp = w[m] < 1.0
+    tgt_ank[ramp, 1] = np.maximum(tgt_ank[ramp, 1], own_ank[ramp, 1])
+    tgt_toe[ramp, 1] = np.maximum(tgt_toe[ramp, 1], own_toe[ramp, 1])
+    knee, ankle = two_bone_ik(j[m, hi], tgt_ank, j[m, kn], l1, l2, fwd[m], max_extension)
+    foot_dir = _unit(tgt_toe - tgt_ank)
+    out[m, kn] = knee
+    out[m, an] = ankle
+    if floor_constraint:  # a longer (mean) foot must not dip the toe under the floor: tilt it up
+        foot_dir = _toe_above_floor(ankle, foot_dir, l3, floor, fwd[m])
+    out[m, to] = ankle + foot_dir * l3[:, None]
+
+
 def lock_feet(
     joints,
     contacts=None,
@@ -352,75 +408,13 @@ def lock_feet(
         raise ValueError(f"anchor must be 'middle' or 'start', got {anchor!r}")
     j, like = _as_joints(joints)
     _check(j)
-    T = j.shape[0]
-    if contacts is not None and np.asarray(contacts).dtype == bool:
-        flags = np.asarray(contacts)
-        if flags.shape != (T, 2):
-            raise ValueError(f"bool contacts must have shape ({T}, 2), got {flags.shape}")
-    else:
-        flags = detect_contacts(j, contacts, **detect_kwargs)
+    flags = _contact_flags(j, contacts, detect_kwargs)
     out = j.copy()
-    lengths = leg_bone_lengths(j)  # (T, 2, 3)
-    mean_len = lengths.mean(axis=0)  # (2, 3)
+    lengths = leg_bone_lengths(j)
     fwd = _forward(j)
-    t_idx = np.arange(T)
-    for k, (hi, kn, an, to) in enumerate(LEGS):
-        runs = _intervals(flags[:, k])
-        w = np.zeros(T)
-        pin_toe = np.zeros((T, 3))
-        pin_ank = np.zeros((T, 3))
-        for s, e in runs:
-            a = (s + e) // 2 if anchor == "middle" else s
-            ptoe = j[a, to].copy()
-            ptoe[1] = floor
-            dvec = j[a, an] - j[a, to]
-            dvec[1] = max(dvec[1], 0.0)
-            pank = ptoe + _unit(dvec) * mean_len[k, 2]
-            # weight of this interval: 1 inside, smoothstep ramps of `blend` frames outside
-            wi = np.ones(T)
-            before = t_idx < s
-            after = t_idx > e
-            wi[before] = _smoothstep(1.0 - (s - t_idx[before]) / (blend + 1.0))
-            wi[after] = _smoothstep(1.0 - (t_idx[after] - e) / (blend + 1.0))
-            take = wi > w
-            w[take] = wi[take]
-            pin_toe[take] = ptoe
-            pin_ank[take] = pank
-        below = j[:, [an, to], 1].min(axis=1) < floor - 1e-9
-        m = (w > 0) | (below & floor_constraint)
-        if not m.any():
-            continue
-        wm = w[m, None]
-        # the frame's own foot, lifted above the floor if it is under it (floor constraint)
-        own_ank, own_toe = j[m, an].copy(), j[m, to].copy()
-        if floor_constraint:
-            lift0 = np.maximum(floor - np.minimum(own_ank[:, 1], own_toe[:, 1]), 0.0)
-            own_ank[:, 1] += lift0
-            own_toe[:, 1] += lift0
-        tgt_ank = (1 - wm) * own_ank + wm * pin_ank[m]
-        tgt_toe = (1 - wm) * own_toe + wm * pin_toe[m]
-        # bone lengths: the clip means in contact, blended in the ramps; a leg re-solved only to
-        # lift it above the floor also takes the means (generated frames' own lengths jitter)
-        wl = np.where(below[m] & (w[m] == 0), 1.0, w[m])
-        l1 = (1 - wl) * lengths[m, k, 0] + wl * mean_len[k, 0]
-        l2 = (1 - wl) * lengths[m, k, 1] + wl * mean_len[k, 1]
-        l3 = (1 - wl) * lengths[m, k, 2] + wl * mean_len[k, 2]
-        # unreachable pin: slide the target back toward the frame's own ankle only as far as
-        # needed (the foot stays near the floor instead of being lifted along the hip line)
-        shift = _reach_fraction(j[m, hi], tgt_ank, own_ank, max_extension * (l1 + l2))[:, None]
-        tgt_ank = tgt_ank + shift * (own_ank - tgt_ank)
-        tgt_toe = tgt_toe + shift * (own_toe - tgt_toe)
-        # the ramps outside a contact never pull a foot down (a lowered swing foot would skate)
-        ramp = w[m] < 1.0
-        tgt_ank[ramp, 1] = np.maximum(tgt_ank[ramp, 1], own_ank[ramp, 1])
-        tgt_toe[ramp, 1] = np.maximum(tgt_toe[ramp, 1], own_toe[ramp, 1])
-        knee, ankle = two_bone_ik(j[m, hi], tgt_ank, j[m, kn], l1, l2, fwd[m], max_extension)
-        foot_dir = _unit(tgt_toe - tgt_ank)
-        out[m, kn] = knee
-        out[m, an] = ankle
-        if floor_constraint:  # a longer (mean) foot must not dip the toe under the floor: tilt it up
-            foot_dir = _toe_above_floor(ankle, foot_dir, l3, floor, fwd[m])
-        out[m, to] = ankle + foot_dir * l3[:, None]
+    opts = _LockOptions(anchor, blend, floor, max_extension, floor_constraint)
+    for k in range(len(LEGS)):
+        _lock_leg(j, out, k, flags, lengths, fwd, opts)
     res = _back(out, like)
     return (res, flags) if return_contacts else res
 
@@ -594,9 +588,8 @@ def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: f
     ``ground_mode="robust"`` (default) puts the floor at the median of the per-frame lowest foot
     point rather than at the single lowest point: a jittery generated clip with one foot 18 cm
     under the floor would otherwise be lifted by 18 cm and float above the ground for the rest of
-    the clip, which also hides its skating from the metric (feet above 5 cm never count; measured on
-    the 1-hour models: per-clip grounding alone gives skating ~0.01 with the toes floating ~19 cm
-    up on median).  Feet still under the floor are then lifted by the foot method (no toe below the
+    the clip, which also hides its skating from the metric (feet above 5 cm never count; see
+    docs/evaluation.md, "Foot skating").  Feet still under the floor are then lifted by the foot method (no toe below the
     floor after :func:`plant_feet`; no ankle/toe after :func:`lock_feet`'s floor constraint)."""
     if method not in ("plant", "lock"):
         raise ValueError(f"method must be 'plant' or 'lock', got {method!r}")
