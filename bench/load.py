@@ -4,7 +4,9 @@
 Starts ``python -m gmd_ros.ros.node`` on tiny random checkpoints (or --trajectory/--motion files),
 sends ``--sequential`` requests from one client, then ``--clients`` concurrent client nodes that
 each need ``--per-client`` successful plans (BUSY answers counted and retried), and prints the
-counts (ok / busy / other / lost), latencies and the node's RSS before and after.
+counts (ok / busy / other / lost), latencies, the node's RSS before and after, and the lost calls.
+The clients create their service clients with the node's SERVICE_QOS (keep all): with the
+default depth of 10, replies were lost without an error under 16 clients.
 
     . ./env.sh && python bench/load.py --sequential 1000 --clients 16 --per-client 10
 """
@@ -37,6 +39,9 @@ def main() -> int:
     ap.add_argument("--max-queue", type=int, default=2)
     ap.add_argument("--trajectory", default="", help="checkpoint (default: a tiny random model)")
     ap.add_argument("--motion", default="")
+    ap.add_argument("--call-timeout", type=float, default=60.0, help="seconds without a reply = a lost reply")
+    ap.add_argument("--settle", type=float, default=0.0,
+                    help="seconds each client waits after wait_for_service before its first call")
     ap.add_argument("--json", default="", help="also write the numbers here")
     args = ap.parse_args()
 
@@ -64,7 +69,7 @@ def main() -> int:
             warm.call(cheap_request(i, args.duration), 60.0)
         warm.close()
         r = run_load(ctx, f"{ns}/generate_motion", args.sequential, args.clients, args.per_client, pid=proc.pid,
-                     call_timeout=60.0, deadline_s=1800.0, duration=args.duration)
+                     call_timeout=args.call_timeout, deadline_s=1800.0, duration=args.duration, settle_s=args.settle)
         print(format_load(r))
         s, c = r["sequential_counts"], r["concurrent_counts"]
         lost = s["lost"] + c["lost"]

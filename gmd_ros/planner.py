@@ -25,7 +25,7 @@ from .types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 __all__ = ["PlannerSettings", "Planner", "load_settings"]
 
-Progress = Optional[Callable[[float], None]]
+Progress = Optional[Callable[[float, str], None]]  # (fraction, stage)
 ShouldCancel = Optional[Callable[[], bool]]
 
 
@@ -83,7 +83,10 @@ class Planner:
 
     def plan(self, request: MotionRequest, sdf=None, progress: Progress = None,
              should_cancel: ShouldCancel = None) -> MotionResult:
-        """Plan a motion; never raises for planning errors (the status says what went wrong)."""
+        """Plan a motion; never raises for planning errors (the status says what went wrong).
+
+        ``progress(fraction, stage)``: the share of denoising steps done and the running stage,
+        "trajectory" or "motion"."""
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
@@ -106,7 +109,7 @@ class Planner:
         start = segs[0].start
         for k, seg in enumerate(segs):
             seg = replace(seg, start=start)
-            sub_prog = None if progress is None else (lambda f, k=k: progress((k + f) / len(segs)))
+            sub_prog = None if progress is None else (lambda f, stage, k=k: progress((k + f) / len(segs), stage))
             r = self._plan_one(seg, sdf, sub_prog, should_cancel, time.perf_counter())
             if not r.ok:
                 r.message = f"segment {k + 1}/{len(segs)}: {r.message}"
@@ -118,11 +121,12 @@ class Planner:
         return out
 
     @staticmethod
-    def _callback(progress: Progress, should_cancel: ShouldCancel, offset: int, n_total: int):
-        """``guided_sample``'s callback: report the share of steps done, then cancel before a step."""
+    def _callback(progress: Progress, should_cancel: ShouldCancel, offset: int, n_total: int, stage: str):
+        """``guided_sample``'s callback: report the share of steps done and the stage ("trajectory" or
+        "motion"), then cancel before a step."""
         def callback(k: int, n: int) -> None:
             if progress is not None and k > 0:
-                progress(min(1.0, (offset + k) / n_total))
+                progress(min(1.0, (offset + k) / n_total), stage)
             if should_cancel is not None and k < n and should_cancel():
                 raise Canceled("planning canceled")
         return callback
@@ -138,10 +142,12 @@ class Planner:
         trajectory = None
         if s.ablation.two_stage:
             ta = time.perf_counter()
-            trajectory = self.trajectory_stage.run(problem, sdf, self._callback(progress, should_cancel, 0, n_total))
+            cb1 = self._callback(progress, should_cancel, 0, n_total, "trajectory")
+            trajectory = self.trajectory_stage.run(problem, sdf, cb1)
             timings["stage1"] = time.perf_counter() - ta
         tb = time.perf_counter()
-        x = self.motion_stage.run(problem, trajectory, sdf, self._callback(progress, should_cancel, n1, n_total))
+        cb2 = self._callback(progress, should_cancel, n1, n_total, "motion")
+        x = self.motion_stage.run(problem, trajectory, sdf, cb2)
         timings["stage2"] = time.perf_counter() - tb
         tc = time.perf_counter()
         best = select(problem, self.motion_stage.space, x, sdf, s,

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import array
+import contextlib
 import math
 import os
 import subprocess
@@ -181,6 +182,17 @@ class NodeHarness:
         self.thread.join(5.0)
 
 
+@contextlib.contextmanager
+def serving(ctx, params, planner=None):
+    """A NodeHarness on a tiny planner; on exit, no callback may have let an exception escape."""
+    h = NodeHarness(ctx, planner or tiny_planner(), params)
+    try:
+        yield h
+        assert not h.node.escaped, h.node.escaped
+    finally:
+        h.close()
+
+
 # ------------------------------------------------------------------------------------ messages
 def pose(x, y, yaw=0.0, frame="map"):
     from geometry_msgs.msg import PoseStamped
@@ -203,6 +215,16 @@ def motion_request(goal=(1.0, 0.3), keyframes=(), start=(0.0, 0.0), duration=1.5
         req.use_goal, req.goal = True, pose(*goal)
     req.keyframes = [Keyframe(time_from_start=float(t), x=float(x), y=float(y)) for t, x, y in keyframes]
     return req
+
+
+def action_goal(req):
+    """The plan_motion goal with the fields of a GenerateMotion service request."""
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+
+    goal = GenerateMotionAction.Goal()
+    for name in GenerateMotionAction.Goal.get_fields_and_field_types():
+        setattr(goal, name, getattr(req, name))
+    return goal
 
 
 def grid_msg(array2d=None, res=0.1, origin=(-4.0, -4.0), frame="map", width=None, height=None, data=None):
@@ -316,7 +338,7 @@ class Caller:
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
-        self.cli = self.node.create_client(GenerateMotion, service)
+        self.cli = self.node.create_client(GenerateMotion, service, qos_profile=client_qos())
 
     def wait(self, timeout=60.0, proc=None):
         end = time.monotonic() + timeout
@@ -343,6 +365,13 @@ class Caller:
         self.executor.shutdown()
         self.node.destroy_node()
         self.thread.join(5.0)
+
+
+def client_qos():
+    """Service client QoS for many clients in one process: keep every reply until it is taken."""
+    from gmd_ros.ros.node import SERVICE_QOS
+
+    return SERVICE_QOS
 
 
 def rss_mb(pid) -> float:
@@ -410,6 +439,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
     callers = [Caller(ctx, f"load_c{k}_{os.getpid()}", service) for k in range(clients)]
     ccounts = {"calls": 0, "ok": 0, "busy": 0, "other": 0, "lost": 0}
     clat: list = []
+    lost_calls: list = []
     lock = threading.Lock()
     barrier = threading.Barrier(clients)
     end = time.monotonic() + deadline_s
@@ -418,9 +448,10 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
         assert c.wait(30.0)
         time.sleep(settle_s)  # discovery of the client's response reader by the server
         barrier.wait(60.0)
-        done = 0
+        done = n = 0
         i = 1000 * (k + 1)
         while done < per_client and time.monotonic() < end:
+            n += 1
             t = time.perf_counter()
             res = c.call(cheap_request(i, duration), call_timeout)
             dt = time.perf_counter() - t
@@ -430,6 +461,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
                 clat.append(dt)
                 if res is None:
                     ccounts["lost"] += 1
+                    lost_calls.append({"client": k, "call": n, "after_s": round(time.perf_counter() - t0, 2)})
                 elif res.success:
                     ccounts["ok"] += 1
                     done += 1
@@ -455,6 +487,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
     out["concurrent_counts"] = ccounts
     out["concurrent_latency"] = _stats(clat)
     out["other_errors"] = other[:10]
+    out["lost_calls"] = lost_calls[:20]
     if pid is not None:
         out["rss_after_mb"] = rss_mb(pid)
         out["rss_growth_mb"] = out["rss_after_mb"] - out["rss_before_mb"]

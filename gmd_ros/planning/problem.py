@@ -117,7 +117,9 @@ def _check_point(sdf, p, outside: Status, occupied: Status, what: str) -> None:
     with torch.no_grad():
         d = float(sdf(torch.tensor(xy, dtype=torch.float32)))
     if d <= 0.0:
-        raise PlanningError(occupied, f"{what} ({p.x:.2f}, {p.y:.2f}) is occupied "
+        unknown = hasattr(sdf, "on_unknown_cell") and bool(sdf.on_unknown_cell(xy))
+        state = "on an unknown map cell (unknown cells count as obstacles)" if unknown else "occupied"
+        raise PlanningError(occupied, f"{what} ({p.x:.2f}, {p.y:.2f}) is {state} "
                                       f"(inflated clearance {d:.2f} m)")
 
 

@@ -26,7 +26,7 @@ class MapPublisher(Node):
         self.msg = grid_to_msg(grid, self.get_clock().now().to_msg())
         self.pub = self.create_publisher(OccupancyGridMsg, "map", LATCHED)
         self.pub.publish(self.msg)
-        self.get_logger().info(f"published {path}: {grid.width}x{grid.height} cells at {grid.resolution} m")
+        self.get_logger().info(f"published {path}: {grid.width}x{grid.height} cells at {grid.resolution:.4g} m")
 
 
 def main(args=None) -> int:
@@ -34,7 +34,7 @@ def main(args=None) -> int:
     try:
         node = MapPublisher()
     except Exception as exc:
-        print(f"map_publisher: {exc}", flush=True)
+        rclpy.logging.get_logger("map_server").fatal(f"failed to start: {exc}")
         rclpy.try_shutdown()
         return 1
     try:
