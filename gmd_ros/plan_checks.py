@@ -1,0 +1,86 @@
+"""Checks of a delivered plan against the raw occupancy grid (no ROS import).
+
+These measure what a user of the plan cares about, independently of the planner's own inflated SDF:
+
+* :func:`body_collisions`  frames in which any joint's horizontal position lies in an occupied or
+                           unknown cell (or outside the map);
+* :func:`root_clearance`   the root's distance (m) to the nearest occupied/unknown cell edge;
+* :func:`speed_burst`      the maximum root speed over the 90th-percentile speed (a burst at the
+                           ends shows as a ratio well above 1);
+* :func:`heading_error`    the wrapped difference between the final yaw and a goal yaw.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .maps import OccupancyGrid, SignedDistanceField
+from .types import FPS
+
+__all__ = ["obstacle_cells", "body_collisions", "root_clearance", "root_speeds", "speed_burst",
+           "heading_error", "wrap_angle"]
+
+
+def obstacle_cells(grid: OccupancyGrid, occupied_threshold: int = 65) -> np.ndarray:
+    """Boolean (height, width): occupied (>= threshold) or unknown (-1) cells."""
+    a = grid.as_array()
+    return (a >= occupied_threshold) | (a < 0)
+
+
+def body_collisions(joints: np.ndarray, grid: OccupancyGrid, occupied_threshold: int = 65) -> np.ndarray:
+    """Boolean (frames, joints): the joint's (x, y) is in an obstacle cell or outside the map.
+
+    ``joints`` is ``(frames, joints, 3)`` in the grid's frame (z up); only x and y are looked at.
+    """
+    j = np.asarray(joints, np.float64)
+    if j.ndim != 3 or j.shape[-1] != 3:
+        raise ValueError(f"joints must be (frames, joints, 3), got shape {j.shape}")
+    xy = j[..., :2].reshape(-1, 2)
+    inside = grid.contains(xy)
+    hit = ~inside
+    cells = grid.cell_of(xy[inside])  # (n, 2) as (col i, row j)
+    hit[inside] = obstacle_cells(grid, occupied_threshold)[cells[:, 1], cells[:, 0]]
+    return hit.reshape(j.shape[:2])
+
+
+def root_clearance(root_xy: np.ndarray, grid: OccupancyGrid, occupied_threshold: int = 65,
+                   sdf: SignedDistanceField | None = None) -> np.ndarray:
+    """Distance (m) of each root point to the nearest obstacle cell edge (negative inside one).
+
+    ``sdf`` may pass a precomputed ``SignedDistanceField.from_grid(grid, inflation=0)``.
+    """
+    if sdf is None:
+        sdf = SignedDistanceField.from_grid(grid, occupied_threshold=occupied_threshold, unknown="obstacle")
+    if sdf.inflation != 0.0:
+        raise ValueError("root_clearance needs the raw (uninflated) distance field")
+    return sdf.query_np(np.asarray(root_xy, np.float64)[..., :2])
+
+
+def root_speeds(root_xy: np.ndarray, fps: int = FPS) -> np.ndarray:
+    """Horizontal root speed (m/s) between adjacent frames, ``(frames - 1,)``."""
+    xy = np.asarray(root_xy, np.float64)[:, :2]
+    return np.linalg.norm(np.diff(xy, axis=0), axis=1) * fps
+
+
+def speed_burst(root_xy: np.ndarray, fps: int = FPS) -> float:
+    """max speed / 90th-percentile speed over the whole plan (first and last frames included).
+
+    A plan standing still (p90 below 5 cm/s) has no burst by definition (returns 1.0 unless its
+    maximum exceeds 5 cm/s, where the ratio to 5 cm/s is returned).
+    """
+    v = root_speeds(root_xy, fps)
+    if v.size == 0:
+        return 1.0
+    p90 = max(float(np.percentile(v, 90)), 0.05)
+    return max(float(v.max()) / p90, 1.0) if v.max() > 0.05 else 1.0
+
+
+def wrap_angle(a):
+    """Angle(s) wrapped into [-pi, pi)."""
+    return (np.asarray(a, np.float64) + math.pi) % (2 * math.pi) - math.pi
+
+
+def heading_error(final_yaw: float, goal_yaw: float) -> float:
+    """|final - goal| wrapped, radians."""
+    return float(abs(wrap_angle(final_yaw - goal_yaw)))
