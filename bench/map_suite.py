@@ -7,8 +7,8 @@
 The maps (map_server format, 0.05 m cells; occupied 100, free 0, unknown -1 outside the building):
 * ``warehouse``: rows of long racks (0.9 m deep) with aisles 1.0-1.5 m wide, gaps under 1 m between
   rack segments, one rack reaching almost across the hall (goals behind it need a long way round), pallets;
-* ``office``: a 1.5 m corridor with rooms on both sides behind 0.9 m doorways, furniture, a dead-end
-  branch, and one room without a door (a region no route reaches);
+* ``office``: a 1.5 m corridor (dead ends at both walls) with rooms on both sides behind 0.9 m
+  doorways, furniture, and one room without a door (a region no route reaches);
 * ``hall``: a pillar grid with L-shaped partitions and a dead end;
 * ``apartment``: rooms joined by 0.8-1.0 m doorways, furniture along the walls;
 plus ``tb3_sandbox`` (Nav2's sandbox, the project's map) when it is found.
@@ -136,12 +136,6 @@ def office(rng) -> OccupancyGrid:
             c.box(fx, fy, fx + 1.4, fy + 0.8)
         x += w
         k += 1
-    # a dead-end branch off the corridor into the last rooms' space
-    c.box(c.w - 3.0, cy0 - 3.0, c.w - 1.8, cy0, FREE)
-    c.wall_y(c.w - 3.1, cy0 - 3.0, cy0)
-    c.wall_y(c.w - 1.7, cy0 - 3.0, cy0)
-    c.wall_x(cy0 - 3.05, c.w - 3.1, c.w - 1.7)
-    c.box(c.w - 3.0, cy0 - 0.2, c.w - 1.8, cy0 + 0.2, FREE)  # its opening onto the corridor
     return c.grid()
 
 

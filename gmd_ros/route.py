@@ -1,0 +1,209 @@
+"""The global route: one grid search over the whole map before any sampling (no ROS import).
+
+A :class:`RouteGraph` is built once per signed distance field: the 8-connected graph of the cells
+whose inflated distance is positive (the root fits there), each step weighted by its length times
+a clearance cost in the spirit of Nav2's inflation layer, ``1 + weight * exp(-d / decay)``, so that
+routes keep to the middle of corridors and aisles.  :func:`plan_route` joins the start, the
+keyframes and the goal by shortest paths on it and says why when a point cannot be reached.
+A :class:`Route` then gives what the planner needs from it: its length (and so the duration at a
+walking or running pace), points at arc lengths, and cut points for long goals where the route is
+straight and open.
+"""
+from __future__ import annotations
+
+import math
+import re
+import weakref
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from . import frames
+from .types import PlanningError, Status
+
+__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph"]
+
+# Walking and running paces (m/s) of the procedural data's speed categories (data/synth.py SPEEDS).
+PACES = (("run", 3.0), ("sprint", 3.0), ("jog", 2.4), ("hurr", 1.8), ("fast", 1.8), ("quick", 1.8),
+         ("brisk", 1.7), ("slow", 0.8), ("stroll", 0.8), ("leisure", 0.8), ("relax", 0.8),
+         ("backward", 0.7), ("sideways", 0.5), ("sidestep", 0.5))
+WALK_PACE = 1.3
+
+
+def pace_for_text(text: str) -> float:
+    """The ground speed (m/s) a prompt asks for: its first pace word, else a walk (1.3 m/s)."""
+    words = re.findall(r"[a-z]+", (text or "").lower())
+    for w in words:
+        for stem, pace in PACES:
+            if w.startswith(stem):
+                return pace
+    return WALK_PACE
+
+
+class RouteGraph:
+    """The whole map's free cells as a weighted 8-connected graph (built once per SDF)."""
+
+    def __init__(self, sdf, cost_weight: float = 3.0, cost_decay: float = 0.3):
+        from scipy.sparse import coo_matrix
+
+        v = sdf.values
+        self.sdf = sdf
+        self.h, self.w = v.shape
+        self.free = v > 0.0
+        pen = 1.0 + cost_weight * np.exp(-np.maximum(v, 0.0) / cost_decay)
+        idx = np.arange(self.h * self.w).reshape(self.h, self.w)
+        rows, cols, wts = [], [], []
+        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            r0, r1 = max(0, -dr), self.h - max(0, dr)
+            c0, c1 = max(0, -dc), self.w - max(0, dc)
+            a, b = (slice(r0, r1), slice(c0, c1)), (slice(r0 + dr, r1 + dr), slice(c0 + dc, c1 + dc))
+            ok = self.free[a] & self.free[b]
+            rows.append(idx[a][ok])
+            cols.append(idx[b][ok])
+            wts.append((0.5 * (pen[a] + pen[b]) * sdf.resolution * math.hypot(dr, dc))[ok])
+        n = self.h * self.w
+        self.graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+                                shape=(n, n)).tocsr()
+        self._labels = None
+
+    def cell(self, xy) -> tuple[int, int]:
+        o = self.sdf.origin
+        local = frames.map_to_local(np.asarray(xy, np.float64)[None], o.x, o.y, o.yaw)[0]
+        i, j = np.floor(local / self.sdf.resolution).astype(int)
+        return int(np.clip(j, 0, self.h - 1)), int(np.clip(i, 0, self.w - 1))
+
+    def labels(self) -> np.ndarray:
+        """Connected regions of the free cells (0 = not free)."""
+        if self._labels is None:
+            from scipy import ndimage
+
+            self._labels, _ = ndimage.label(self.free, structure=np.ones((3, 3)))
+        return self._labels
+
+    def connected(self, a_xy, b_xy) -> bool:
+        la, lb = self.labels()[self.cell(a_xy)], self.labels()[self.cell(b_xy)]
+        return bool(la and la == lb)
+
+    def shortest(self, a_xy, b_xy) -> Optional[np.ndarray]:
+        """The cheapest polyline (N, 2), map frame, from a to b, or None if they are not connected."""
+        from scipy.sparse.csgraph import dijkstra
+
+        if not self.connected(a_xy, b_xy):
+            return None
+        sa, sb = self.cell(a_xy), self.cell(b_xy)
+        ia, ib = sa[0] * self.w + sa[1], sb[0] * self.w + sb[1]
+        _, pred = dijkstra(self.graph, directed=False, indices=ia, return_predecessors=True)
+        node, path = ib, []
+        while node >= 0:
+            path.append(node)
+            node = pred[node]
+        rc = np.array(path[::-1])
+        r, c = rc // self.w, rc % self.w
+        local = np.stack([(c + 0.5) * self.sdf.resolution, (r + 0.5) * self.sdf.resolution], -1)
+        o = self.sdf.origin
+        pts = frames.local_to_map(local, o.x, o.y, o.yaw)
+        pts[0], pts[-1] = a_xy, b_xy
+        return pts
+
+
+_GRAPHS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def route_graph(sdf) -> RouteGraph:
+    """The route graph of ``sdf`` (built on first use, kept while the SDF lives)."""
+    g = _GRAPHS.get(sdf)
+    if g is None:
+        g = _GRAPHS[sdf] = RouteGraph(sdf)
+    return g
+
+
+@dataclass(frozen=True)
+class Route:
+    """A polyline through the start, the keyframes and the goal (map frame)."""
+
+    points: np.ndarray          # (N, 2)
+    anchors: tuple[int, ...]    # index into points of the start and of each waypoint
+
+    @property
+    def arclength(self) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+
+    @property
+    def length(self) -> float:
+        return float(self.arclength[-1])
+
+    def leg_lengths(self) -> np.ndarray:
+        s = self.arclength
+        return np.diff(s[list(self.anchors)])
+
+    def at(self, s) -> np.ndarray:
+        """Points at arc lengths ``s`` (clipped to the route)."""
+        arc = self.arclength
+        s = np.clip(np.asarray(s, np.float64), 0.0, arc[-1])
+        return np.stack([np.interp(s, arc, self.points[:, 0]), np.interp(s, arc, self.points[:, 1])], -1)
+
+    def heading_at(self, s, span: float = 0.5) -> np.ndarray:
+        """Direction of travel (yaw) at arc lengths ``s``, from the chord over +-span metres."""
+        s = np.asarray(s, np.float64)
+        d = self.at(s + span) - self.at(s - span)
+        return np.arctan2(d[..., 1], d[..., 0])
+
+    def cut_points(self, max_len: float, sdf=None, window: float = 0.3) -> list[float]:
+        """Arc lengths at which to cut the route into pieces of at most ``max_len`` metres.
+
+        The route is cut into ``n = ceil(length / max_len)`` near-equal pieces; each cut moves, within
+        +-``window`` of a piece's length, to where the route is straightest over +-1 m and (with
+        ``sdf``) most open, so that segments meet where a walk is simple.
+        """
+        L = self.length
+        if L <= max_len:
+            return []
+        n = int(math.ceil(L / max_len))
+        piece = L / n
+        cuts, prev = [], 0.0
+        for k in range(1, n):
+            lo = max(prev + (1 - window) * piece, k * piece - window * piece)
+            hi = min(prev + max_len, k * piece + window * piece, L - 0.5 * piece)
+            cand = np.linspace(lo, max(lo, hi), 25)
+            turn = np.abs(frames_wrap(self.heading_at(cand + 1.0, 0.5) - self.heading_at(cand - 1.0, 0.5)))
+            score = turn.copy()
+            if sdf is not None:
+                clear = np.asarray(sdf.query_np(self.at(cand)), np.float64)
+                score -= 0.5 * np.clip(clear, 0.0, 1.0)
+            prev = float(cand[int(np.argmin(score))])
+            cuts.append(prev)
+        return cuts
+
+
+def frames_wrap(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def _name(k: int, n: int, has_goal: bool) -> str:
+    if has_goal and k == n - 1:
+        return "the goal"
+    return f"keyframe {k}"
+
+
+def plan_route(sdf, points: Sequence[Sequence[float]], has_goal: bool = True) -> Route:
+    """The route from ``points[0]`` (the start) through every further point, in order.
+
+    Raises :class:`PlanningError` (NO_VALID_PLAN) naming the first point that no route reaches.
+    """
+    pts = [np.asarray(p, np.float64) for p in points]
+    g = route_graph(sdf)
+    out, anchors = [pts[0][None]], [0]
+    for k in range(1, len(pts)):
+        what = _name(k - 1, len(pts) - 1, has_goal)
+        if not g.connected(pts[k - 1], pts[k]):
+            if not g.connected(pts[0], pts[k]):
+                why = f"{what} ({pts[k][0]:.2f}, {pts[k][1]:.2f}) is in a region not connected to the start"
+            else:
+                why = f"{what} ({pts[k][0]:.2f}, {pts[k][1]:.2f}) cannot be reached from the previous waypoint"
+            raise PlanningError(Status.NO_VALID_PLAN, f"no route: {why} (with the body radius "
+                                                      f"{getattr(sdf, 'inflation', 0.0):.2f} m)")
+        leg = g.shortest(pts[k - 1], pts[k])
+        out.append(leg[1:])
+        anchors.append(anchors[-1] + len(leg) - 1)
+    return Route(np.concatenate(out), tuple(anchors))
