@@ -150,6 +150,32 @@ class ObstacleGoal(Goal):
         return pen.sum(-1)
 
 
+class BodyObstacleGoal(Goal):
+    """Eq. 13 on every joint: ``sum_{i,j} relu(c - d(p_ij))`` over the horizontal positions ``p_ij``
+    of all joints ``j`` of frame ``i``, with ``d`` the *raw* distance to the occupied cells (the
+    inflated SDF plus its inflation).  It reads the joints (``needs_joints``): the sampler passes
+    them as ``joints`` (``(B, T, J, 3)`` canonical, y up); without them the cost is 0.
+    """
+
+    name = "body_obstacle"
+    needs_joints = True
+
+    def __init__(self, sdf, start: Pose2D, safe_distance: float = 0.05, name: str = "body_obstacle"):
+        self.sdf = sdf
+        self.start = start
+        self.c = float(safe_distance)
+        self.inflation = float(getattr(sdf, "inflation", 0.0))
+        self.name = name
+
+    def __call__(self, xz, heading=None, joints=None):
+        if joints is None:
+            return xz.new_zeros(xz.shape[0])
+        B = joints.shape[0]
+        ground = joints[..., [0, 2]].reshape(B, -1, 2)
+        d = self.sdf(frames.canonical_to_map(ground, self.start)) + self.inflation
+        return torch.relu(self.c - d).sum(-1)
+
+
 class HeadingGoal(Goal):
     """Final (or given-frame) heading: ``1 - cos(yaw(heading[:, f]) - yaw_goal)`` per frame.
 
@@ -194,17 +220,21 @@ class WeightedSum(Goal):
     def needs_heading(self):  # type: ignore[override]
         return any(g.needs_heading for _, g in self.items)
 
-    def __call__(self, xz, heading=None):
+    @property
+    def needs_joints(self):
+        return any(getattr(g, "needs_joints", False) for _, g in self.items)
+
+    def __call__(self, xz, heading=None, joints=None):
         total = xz.new_zeros(xz.shape[0])
         for w, g in self.items:
             if w != 0.0:
-                total = total + w * g(xz, heading)
+                total = total + w * (g(xz, heading, joints) if getattr(g, "needs_joints", False) else g(xz, heading))
         return total
 
-    def terms(self, xz, heading=None) -> dict:
+    def terms(self, xz, heading=None, joints=None) -> dict:
         out = {}
         for _, g in self.items:
-            out.update(g.terms(xz, heading))
+            out.update({g.name: g(xz, heading, joints)} if getattr(g, "needs_joints", False) else g.terms(xz, heading))
         return out
 
     def __add__(self, other):

@@ -11,15 +11,14 @@ These measure what a user of the plan cares about, independently of the planner'
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from . import frames
 from .maps import OccupancyGrid, SignedDistanceField
 from .types import FPS
 
 __all__ = ["obstacle_cells", "body_collisions", "root_clearance", "root_speeds", "speed_burst",
-           "heading_error", "wrap_angle"]
+           "heading_error"]
 
 
 def obstacle_cells(grid: OccupancyGrid, occupied_threshold: int = 65) -> np.ndarray:
@@ -76,11 +75,6 @@ def speed_burst(root_xy: np.ndarray, fps: int = FPS) -> float:
     return max(float(v.max()) / p90, 1.0) if v.max() > 0.05 else 1.0
 
 
-def wrap_angle(a):
-    """Angle(s) wrapped into [-pi, pi)."""
-    return (np.asarray(a, np.float64) + math.pi) % (2 * math.pi) - math.pi
-
-
 def heading_error(final_yaw: float, goal_yaw: float) -> float:
     """|final - goal| wrapped, radians."""
-    return float(abs(wrap_angle(final_yaw - goal_yaw)))
+    return float(abs(frames.wrap_angle(final_yaw - goal_yaw)))

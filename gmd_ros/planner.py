@@ -31,11 +31,15 @@ import torch
 
 from . import frames
 from .diffusion.sampling import Canceled, GuidanceSettings, Imputation, ModelSpace, guided_sample
-from .goals import HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
+from .goals import BodyObstacleGoal, HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
+from .route import ramp_profile
 from .motion.cleanup import smooth_path, snap_to_keyframes
-from .types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
+from .route import Route, pace_for_text, plan_route
+from .types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 __all__ = ["PlannerSettings", "Planner", "load_settings"]
+
+RAMP_SECONDS = 0.6  # time a walk needs beyond length / pace to speed up at the start and slow down at the end
 
 def _find_model_dir() -> str:
     """The embedded default models: ``models/`` beside a checkout, or ``<prefix>/share/gmd_ros/models``
@@ -87,6 +91,8 @@ class PlannerSettings:
     heading_weight: float = 1.0
     trajectory_weight: float = 1.0  # stage 2 guidance toward the stage-1 trajectory
     safe_distance: float = 0.1     # c of Eq. 13, metres beyond the inflated obstacle
+    body_obstacle_weight: float = 5.0  # stage 2: Eq. 13 on every joint's horizontal position
+    body_safe_distance: float = 0.1    # metres every joint keeps from an occupied cell (stage 2 guidance)
     body_radius: float = 0.25      # used when the planner builds the SDF itself (from_grid)
     # selection / validity
     goal_tolerance: float = 0.5    # a candidate further than this from its goal/keyframes is invalid
@@ -258,10 +264,7 @@ class Planner:
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
-            request = self._handle_long_goal(request)
-            if isinstance(request, list):
-                return self._plan_segments(request, sdf, progress, should_cancel, t0)
-            return self._plan_one(request, sdf, progress, should_cancel, t0)
+            return self._plan_segments(self._handle_long_goal(request, sdf), sdf, progress, should_cancel, t0)
         except Canceled as e:
             return MotionResult(Status.CANCELED, e.message, text=request.text,
                                 timings={"total": time.perf_counter() - t0})
@@ -300,77 +303,110 @@ class Planner:
         start's canonical frame (the data mean lies ahead, so the model reaches farther forward
         than backwards; ``_reach`` is the radius that holds in every direction)."""
         b = self._root_bounds()
-        if b is None or not pts:
+        if b is None or len(pts) == 0:
             return True
         xz = frames.map_to_canonical(np.asarray(pts, dtype=np.float64), request.start)
         return all(bool(np.all(np.abs(xz[:, i] - mu) <= w)) for i, (mu, w) in enumerate(b))
 
-    def _handle_long_goal(self, request: MotionRequest):
-        """Extend the duration for goals farther than ``max_speed * duration``; plan in segments
-        when even ``max_duration`` (or the trajectory model's reach) is not enough."""
+    def _global_route(self, request: MotionRequest, sdf) -> Optional[Route]:
+        """The route through the start, the keyframes and the goal: on the map's SDF when there is
+        one (NO_VALID_PLAN naming the point no route reaches), else the straight polyline."""
+        pts = [(request.start.x, request.start.y)] + [(k.x, k.y) for k in request.keyframes]
+        if request.goal is not None:
+            pts.append((request.goal.x, request.goal.y))
+        if len(pts) == 1:
+            return None
+        if sdf is not None and hasattr(sdf, "values"):
+            return plan_route(sdf, pts, has_goal=request.goal is not None)
+        return Route(np.asarray(pts, np.float64), tuple(range(len(pts))))
+
+    def _handle_long_goal(self, request: MotionRequest, sdf=None) -> list:
+        """Split a request into the pieces planned one after the other: ``[(request, route, ramps)]``.
+
+        The duration comes from the route: its length at the pace the text asks for
+        (:func:`gmd_ros.route.pace_for_text`) plus the time to speed up and slow down, or the
+        keyframes' own schedule up to running pace.  A request whose duration is long enough is kept;
+        a shorter one is extended (up to ``max_duration``); a route longer than one plan (duration
+        limit or the model's reach) is cut where it is straight and open, and each piece is a plan
+        that starts where the previous one ends.
+        """
         s = self.settings
-        dist = self._path_length(request)
-        pts = [(k.x, k.y) for k in request.keyframes] + \
-            ([(request.goal.x, request.goal.y)] if request.goal is not None else [])
-        far = max([math.dist((request.start.x, request.start.y), p) for p in pts], default=0.0)
-        if not (math.isfinite(dist) and math.isfinite(far)):  # e.g. start -1e308, goal +1e308
+        route = self._global_route(request, sdf)
+        if route is None:
+            return [(request, None, (True, True))]
+        dist = route.length
+        if not math.isfinite(dist):  # e.g. start -1e308, goal +1e308
             raise PlanningError(Status.INVALID_REQUEST, "the goal/keyframes are too far from the start "
                                                         "(the distance overflows)")
         reach = self._reach()
-        in_reach = far <= reach or self._in_reach(request, pts)
-        # timed keyframes are the caller's schedule: honoured up to running pace; a bare goal walks
-        cap = s.max_keyframe_speed if request.keyframes else s.max_speed
-        need = dist / cap
-        if (need <= request.duration and in_reach) or request.goal is None and not request.keyframes:
-            return request
+        in_reach = self._in_reach(request, route.points[::4])
+        pace = min(pace_for_text(request.text), s.max_keyframe_speed)
+        if request.keyframes:  # timed keyframes are the caller's schedule, honoured up to running pace
+            pace = s.max_keyframe_speed
+        need = dist / pace + (0.0 if request.keyframes else RAMP_SECONDS)
+        if need <= request.duration + 1e-9 and in_reach:
+            return [(request, route, (True, True))]
         if s.long_goals == "reject":
             raise PlanningError(Status.INVALID_REQUEST,
-                                f"goal needs {need:.1f} s at {cap} m/s (duration {request.duration} s) "
-                                f"or is beyond the model's reach {reach:.1f} m")
+                                f"the route ({dist:.1f} m) needs {need:.1f} s at {pace:.1f} m/s "
+                                f"(duration {request.duration} s) or leaves the model's reach {reach:.1f} m")
         if in_reach and need <= s.max_duration and s.long_goals == "extend":
             if not request.keyframes:
-                return replace(request, duration=float(min(s.max_duration, math.ceil(need * 2) / 2)))
+                dur = float(min(s.max_duration, math.ceil(need * 2) / 2))
+                return [(replace(request, duration=dur), route, (True, True))]
             scale = need / request.duration
             kfs = tuple(replace(k, t=k.t * scale) for k in request.keyframes)
-            return replace(request, duration=float(need), keyframes=kfs)
+            return [(replace(request, duration=float(need), keyframes=kfs), route, (True, True))]
         if request.keyframes:
             raise PlanningError(Status.INVALID_REQUEST,
                                 "keyframes too far for one plan (duration limit or model reach); "
                                 "send them as separate requests")
-        # segments along the straight line start -> goal
-        seg_len = min(s.max_speed * s.max_duration * 0.9, reach)
-        n = int(math.ceil(dist / seg_len))
+        return self._route_segments(request, route, sdf, pace, reach)
+
+    def _route_segments(self, request: MotionRequest, route: Route, sdf, pace: float, reach: float) -> list:
+        """Cut a long route into plans of at most one window each (straight, open cut points)."""
+        s = self.settings
+        seg_len = min(pace * (s.max_duration - RAMP_SECONDS) * 0.9, reach)
+        cuts = route.cut_points(seg_len, sdf if hasattr(sdf, "query_np") else None)
+        n = len(cuts) + 1
         if n > s.max_segments:
-            raise PlanningError(Status.INVALID_REQUEST,
-                                f"goal {dist:.1f} m away needs {n} segments (limit {s.max_segments})")
-        sx, sy, gx, gy = request.start.x, request.start.y, request.goal.x, request.goal.y
-        heading = math.atan2(gy - sy, gx - sx)
-        seg_dur = min(s.max_duration, max(request.duration / n, math.ceil(dist / n / s.max_speed * 2) / 2))
+            raise PlanningError(Status.INVALID_REQUEST, f"the route to the goal is {route.length:.1f} m long and "
+                                                        f"needs {n} segments (limit {s.max_segments})")
+        bounds = [0.0] + cuts + [route.length]
         segs = []
-        for k in range(1, n + 1):
-            f = k / n
-            g = request.goal if k == n else Pose2D(sx + f * (gx - sx), sy + f * (gy - sy), heading)
-            segs.append(replace(request, goal=g, duration=float(seg_dur),
-                                use_goal_heading=request.use_goal_heading if k == n else False,
-                                seed=None if request.seed is None else request.seed + k))
+        for k in range(n):
+            a, b = bounds[k], bounds[k + 1]
+            last = k == n - 1
+            piece = route.piece(a, b)
+            ramps = (k == 0, last)
+            dur = (b - a) / pace + 0.5 * RAMP_SECONDS * sum(ramps)
+            dur = min(s.max_duration, math.ceil(dur * FPS) / FPS)
+            goal = request.goal if last else Pose2D(*map(float, route.at(b)), float(route.heading_at(b)))
+            segs.append((replace(request, goal=goal, duration=float(dur), use_goal_heading=True if not last
+                                 else request.use_goal_heading,
+                                 seed=None if request.seed is None else request.seed + k + 1),
+                         piece, ramps))
         return segs
 
     def _plan_segments(self, segs, sdf, progress, should_cancel, t0) -> MotionResult:
         parts = []
-        start = segs[0].start
-        for k, seg in enumerate(segs):
+        start = segs[0][0].start
+        for k, (seg, route, ramps) in enumerate(segs):
             seg = replace(seg, start=start)
             sub_prog = None if progress is None else (lambda f, k=k: progress((k + f) / len(segs)))
-            r = self._plan_one(seg, sdf, sub_prog, should_cancel, time.perf_counter())
+            r = self._plan_one(seg, sdf, sub_prog, should_cancel, time.perf_counter(), route, ramps)
             if not r.ok:
                 r.message = f"segment {k + 1}/{len(segs)}: {r.message}"
                 return r
             parts.append(r)
             start = Pose2D(float(r.root[-1, 0]), float(r.root[-1, 1]), float(r.root[-1, 2]))
-        out = MotionResult(Status.OK, f"planned in {len(parts)} segments", text=segs[0].text)
-        out.joints = np.concatenate([p.joints for p in parts])
-        out.root = np.concatenate([p.root for p in parts])
-        out.features = np.concatenate([p.features for p in parts])
+        if len(parts) == 1:
+            return parts[0]
+        out = MotionResult(Status.OK, f"planned in {len(parts)} segments along the route", text=segs[0][0].text)
+        # each segment starts on the previous one's last frame: drop that duplicate frame
+        out.joints = np.concatenate([p.joints[1 if k else 0:] for k, p in enumerate(parts)])
+        out.root = np.concatenate([p.root[1 if k else 0:] for k, p in enumerate(parts)])
+        out.features = np.concatenate([p.features[1 if k else 0:] for k, p in enumerate(parts)])
         for p in parts:
             for key, v in p.timings.items():
                 out.timings[key] = out.timings.get(key, 0.0) + v
@@ -417,35 +453,41 @@ class Planner:
             terms.append((s.heading_weight, HeadingGoal(head_yaw, head_frames)))
         return WeightedSum(terms) if terms else None
 
-    def _route(self, kf_frames, kf_xz, T: int, sdf, start) -> torch.Tensor:
-        """The point-to-point trajectory (Sec. 5.2) through the start and the keyframes, (T, 2) canonical.
+    @staticmethod
+    def _goal_heading_r(request, head_frames, head_yaw, T) -> Optional[float]:
+        """The model's heading value r for the goal yaw (canonical), or None without a goal heading."""
+        from .motion.representation import yaw_to_heading
 
-        Without a map it is the straight line. With a map each leg follows the shortest collision-free
-        route on the inflated SDF (``SignedDistanceField.shortest_path``), walked at constant speed
-        between the keyframe times: an improvement over the paper, whose straight line would be
-        imputed straight through obstacles while t >= tau. An unreachable keyframe is NO_VALID_PLAN.
+        if request.goal is None or not request.use_goal_heading or not head_frames or head_frames[-1] != T - 1:
+            return None
+        return float(yaw_to_heading(np.float64(head_yaw[-1])))
+
+    def _reference(self, kf_frames, kf_xz, T: int, start, route: Optional[Route], ramps) -> torch.Tensor:
+        """The point-to-point trajectory (Sec. 5.2) imputed while t >= tau, (T, 2) canonical.
+
+        Without a route it is the straight line through the start and the keyframes. With one (the
+        global route on the map, :mod:`gmd_ros.route`) each leg follows the route between its keyframe
+        times; a leg that starts (ends) the whole plan speeds up (slows down) over ``RAMP_SECONDS / 2``
+        so that the walk starts and ends without a jump in speed.
         """
         line = point_to_point(kf_frames, kf_xz, T)
-        if sdf is None or not hasattr(sdf, "shortest_path"):
+        if route is None or len(route.anchors) != len(kf_frames) + 1:
             return line
-        anchors = np.concatenate([[[start.x, start.y]], frames.canonical_to_map(kf_xz.double().numpy(), start)])
-        prev = 0
+        arc = route.arclength[list(route.anchors)]
+        ramp = int(round(0.5 * RAMP_SECONDS * FPS))
+        prev, n = 0, len(kf_frames)
         for k, f in enumerate(kf_frames):
-            poly = sdf.shortest_path(anchors[k], anchors[k + 1])
-            if poly is None:
-                raise PlanningError(Status.NO_VALID_PLAN,
-                                    f"no collision-free route on the map from ({anchors[k][0]:.2f}, {anchors[k][1]:.2f}) "
-                                    f"to ({anchors[k + 1][0]:.2f}, {anchors[k + 1][1]:.2f})")
-            poly = frames.map_to_canonical(poly, start)
-            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
-            if f > prev and arc[-1] > 0:
-                s = (np.arange(prev, f + 1) - prev) / (f - prev) * arc[-1]
-                seg = np.stack([np.interp(s, arc, poly[:, 0]), np.interp(s, arc, poly[:, 1])], -1)
-                line[prev:f + 1] = torch.as_tensor(seg, dtype=line.dtype)
+            if f > prev:
+                u = ramp_profile(f - prev + 1, ramps[0] and k == 0, ramps[1] and k == n - 1, ramp)
+                pts = frames.map_to_canonical(route.at(arc[k] + u * (arc[k + 1] - arc[k])), start)
+                if k == 0:  # the route's first point is the start up to a few cm (segments): fade it out
+                    pts = pts - pts[:1] * (1.0 - u)[:, None]
+                line[prev:f + 1] = torch.as_tensor(pts, dtype=line.dtype)
             prev = f
         return line
 
-    def _imputation(self, kf_frames, kf_xz, B, T, with_p2p: bool, tau: int, min_t: int, sdf=None, start=None):
+    def _imputation(self, kf_frames, kf_xz, B, T, with_p2p: bool, tau: int, min_t: int, start=None,
+                    route: Optional[Route] = None, ramps=(True, True), head_goal: Optional[float] = None):
         """Keyframes (+ the start) for t >= min_t, the p2p line (routed around obstacles on a map)
         for t >= tau (Sec. 5.2)."""
         s = self.settings
@@ -461,7 +503,16 @@ class Planner:
         heading = torch.zeros(B, T)
         line = None
         if with_p2p and kf_frames:
-            line = self._route(kf_frames, kf_xz, T, sdf, start)[None].expand(B, T, 2)
+            line = self._reference(kf_frames, kf_xz, T, start, route, ramps)[None].expand(B, T, 2)
+            # the first and last frames follow the reference like keyframes: the walk speeds up and
+            # slows down with it (or, at a segment join, keeps its pace) instead of jumping
+            r = min(int(round(0.5 * RAMP_SECONDS * FPS)), T // 4)
+            for sl in (slice(0, r), slice(T - r, T)):
+                kxz[:, sl] = line[:, sl]
+                kmask[:, sl] = True
+            if ramps[1] and head_goal is not None:
+                heading[:, T - r:] = head_goal
+                hmask[:, T - r:] = True
         full = torch.ones(B, T, dtype=torch.bool)
 
         def at(t: int):
@@ -477,7 +528,8 @@ class Planner:
             return None
         return model.encode_text([text]).to(self.device).expand(B, -1)
 
-    def _plan_one(self, request: MotionRequest, sdf, progress, should_cancel, t0) -> MotionResult:
+    def _plan_one(self, request: MotionRequest, sdf, progress, should_cancel, t0,
+                  route: Optional[Route] = None, ramps=(True, True)) -> MotionResult:
         s = self.settings
         T = request.num_frames
         B = int(request.num_candidates)
@@ -503,7 +555,8 @@ class Planner:
             gs1 = GuidanceSettings(scale=s.guidance_scale_stage1, max_step=s.max_guidance_step,
                                    dense=s.dense_guidance, min_t=s.guidance_min_t,
                                    impute_min_t=0, cfg=s.cfg_scale)
-            imp1 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t, sdf, start)
+            imp1 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t, start,
+                                   route, ramps, self._goal_heading_r(request, head_frames, head_yaw, T))
             goal_fn1 = None if goal1 is None else (lambda h, xz: goal1(xz, h))
             text1 = self._text(self.traj_model, request.text, B)
             z_model = guided_sample(self.traj_space, self.chain1, (B, self.traj_space.C, T), text1, goal_fn1,
@@ -533,10 +586,17 @@ class Planner:
             imp2 = lambda t: imp_z  # noqa: E731  (Eq. 6 at every step)
         else:  # single stage: keyframes imputed straight into the motion model (ablation)
             goal2 = self._goal_terms(kf_frames, kf_xz, head_frames, head_yaw, sdf, start)
-            imp2 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t, sdf, start)
+            imp2 = self._imputation(kf_frames, kf_xz, B, T, s.p2p_imputation, s.tau, s.impute_min_t, start,
+                                   route, ramps, self._goal_heading_r(request, head_frames, head_yaw, T))
         gs2 = GuidanceSettings(scale=s.guidance_scale_stage2, max_step=s.max_guidance_step,
                                dense=s.dense_guidance, min_t=s.guidance_min_t, impute_min_t=0, cfg=s.cfg_scale)
-        goal_fn2 = None if goal2 is None else (lambda h, xz: goal2(xz, h))
+        if goal2 is not None and sdf is not None and s.body_obstacle_weight:
+            goal2 = WeightedSum(list(goal2.items) + [(s.body_obstacle_weight,
+                                                      BodyObstacleGoal(sdf, start, s.body_safe_distance))])
+        goal_fn2 = None
+        if goal2 is not None:
+            goal_fn2 = lambda h, xz, joints=None: goal2(xz, h, joints)  # noqa: E731
+            goal_fn2.wants_joints = goal2.needs_joints
         text2 = self._text(self.motion_model, request.text, B)
         x = guided_sample(self.motion_space, self.chain2, (B, self.motion_space.C, T), text2, goal_fn2,
                           gs2, imp2, "x0", g, should_cancel, prog(n1), self.device)
@@ -558,47 +618,83 @@ class Planner:
                 kf_err = torch.zeros(B)
             if kf_err_raw is None:
                 kf_err_raw = kf_err
-            if sdf is not None:
-                clearance = sdf(frames.canonical_to_map(xz, start)).min(-1).values
-            else:
-                clearance = torch.full((B,), float("inf"))
-            collides = clearance <= s.collision_margin
+            clearance, body_clear = self._clearances(feats, xz, sdf, start)
+            collides = (clearance <= s.collision_margin) | (body_clear <= 0.0)
             misses = torch.maximum(kf_err, kf_err_raw) > s.goal_tolerance  # no snap by more than that
             valid = ~(collides | misses)
             rank = total + 1e6 * (~valid).float() + 1e3 * collides.float()
-            best = int(torch.argmin(rank))
+            order = [int(b) for b in torch.argsort(rank)]
         timings["select"] = time.perf_counter() - tc
 
-        from .motion.representation import features_to_joints, heading_to_yaw
-
-        f_best = feats[best].cpu().numpy().astype(np.float32)
-        joints_c = features_to_joints(f_best, absolute=True)
-        from .motion.metrics import foot_contact_shares, foot_skating_ratio
-        skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
-        if s.foot_cleanup:
-            from .motion.cleanup import clean_motion
-            tf = time.perf_counter()
-            joints_c = clean_motion(joints_c, method=s.foot_cleanup_method)
-            timings["cleanup"] = time.perf_counter() - tf
-        skate = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
-        support = float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0
-        joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), start).astype(np.float32)
-        xy = frames.canonical_to_map(xz[best].cpu().numpy().astype(np.float64), start)
-        yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(heading[best].cpu().numpy()), np.float64), start)
-        root = np.concatenate([xy, np.asarray(yaw).reshape(-1, 1)], -1).astype(np.float32)
+        # the delivered joints (after the clean-up) are checked too; the first that passes is the plan
+        for best in order:
+            out = self._deliver(feats[best], xz[best], heading[best], start, sdf, T, timings)
+            delivered_hit = out["body_clear"] is not None and out["body_clear"] <= 0.0
+            if bool(valid[best]) and not delivered_hit:
+                break
+        else:
+            best = order[0]
+            out = self._deliver(feats[best], xz[best], heading[best], start, sdf, T, timings)
         costs = {k: float(v[best]) for k, v in terms.items()}
         costs.update(total=float(total[best]), goal_error=float(kf_err[best]),
                      goal_error_sampled=float(kf_err_raw[best]),
-                     min_clearance=float(clearance[best]),
+                     min_clearance=float(clearance[best]), min_body_clearance=float(body_clear[best]),
                      valid_candidates=float(valid.sum()), colliding_candidates=float(collides.sum()),
-                     foot_skating_raw=skate_raw, foot_skating=skate, foot_support=support)
+                     foot_skating_raw=out["skate_raw"], foot_skating=out["skate"], foot_support=out["support"])
         timings["total"] = time.perf_counter() - t0
-        if not bool(valid[best]):
-            why = "collides with an obstacle" if bool(collides[best]) else \
-                f"misses the goal by {float(max(kf_err[best], kf_err_raw[best])):.2f} m (> {s.goal_tolerance} m)"
-            status, msg = Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}"
-        else:
-            status, msg = Status.OK, f"planned {T} frames, best of {B} (goal error {float(kf_err[best]):.3f} m)"
-        return MotionResult(status, msg, joints=joints, root=root, features=f_best, timings=timings,
-                            costs=costs, text=request.text)
+        delivered_hit = out["body_clear"] is not None and out["body_clear"] <= 0.0
+        if not bool(valid[best]) or delivered_hit:
+            if bool(collides[best]) or delivered_hit:
+                why = "collides with an obstacle" if clearance[best] <= s.collision_margin else \
+                    f"has a joint in an occupied cell ({float(min(body_clear[best], out['body_clear'] or 0)):.2f} m)"
+            else:
+                why = f"misses the goal by {float(max(kf_err[best], kf_err_raw[best])):.2f} m (> {s.goal_tolerance} m)"
+            # a failed plan carries no trajectory: nothing a client could execute by mistake
+            return MotionResult(Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}",
+                                timings=timings, costs=costs, text=request.text)
+        msg = f"planned {T} frames, best of {B} (goal error {float(kf_err[best]):.3f} m)"
+        return MotionResult(Status.OK, msg, joints=out["joints"], root=out["root"], features=out["features"],
+                            timings=timings, costs=costs, text=request.text)
+
+    @staticmethod
+    def _clearances(feats, xz, sdf, start):
+        """Per candidate: the root's least inflated clearance, and the least raw clearance of any
+        joint's horizontal position (occupied cells are <= 0), both in metres."""
+        from .motion.representation import features_to_joints
+
+        B = xz.shape[0]
+        if sdf is None:
+            inf = torch.full((B,), float("inf"))
+            return inf, inf
+        root = sdf(frames.canonical_to_map(xz, start)).min(-1).values
+        joints = features_to_joints(feats, absolute=True)  # (B, T, 22, 3) canonical, y up
+        ground = joints[..., [0, 2]].reshape(B, -1, 2)
+        body = (sdf(frames.canonical_to_map(ground, start)) + float(getattr(sdf, "inflation", 0.0))).min(-1).values
+        return root, body
+
+    def _deliver(self, feats, xz, heading, start, sdf, T, timings) -> dict:
+        """One candidate as the user receives it: joints after the foot clean-up, in the map frame."""
+        from .motion.cleanup import clean_motion
+        from .motion.metrics import foot_contact_shares, foot_skating_ratio
+        from .motion.representation import features_to_joints, heading_to_yaw
+
+        s = self.settings
+        f = feats.cpu().numpy().astype(np.float32)
+        joints_c = features_to_joints(f, absolute=True)
+        skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
+        if s.foot_cleanup:
+            tf = time.perf_counter()
+            joints_c = clean_motion(joints_c, method=s.foot_cleanup_method)
+            timings["cleanup"] = timings.get("cleanup", 0.0) + time.perf_counter() - tf
+        joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), start).astype(np.float32)
+        xy = frames.canonical_to_map(xz.cpu().numpy().astype(np.float64), start)
+        yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(heading.cpu().numpy()), np.float64), start)
+        body_clear = None
+        if sdf is not None and hasattr(sdf, "query_np"):
+            body_clear = float(sdf.query_np(joints[..., :2].reshape(-1, 2).astype(np.float64)).min() + sdf.inflation)
+        return dict(joints=joints, features=f,
+                    root=np.concatenate([xy, np.asarray(yaw).reshape(-1, 1)], -1).astype(np.float32),
+                    skate_raw=skate_raw, skate=float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0,
+                    support=float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0,
+                    body_clear=body_clear)
 

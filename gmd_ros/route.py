@@ -22,7 +22,7 @@ import numpy as np
 from . import frames
 from .types import PlanningError, Status
 
-__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph"]
+__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_profile"]
 
 # Walking and running paces (m/s) of the procedural data's speed categories (data/synth.py SPEEDS).
 PACES = (("run", 3.0), ("sprint", 3.0), ("jog", 2.4), ("hurr", 1.8), ("fast", 1.8), ("quick", 1.8),
@@ -44,7 +44,7 @@ def pace_for_text(text: str) -> float:
 class RouteGraph:
     """The whole map's free cells as a weighted 8-connected graph (built once per SDF)."""
 
-    def __init__(self, sdf, cost_weight: float = 3.0, cost_decay: float = 0.3):
+    def __init__(self, sdf, cost_weight: float = 10.0, cost_decay: float = 0.15):
         from scipy.sparse import coo_matrix
 
         v = sdf.values
@@ -149,6 +149,13 @@ class Route:
         d = self.at(s + span) - self.at(s - span)
         return np.arctan2(d[..., 1], d[..., 0])
 
+    def piece(self, a: float, b: float) -> "Route":
+        """The part of the route between arc lengths a and b, as a one-leg route."""
+        arc = self.arclength
+        inner = self.points[(arc > a) & (arc < b)]
+        pts = np.concatenate([self.at([a]), inner, self.at([b])])
+        return Route(pts, (0, len(pts) - 1))
+
     def cut_points(self, max_len: float, sdf=None, window: float = 0.3) -> list[float]:
         """Arc lengths at which to cut the route into pieces of at most ``max_len`` metres.
 
@@ -166,7 +173,7 @@ class Route:
             lo = max(prev + (1 - window) * piece, k * piece - window * piece)
             hi = min(prev + max_len, k * piece + window * piece, L - 0.5 * piece)
             cand = np.linspace(lo, max(lo, hi), 25)
-            turn = np.abs(frames_wrap(self.heading_at(cand + 1.0, 0.5) - self.heading_at(cand - 1.0, 0.5)))
+            turn = np.abs(frames.wrap_angle(self.heading_at(cand + 1.0, 0.5) - self.heading_at(cand - 1.0, 0.5)))
             score = turn.copy()
             if sdf is not None:
                 clear = np.asarray(sdf.query_np(self.at(cand)), np.float64)
@@ -176,8 +183,24 @@ class Route:
         return cuts
 
 
-def frames_wrap(a):
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.ndarray:
+    """Fractions of a leg covered at ``n`` evenly spaced frames (0 at the first, 1 at the last).
+
+    The speed is constant, except that it rises linearly from 0 over ``ramp_frames`` frames at the
+    start (``ramp_in``) and falls linearly to 0 over as many at the end (``ramp_out``).
+    """
+    if n < 2:
+        return np.zeros(max(n, 0))
+    r = min(ramp_frames, (n - 1) // 3)
+    v = np.ones(n - 1)
+    if r > 0:
+        ramp = (np.arange(r) + 0.5) / r
+        if ramp_in:
+            v[:r] = np.minimum(v[:r], ramp)
+        if ramp_out:
+            v[-r:] = np.minimum(v[-r:], ramp[::-1])
+    u = np.concatenate([[0.0], np.cumsum(v)])
+    return u / u[-1]
 
 
 def _name(k: int, n: int, has_goal: bool) -> str:

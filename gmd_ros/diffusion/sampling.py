@@ -280,6 +280,9 @@ def guided_sample(space: ModelSpace, chain, shape, text_emb: Optional[torch.Tens
 
     def goal_of_x0(x0):
         h, xz = space.root(x0)
+        if getattr(goal, "wants_joints", False):
+            from ..motion.representation import features_to_joints
+            return goal(h, xz, features_to_joints(space.features(x0), absolute=True))
         return goal(h, xz)
 
     for k, i in enumerate(chain.indices):
