@@ -36,19 +36,23 @@ planner:
     heading_weight: 1.0
     trajectory_weight: 1.0
     safe_distance: 0.1      # c of Eq. 13 (metres beyond the inflated obstacles)
-  selection:                # candidate validity
+    body_obstacle_weight: 5.0  # stage 2: Eq. 13 on every joint's horizontal position
+    body_safe_distance: 0.1    # metres each joint keeps from the occupied cells themselves
+  selection:                # candidate validity: root clear of the inflated obstacles, every joint out of
+                            # the occupied cells (also after the clean-up), keyframes within goal_tolerance
     goal_tolerance: 0.5
     collision_margin: 0.0
   limits:
     max_duration: 9.8
     min_frames: 8
     max_candidates: 32
-    max_speed: 1.6          # m/s, bare goals (walking pace); farther goals extend the duration, then go in segments
+    max_speed: 1.6          # m/s, bare goals without a route (the route's pace comes from the text, gmd_ros.route)
     max_keyframe_speed: 4.0 # m/s, timed keyframes are honoured up to running pace, else retimed
     long_goals: extend      # extend | segments | reject
     max_segments: 5
   post:
     trajectory_smoothing: 1.5  # Gaussian sigma (frames) on the stage-1 root path, ends kept; 0 = off
+    retime: true               # with a route: the stage-1 path walked at the route's pace (no speed bursts)
     keyframe_snap: true        # timed keyframes/goal made exact by a smooth correction; costs.goal_error_sampled keeps the sampler's miss
     keyframe_snap_sigma: 6.0   # frames over which that correction fades
     foot_cleanup: true         # ground the motion, then fix the feet (gmd_ros.motion.cleanup); costs: foot_skating_raw vs foot_skating, foot_support

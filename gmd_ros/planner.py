@@ -16,7 +16,7 @@ import torch
 
 from .diffusion.sampling import Canceled
 from .models.loading import load_models
-from .planning.long_goals import Reach, merge_segments, split_request
+from .planning.long_goals import PlanPiece, Reach, merge_segments, split_request
 from .planning.problem import PlanProblem, check_on_map
 from .planning.select import select, to_result
 from .planning.settings import PlannerSettings, load_settings
@@ -87,7 +87,7 @@ class Planner:
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
-            parts = split_request(request, self.settings.limits, self.reach)
+            parts = split_request(request, self.settings.limits, self.reach, sdf)
             if len(parts) > 1:
                 return self._plan_segments(parts, sdf, progress, should_cancel, t0)
             return self._plan_one(parts[0], sdf, progress, should_cancel, t0)
@@ -101,19 +101,19 @@ class Planner:
             return MotionResult(Status.MODEL_ERROR, f"{type(e).__name__}: {e}", text=request.text,
                                 timings={"total": time.perf_counter() - t0})
 
-    def _plan_segments(self, segs, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
+    def _plan_segments(self, pieces, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
         parts = []
-        start = segs[0].start
-        for k, seg in enumerate(segs):
-            seg = replace(seg, start=start)
-            sub_prog = None if progress is None else (lambda f, k=k: progress((k + f) / len(segs)))
-            r = self._plan_one(seg, sdf, sub_prog, should_cancel, time.perf_counter())
+        start = pieces[0].request.start
+        for k, piece in enumerate(pieces):
+            piece = replace(piece, request=replace(piece.request, start=start))
+            sub_prog = None if progress is None else (lambda f, k=k: progress((k + f) / len(pieces)))
+            r = self._plan_one(piece, sdf, sub_prog, should_cancel, time.perf_counter())
             if not r.ok:
-                r.message = f"segment {k + 1}/{len(segs)}: {r.message}"
+                r.message = f"segment {k + 1}/{len(pieces)}: {r.message}"
                 return r
             parts.append(r)
             start = Pose2D(float(r.root[-1, 0]), float(r.root[-1, 1]), float(r.root[-1, 2]))
-        out = merge_segments(parts, segs[0].text)
+        out = merge_segments(parts, pieces[0].request.text)
         out.timings["total"] = time.perf_counter() - t0
         return out
 
@@ -127,11 +127,28 @@ class Planner:
                 raise Canceled("planning canceled")
         return callback
 
-    def _plan_one(self, request: MotionRequest, sdf, progress: Progress, should_cancel: ShouldCancel,
+    def _plan_one(self, piece: PlanPiece, sdf, progress: Progress, should_cancel: ShouldCancel,
                   t0: float) -> MotionResult:
-        """Algorithm 1 on one request: trajectory stage, motion stage, best of N, the result."""
+        """One plan; when every candidate collides, one repair: a new batch whose trajectory follows
+        the route's reference at every denoising step (imputed down to t = 0 instead of tau)."""
+        problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps)
+        result = self._algorithm1(problem, sdf, progress, should_cancel, t0)
+        if result.status == Status.NO_VALID_PLAN and problem.route is not None and sdf is not None \
+                and self.settings.ablation.p2p_imputation and self.settings.imputation.tau > 0:
+            seed = None if piece.request.seed is None else piece.request.seed + 7919
+            retry = PlanProblem.from_request(replace(piece.request, seed=seed), piece.route, piece.ramps)
+            retry.follow_route = True
+            repaired = self._algorithm1(retry, sdf, progress, should_cancel, t0)
+            repaired.timings["first_try"] = result.timings.get("total", 0.0)
+            if repaired.ok:
+                repaired.message += " (repaired: the trajectory follows the route)"
+            return repaired
+        return result
+
+    def _algorithm1(self, problem: PlanProblem, sdf, progress: Progress, should_cancel: ShouldCancel,
+                    t0: float) -> MotionResult:
+        """Algorithm 1 on one problem: trajectory stage, motion stage, best of N, the result."""
         s = self.settings
-        problem = PlanProblem.from_request(request)
         n1 = s.stage1.steps if s.ablation.two_stage else 0
         n_total = n1 + s.stage2.steps
         timings: dict[str, float] = {}
@@ -147,4 +164,4 @@ class Planner:
         best = select(problem, self.motion_stage.space, x, sdf, s,
                       trajectory.keyframe_error if trajectory is not None else None)
         timings["select"] = time.perf_counter() - tc
-        return to_result(problem, best, s, timings, t0)
+        return to_result(problem, best, s, timings, t0, sdf)

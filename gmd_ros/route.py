@@ -22,13 +22,14 @@ import numpy as np
 from . import frames
 from .types import PlanningError, Status
 
-__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_profile"]
+__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_profile", "retime", "RAMP_SECONDS"]
 
 # Walking and running paces (m/s) of the procedural data's speed categories (data/synth.py SPEEDS).
 PACES = (("run", 3.0), ("sprint", 3.0), ("jog", 2.4), ("hurr", 1.8), ("fast", 1.8), ("quick", 1.8),
          ("brisk", 1.7), ("slow", 0.8), ("stroll", 0.8), ("leisure", 0.8), ("relax", 0.8),
          ("backward", 0.7), ("sideways", 0.5), ("sidestep", 0.5))
 WALK_PACE = 1.3
+RAMP_SECONDS = 0.6  # what a walk needs beyond length / pace to speed up at its start and slow down at its end
 
 
 def pace_for_text(text: str) -> float:
@@ -201,6 +202,29 @@ def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.
             v[-r:] = np.minimum(v[-r:], ramp[::-1])
     u = np.concatenate([[0.0], np.cumsum(v)])
     return u / u[-1]
+
+
+def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6):
+    """Walk a sampled path ``(B, T, 2)`` (torch) at the pace of :func:`ramp_profile`, keeping its shape.
+
+    Between consecutive ``anchors`` (frame indices, 0 and T - 1 included; e.g. the keyframes) each
+    frame is moved along the path's own polyline to the arc length the profile gives it, so the
+    anchors stay where and when they are, the speed is constant within a leg, and the whole walk
+    speeds up at its start (``ramps[0]``) and slows down at its end (``ramps[1]``).
+    """
+    import torch
+
+    p = path.detach().cpu().double().numpy()
+    out = p.copy()
+    a = sorted(set(int(f) for f in anchors) | {0, p.shape[1] - 1})
+    for k, (f0, f1) in enumerate(zip(a[:-1], a[1:])):
+        u = ramp_profile(f1 - f0 + 1, ramps[0] and k == 0, ramps[1] and k == len(a) - 2, ramp_frames)
+        for b in range(p.shape[0]):
+            leg = p[b, f0:f1 + 1]
+            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(leg, axis=0), axis=1))])
+            s = u * arc[-1]
+            out[b, f0:f1 + 1] = np.stack([np.interp(s, arc, leg[:, 0]), np.interp(s, arc, leg[:, 1])], -1)
+    return torch.as_tensor(out, dtype=path.dtype, device=path.device)
 
 
 def _name(k: int, n: int, has_goal: bool) -> str:

@@ -333,7 +333,8 @@ def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optiona
                   generator: Optional[torch.Generator] = None) -> torch.Tensor:
     """Run one stage of Algorithm 1 from ``x_T`` down a respaced chain; returns x_0 in model space.
 
-    ``goal(xz (B,T,2), heading (B,T)) -> (B,)`` costs (canonical metres), guided per ``guidance``
+    ``goal(xz (B,T,2), heading (B,T)) -> (B,)`` costs (canonical metres; a goal with
+    ``needs_joints`` also gets ``joints`` (B,T,22,3) canonical), guided per ``guidance``
     while the original t >= ``guidance.min_t``; ``imputer`` the imputation strategy (None: none);
     ``callback(k, n)`` runs before step k of n and once after the last (k = n), e.g. to report
     progress or to raise :class:`Canceled`; ``generator`` draws the step noise.
@@ -346,6 +347,9 @@ def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optiona
     n = len(chain)
 
     def goal_of_x0(x0):
+        if getattr(goal, "needs_joints", False):  # e.g. obstacles on every joint: decode x0 to joints
+            from ..motion.representation import features_to_joints
+            return goal(*space.root(x0), joints=features_to_joints(space.features(x0), absolute=True))
         return goal(*space.root(x0))
 
     for k, i in enumerate(chain.indices):

@@ -1,10 +1,12 @@
-"""Long goals: a human walks at most ~``max_speed`` m/s (a bare goal) and runs at most
-~``max_keyframe_speed`` m/s (timed keyframes, which are the caller's schedule).  When the
-straight-line distance through the keyframes/goal needs more time than ``duration`` gives at that
-pace, the duration is extended (up to ``max_duration``); when even that is not enough, or the goal
-lies beyond the model's reach, a bare goal is planned in segments: straight-line waypoints at the
-reachable distance, each segment starting at the previous one's final pose, results concatenated
-(``features`` are then per segment, each in its own canonical frame).
+"""Route first: how long a plan takes, and how a long goal is cut into plans.
+
+Every request with a goal or keyframes gets its route before any sampling
+(:func:`gmd_ros.route.plan_route` on the map, else the straight polyline).  The route decides the
+duration: its length at the pace the text asks for (:func:`gmd_ros.route.pace_for_text`) plus the time
+to speed up and slow down, or the keyframes' own schedule up to running pace.  A request whose duration
+is long enough is kept; a shorter one is extended (up to ``max_duration``); a route longer than one plan
+(the duration limit or the model's reach) is cut where it is straight and open, and each piece is a plan
+that starts where the previous one ends, keeping its pace at the join.
 
 The reach: the model that places the root clamps x0 to ``clip_x0`` normalised units (+-6 as
 published), so on each canonical ground axis it can put the root within the data mean +- that many
@@ -12,17 +14,18 @@ root stds (less 10 %)."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
 from .. import frames
 from ..diffusion.sampling import ModelSpace
-from ..types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
+from ..route import RAMP_SECONDS, Route, pace_for_text, plan_route
+from ..types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 from .settings import LimitSettings
 
-__all__ = ["Reach", "split_request", "merge_segments"]
+__all__ = ["Reach", "PlanPiece", "request_route", "split_request", "merge_segments"]
 
 
 class Reach:
@@ -43,17 +46,34 @@ class Reach:
         """Whether every point (map frame) lies within the bounds on each axis of the start's
         canonical frame (the data mean lies ahead, so the model reaches farther forward than
         backwards; :meth:`radius` is what holds in every direction)."""
-        if self.bounds is None or not pts:
+        if self.bounds is None or len(pts) == 0:
             return True
         xz = frames.map_to_canonical(np.asarray(pts, dtype=np.float64), start)
         return all(bool(np.all(np.abs(xz[:, i] - mu) <= w)) for i, (mu, w) in enumerate(self.bounds))
 
 
-def _path_length(request: MotionRequest) -> float:
+@dataclass(frozen=True)
+class PlanPiece:
+    """One plan of a request: the (maybe retimed) request, its route (None without goal or
+    keyframes) and whether the walk speeds up at its start and slows down at its end (``ramps``;
+    False where a piece meets the next one)."""
+
+    request: MotionRequest
+    route: Optional[Route] = None
+    ramps: tuple = (True, True)
+
+
+def request_route(request: MotionRequest, sdf=None) -> Optional[Route]:
+    """The route through the start, the keyframes and the goal: on the map when there is one
+    (NO_VALID_PLAN naming the point no route reaches), else the straight polyline."""
     pts = [(request.start.x, request.start.y)] + [(k.x, k.y) for k in request.keyframes]
     if request.goal is not None:
         pts.append((request.goal.x, request.goal.y))
-    return float(sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:])))
+    if len(pts) == 1:
+        return None
+    if sdf is not None and hasattr(sdf, "values"):
+        return plan_route(sdf, pts, has_goal=request.goal is not None)
+    return Route(np.asarray(pts, np.float64), tuple(range(len(pts))))
 
 
 def _extended(request: MotionRequest, need: float, limits: LimitSettings) -> MotionRequest:
@@ -63,61 +83,70 @@ def _extended(request: MotionRequest, need: float, limits: LimitSettings) -> Mot
     return replace(request, duration=float(need), keyframes=tuple(replace(k, t=k.t * scale) for k in request.keyframes))
 
 
-def _segments(request: MotionRequest, dist: float, radius: float, limits: LimitSettings) -> list:
-    """Equal segments along the straight line start -> goal."""
-    seg_len = min(limits.max_speed * limits.max_duration * 0.9, radius)
-    n = int(math.ceil(dist / seg_len))
+def _segments(request: MotionRequest, route: Route, sdf, pace: float, radius: float, limits: LimitSettings) -> list:
+    """Plans of at most one window each along the route, cut where it is straight and open; an
+    inner cut is a goal facing along the route, reached at the walk's pace."""
+    seg_len = min(pace * (limits.max_duration - RAMP_SECONDS) * 0.9, radius)
+    cuts = route.cut_points(seg_len, sdf if hasattr(sdf, "query_np") else None)
+    n = len(cuts) + 1
     if n > limits.max_segments:
-        raise PlanningError(Status.INVALID_REQUEST,
-                            f"goal {dist:.1f} m away needs {n} segments (limit {limits.max_segments})")
-    sx, sy, gx, gy = request.start.x, request.start.y, request.goal.x, request.goal.y
-    heading = math.atan2(gy - sy, gx - sx)
-    seg_dur = min(limits.max_duration, max(request.duration / n, math.ceil(dist / n / limits.max_speed * 2) / 2))
-    segs = []
-    for k in range(1, n + 1):
-        f = k / n
-        g = request.goal if k == n else Pose2D(sx + f * (gx - sx), sy + f * (gy - sy), heading)
-        segs.append(replace(request, goal=g, duration=float(seg_dur),
-                            use_goal_heading=request.use_goal_heading if k == n else False,
-                            seed=None if request.seed is None else request.seed + k))
-    return segs
+        raise PlanningError(Status.INVALID_REQUEST, f"the route to the goal is {route.length:.1f} m long and "
+                                                    f"needs {n} segments (limit {limits.max_segments})")
+    bounds = [0.0] + cuts + [route.length]
+    pieces = []
+    for k in range(n):
+        a, b = bounds[k], bounds[k + 1]
+        last = k == n - 1
+        ramps = (k == 0, last)
+        dur = min(limits.max_duration, math.ceil(((b - a) / pace + 0.5 * RAMP_SECONDS * sum(ramps)) * FPS) / FPS)
+        goal = request.goal if last else Pose2D(*map(float, route.at(b)), float(route.heading_at(b)))
+        seg = replace(request, goal=goal, duration=float(dur),
+                      use_goal_heading=request.use_goal_heading if last else True,
+                      seed=None if request.seed is None else request.seed + k + 1)
+        pieces.append(PlanPiece(seg, route.piece(a, b), ramps))
+    return pieces
 
 
-def split_request(request: MotionRequest, limits: LimitSettings, reach: Optional[Reach] = None) -> list:
-    """The requests to plan one after the other: ``[request]`` when it fits, ``[retimed request]``
-    when a longer duration makes it fit, else segments (a bare goal only)."""
-    dist = _path_length(request)
-    pts = [(k.x, k.y) for k in request.keyframes] + \
-        ([(request.goal.x, request.goal.y)] if request.goal is not None else [])
-    far = max([math.dist((request.start.x, request.start.y), p) for p in pts], default=0.0)
-    if not (math.isfinite(dist) and math.isfinite(far)):  # e.g. start -1e308, goal +1e308
+def split_request(request: MotionRequest, limits: LimitSettings, reach: Optional[Reach] = None,
+                  sdf=None) -> list:
+    """The plans to make one after the other (:class:`PlanPiece`): the request when its duration
+    suffices for its route, else the request with a longer duration, else pieces of the route (a
+    bare goal only)."""
+    route = request_route(request, sdf)
+    if route is None:
+        return [PlanPiece(request)]
+    dist = route.length
+    if not math.isfinite(dist):  # e.g. start -1e308, goal +1e308
         raise PlanningError(Status.INVALID_REQUEST, "the goal/keyframes are too far from the start "
                                                     "(the distance overflows)")
     radius = reach.radius() if reach is not None else float("inf")
-    in_reach = far <= radius or reach is None or reach.contains(request.start, pts)
-    cap = limits.max_keyframe_speed if request.keyframes else limits.max_speed
-    need = dist / cap
-    if (need <= request.duration and in_reach) or request.goal is None and not request.keyframes:
-        return [request]
+    in_reach = reach is None or reach.contains(request.start, route.points[::4])
+    if request.keyframes:  # timed keyframes are the caller's schedule, honoured up to running pace
+        pace, need = limits.max_keyframe_speed, dist / limits.max_keyframe_speed
+    else:
+        pace = min(pace_for_text(request.text), limits.max_keyframe_speed)
+        need = dist / pace + RAMP_SECONDS
+    if need <= request.duration + 1e-9 and in_reach:
+        return [PlanPiece(request, route)]
     if limits.long_goals == "reject":
         raise PlanningError(Status.INVALID_REQUEST,
-                            f"goal needs {need:.1f} s at {cap} m/s (duration {request.duration} s) "
-                            f"or is beyond the model's reach {radius:.1f} m")
+                            f"the route ({dist:.1f} m) needs {need:.1f} s at {pace:.1f} m/s "
+                            f"(duration {request.duration} s) or leaves the model's reach {radius:.1f} m")
     if in_reach and need <= limits.max_duration and limits.long_goals == "extend":
-        return [_extended(request, need, limits)]
+        return [PlanPiece(_extended(request, need, limits), route)]
     if request.keyframes:
         raise PlanningError(Status.INVALID_REQUEST,
                             "keyframes too far for one plan (duration limit or model reach); "
                             "send them as separate requests")
-    return _segments(request, dist, radius, limits)
+    return _segments(request, route, sdf, pace, radius, limits)
 
 
 def merge_segments(parts: list, text: str) -> MotionResult:
-    """Concatenated segment results; timings add up, costs take the worst segment's value
+    """Concatenated segment results (the frame two pieces share appears once); timings add up, costs take the worst segment's value
     (the least clearance), the goal error is the last segment's."""
-    out = MotionResult(Status.OK, f"planned in {len(parts)} segments", text=text)
-    for name in ("joints", "root", "rotations", "features"):
-        setattr(out, name, np.concatenate([getattr(p, name) for p in parts]))
+    out = MotionResult(Status.OK, f"planned in {len(parts)} segments along the route", text=text)
+    for name in ("joints", "root", "rotations", "features"):  # each piece starts on its predecessor's last frame
+        setattr(out, name, np.concatenate([getattr(p, name)[1 if k else 0:] for k, p in enumerate(parts)]))
     for p in parts:
         for key, v in p.timings.items():
             out.timings[key] = out.timings.get(key, 0.0) + v

@@ -1,7 +1,8 @@
 """A request made ready for Algorithm 1, once: frames, keyframes in both frames, heading targets,
-the noise generator, and the goal terms and p2p route built from them."""
+the noise generator, its route, and the goal terms and p2p reference built from them."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -9,8 +10,10 @@ import numpy as np
 import torch
 
 from .. import frames
-from ..goals import HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
-from ..types import MotionRequest, PlanningError, Pose2D, Status
+from ..goals import BodyObstacleGoal, HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
+from ..motion.representation import yaw_to_heading
+from ..route import RAMP_SECONDS, Route, ramp_profile
+from ..types import FPS, MotionRequest, PlanningError, Pose2D, Status
 from .settings import GoalSettings
 
 __all__ = ["PlanProblem", "check_on_map"]
@@ -33,9 +36,13 @@ class PlanProblem:
     head_frames: list
     head_yaw: list
     generator: torch.Generator
+    route: Optional[Route] = None
+    ramps: tuple = (True, True)
+    follow_route: bool = False  # impute the reference at every step (the repair of a colliding batch)
 
     @classmethod
-    def from_request(cls, request: MotionRequest) -> "PlanProblem":
+    def from_request(cls, request: MotionRequest, route: Optional[Route] = None,
+                     ramps: tuple = (True, True)) -> "PlanProblem":
         start, T = request.start, request.num_frames
         kf_frames, kf_xy, head_frames, head_yaw = [], [], [], []
         for kf in request.keyframes:
@@ -58,12 +65,14 @@ class PlanProblem:
         xy = frames.canonical_to_map(xz.double().numpy(), start)  # the targets as the sampler sees them
         g = torch.Generator()
         g.manual_seed(int(request.seed) if request.seed is not None else int(torch.seed() % (2 ** 63)))
-        return cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g)
+        return cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g,
+                   route, tuple(ramps))
 
     def goal(self, weights: GoalSettings, sdf=None, keyframes: bool = True,
-             trajectory: Optional[torch.Tensor] = None) -> Optional[WeightedSum]:
-        """The weighted goal ``G(xz, heading)``: the stage-1 ``trajectory`` (stage 2), the keyframes
-        (Eq. 12, unless ``keyframes=False``), the obstacles (Eq. 13) and the headings; None if empty."""
+             trajectory: Optional[torch.Tensor] = None, body: bool = False) -> Optional[WeightedSum]:
+        """The weighted goal ``G(xz, heading[, joints])``: the stage-1 ``trajectory`` (stage 2), the
+        keyframes (Eq. 12, unless ``keyframes=False``), the obstacles (Eq. 13; with ``body`` on every
+        joint too) and the headings; None if empty."""
         w = weights
         terms = []
         if trajectory is not None and w.trajectory_weight:
@@ -72,6 +81,8 @@ class PlanProblem:
             terms.append((w.keyframe_weight, KeyframeGoal(self.kf_frames, self.kf_xz)))
         if sdf is not None and w.obstacle_weight:
             terms.append((w.obstacle_weight, ObstacleGoal(sdf, self.start, w.safe_distance)))
+        if body and sdf is not None and w.body_obstacle_weight:
+            terms.append((w.body_obstacle_weight, BodyObstacleGoal(sdf, self.start, w.body_safe_distance)))
         if self.head_frames and w.heading_weight:
             terms.append((w.heading_weight, HeadingGoal(self.head_yaw, self.head_frames)))
         return WeightedSum(terms) if terms else None
@@ -82,32 +93,47 @@ class PlanProblem:
             return torch.zeros(xz.shape[0])
         return KeyframeGoal(self.kf_frames, self.kf_xz).per_keyframe(xz).max(-1).values
 
-    def route(self, sdf=None) -> torch.Tensor:
+    @property
+    def ramp_frames(self) -> int:
+        """Frames over which the walk speeds up at the start and slows down at the end."""
+        return min(int(round(0.5 * RAMP_SECONDS * FPS)), self.T // 4)
+
+    def reference(self) -> torch.Tensor:
         """The point-to-point trajectory (Sec. 5.2) through the start and the keyframes, (T, 2) canonical.
 
-        Without a map it is the straight line. With a map each leg follows the shortest collision-free
-        route on the inflated SDF (``SignedDistanceField.shortest_path``), walked at constant speed
-        between the keyframe times. An unreachable keyframe is NO_VALID_PLAN.
+        Without a route it is the straight line. With one (the global route, :mod:`gmd_ros.route`)
+        each leg follows the route between its keyframe times; where the whole walk starts (ends)
+        it speeds up (slows down) over :attr:`ramp_frames`, elsewhere it keeps a constant pace.
         """
         line = point_to_point(self.kf_frames, self.kf_xz, self.T)
-        if sdf is None or not hasattr(sdf, "shortest_path"):
+        route = self.route
+        if route is None or len(route.anchors) != len(self.kf_frames) + 1:
             return line
-        anchors = np.concatenate([[[self.start.x, self.start.y]], self.kf_xy])
-        prev = 0
+        arc = route.arclength[list(route.anchors)]
+        prev, n = 0, len(self.kf_frames)
         for k, f in enumerate(self.kf_frames):
-            poly = sdf.shortest_path(anchors[k], anchors[k + 1])
-            if poly is None:
-                raise PlanningError(Status.NO_VALID_PLAN,
-                                    f"no collision-free route on the map from ({anchors[k][0]:.2f}, {anchors[k][1]:.2f}) "
-                                    f"to ({anchors[k + 1][0]:.2f}, {anchors[k + 1][1]:.2f})")
-            poly = frames.map_to_canonical(poly, self.start)
-            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
-            if f > prev and arc[-1] > 0:
-                s = (np.arange(prev, f + 1) - prev) / (f - prev) * arc[-1]
-                seg = np.stack([np.interp(s, arc, poly[:, 0]), np.interp(s, arc, poly[:, 1])], -1)
-                line[prev:f + 1] = torch.as_tensor(seg, dtype=line.dtype)
+            if f > prev:
+                u = ramp_profile(f - prev + 1, self.ramps[0] and k == 0, self.ramps[1] and k == n - 1,
+                                 self.ramp_frames)
+                pts = frames.map_to_canonical(route.at(arc[k] + u * (arc[k + 1] - arc[k])), self.start)
+                if k == 0:  # a piece's route starts at the cut, the plan where the last one ended: fade out
+                    pts = pts - pts[:1] * (1.0 - u)[:, None]
+                line[prev:f + 1] = torch.as_tensor(pts, dtype=line.dtype)
             prev = f
         return line
+
+    def goal_heading(self, near) -> Optional[torch.Tensor]:
+        """The model's heading value r (B,) for the goal yaw, or None without a goal heading.
+
+        r and r + pi face the same way (yaw = -2 r): the one nearest to ``near`` (B,) is taken, so
+        that an imputed goal heading continues the candidate's own turning instead of a spin.
+        """
+        if self.request.goal is None or not self.request.use_goal_heading or not self.head_frames \
+                or self.head_frames[-1] != self.T - 1:
+            return None
+        r = float(yaw_to_heading(np.float64(self.head_yaw[-1])))
+        near = torch.as_tensor(near, dtype=torch.float32)
+        return r + math.pi * torch.round((near - r) / math.pi)
 
 
 def _check_point(sdf, p, outside: Status, occupied: Status, what: str) -> None:

@@ -18,7 +18,7 @@ from ..types import MotionResult, PlanningError, Status
 from .problem import PlanProblem
 from .settings import PlannerSettings, PostSettings
 
-__all__ = ["Selection", "select", "to_result", "global_rotations"]
+__all__ = ["Selection", "select", "clearances", "to_result", "global_rotations"]
 
 
 @dataclass
@@ -34,16 +34,19 @@ class Selection:
     keyframe_error: torch.Tensor
     keyframe_error_sampled: torch.Tensor
     clearance: torch.Tensor
+    body_clearance: torch.Tensor
     collides: torch.Tensor
     valid: torch.Tensor
+    order: list                 # candidates best first (valid ones by goal cost, then invalid ones)
 
 
 @torch.no_grad()
 def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settings: PlannerSettings,
            keyframe_error_sampled: Optional[torch.Tensor] = None) -> Selection:
     """A candidate is valid when every root point clears the inflated obstacles by more than the
-    collision margin and it meets its keyframes (before and after the snap) within the goal
-    tolerance; the best valid one by goal cost wins (else the best invalid, colliding ones last)."""
+    collision margin, no joint's horizontal position lies in an occupied cell, and it meets its
+    keyframes (before and after the snap) within the goal tolerance; valid ones rank by goal cost
+    (then invalid ones, colliding ones last)."""
     sel = settings.selection
     feats = space.features(x)  # (B, T, 263)
     xz, heading = space.root(x)
@@ -55,16 +58,28 @@ def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settin
     total = goal(xz, heading) if goal is not None else torch.zeros(B)
     kf_err = problem.keyframe_error(xz)
     kf_err_sampled = kf_err if keyframe_error_sampled is None else keyframe_error_sampled
-    if sdf is not None:
-        clearance = sdf(frames.canonical_to_map(xz, problem.start)).min(-1).values
-    else:
-        clearance = torch.full((B,), float("inf"))
-    collides = clearance <= sel.collision_margin
+    clearance, body = clearances(features_to_joints(feats, absolute=True), xz, sdf, problem.start)
+    collides = (clearance <= sel.collision_margin) | (body <= 0.0)
     misses = torch.maximum(kf_err, kf_err_sampled) > sel.goal_tolerance  # no snap by more than that
     valid = ~(collides | misses)
     rank = total + 1e6 * (~valid).float() + 1e3 * collides.float()
-    return Selection(int(torch.argmin(rank)), feats, xz, heading, terms, total, kf_err, kf_err_sampled,
-                     clearance, collides, valid)
+    order = [int(b) for b in torch.argsort(rank, stable=True)]
+    return Selection(order[0], feats, xz, heading, terms, total, kf_err, kf_err_sampled,
+                     clearance, body, collides, valid, order)
+
+
+def clearances(joints: torch.Tensor, xz: torch.Tensor, sdf, start) -> tuple:
+    """Per candidate: the root's least inflated clearance, and the least distance of any joint's
+    horizontal position to an occupied cell (the inflated SDF plus its inflation; <= 0 inside one).
+    ``joints`` (B, T, 22, 3) and ``xz`` (B, T, 2) canonical; inf without a map."""
+    B = xz.shape[0]
+    if sdf is None:
+        inf = torch.full((B,), float("inf"))
+        return inf, inf
+    root = sdf(frames.canonical_to_map(xz, start)).min(-1).values
+    ground = frames.canonical_to_map(joints[..., [0, 2]].reshape(B, -1, 2), start)
+    body = (sdf(ground) + float(getattr(sdf, "inflation", 0.0))).min(-1).values
+    return root, body
 
 
 def global_rotations(joints_map: np.ndarray) -> np.ndarray:
@@ -99,27 +114,51 @@ def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings
     return joints, rotations, costs
 
 
+def _delivered_clearance(joints_map: np.ndarray, sdf) -> float:
+    """The least distance (m) of a delivered joint's horizontal position to an occupied cell."""
+    if sdf is None or len(joints_map) == 0:
+        return float("inf")
+    pts = torch.as_tensor(joints_map[..., :2].reshape(-1, 2), dtype=torch.float32)
+    with torch.no_grad():
+        return float(sdf(pts).min()) + float(getattr(sdf, "inflation", 0.0))
+
+
 def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, timings: dict,
-              t0: float) -> MotionResult:
-    """The chosen candidate as a map-frame MotionResult (status OK, or NO_VALID_PLAN saying why)."""
-    b, start = sel.best, problem.start
-    f_best = sel.features[b].cpu().numpy().astype(np.float32)
-    joints, rotations, foot = _post_process(f_best, problem, settings.post, timings)
-    xy = frames.canonical_to_map(sel.xz[b].cpu().numpy().astype(np.float64), start)
-    yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(sel.heading[b].cpu().numpy()), np.float64), start)
-    root = np.concatenate([xy, np.asarray(yaw).reshape(-1, 1)], -1).astype(np.float32)
+              t0: float, sdf=None) -> MotionResult:
+    """The best candidate whose delivered joints (after the clean-up) also clear the obstacles, as a
+    map-frame MotionResult; NO_VALID_PLAN saying why when there is none.  A failed result carries
+    no trajectory (empty joints, root and features): nothing a client could execute by mistake."""
+    start, B, T = problem.start, problem.B, problem.T
+    delivered = None
+    for b in sel.order:
+        if not bool(sel.valid[b]):
+            break
+        f = sel.features[b].cpu().numpy().astype(np.float32)
+        joints, rotations, foot = _post_process(f, problem, settings.post, timings)
+        if _delivered_clearance(joints, sdf) > 0.0:
+            delivered = (b, f, joints, rotations, foot)
+            break
+    b = delivered[0] if delivered is not None else sel.best
     kf_err, kf_sampled = float(sel.keyframe_error[b]), float(sel.keyframe_error_sampled[b])
     costs = {k: float(v[b]) for k, v in sel.terms.items()}
     costs.update(total=float(sel.total[b]), goal_error=kf_err, goal_error_sampled=kf_sampled,
-                 min_clearance=float(sel.clearance[b]), valid_candidates=float(sel.valid.sum()),
-                 colliding_candidates=float(sel.collides.sum()), **foot)
+                 min_clearance=float(sel.clearance[b]), min_body_clearance=float(sel.body_clearance[b]),
+                 valid_candidates=float(sel.valid.sum()), colliding_candidates=float(sel.collides.sum()))
     timings["total"] = time.perf_counter() - t0
-    B, T = problem.B, problem.T
-    if not bool(sel.valid[b]):
-        why = "collides with an obstacle" if bool(sel.collides[b]) else \
-            f"misses the goal by {max(kf_err, kf_sampled):.2f} m (> {settings.selection.goal_tolerance} m)"
-        status, msg = Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}"
-    else:
-        status, msg = Status.OK, f"planned {T} frames, best of {B} (goal error {kf_err:.3f} m)"
-    return MotionResult(status, msg, joints=joints, root=root, rotations=rotations, features=f_best,
+    if delivered is None:
+        if not bool(sel.valid[b]) and not bool(sel.collides[b]):
+            why = f"misses the goal by {max(kf_err, kf_sampled):.2f} m (> {settings.selection.goal_tolerance} m)"
+        elif float(sel.clearance[b]) <= settings.selection.collision_margin:
+            why = f"collides with an obstacle (root clearance {float(sel.clearance[b]):.2f} m)"
+        else:
+            why = "has a joint in an occupied cell"
+        return MotionResult(Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}",
+                            timings=timings, costs=costs, text=problem.request.text)
+    _, f_best, joints, rotations, foot = delivered
+    costs.update(foot)
+    xy = frames.canonical_to_map(sel.xz[b].cpu().numpy().astype(np.float64), start)
+    yaw = frames.yaw_canonical_to_map(np.asarray(heading_to_yaw(sel.heading[b].cpu().numpy()), np.float64), start)
+    root = np.concatenate([xy, np.asarray(yaw).reshape(-1, 1)], -1).astype(np.float32)
+    msg = f"planned {T} frames, best of {B} (goal error {kf_err:.3f} m)"
+    return MotionResult(Status.OK, msg, joints=joints, root=root, rotations=rotations, features=f_best,
                         timings=timings, costs=costs, text=problem.request.text)

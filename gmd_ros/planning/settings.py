@@ -56,13 +56,17 @@ class ImputationSettings:
 @dataclass
 class GoalSettings:
     """Weights of the goal terms (Eq. 11-13 + heading); ``safe_distance`` is c of Eq. 13 (metres
-    beyond the inflated obstacles)."""
+    beyond the inflated obstacles).  ``body_obstacle_weight``/``body_safe_distance``: stage 2's Eq. 13
+    on every joint's horizontal position, which keeps ``body_safe_distance`` metres from the
+    occupied cells themselves (not the inflated ones)."""
 
     keyframe_weight: float = 1.0
     obstacle_weight: float = 5.0
     heading_weight: float = 1.0
     trajectory_weight: float = 1.0
     safe_distance: float = 0.1
+    body_obstacle_weight: float = 5.0
+    body_safe_distance: float = 0.1
 
 
 @dataclass
@@ -91,9 +95,11 @@ class LimitSettings:
 @dataclass
 class PostSettings:
     """Post-processing of the sampled motion (``gmd_ros.motion.cleanup``): stage-1 path smoothing
-    (Gaussian sigma in frames, 0 = off) and keyframe snap; foot clean-up of the chosen joints."""
+    (Gaussian sigma in frames, 0 = off), ``retime`` (with a route: the stage-1 path walked at the
+    route's pace, ``gmd_ros.route.retime``) and keyframe snap; foot clean-up of the chosen joints."""
 
     trajectory_smoothing: float = 1.5
+    retime: bool = True
     keyframe_snap: bool = True
     keyframe_snap_sigma: float = 6.0
     foot_cleanup: bool = True

@@ -16,6 +16,7 @@ import torch
 
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
+from ..route import retime
 from .problem import PlanProblem
 from .settings import PlannerSettings, StageSettings
 
@@ -33,6 +34,15 @@ class Trajectory:
     xz: torch.Tensor
     heading: torch.Tensor
     keyframe_error: Optional[torch.Tensor]
+
+
+def _travel_heading(path: torch.Tensor) -> torch.Tensor:
+    """(B,) the model's heading value r of the direction from a path's first to its last point."""
+    from ..motion.representation import yaw_to_heading
+
+    d = path[:, -1] - path[:, 0]
+    # canonical (x, z) -> local ROS yaw: x_ros = z, y_ros = x
+    return yaw_to_heading(torch.atan2(d[:, 0], d[:, 1]))
 
 
 class _Stage:
@@ -68,9 +78,19 @@ class _Stage:
         heading = torch.zeros(B, T)
         line = None
         if self.settings.ablation.p2p_imputation and problem.kf_frames:
-            route = problem.route(sdf)[None].expand(B, T, 2)
-            line = Imputation(route, torch.ones(B, T, dtype=torch.bool), heading, hmask)
-        return kind(self.space, Imputation(kxz, kmask, heading, hmask), line, imp.tau, imp.min_t)
+            ref = problem.reference()[None].expand(B, T, 2)
+            if problem.route is not None:
+                # the first and last frames follow the reference like keyframes: the walk speeds up
+                # and slows down with it (or keeps its pace into the next piece) instead of jumping
+                r = problem.ramp_frames
+                for sl in (slice(0, r), slice(T - r, T)):
+                    kxz[:, sl], kmask[:, sl] = ref[:, sl], True
+                goal_r = problem.goal_heading(_travel_heading(ref[:, T - r - 1:]))
+                if goal_r is not None:
+                    heading[:, T - r:], hmask[:, T - r:] = goal_r[:, None], True
+            line = Imputation(ref, torch.ones(B, T, dtype=torch.bool), heading, hmask)
+        tau = 0 if problem.follow_route else imp.tau
+        return kind(self.space, Imputation(kxz, kmask, heading, hmask), line, tau, imp.min_t)
 
 
 class TrajectoryStage(_Stage):
@@ -85,6 +105,8 @@ class TrajectoryStage(_Stage):
         xz, heading = self.space.root(z_model)
         post = self.settings.post
         xz = smooth_path(xz.detach(), post.trajectory_smoothing, keep=problem.kf_frames)
+        if post.retime and problem.route is not None:  # the path's shape, the route's pace
+            xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames)
         err = None
         if problem.kf_frames:  # what the sampler itself reached, before the keyframes are made exact
             err = problem.keyframe_error(xz)
@@ -106,7 +128,7 @@ class MotionStage(_Stage):
         if trajectory is None:
             goal = problem.goal(self.settings.goals, sdf)
             return self._sample(problem, goal, self.keyframe_imputer(problem, sdf, X0Imputer), callback)
-        goal = problem.goal(self.settings.goals, sdf, keyframes=False, trajectory=trajectory.xz)
+        goal = problem.goal(self.settings.goals, sdf, keyframes=False, trajectory=trajectory.xz, body=True)
         target = self._trajectory_target(problem, trajectory)
         return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback)  # every step
 
@@ -123,4 +145,8 @@ class MotionStage(_Stage):
             hval = h1 - h1[:, :1] if imp.start else h1
         if imp.start:
             hmask[:, 0] = True
+        goal_r = problem.goal_heading(trajectory.heading[:, -1])
+        if goal_r is not None and problem.route is not None:  # the walk ends facing the goal heading
+            r = problem.ramp_frames
+            hval[:, T - r:], hmask[:, T - r:] = goal_r[:, None], True
         return Imputation(trajectory.xz, torch.ones(B, T, dtype=torch.bool), hval, hmask)
