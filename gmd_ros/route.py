@@ -175,7 +175,7 @@ class Route:
             hi = min(prev + max_len, k * piece + window * piece, L - 0.5 * piece)
             cand = np.linspace(lo, max(lo, hi), 25)
             turn = np.abs(frames.wrap_angle(self.heading_at(cand + 1.0, 0.5) - self.heading_at(cand - 1.0, 0.5)))
-            score = turn.copy()
+            score = turn + 0.01 * np.abs(cand - k * piece) / piece  # ties: nearest the even split
             if sdf is not None:
                 clear = np.asarray(sdf.query_np(self.at(cand)), np.float64)
                 score -= 0.5 * np.clip(clear, 0.0, 1.0)

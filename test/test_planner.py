@@ -72,8 +72,10 @@ def test_keyframes_and_obstacles(planner, sdf):
     assert r.status in (Status.OK, Status.NO_VALID_PLAN), r.message
     assert "obstacle" in r.costs and "min_clearance" in r.costs
     f = Keyframe(1.0, 0.5, 1.0).frame()
-    assert np.linalg.norm(r.root[f, :2] - [0.5, 1.0]) < 0.2
-    if r.status == Status.OK:
+    if r.status == Status.NO_VALID_PLAN:  # a failed plan carries no trajectory
+        assert r.root.shape[0] == 0 and r.joints.shape[0] == 0 and r.features.shape[0] == 0
+    else:
+        assert np.linalg.norm(r.root[f, :2] - [0.5, 1.0]) < 0.2
         xy = torch.tensor(r.root[:, :2])
         assert float(sdf(xy).min()) > 0  # hard collision check: never inside the inflated obstacle
 
@@ -147,7 +149,7 @@ def test_ablation_switches(models):
     r = single.plan(req)
     # (keyframes are imputed only for t >= 20, so a random model may drift off: NO_VALID_PLAN)
     assert r.status in (Status.OK, Status.NO_VALID_PLAN) and "stage1" not in r.timings
-    assert r.joints.shape == (30, 22, 3) and "stage2" in r.timings
+    assert r.joints.shape == ((30, 22, 3) if r.ok else (0, 22, 3)) and "stage2" in r.timings
     for kw in (dict(stage1__guidance__dense=False, stage2__guidance__dense=False), dict(ablation__p2p_imputation=False),
                dict(imputation__tau=1000)):
         assert Planner(traj, motion, fast(**kw)).plan(req).joints.shape == (30, 22, 3)
@@ -162,7 +164,8 @@ def test_stage1_post_processes_are_applied(models):
     lowers frame-to-frame jitter; impute_heading hands the stage-1 heading to the motion model."""
     kfs = (Keyframe(t=0.5, x=0.6, y=0.2), Keyframe(t=1.2, x=1.2, y=-0.3))
     req = MotionRequest(keyframes=kfs, duration=1.5, seed=3)
-    base = dict(post__trajectory_smoothing=0.0, post__keyframe_snap=False, imputation__heading=False)
+    base = dict(post__trajectory_smoothing=0.0, post__keyframe_snap=False, post__retime=False,
+                imputation__heading=False)
     raw = Planner(*models, fast(**base)).plan(req)
     snapped = Planner(*models, fast(**dict(base, post__keyframe_snap=True))).plan(req)
     assert raw.ok and snapped.ok, (raw.message, snapped.message)
@@ -259,18 +262,28 @@ def test_result_carries_global_rotations_in_the_map_frame(planner):
 
 
 def test_split_request_keeps_extends_or_segments():
+    """The route decides: kept when the duration suffices at a walk (1.3 m/s plus the ramps),
+    extended when not, cut into pieces along the route beyond one window."""
     from gmd_ros.planning.long_goals import split_request
     from gmd_ros.planning.settings import LimitSettings
 
     lim = LimitSettings()
     near = MotionRequest(goal=Pose2D(2.0, 0.0, 0.0), duration=3.0, seed=1)
-    assert split_request(near, lim) == [near]
-    far = MotionRequest(goal=Pose2D(8.0, 0.0, 0.0), duration=3.0, seed=1)  # 5 s at 1.6 m/s
+    (p,) = split_request(near, lim)
+    assert p.request == near and p.route.length == pytest.approx(2.0) and p.ramps == (True, True)
+    far = MotionRequest(goal=Pose2D(8.0, 0.0, 0.0), duration=3.0, seed=1)  # 8 / 1.3 + 0.6 = 6.75 s
     (ext,) = split_request(far, lim)
-    assert ext.duration == 5.0 and ext.goal == far.goal
+    assert ext.request.duration == 7.0 and ext.request.goal == far.goal
+    run = replace(far, text="a person runs forward")  # 8 / 3.0 + 0.6 = 3.27 s
+    assert split_request(run, lim)[0].request.duration == 3.5
     very_far = MotionRequest(goal=Pose2D(30.0, 0.0, 0.0), duration=3.0, seed=1)
     segs = split_request(very_far, lim)
-    assert len(segs) == 3 and segs[-1].goal == very_far.goal and [s.seed for s in segs] == [2, 3, 4]
-    assert all(not s.use_goal_heading for s in segs[:-1]) and segs[0].goal.x == pytest.approx(10.0)
+    assert len(segs) == 3 and segs[-1].request.goal == very_far.goal
+    assert [s.request.seed for s in segs] == [2, 3, 4]
+    assert [s.ramps for s in segs] == [(True, False), (False, False), (False, True)]
+    # inner goals lie on the route, facing along it, and each piece starts where the last one ends
+    assert segs[0].request.goal.x == pytest.approx(10.0, abs=0.1) and segs[0].request.goal.yaw == pytest.approx(0.0)
+    assert all(s.request.use_goal_heading for s in segs)
+    assert np.allclose(segs[1].route.points[0], segs[0].route.points[-1])
     with pytest.raises(PlanningError, match="reach"):
         split_request(far, replace(lim, long_goals="reject"))

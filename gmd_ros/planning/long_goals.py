@@ -120,7 +120,7 @@ def split_request(request: MotionRequest, limits: LimitSettings, reach: Optional
         raise PlanningError(Status.INVALID_REQUEST, "the goal/keyframes are too far from the start "
                                                     "(the distance overflows)")
     radius = reach.radius() if reach is not None else float("inf")
-    in_reach = reach is None or reach.contains(request.start, route.points[::4])
+    in_reach = reach is None or reach.contains(request.start, route.at(np.append(np.arange(0.0, dist, 0.25), dist)))
     if request.keyframes:  # timed keyframes are the caller's schedule, honoured up to running pace
         pace, need = limits.max_keyframe_speed, dist / limits.max_keyframe_speed
     else:
