@@ -1,0 +1,138 @@
+"""Route-first planning (gmd_ros.route, planning.long_goals) and the raw-grid plan checks."""
+import math
+
+import numpy as np
+import pytest
+
+from gmd_ros import plan_checks
+from gmd_ros.maps import OccupancyGrid, SignedDistanceField
+from gmd_ros.planner import Planner, PlannerSettings
+from gmd_ros.planning.long_goals import split_request
+from gmd_ros.planning.settings import LimitSettings
+from gmd_ros.route import pace_for_text, plan_route, ramp_profile, retime
+from gmd_ros.types import MotionRequest, PlanningError, Pose2D, Status
+from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
+
+RES = 0.05
+
+
+def grid_from_boxes(w_m, h_m, boxes, res=RES) -> OccupancyGrid:
+    """A walled hall w x h metres (origin 0, 0) with occupied boxes (x0, y0, x1, y1)."""
+    a = np.zeros((int(h_m / res), int(w_m / res)), np.int8)
+    a[:2], a[-2:], a[:, :2], a[:, -2:] = 100, 100, 100, 100
+    for x0, y0, x1, y1 in boxes:
+        a[int(y0 / res):int(y1 / res), int(x0 / res):int(x1 / res)] = 100
+    return OccupancyGrid.from_array(a, res, Pose2D(0.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def rack():
+    """An 8 x 5 m hall with a rack from the left wall to x = 5.5 at y = 2.1 .. 2.9."""
+    return SignedDistanceField.from_grid(grid_from_boxes(8.0, 5.0, [(0.0, 2.1, 5.5, 2.9)]), inflation=0.25)
+
+
+@pytest.fixture(scope="module")
+def walled_room():
+    """A 10 x 6 m hall with a closed room (walls all round) in its right part."""
+    boxes = [(6.0, 0.0, 6.15, 6.0)]  # a wall from floor to ceiling: the right part has no door
+    return SignedDistanceField.from_grid(grid_from_boxes(10.0, 6.0, boxes), inflation=0.25)
+
+
+def test_pace_for_text():
+    assert pace_for_text("a person walks forward") == pytest.approx(1.3)
+    assert pace_for_text("a person runs quickly") == pytest.approx(3.0)
+    assert pace_for_text("someone walks slowly") == pytest.approx(0.8)
+    assert pace_for_text("") == pytest.approx(1.3)
+
+
+def test_ramp_profile_speeds_up_and_slows_down():
+    u = ramp_profile(41, True, True, 6)
+    v = np.diff(u)
+    assert u[0] == 0.0 and u[-1] == pytest.approx(1.0) and np.all(v > 0)
+    assert v[0] < 0.2 * v[20] and v[-1] < 0.2 * v[20]           # slow at both ends
+    assert np.allclose(v[8:32], v[20])                          # constant pace between
+    w = np.diff(ramp_profile(41, False, False, 6))
+    assert np.allclose(w, w[0])                                 # a join keeps its pace
+
+
+def test_route_goes_around_the_rack(rack):
+    a, b = (1.5, 1.2), (1.5, 3.8)  # 2.6 m apart in a straight line, through the rack
+    r = plan_route(rack, [a, b])
+    assert r.length > 2 * 4.0 + 1.6                             # round the far end at x = 5.5
+    assert np.allclose(r.points[0], a) and np.allclose(r.points[-1], b)
+    assert float(rack.query_np(r.points).min()) > 0.0           # the root fits all the way
+    assert r.points[:, 0].max() > 5.5
+
+
+def test_walled_off_goal_is_no_route_naming_the_goal(walled_room):
+    with pytest.raises(PlanningError) as e:
+        plan_route(walled_room, [(2.0, 3.0), (8.0, 3.0)])
+    assert e.value.status == Status.NO_VALID_PLAN
+    assert "the goal (8.00, 3.00)" in e.value.message and "not connected to the start" in e.value.message
+
+
+def test_goal_behind_a_rack_gets_the_route_duration(rack):
+    req = MotionRequest(start=Pose2D(1.5, 1.2, 0.0), goal=Pose2D(1.5, 3.8, 0.0), duration=6.0, seed=0)
+    (piece,) = split_request(req, LimitSettings(), sdf=rack)
+    need = piece.route.length / 1.3 + 0.6
+    assert piece.request.duration == pytest.approx(math.ceil(need * 2) / 2) and piece.request.duration > 6.0
+
+
+def test_retime_keeps_shape_and_anchors():
+    import torch
+
+    t = np.linspace(0, 1, 40) ** 2  # a path that accelerates
+    path = torch.tensor(np.stack([t * 4.0, np.sin(t * 3.0)], -1)[None], dtype=torch.float32)
+    out = retime(path, [39], ramps=(False, False))
+    assert torch.allclose(out[0, [0, -1]], path[0, [0, -1]])
+    step = torch.linalg.norm(torch.diff(out[0], dim=0), dim=-1)
+    assert float(step.max() - step.min()) < 0.02 * float(step.mean()) + 1e-3  # even pace
+
+
+@pytest.fixture(scope="module")
+def planner():
+    s = PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3})
+    return Planner(tiny_trajectory_model(), tiny_motion_model(), s)
+
+
+def test_long_goal_plans_in_continuous_segments(models_far):
+    req = MotionRequest(goal=Pose2D(25.0, 0.0, 0.0), duration=6.0, seed=3)
+    pieces = split_request(req, models_far.settings.limits, models_far.reach)
+    assert len(pieces) >= 3
+    r = models_far.plan(req)
+    assert r.ok, r.message
+    v = plan_checks.root_speeds(r.root)
+    assert np.abs(np.diff(v)).max() <= 0.5                     # no change of speed above 0.5 m/s per frame
+    assert np.linalg.norm(r.root[-1, :2] - [25.0, 0.0]) < 0.05
+    assert len(r.root) == sum(p.request.num_frames for p in pieces) - (len(pieces) - 1)
+
+
+@pytest.fixture(scope="module")
+def models_far(planner):
+    """The tiny models reach about 3.6 m: allow the segments a 25 m goal needs."""
+    return Planner(planner.trajectory_stage.model, planner.motion_stage.model,
+                   planner.settings.updated({"limits.max_segments": 10}))
+
+
+def test_walled_off_goal_plan_fails_without_a_trajectory(planner, walled_room):
+    r = planner.plan(MotionRequest(start=Pose2D(2.0, 3.0, 0.0), goal=Pose2D(8.0, 3.0, 0.0), seed=0),
+                     sdf=walled_room)
+    assert r.status == Status.NO_VALID_PLAN and "the goal (8.00, 3.00)" in r.message
+    assert r.root.shape[0] == 0 and r.joints.shape[0] == 0
+
+
+def test_plan_checks_known_answers():
+    g = grid_from_boxes(4.0, 4.0, [(2.0, 2.0, 2.5, 2.5)])
+    joints = np.zeros((3, 2, 3))
+    joints[:, :, :2] = [1.0, 1.0]
+    joints[1, 1, :2] = [2.2, 2.2]    # inside the box
+    joints[2, 1, :2] = [9.0, 9.0]    # outside the map
+    hits = plan_checks.body_collisions(joints, g)
+    assert hits.tolist() == [[False, False], [False, True], [False, True]]
+    clear = plan_checks.root_clearance(np.array([[1.0, 1.0], [2.25, 1.5]]), g)
+    assert clear[0] == pytest.approx(0.9, abs=0.03) and clear[1] == pytest.approx(0.5, abs=0.03)
+    xy = np.stack([np.arange(20) * 0.05, np.zeros(20)], -1)
+    assert plan_checks.speed_burst(xy) == pytest.approx(1.0)
+    xy[-1, 0] += 0.3                 # a 6 m/s jump in the last frame
+    assert plan_checks.speed_burst(xy) > 5.0
+    assert plan_checks.heading_error(3.1, -3.1) == pytest.approx(2 * math.pi - 6.2)
