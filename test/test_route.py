@@ -75,7 +75,7 @@ def test_goal_behind_a_rack_gets_the_route_duration(rack):
     req = MotionRequest(start=Pose2D(1.5, 1.2, 0.0), goal=Pose2D(1.5, 3.8, 0.0), duration=6.0, seed=0)
     (piece,) = split_request(req, LimitSettings(), sdf=rack)
     need = piece.route.length / 1.3 + 0.6
-    assert piece.request.duration == pytest.approx(math.ceil(need * 2) / 2) and piece.request.duration > 6.0
+    assert need > 6.0 and piece.request.duration == pytest.approx(min(9.8, math.ceil(need * 2) / 2))
 
 
 def test_retime_keeps_shape_and_anchors():
