@@ -107,11 +107,14 @@ class TrajectoryStage(_Stage):
         xz = smooth_path(xz.detach(), post.trajectory_smoothing, keep=problem.kf_frames)
         if post.retime and problem.route is not None:  # the path's shape, the route's pace
             xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames)
-        err = None
-        if problem.kf_frames:  # what the sampler itself reached, before the keyframes are made exact
-            err = problem.keyframe_error(xz)
-            if post.keyframe_snap:
-                xz = snap_to_keyframes(xz, problem.kf_frames, problem.kf_xz, post.keyframe_snap_sigma)
+        err = problem.keyframe_error(xz) if problem.kf_frames else None  # the sampler's own miss
+        frames_, targets = [], []
+        if self.settings.imputation.start:  # the plan starts exactly at the start pose
+            frames_, targets = [0], [torch.zeros(1, 2)]
+        if problem.kf_frames and post.keyframe_snap:
+            frames_, targets = frames_ + list(problem.kf_frames), targets + [problem.kf_xz]
+        if frames_:
+            xz = snap_to_keyframes(xz, frames_, torch.cat(targets), post.keyframe_snap_sigma, pin_start=False)
         return Trajectory(xz, heading.detach(), err)
 
 
