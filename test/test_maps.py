@@ -193,17 +193,17 @@ def test_large_map_sdf_matches_the_geometry():
     assert np.abs(d - truth).max() < 0.05 + 1e-6       # within one cell everywhere
 
 
-def test_shortest_path_goes_around_a_wall_and_reports_unreachable():
+def test_route_goes_around_a_wall_and_reports_unreachable():
     from gmd_ros.maps import OccupancyGrid, SignedDistanceField
-    from gmd_ros.types import Pose2D
+    from gmd_ros.route import plan_route
+    from gmd_ros.types import PlanningError, Pose2D
 
     a = np.zeros((60, 60), np.int8)  # 6 x 6 m at 0.1 m, origin (-3, -3)
     a[:, 29:31] = 100  # a wall along x = 0 ...
     a[50:, 29:31] = 0  # ... with a gap for y > 2
     grid = OccupancyGrid.from_array(a, 0.1, Pose2D(-3.0, -3.0, 0.0))
     sdf = SignedDistanceField.from_grid(grid, inflation=0.2)
-    path = sdf.shortest_path((-2.0, -2.0), (2.0, -2.0))
-    assert path is not None
+    path = plan_route(sdf, [(-2.0, -2.0), (2.0, -2.0)]).points
     assert np.allclose(path[0], [-2.0, -2.0]) and np.allclose(path[-1], [2.0, -2.0])
     assert sdf.query_np(path).min() > 0.0  # collision-free for the inflated body
     assert path[:, 1].max() > 2.0  # through the gap
@@ -211,4 +211,5 @@ def test_shortest_path_goes_around_a_wall_and_reports_unreachable():
     assert 2 * np.hypot(2.0, 4.2) < length < 1.3 * 2 * np.hypot(2.0, 4.2)  # near the shortest detour
     a[50:, 29:31] = 100  # close the gap
     closed = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.1, Pose2D(-3.0, -3.0, 0.0)), inflation=0.2)
-    assert closed.shortest_path((-2.0, -2.0), (2.0, -2.0)) is None
+    with pytest.raises(PlanningError, match="not connected to the start"):
+        plan_route(closed, [(-2.0, -2.0), (2.0, -2.0)])
