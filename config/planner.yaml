@@ -42,6 +42,7 @@ planner:
                             # the occupied cells (also after the clean-up), keyframes within goal_tolerance
     goal_tolerance: 0.5
     collision_margin: 0.0
+    whole_body: true        # false: only the root is checked (as published GMD)
   limits:
     max_duration: 9.8
     min_frames: 8

@@ -22,7 +22,9 @@ def tiny_planner(overrides=None):
     from gmd_ros.planner import Planner, PlannerSettings
     from tiny_models import tiny_motion_model, tiny_trajectory_model
 
-    settings = {"stage1.steps": 6, "stage2.steps": 4, "imputation.min_t": 0, "selection.goal_tolerance": 50.0}
+    # random tiny models put joints anywhere: the node's plumbing is tested with the root-only check
+    settings = {"stage1.steps": 6, "stage2.steps": 4, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
+                "selection.whole_body": False}
     settings.update(overrides or {})
     return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings().updated(settings))
 

@@ -59,6 +59,8 @@ def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settin
     kf_err = problem.keyframe_error(xz)
     kf_err_sampled = kf_err if keyframe_error_sampled is None else keyframe_error_sampled
     clearance, body = clearances(features_to_joints(feats, absolute=True), xz, sdf, problem.start)
+    if not sel.whole_body:
+        body = torch.full_like(body, float("inf"))
     collides = (clearance <= sel.collision_margin) | (body <= 0.0)
     misses = torch.maximum(kf_err, kf_err_sampled) > sel.goal_tolerance  # no snap by more than that
     valid = ~(collides | misses)
@@ -135,7 +137,7 @@ def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, t
             break
         f = sel.features[b].cpu().numpy().astype(np.float32)
         joints, rotations, foot = _post_process(f, problem, settings.post, timings)
-        if _delivered_clearance(joints, sdf) > 0.0:
+        if not settings.selection.whole_body or _delivered_clearance(joints, sdf) > 0.0:
             delivered = (b, f, joints, rotations, foot)
             break
     b = delivered[0] if delivered is not None else sel.best

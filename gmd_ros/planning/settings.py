@@ -76,6 +76,7 @@ class SelectionSettings:
 
     goal_tolerance: float = 0.5
     collision_margin: float = 0.0
+    whole_body: bool = True     # every joint out of the occupied cells too (False: the root only, as published)
 
 
 @dataclass
