@@ -36,7 +36,7 @@ planner:
     heading_weight: 1.0
     trajectory_weight: 1.0
     safe_distance: 0.1      # c of Eq. 13 (metres beyond the inflated obstacles)
-    body_obstacle_weight: 5.0  # stage 2: Eq. 13 on every joint's horizontal position
+    body_obstacle_weight: 30.0 # stage 2: Eq. 13 on every joint's horizontal position
     body_safe_distance: 0.1    # metres each joint keeps from the occupied cells themselves
   selection:                # candidate validity: root clear of the inflated obstacles, every joint out of
                             # the occupied cells (also after the clean-up), keyframes within goal_tolerance

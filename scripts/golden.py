@@ -97,6 +97,8 @@ def model_source(kind: str):
         from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
 
         def make(variant, settings):
+            # random tiny models put joints anywhere: on a map their plans are checked at the root only
+            settings = settings.updated({"selection.whole_body": False})
             return Planner(tiny_trajectory_model(0), tiny_motion_model(1, projection=variant != "noproj"), settings)
         return make
     if kind == "shipped":

@@ -25,8 +25,10 @@ TOP = os.path.dirname(HERE)
 
 # Cheap tiny-model planner settings: a plan of 0.4-1.5 s with 1-2 candidates takes ~10-30 ms on an
 # idle core (~80 ms on the 2 shared, busy cores these tests were sized on).
+# Random tiny models put joints anywhere: the node's plumbing is tested with the root-only check.
 FAST = {"stage1.steps": 2, "stage2.steps": 1, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
-        "stage1.guidance.dense": False, "stage2.guidance.dense": False, "stage1.cfg": 1.0, "stage2.cfg": 1.0}
+        "stage1.guidance.dense": False, "stage2.guidance.dense": False, "stage1.cfg": 1.0, "stage2.cfg": 1.0,
+        "selection.whole_body": False}
 CALLBACKS = ("_on_map", "_on_service", "_on_action", "_on_goal_pose", "_on_initial_pose", "_on_playback")
 
 

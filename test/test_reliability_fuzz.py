@@ -168,7 +168,7 @@ def test_pose_inside_an_obstacle(served, which, xy):
 def test_unreachable_goals(served, seed):
     # the pocket's centre is free but walled in: the router finds no collision-free way in
     res = ask(served, motion_request(goal=(-2.0, 2.0), duration=1.5, seed=seed, candidates=2))
-    expect(res, S().NO_VALID_PLAN, "no collision-free route on the map", "to (-2.00, 2.00)")
+    expect(res, S().NO_VALID_PLAN, "no route", "the goal (-2.00, 2.00) is in a region not connected to the start")
     # a spot in the pocket too narrow for the body
     res = ask(served, motion_request(goal=(-1.7, 2.0), seed=seed))
     expect(res, S().GOAL_OCCUPIED, "goal (-1.70, 2.00) is occupied")
@@ -209,7 +209,8 @@ def test_bad_durations(served, d):
 
 
 def test_zero_duration_and_empty_text_take_the_defaults(served):
-    res = ask(served, motion_request(duration=0.0, text=""))
+    # a goal near enough for the default 1.0 s at a stroll (the route would extend a longer one)
+    res = ask(served, motion_request(goal=(0.15, 0.0), duration=0.0, text=""))
     expect(res, S().OK)
     assert len(res.plan.path.poses) == 20  # default_duration 1.0 s at 20 Hz
     assert res.plan.text == "a person strolls"  # default_text

@@ -65,7 +65,7 @@ class GoalSettings:
     heading_weight: float = 1.0
     trajectory_weight: float = 1.0
     safe_distance: float = 0.1
-    body_obstacle_weight: float = 5.0
+    body_obstacle_weight: float = 30.0
     body_safe_distance: float = 0.1
 
 
