@@ -1,0 +1,261 @@
+"""Retarget a planned 22-joint motion onto a humanoid robot URDF (per-frame differential IK, mink).
+
+``retarget(joints, robot)`` takes the planner's ``(T, 22, 3)`` joints (map frame, z up, metres,
+floor at z = 0) and a robot config (:mod:`gmd_ros.robots.config`) and returns a
+:class:`JointTrajectory`: the robot's joint names, positions and velocities per frame and the
+floating-base path.
+
+Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
+
+- **Targets.**  The human motion is scaled (see ``config``): heights by ``scale.legs``, ground
+  positions by ``path_scale`` about the first pelvis position, the upper body about the pelvis by
+  ``scale.torso``, the arms about the shoulders by ``scale.arms``.  Each keypoint is a position
+  task on a robot point; the pelvis and chest also get orientation tasks (their frames come from
+  the hips / shoulders and the spine).
+- **Feet.**  Each foot is a full pose task on the foot link: yaw from the human ankle->toe
+  direction, pitch from its change against the foot's flat pitch (median over the stance frames:
+  the heel-off roll), and the robot's toe sole point on the human toe's scaled position, its
+  height measured from the human toe's stance height.  The foot is raised where its heel sole point
+  would go below the floor.  A toe that stands still in the plan (< 1 cm per frame, < 5 cm high)
+  is a stance: its target does not move, so the robot foot does not slide either.
+- **Limits.**  Joint position limits (``mink.ConfigurationLimit``) and velocity limits
+  (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's) are hard constraints of every QP;
+  ``steps_per_frame`` IK steps of ``1 / (fps * steps)`` seconds each keep the per-frame motion
+  within the velocity limits.  A small posture task (towards the zero pose) and damping keep the
+  redundant joints calm.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Union
+
+import mink
+import numpy as np
+
+from gmd_ros.motion.skeleton import JOINT_NAMES, NUM_JOINTS, check_array
+from gmd_ros.robots.config import RobotConfig, load_robot_config
+from gmd_ros.robots.model import RobotModel
+from gmd_ros.types import FPS
+
+J = {n: i for i, n in enumerate(JOINT_NAMES)}
+UPPER_BODY = ["spine1", "spine2", "spine3", "neck", "head", "left_collar", "right_collar",
+              "left_shoulder", "right_shoulder"]
+ARMS = {"left_elbow": "left_shoulder", "left_wrist": "left_shoulder",
+        "right_elbow": "right_shoulder", "right_wrist": "right_shoulder"}
+FEET = {"left": ("left_ankle", "left_foot"), "right": ("right_ankle", "right_foot")}
+STANCE_HEIGHT = 0.05  # m: a toe below this ...
+STANCE_STEP = 0.01  # m per frame: ... that moves less than this stands on the floor
+INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
+
+
+@dataclass
+class JointTrajectory:
+    """A robot's joint trajectory and base path, one row per frame (``fps``)."""
+
+    robot: str
+    joint_names: list[str]
+    fps: int
+    positions: np.ndarray  # (T, n) rad / m
+    velocities: np.ndarray  # (T, n) rad/s / m/s (central differences)
+    base_position: np.ndarray  # (T, 3) map frame
+    base_orientation: np.ndarray  # (T, 4) quaternion w, x, y, z (map frame)
+    lower: np.ndarray  # (n,) URDF limits
+    upper: np.ndarray
+    velocity_limit: np.ndarray
+    keypoint_names: list[str] = field(default_factory=list)
+    keypoint_targets: np.ndarray = None  # (T, K, 3) scaled human keypoints
+    keypoint_positions: np.ndarray = None  # (T, K, 3) where the robot put them
+    stance: np.ndarray = None  # (T, 2) bool: left, right toe stands in the plan
+    soles: np.ndarray = None  # (T, 2, 2, 3): [left, right] x [toe, heel] robot sole points
+    seconds: float = 0.0  # retargeting time
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(self.positions.shape[0]) / float(self.fps)
+
+
+# ----------------------------------------------------------------------------- targets
+
+
+def scale_motion(joints: np.ndarray, cfg: RobotConfig) -> np.ndarray:
+    """The human joints scaled to the robot (module doc); ``(T, 22, 3)`` map frame."""
+    out = joints.copy()
+    origin = joints[0, J["pelvis"], :2]
+    out[..., :2] = origin + cfg.path_scale * (joints[..., :2] - origin)
+    out[..., 2] = cfg.scale_legs * joints[..., 2]
+    pelvis, pelvis_s = joints[:, J["pelvis"]], out[:, J["pelvis"]]
+    for n in UPPER_BODY:
+        out[:, J[n]] = pelvis_s + cfg.scale_torso * (joints[:, J[n]] - pelvis)
+    for n, s in ARMS.items():
+        out[:, J[n]] = out[:, J[s]] + cfg.scale_arms * (joints[:, J[n]] - joints[:, J[s]])
+    return out
+
+
+def stance_mask(joints: np.ndarray) -> np.ndarray:
+    """``(T, 2)`` bool: the left / right toe stands on the floor (low and still)."""
+    toe = joints[:, [J["left_foot"], J["right_foot"]]]
+    step = np.linalg.norm(np.gradient(toe[..., :2], axis=0), axis=-1)
+    return (toe[..., 2] < STANCE_HEIGHT) & (step < STANCE_STEP)
+
+
+def _frame(forward_hint: np.ndarray, left: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotations (columns x fwd, y left, z up) from a left and an up vector."""
+    z = up / np.linalg.norm(up, axis=-1, keepdims=True)
+    y = left - (left * z).sum(-1, keepdims=True) * z
+    y /= np.linalg.norm(y, axis=-1, keepdims=True)
+    x = np.cross(y, z)
+    return np.stack([x, y, z], axis=-1)
+
+
+def body_frames(joints: np.ndarray) -> dict[str, np.ndarray]:
+    """Orientation targets: ``pelvis`` (hips + spine) and ``spine3`` (shoulders + neck), (T, 3, 3)."""
+    j = joints
+    pel = _frame(None, j[:, J["left_hip"]] - j[:, J["right_hip"]], j[:, J["spine1"]] - j[:, J["pelvis"]])
+    chest = _frame(None, j[:, J["left_shoulder"]] - j[:, J["right_shoulder"]], j[:, J["neck"]] - j[:, J["spine3"]])
+    return {"pelvis": pel, "spine3": chest}
+
+
+def _rot_zy(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    z, o = np.zeros_like(yaw), np.ones_like(yaw)
+    rz = np.stack([np.stack([cy, -sy, z], -1), np.stack([sy, cy, z], -1), np.stack([z, z, o], -1)], -2)
+    ry = np.stack([np.stack([cp, z, sp], -1), np.stack([z, o, z], -1), np.stack([-sp, z, cp], -1)], -2)
+    return rz @ ry
+
+
+def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, cfg: RobotConfig):
+    """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc)."""
+    out = {}
+    for k, side in enumerate(("left", "right")):
+        ankle, toe = joints[:, J[FEET[side][0]]], joints[:, J[FEET[side][1]]]
+        d = toe - ankle
+        yaw = np.arctan2(d[:, 1], d[:, 0])
+        pitch = np.arctan2(-d[:, 2], np.linalg.norm(d[:, :2], axis=-1))  # + = toe below ankle
+        ref = stance[:, k] if stance[:, k].any() else np.ones(len(stance), bool)
+        pitch_rel = pitch - np.median(pitch[ref])
+        toe_z0 = np.median(toe[ref, 2])
+        rot = _rot_zy(yaw, pitch_rel)
+        foot = cfg.feet[side]
+        tgt_toe = np.concatenate([scaled[:, J[FEET[side][1]], :2],
+                                  np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
+        origin = tgt_toe - rot @ np.asarray(foot.toe)
+        heel_z = (origin + rot @ np.asarray(foot.heel))[:, 2]
+        origin[:, 2] += np.maximum(0.0, -heel_z)
+        out[side] = (rot, origin)
+    return out
+
+
+# ----------------------------------------------------------------------------- IK
+
+
+def _sites(cfg: RobotConfig) -> dict:
+    sites = {f"kp_{k.human}": (k.link, k.offset) for k in cfg.keypoints}
+    for side, f in cfg.feet.items():
+        sites[f"{side}_toe_sole"] = (f.link, f.toe)
+        sites[f"{side}_heel_sole"] = (f.link, f.heel)
+    return sites
+
+
+class Retargeter:
+    """Holds the robot model and the IK problem; :meth:`run` retargets one motion."""
+
+    def __init__(self, robot: Union[str, RobotConfig]):
+        self.cfg = robot if isinstance(robot, RobotConfig) else load_robot_config(robot)
+        self.robot = RobotModel(self.cfg.urdf, self.cfg.base_link, _sites(self.cfg))
+        m = self.robot.model
+        self.kp_tasks = [mink.FrameTask(f"kp_{k.human}", "site", position_cost=np.asarray(k.position),
+                                        orientation_cost=k.orientation, lm_damping=1.0)
+                         for k in self.cfg.keypoints]
+        self.foot_tasks = {side: mink.FrameTask(f.link, "body", position_cost=self.cfg.foot_position_weight,
+                                                orientation_cost=self.cfg.foot_orientation_weight, lm_damping=1.0)
+                           for side, f in self.cfg.feet.items()}
+        self.posture = mink.PostureTask(m, cost=0.05)
+        vel = {n: v * self.cfg.velocity_scale
+               for n, v in zip(self.robot.joint_names, self.robot.limits.velocity) if np.isfinite(v)}
+        self.config_limit = mink.ConfigurationLimit(m)
+        self.velocity_limit = mink.VelocityLimit(m, vel)
+        self.configuration = mink.Configuration(m)
+
+    def _initial_q(self, pelvis_pos: np.ndarray, pelvis_rot: np.ndarray) -> np.ndarray:
+        lim = self.robot.limits
+        q = np.zeros(self.robot.model.nq)
+        q[:3] = pelvis_pos
+        q[3:7] = mink.SO3.from_matrix(pelvis_rot).wxyz
+        q[7:] = np.clip(0.0, np.where(np.isfinite(lim.lower), lim.lower, -1.0), np.where(np.isfinite(lim.upper), lim.upper, 1.0))
+        return q
+
+    def _set_targets(self, t: int, scaled, frames, feet) -> None:
+        for task, kp in zip(self.kp_tasks, self.cfg.keypoints):
+            rot = frames[kp.human][t] if kp.human in frames else np.eye(3)
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot), scaled[t, J[kp.human]]))
+        for side, task in self.foot_tasks.items():
+            rot, pos = feet[side]
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[t]), pos[t]))
+
+    def _solve(self, dt: float, steps: int, limits) -> None:
+        tasks = [*self.kp_tasks, *self.foot_tasks.values(), self.posture]
+        for _ in range(steps):
+            v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=1e-3, limits=limits)
+            self.configuration.integrate_inplace(v, dt)
+
+    def run(self, joints, fps: int = FPS) -> JointTrajectory:
+        t0 = time.perf_counter()
+        j = _checked_joints(joints)
+        cfg = self.cfg
+        scaled = scale_motion(j, cfg)
+        stance = stance_mask(j)
+        frames = body_frames(scaled)
+        feet = foot_targets(j, scaled, stance, cfg)
+        self.posture.set_target(self._initial_q(np.zeros(3), np.eye(3)))
+        self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
+        q = np.empty((len(j), self.robot.model.nq))
+        dt = 1.0 / (fps * cfg.steps_per_frame)
+        for t in range(len(j)):
+            self._set_targets(t, scaled, frames, feet)
+            if t == 0:
+                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit])
+            else:
+                self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit])
+            q[t] = self.configuration.q
+        seconds = time.perf_counter() - t0
+        return self._trajectory(q, fps, scaled, stance, seconds)
+
+    def _trajectory(self, q, fps, scaled, stance, seconds) -> JointTrajectory:
+        r, cfg = self.robot, self.cfg
+        sites = r.site_positions(q)
+        nk = len(cfg.keypoints)
+        vel = np.gradient(q[:, 7:], 1.0 / fps, axis=0) if len(q) > 1 else np.zeros_like(q[:, 7:])
+        return JointTrajectory(
+            robot=cfg.name, joint_names=list(r.joint_names), fps=int(fps), positions=q[:, 7:].copy(),
+            velocities=vel, base_position=q[:, :3].copy(), base_orientation=q[:, 3:7].copy(),
+            lower=r.limits.lower, upper=r.limits.upper, velocity_limit=r.limits.velocity,
+            keypoint_names=[k.human for k in cfg.keypoints],
+            keypoint_targets=scaled[:, [J[k.human] for k in cfg.keypoints]], keypoint_positions=sites[:, :nk],
+            stance=stance, soles=sites[:, nk:].reshape(len(q), 2, 2, 3), seconds=seconds)
+
+
+def _checked_joints(joints) -> np.ndarray:
+    if hasattr(joints, "detach"):
+        joints = joints.detach().cpu().numpy()
+    if not isinstance(joints, np.ndarray):
+        raise ValueError(f"joints must be a (T, 22, 3) array, got {type(joints).__name__}")
+    check_array("joints", joints, (None, NUM_JOINTS, 3))
+    if joints.shape[0] < 1:
+        raise ValueError("joints must have at least 1 frame, got 0")
+    return joints.astype(np.float64)
+
+
+_CACHE: dict[str, Retargeter] = {}
+
+
+def retarget(joints, robot: Union[str, RobotConfig] = "g1", fps: int = FPS) -> JointTrajectory:
+    """Retarget ``joints (T, 22, 3)`` (map frame, z up) onto ``robot`` ('g1', 'h1', a YAML path or a
+    :class:`RobotConfig`).  Robot models of named robots are cached between calls."""
+    if not (isinstance(fps, (int, float)) and fps > 0):
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    if isinstance(robot, RobotConfig):
+        return Retargeter(robot).run(joints, fps)
+    if robot not in _CACHE:
+        _CACHE[robot] = Retargeter(robot)
+    return _CACHE[robot].run(joints, fps)
