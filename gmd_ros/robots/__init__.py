@@ -5,7 +5,3 @@
 - :mod:`gmd_ros.robots.retarget`: ``retarget(joints, robot)`` onto any humanoid URDF + keypoint YAML.
 - :mod:`gmd_ros.robots.quality`: limit, tracking, foot-slip and floor checks of a retargeted motion.
 """
-from gmd_ros.robots.config import RobotConfig, load_robot_config
-from gmd_ros.robots.retarget import JointTrajectory, retarget
-
-__all__ = ["JointTrajectory", "RobotConfig", "load_robot_config", "retarget"]

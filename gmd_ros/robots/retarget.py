@@ -32,6 +32,7 @@ from typing import Union
 
 import mink
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from gmd_ros.motion.skeleton import JOINT_NAMES, NUM_JOINTS, check_array
 from gmd_ros.robots.config import RobotConfig, load_robot_config
@@ -46,7 +47,12 @@ ARMS = {"left_elbow": "left_shoulder", "left_wrist": "left_shoulder",
 FEET = {"left": ("left_ankle", "left_foot"), "right": ("right_ankle", "right_foot")}
 STANCE_HEIGHT = 0.05  # m: a toe below this ...
 STANCE_STEP = 0.01  # m per frame: ... that moves less than this stands on the floor
+PITCH_SMOOTHING = 1.5  # frames (Gaussian sigma) on the plan's foot pitch
+MAX_FOOT_PITCH = 0.6  # rad: the foot's roll against flat, at most
+STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while the foot stands
 INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
+LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
+SOLVER_DAMPING = 1e-3  # QP damping of the joint velocities
 
 
 @dataclass
@@ -99,7 +105,7 @@ def stance_mask(joints: np.ndarray) -> np.ndarray:
     return (toe[..., 2] < STANCE_HEIGHT) & (step < STANCE_STEP)
 
 
-def _frame(forward_hint: np.ndarray, left: np.ndarray, up: np.ndarray) -> np.ndarray:
+def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
     """(T, 3, 3) rotations (columns x fwd, y left, z up) from a left and an up vector."""
     z = up / np.linalg.norm(up, axis=-1, keepdims=True)
     y = left - (left * z).sum(-1, keepdims=True) * z
@@ -108,11 +114,23 @@ def _frame(forward_hint: np.ndarray, left: np.ndarray, up: np.ndarray) -> np.nda
     return np.stack([x, y, z], axis=-1)
 
 
-def body_frames(joints: np.ndarray) -> dict[str, np.ndarray]:
-    """Orientation targets: ``pelvis`` (hips + spine) and ``spine3`` (shoulders + neck), (T, 3, 3)."""
+def facing_yaw(joints: np.ndarray, sigma: float = 3.0) -> np.ndarray:
+    """(T,) facing yaw of the body from its hip and shoulder lines, unwrapped and smoothed over
+    ``sigma`` frames (the model's hips and shoulders twist from frame to frame)."""
+    left = (joints[:, J["left_hip"]] - joints[:, J["right_hip"]]
+            + joints[:, J["left_shoulder"]] - joints[:, J["right_shoulder"]])
+    yaw = np.unwrap(np.arctan2(-left[:, 0], left[:, 1]))
+    return gaussian_filter1d(yaw, sigma, mode="nearest") if len(yaw) > 1 else yaw
+
+
+def body_frames(joints: np.ndarray, yaw: np.ndarray) -> dict[str, np.ndarray]:
+    """Orientation targets (T, 3, 3): ``pelvis`` upright facing ``yaw``; ``spine3`` (the chest) from
+    the shoulder line and the pelvis->neck direction (long vectors: the model's short spine bones
+    point anywhere)."""
+    z = np.zeros_like(yaw)
+    pel = _rot_zy(yaw, z)
     j = joints
-    pel = _frame(None, j[:, J["left_hip"]] - j[:, J["right_hip"]], j[:, J["spine1"]] - j[:, J["pelvis"]])
-    chest = _frame(None, j[:, J["left_shoulder"]] - j[:, J["right_shoulder"]], j[:, J["neck"]] - j[:, J["spine3"]])
+    chest = _frame(j[:, J["left_shoulder"]] - j[:, J["right_shoulder"]], j[:, J["neck"]] - j[:, J["pelvis"]])
     return {"pelvis": pel, "spine3": chest}
 
 
@@ -124,18 +142,34 @@ def _rot_zy(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     return rz @ ry
 
 
-def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, cfg: RobotConfig):
+def foot_yaw(yaw: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    """A foot's yaw: during each stance run the circular mean of the body's ``yaw`` over the run
+    (a standing foot does not turn), in between linear from one stance's value to the next."""
+    d = np.diff(np.concatenate([[0], stance.astype(int), [0]]))
+    runs = list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+    if not runs:
+        return yaw.copy()
+    held = yaw.copy()
+    for a, b in runs:
+        mean = np.arctan2(np.sin(yaw[a:b]).mean(), np.cos(yaw[a:b]).mean())
+        held[a:b] = yaw[a] + np.angle(np.exp(1j * (mean - yaw[a])))  # on yaw's unwrapped branch
+    t = np.arange(len(yaw))
+    return np.interp(t, t[stance], held[stance])
+
+
+def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw: np.ndarray, cfg: RobotConfig):
     """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc)."""
     out = {}
     for k, side in enumerate(("left", "right")):
         ankle, toe = joints[:, J[FEET[side][0]]], joints[:, J[FEET[side][1]]]
         d = toe - ankle
-        yaw = np.arctan2(d[:, 1], d[:, 0])
         pitch = np.arctan2(-d[:, 2], np.linalg.norm(d[:, :2], axis=-1))  # + = toe below ankle
+        pitch = gaussian_filter1d(pitch, PITCH_SMOOTHING, mode="nearest") if len(pitch) > 1 else pitch
         ref = stance[:, k] if stance[:, k].any() else np.ones(len(stance), bool)
-        pitch_rel = pitch - np.median(pitch[ref])
+        pitch_rel = np.clip(pitch - np.median(pitch[ref]), -MAX_FOOT_PITCH, MAX_FOOT_PITCH)
+        pitch_rel[stance[:, k]] = np.maximum(pitch_rel[stance[:, k]], 0.0)  # stance: flat or heel-off
         toe_z0 = np.median(toe[ref, 2])
-        rot = _rot_zy(yaw, pitch_rel)
+        rot = _rot_zy(foot_yaw(yaw, stance[:, k]), pitch_rel)
         foot = cfg.feet[side]
         tgt_toe = np.concatenate([scaled[:, J[FEET[side][1]], :2],
                                   np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
@@ -165,10 +199,10 @@ class Retargeter:
         self.robot = RobotModel(self.cfg.urdf, self.cfg.base_link, _sites(self.cfg))
         m = self.robot.model
         self.kp_tasks = [mink.FrameTask(f"kp_{k.human}", "site", position_cost=np.asarray(k.position),
-                                        orientation_cost=k.orientation, lm_damping=1.0)
+                                        orientation_cost=k.orientation, lm_damping=LM_DAMPING)
                          for k in self.cfg.keypoints]
         self.foot_tasks = {side: mink.FrameTask(f.link, "body", position_cost=self.cfg.foot_position_weight,
-                                                orientation_cost=self.cfg.foot_orientation_weight, lm_damping=1.0)
+                                                orientation_cost=self.cfg.foot_orientation_weight, lm_damping=LM_DAMPING)
                            for side, f in self.cfg.feet.items()}
         self.posture = mink.PostureTask(m, cost=0.05)
         vel = {n: v * self.cfg.velocity_scale
@@ -185,34 +219,38 @@ class Retargeter:
         q[7:] = np.clip(0.0, np.where(np.isfinite(lim.lower), lim.lower, -1.0), np.where(np.isfinite(lim.upper), lim.upper, 1.0))
         return q
 
-    def _set_targets(self, t: int, scaled, frames, feet) -> None:
+    def _set_targets(self, t: int, scaled, frames, feet, stance) -> None:
         for task, kp in zip(self.kp_tasks, self.cfg.keypoints):
             rot = frames[kp.human][t] if kp.human in frames else np.eye(3)
             task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot), scaled[t, J[kp.human]]))
-        for side, task in self.foot_tasks.items():
+        for k, (side, task) in enumerate(self.foot_tasks.items()):
             rot, pos = feet[side]
+            gain = STANCE_WEIGHT if stance[t, k] else 1.0
+            task.set_position_cost(gain * self.cfg.foot_position_weight)
+            task.set_orientation_cost(gain * self.cfg.foot_orientation_weight)
             task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[t]), pos[t]))
 
     def _solve(self, dt: float, steps: int, limits) -> None:
         tasks = [*self.kp_tasks, *self.foot_tasks.values(), self.posture]
         for _ in range(steps):
-            v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=1e-3, limits=limits)
+            v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING, limits=limits)
             self.configuration.integrate_inplace(v, dt)
 
-    def run(self, joints, fps: int = FPS) -> JointTrajectory:
+    def run(self, joints, fps: int = FPS, yaw=None) -> JointTrajectory:
         t0 = time.perf_counter()
         j = _checked_joints(joints)
+        yaw = facing_yaw(j) if yaw is None else np.unwrap(_checked_yaw(yaw, len(j)))
         cfg = self.cfg
         scaled = scale_motion(j, cfg)
         stance = stance_mask(j)
-        frames = body_frames(scaled)
-        feet = foot_targets(j, scaled, stance, cfg)
+        frames = body_frames(scaled, yaw)
+        feet = foot_targets(j, scaled, stance, yaw, cfg)
         self.posture.set_target(self._initial_q(np.zeros(3), np.eye(3)))
         self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
         q = np.empty((len(j), self.robot.model.nq))
         dt = 1.0 / (fps * cfg.steps_per_frame)
         for t in range(len(j)):
-            self._set_targets(t, scaled, frames, feet)
+            self._set_targets(t, scaled, frames, feet, stance)
             if t == 0:
                 self._solve(1.0 / fps, INIT_STEPS, [self.config_limit])
             else:
@@ -246,16 +284,24 @@ def _checked_joints(joints) -> np.ndarray:
     return joints.astype(np.float64)
 
 
+def _checked_yaw(yaw, frames: int) -> np.ndarray:
+    yaw = np.asarray(yaw, dtype=np.float64)
+    if yaw.shape != (frames,) or not np.all(np.isfinite(yaw)):
+        raise ValueError(f"yaw must be a finite ({frames},) array (one per frame), got shape {yaw.shape}")
+    return yaw
+
+
 _CACHE: dict[str, Retargeter] = {}
 
 
-def retarget(joints, robot: Union[str, RobotConfig] = "g1", fps: int = FPS) -> JointTrajectory:
+def retarget(joints, robot: Union[str, RobotConfig] = "g1", fps: int = FPS, yaw=None) -> JointTrajectory:
     """Retarget ``joints (T, 22, 3)`` (map frame, z up) onto ``robot`` ('g1', 'h1', a YAML path or a
-    :class:`RobotConfig`).  Robot models of named robots are cached between calls."""
+    :class:`RobotConfig`).  ``yaw (T,)``: the body's facing (the planner's ``result.root[:, 2]``);
+    default: from the hip and shoulder lines.  Robot models of named robots are cached."""
     if not (isinstance(fps, (int, float)) and fps > 0):
         raise ValueError(f"fps must be positive, got {fps!r}")
     if isinstance(robot, RobotConfig):
-        return Retargeter(robot).run(joints, fps)
+        return Retargeter(robot).run(joints, fps, yaw)
     if robot not in _CACHE:
         _CACHE[robot] = Retargeter(robot)
-    return _CACHE[robot].run(joints, fps)
+    return _CACHE[robot].run(joints, fps, yaw)

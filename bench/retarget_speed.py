@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""Retargeting quality and speed on the 20 cached plans (bench/robot_plans.py), per robot.
+
+    python bench/robot_plans.py --out /tmp/gmd_robot_plans.npz      # once (~2-5 min)
+    python bench/retarget_speed.py --plans /tmp/gmd_robot_plans.npz [--robots g1 h1] [--threads 1]
+
+Prints one row per plan and a summary per robot: joint-limit and velocity-limit violations,
+keypoint tracking error after scaling (median / p90, mm), stance-foot slip (max, cm), lowest sole
+point (cm, floor = 0), retargeting time per plan (ms) and per 120 frames, and the machine load.
+Also the avatar check: FK of the avatar's joint angles through yourdfpy against the planned joints.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import sys
+
+import numpy as np
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, TOP)
+sys.path.insert(0, os.path.join(TOP, "bench"))
+
+from robot_plans import load_plans  # noqa: E402
+
+
+def avatar_fk_error(plans) -> float:
+    """Largest |FK(published angles) - planned joint| (m) over every frame of every plan (yourdfpy)."""
+    import yourdfpy
+
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots import avatar
+
+    urdf = yourdfpy.URDF.load(io.StringIO(avatar.avatar_urdf()), load_meshes=False,
+                              build_collision_scene_graph=False)
+    if urdf.actuated_joint_names != avatar.joint_names():
+        raise SystemExit("avatar joint order differs between yourdfpy and gmd_ros.robots.avatar")
+    worst = 0.0
+    for p in plans:
+        q = avatar.joint_angles(p["joints"])
+        for t in range(len(q)):
+            urdf.update_cfg(q[t])
+            pos = np.array([urdf.get_transform(n, "map")[:3, 3] for n in JOINT_NAMES])
+            worst = max(worst, float(np.abs(pos - p["joints"][t]).max()))
+    return worst
+
+
+def run_robot(name: str, plans) -> list[dict]:
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import Retargeter
+
+    rt = Retargeter(name)
+    rt.run(plans[0]["joints"][:5], yaw=plans[0]["root"][:5, 2])  # warm-up (imports, first QP)
+    rows = []
+    for k, p in enumerate(plans):
+        e = evaluate(rt.run(p["joints"], yaw=p["root"][:, 2]))
+        e.update(plan=k, text=p["text"])
+        rows.append(e)
+        print(f"{name} {k:2d} {p['text'][:34]:34s} lim {e['limit_violations']} vel {e['velocity_violations']} "
+              f"(max {e['max_velocity_share']:.2f} of limit) kp {e['keypoint_err_median_mm']:5.0f}/"
+              f"{e['keypoint_err_p90_mm']:4.0f} mm slip {100 * e['stance_slip_m']:4.2f} cm "
+              f"sole {100 * e['lowest_sole_m']:5.2f} cm {1000 * e['seconds']:5.0f} ms / {e['frames']} fr", flush=True)
+    return rows
+
+
+def summary(name: str, rows: list[dict]) -> dict:
+    per120 = [r["seconds"] * 120 / r["frames"] for r in rows]
+    return {
+        "robot": name, "plans": len(rows),
+        "limit_violations": sum(r["limit_violations"] for r in rows),
+        "velocity_violations": sum(r["velocity_violations"] for r in rows),
+        "max_velocity_share": max(r["max_velocity_share"] for r in rows),
+        "keypoint_err_median_mm (median over plans)": float(np.median([r["keypoint_err_median_mm"] for r in rows])),
+        "keypoint_err_p90_mm (median over plans)": float(np.median([r["keypoint_err_p90_mm"] for r in rows])),
+        "stance_slip_cm_max": 100 * max(r["stance_slip_m"] for r in rows),
+        "lowest_sole_cm": 100 * min(r["lowest_sole_m"] for r in rows),
+        "ms_per_120_frames_median": 1000 * float(np.median(per120)),
+        "ms_per_120_frames_max": 1000 * float(np.max(per120)),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--plans", default="/tmp/gmd_robot_plans.npz")
+    ap.add_argument("--robots", nargs="*", default=["g1", "h1"])
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--no-avatar", action="store_true")
+    ap.add_argument("--json", help="also write the summaries here")
+    a = ap.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", str(a.threads))
+    plans = load_plans(a.plans)
+    print(f"load before: {os.getloadavg()}")
+    out = []
+    for name in a.robots:
+        out.append(summary(name, run_robot(name, plans)))
+    if not a.no_avatar:
+        out.append({"avatar_fk_max_err_m": avatar_fk_error(plans), "plans": len(plans)})
+    print(f"load after: {os.getloadavg()}")
+    for s in out:
+        print(json.dumps(s))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"summaries": out, "load": os.getloadavg()}, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
