@@ -40,7 +40,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--occupied-threshold", type=int, default=65)
     p.add_argument("--inflation", type=float, help="body radius (default: the config's body_radius)")
     p.add_argument("--device", default=None)
+    p.add_argument("--robot", help="also write joint_trajectory.csv/.npz for: avatar, g1, h1 or a robot YAML "
+                                   "(robots also robot_motion.csv: base xyz, quaternion xyzw, joints)")
     return p
+
+
+def write_robot_outputs(out_dir: str, robot: str, result) -> None:
+    """The plan's joint trajectory for ``robot`` as CSV + npz (``gmd_ros.robots.output``)."""
+    from .motion.export import write_joint_csv, write_joint_npz, write_robot_motion_csv
+    from .robots.output import RobotOutput
+
+    seq = RobotOutput(robot).joint_sequence(result.joints, yaw=result.root[:, 2])
+    base = dict(base_position=seq.base_position, base_orientation=seq.base_orientation)
+    write_joint_csv(os.path.join(out_dir, "joint_trajectory.csv"), seq.trajectory_names, seq.trajectory_positions,
+                    seq.trajectory_velocities, seq.fps, **base)
+    write_joint_npz(os.path.join(out_dir, "joint_trajectory.npz"), seq.trajectory_names, seq.trajectory_positions,
+                    seq.trajectory_velocities, seq.fps, robot=np.array(robot), **base)
+    if seq.base_position is not None:
+        write_robot_motion_csv(os.path.join(out_dir, "robot_motion.csv"), seq.base_position, seq.base_orientation,
+                               seq.trajectory_positions)
 
 
 def main(argv=None) -> int:
@@ -56,6 +74,13 @@ def main(argv=None) -> int:
     settings = load_settings(args.config if args.config and os.path.isfile(args.config) else None, **overrides)
     os.makedirs(args.out, exist_ok=True)
     result_path = os.path.join(args.out, "result.json")
+    if args.robot and args.robot != "avatar":
+        from .robots.config import load_robot_config
+        try:
+            load_robot_config(args.robot)
+        except (ValueError, FileNotFoundError) as e:
+            print(f"INVALID_REQUEST: --robot: {e}", file=sys.stderr)
+            return int(Status.INVALID_REQUEST)
     try:
         sdf = None
         if args.map:
@@ -81,6 +106,8 @@ def main(argv=None) -> int:
         except ImportError:  # pragma: no cover
             np.savez(os.path.join(args.out, "motion.npz"), joints=result.joints, features=result.features)
         np.savetxt(os.path.join(args.out, "root.csv"), result.root, delimiter=",", header="x,y,yaw", comments="")
+        if args.robot:
+            write_robot_outputs(args.out, args.robot, result)
     with open(result_path, "w") as f:
         json.dump({"status": int(result.status), "status_name": Status(result.status).name,
                    "message": result.message, "costs": result.costs, "timings": result.timings,

@@ -325,3 +325,110 @@ def render_preview(path: PathLike, joints_map_frame, sdf=None, **kwargs) -> None
         render_gif(path, joints_map_frame, **kwargs)
     else:
         raise ValueError(f"preview path must end in .png or .gif, got {path!r}")
+
+
+# ----------------------------------------------------------------------------- joint trajectories
+
+
+def _joint_table(names, positions, velocities=None) -> tuple[list[str], np.ndarray, Optional[np.ndarray]]:
+    q = _np(positions)
+    if q.ndim != 2 or q.shape[1] != len(names):
+        raise ValueError(f"positions must have shape (T, {len(names)}) for {len(names)} joint names, got {q.shape}")
+    check_array("positions", q, (None, len(names)))
+    v = None
+    if velocities is not None:
+        v = _np(velocities)
+        if v.shape != q.shape:
+            raise ValueError(f"velocities must have the shape of positions {q.shape}, got {v.shape}")
+        check_array("velocities", v, q.shape)
+    return [str(n) for n in names], q, v
+
+
+def write_joint_csv(path: PathLike, names, positions, velocities=None, fps: int = FPS,
+                    base_position=None, base_orientation=None) -> None:
+    """CSV with a header: ``time``, then optional ``base_x, base_y, base_z, base_qw, base_qx,
+    base_qy, base_qz`` (map frame), then one column per joint (rad / m) and, with velocities,
+    ``<joint>_vel`` columns.  One row per frame at ``fps``."""
+    names, q, v = _joint_table(names, positions, velocities)
+    cols, header = [np.arange(len(q))[:, None] / float(fps)], ["time"]
+    if base_position is not None:
+        bp, bo = _np(base_position), _np(base_orientation)
+        check_array("base_position", bp, (len(q), 3))
+        check_array("base_orientation", bo, (len(q), 4))
+        cols += [bp, bo]
+        header += ["base_x", "base_y", "base_z", "base_qw", "base_qx", "base_qy", "base_qz"]
+    cols.append(q)
+    header += names
+    if v is not None:
+        cols.append(v)
+        header += [f"{n}_vel" for n in names]
+    np.savetxt(path, np.concatenate(cols, axis=1), delimiter=",", header=",".join(header), comments="", fmt="%.6f")
+
+
+def read_joint_csv(path: PathLike) -> dict:
+    """``{column name: (T,) array}`` of a CSV written by :func:`write_joint_csv`."""
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+def write_joint_npz(path: PathLike, names, positions, velocities=None, fps: int = FPS, **extra) -> None:
+    """``joint_names``, ``positions`` (T, n), ``velocities``, ``fps`` and any ``extra`` arrays."""
+    names, q, v = _joint_table(names, positions, velocities)
+    data = {"joint_names": np.array(names), "positions": q, "fps": np.array(int(fps))}
+    if v is not None:
+        data["velocities"] = v
+    data.update({k: np.asarray(a) for k, a in extra.items() if a is not None})
+    np.savez_compressed(path, **data)
+
+
+def write_robot_motion_csv(path: PathLike, base_position, base_orientation, positions) -> None:
+    """Headerless CSV in the layout of the public retargeted-motion sets for Unitree robots (e.g.
+    the LAFAN1 G1/H1 retargets) that robot-learning tools replay: per row ``x, y, z`` of the base,
+    its quaternion ``qx, qy, qz, qw``, then the joint positions in the URDF's joint order."""
+    bp, bo, q = _np(base_position), _np(base_orientation), _np(positions)
+    check_array("base_position", bp, (None, 3))
+    check_array("base_orientation", bo, (len(bp), 4))
+    check_array("positions", q, (len(bp), None))
+    xyzw = bo[:, [1, 2, 3, 0]]
+    np.savetxt(path, np.concatenate([bp, xyzw, q], axis=1), delimiter=",", fmt="%.6f")
+
+
+def render_stick_gif(path: PathLike, points, bones, fps: int = FPS, size: int = 320, azimuth: float = -0.6,
+                     stride: int = 1, title: str = "", obstacles=None) -> None:
+    """GIF of a stick model: ``points (T, N, 3)`` map frame z up, ``bones`` [(i, j)] index pairs;
+    ``obstacles``: optional (M, 2) ground points drawn as grey dots (e.g. occupied map cells)."""
+    from PIL import Image, ImageDraw
+
+    p = _np(points)
+    if p.ndim != 3 or p.shape[-1] != 3 or p.shape[0] < 1:
+        raise ValueError(f"points must have shape (T, N, 3) with T >= 1, got {p.shape}")
+    ca, sa = np.cos(azimuth), np.sin(azimuth)
+
+    def proj(xyz):
+        return xyz[..., 0] * ca - xyz[..., 1] * sa, xyz[..., 2] + 0.35 * (xyz[..., 0] * sa + xyz[..., 1] * ca)
+
+    u, v = proj(p)
+    obs = None if obstacles is None else np.concatenate([_np(obstacles), np.zeros((len(obstacles), 1))], axis=1)
+    lo, hi = np.array([u.min(), v.min()]), np.array([u.max(), v.max()])
+    k = (size - 20) / (float((hi - lo).max()) + 0.4)
+
+    def px(a, b):
+        return (10 + (a - lo[0] + 0.2) * k, size - 10 - (b - lo[1] + 0.2) * k)
+
+    frames = []
+    for t in range(0, p.shape[0], stride):
+        im = Image.new("RGB", (size, size), "white")
+        d = ImageDraw.Draw(im)
+        if obs is not None:
+            ou, ov = proj(obs)
+            for a, b in zip(ou, ov):
+                x, y = px(a, b)
+                if 0 <= x < size and 0 <= y < size:
+                    d.point((x, y), fill=(150, 150, 150))
+        for i, j in bones:
+            d.line([px(u[t, i], v[t, i]), px(u[t, j], v[t, j])], fill=(40, 60, 160), width=3)
+        d.text((5, 5), f"{title} {t}/{p.shape[0] - 1}", fill=(0, 0, 0))
+        frames.append(im.convert("P", palette=Image.ADAPTIVE, colors=32))
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(round(1000.0 * stride / fps)), loop=0)

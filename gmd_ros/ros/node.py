@@ -38,6 +38,7 @@ from gmd_ros.action import GenerateMotion as GenerateMotionAction
 from gmd_ros.maps import SignedDistanceField
 from gmd_ros.msg import MotionPlan
 from gmd_ros.ros import convert
+from gmd_ros.ros.joint_output import JointOutput
 from gmd_ros.ros.worker import Busy, Job, PlanWorker
 from gmd_ros.srv import GenerateMotion
 from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
@@ -69,6 +70,7 @@ NODE_PARAMETERS = {
     "max_keyframes": 32,
     "publish_sdf": True,
     "playback": True,
+    "robot": "none",                 # joint output: none, avatar, g1, h1 or a robot YAML path
 }
 
 
@@ -103,6 +105,7 @@ class GmdPlannerNode(Node):
             self._resolver = convert.FrameResolver(
                 self.p("map_frame"), convert.parse_static_frames([e for e in self.p("static_frames") if e.strip()]))
             self._planner = planner if planner is not None else self._load_planner()
+            self._joint_output = JointOutput(self, self.p("robot"), self._resolver.map_frame)
         except BaseException:
             # A half-built node stays registered with its context, whose shutdown would call
             # destroy_node() on it: release it now (bad checkpoint / static_frames at start-up).
@@ -348,6 +351,7 @@ class GmdPlannerNode(Node):
         self.pub_joints.publish(plan.joints)
         self.pub_plan.publish(plan)
         self.pub_markers.publish(convert.ghost_markers(result, frame, stamp))
+        self._joint_output.publish_plan(result, stamp)
         end = result.root[-1]
         with self._lock:
             self._start = Pose2D(float(end[0]), float(end[1]), float(end[2]))
@@ -365,6 +369,7 @@ class GmdPlannerNode(Node):
         arr.markers.append(convert.skeleton_marker(result.joints[i], self._resolver.map_frame,
                                                    self.get_clock().now().to_msg(), "gmd_playback", 0))
         self.pub_playback.publish(arr)
+        self._joint_output.on_playback_tick(i)
 
     def destroy_node(self):
         if getattr(self, "_worker", None) is not None:
