@@ -9,7 +9,7 @@ scale: {legs: 1.07, torso: 0.95, arms: 0.97}
 path_scale: 1.0
 steps_per_frame: 3
 velocity_scale: 0.9
-foot_weights: {position: 100, orientation: 20}
+foot_weights: {position: 100, orientation: [2, 20, 20]}  # H1 has no ankle roll: roll held loosely
 keypoints:
   pelvis: {link: pelvis, position: [20, 20, 5], orientation: 10}
   left_hip: {link: left_hip_pitch_link, position: 1}

@@ -17,7 +17,7 @@ A config is a YAML file (``config/robots/<name>.yaml`` for the shipped ones).  F
     feet:                                       # sole points in the foot link frame (metres)
       left: {link: left_ankle_roll_link, toe: [0.13, 0, -0.03], heel: [-0.05, 0, -0.03]}
       right: {...}
-    foot_weights: {position: 100, orientation: 50}
+    foot_weights: {position: 100, orientation: 50}  # orientation: one number or [roll, pitch, yaw]
 
 Scaling: heights are multiplied by ``scale.legs`` (the floor stays at 0, so feet on the floor stay
 on it), ground positions by ``path_scale`` about the first pelvis position; the upper body is then
@@ -71,7 +71,7 @@ class RobotConfig:
     steps_per_frame: int = 3
     velocity_scale: float = 0.9
     foot_position_weight: float = 100.0
-    foot_orientation_weight: float = 50.0
+    foot_orientation_weight: tuple[float, float, float] = (50.0, 50.0, 50.0)  # about the foot's x, y, z
     source: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -154,7 +154,8 @@ def load_robot_config(robot: str) -> RobotConfig:
         scale_arms=float(scale.get("arms", 1.0)), path_scale=float(raw.get("path_scale", 1.0)),
         steps_per_frame=int(raw.get("steps_per_frame", 3)), velocity_scale=float(raw.get("velocity_scale", 0.9)),
         foot_position_weight=float(fw.get("position", 100.0)),
-        foot_orientation_weight=float(fw.get("orientation", 50.0)), source=os.path.abspath(path))
+        foot_orientation_weight=_vec3(fw.get("orientation", 50.0), "foot_weights.orientation"),
+        source=os.path.abspath(path))
     _check_numbers(cfg, path)
     return cfg
 

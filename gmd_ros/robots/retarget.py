@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Union
 
 import mink
+import mujoco
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
@@ -183,6 +184,25 @@ def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw
 # ----------------------------------------------------------------------------- IK
 
 
+class FloorLimit(mink.Limit):
+    """Hard floor for the sole points: each step keeps ``z + gain * dz >= 0`` (z = the point's
+    height, dz from the site Jacobian), so a sole point never goes below z = 0 by more than the
+    linearisation error, and one already below is pushed up."""
+
+    def __init__(self, model, sites, gain: float = 0.9):
+        self.model, self.sites, self.gain = model, [model.site(n).id for n in sites], gain
+        self._jac = np.zeros((3, model.nv))
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        data = configuration.data
+        rows, h = [], []
+        for sid in self.sites:
+            mujoco.mj_jacSite(self.model, data, self._jac, None, sid)
+            rows.append(-self._jac[2].copy())  # the QP variable is the step dq, not a velocity
+            h.append(self.gain * data.site_xpos[sid, 2])
+        return mink.Constraint(G=np.array(rows), h=np.array(h))  # -J_z dq <= gain z
+
+
 def _sites(cfg: RobotConfig) -> dict:
     sites = {f"kp_{k.human}": (k.link, k.offset) for k in cfg.keypoints}
     for side, f in cfg.feet.items():
@@ -202,13 +222,15 @@ class Retargeter:
                                         orientation_cost=k.orientation, lm_damping=LM_DAMPING)
                          for k in self.cfg.keypoints]
         self.foot_tasks = {side: mink.FrameTask(f.link, "body", position_cost=self.cfg.foot_position_weight,
-                                                orientation_cost=self.cfg.foot_orientation_weight, lm_damping=LM_DAMPING)
+                                                orientation_cost=np.asarray(self.cfg.foot_orientation_weight),
+                                                lm_damping=LM_DAMPING)
                            for side, f in self.cfg.feet.items()}
         self.posture = mink.PostureTask(m, cost=0.05)
         vel = {n: v * self.cfg.velocity_scale
                for n, v in zip(self.robot.joint_names, self.robot.limits.velocity) if np.isfinite(v)}
         self.config_limit = mink.ConfigurationLimit(m)
         self.velocity_limit = mink.VelocityLimit(m, vel)
+        self.floor_limit = FloorLimit(m, [f"{side}_{p}_sole" for side in self.cfg.feet for p in ("toe", "heel")])
         self.configuration = mink.Configuration(m)
 
     def _initial_q(self, pelvis_pos: np.ndarray, pelvis_rot: np.ndarray) -> np.ndarray:
@@ -227,7 +249,7 @@ class Retargeter:
             rot, pos = feet[side]
             gain = STANCE_WEIGHT if stance[t, k] else 1.0
             task.set_position_cost(gain * self.cfg.foot_position_weight)
-            task.set_orientation_cost(gain * self.cfg.foot_orientation_weight)
+            task.set_orientation_cost(gain * np.asarray(self.cfg.foot_orientation_weight))
             task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[t]), pos[t]))
 
     def _solve(self, dt: float, steps: int, limits) -> None:
@@ -252,9 +274,9 @@ class Retargeter:
         for t in range(len(j)):
             self._set_targets(t, scaled, frames, feet, stance)
             if t == 0:
-                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit])
+                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit])
             else:
-                self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit])
+                self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit, self.floor_limit])
             q[t] = self.configuration.q
         seconds = time.perf_counter() - t0
         return self._trajectory(q, fps, scaled, stance, seconds)

@@ -1,0 +1,216 @@
+"""Robots and the avatar: URDF, joint angles, retargeting, limits, export (no ROS)."""
+from __future__ import annotations
+
+import io
+import os
+
+import numpy as np
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PLAN = os.path.join(HERE, "data", "plan_walk_40.npz")
+
+
+def synth_joints(index=0, frames=40):
+    """A clean procedural walk (map frame, z up)."""
+    from gmd_ros.data.synth import generate_motion
+    from gmd_ros.frames import hml_to_ros
+
+    joints, _, _ = generate_motion(0, index)
+    return np.asarray(hml_to_ros(joints))[:frames]
+
+
+def plan_joints():
+    """40 frames of a plan of the shipped models (its bone lengths vary, as the model makes them)."""
+    with np.load(PLAN) as z:
+        return z["joints"].astype(np.float64), z["root"].astype(np.float64)
+
+
+def parsed_avatar():
+    yourdfpy = pytest.importorskip("yourdfpy")
+    from gmd_ros.robots import avatar
+
+    return yourdfpy.URDF.load(io.StringIO(avatar.avatar_urdf()), load_meshes=False, build_collision_scene_graph=False)
+
+
+# ----------------------------------------------------------------------------- avatar
+
+
+def test_avatar_urdf_parses_with_yourdfpy_and_fk_reproduces_the_plan():
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots import avatar
+
+    urdf = parsed_avatar()
+    assert urdf.actuated_joint_names == avatar.joint_names()
+    assert urdf.base_link == "map"
+    for joints in (plan_joints()[0][::8], synth_joints(frames=40)[::8]):
+        q = avatar.joint_angles(joints)
+        for t in range(len(q)):
+            urdf.update_cfg(q[t])
+            pos = np.array([urdf.get_transform(n, "map")[:3, 3] for n in JOINT_NAMES])
+            assert np.abs(pos - joints[t]).max() < 1e-3
+
+
+def test_avatar_ball_joints_use_the_bvh_rotation_order():
+    from gmd_ros.robots import avatar
+
+    names = avatar.joint_names()
+    i = names.index("left_knee_rz")
+    assert names[i:i + 3] == ["left_knee_rz", "left_knee_ry", "left_knee_rx"]  # BVH: Z, Y, X
+    assert "left_foot_rz" not in names  # leaves carry no rotation
+    with pytest.raises(ValueError, match="shape"):
+        avatar.joint_angles(np.zeros((5, 21, 3)))
+
+
+def test_avatar_limits_come_from_the_data():
+    """The stored limits (300 motions of seed 0 + margin) hold nearly every angle of other data
+    motions (seed 1), and every ball joint of the URDF has one.  Measured: 1 of 165 552 joint
+    samples of 30 seed-1 motions lies outside (right_knee_rz)."""
+    from gmd_ros.data.synth import generate_motion
+    from gmd_ros.frames import hml_to_ros
+    from gmd_ros.robots import avatar
+
+    stored = avatar.load_limits()
+    names = avatar.joint_names()
+    assert set(stored) == {n for n in names if n.endswith(("_rz", "_ry", "_rx"))}
+    cols = [names.index(n) for n in stored]
+    lo, hi = (np.array([stored[n][k] for n in stored]) for k in (0, 1))
+    assert np.all(lo < hi) and stored["spine1_rx"][1] - stored["spine1_rx"][0] < 2.0  # real ranges
+    inside = []
+    for k in range(3):
+        joints, _, _ = generate_motion(1, k)
+        q = avatar._wrapped(avatar.joint_angles(np.asarray(hml_to_ros(joints))))[:, cols]
+        inside.append((q >= lo) & (q <= hi))
+    assert np.concatenate(inside).mean() > 0.999
+
+
+# ----------------------------------------------------------------------------- robots
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_retarget_clean_walk_respects_limits_and_keeps_stance_feet(robot):
+    from gmd_ros.robots.model import read_urdf_joints
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import retarget
+
+    joints = synth_joints(frames=40)
+    traj = retarget(joints, robot)
+    urdf = read_urdf_joints(traj_urdf(robot))
+    assert set(traj.joint_names) == set(urdf) and len(traj.joint_names) == {"g1": 29, "h1": 19}[robot]
+    e = evaluate(traj)
+    assert e["limit_violations"] == 0 and e["velocity_violations"] == 0
+    assert e["stance_share"] > 0.3  # the walk has stances to check
+    assert e["stance_slip_m"] < 0.02
+    assert e["lowest_sole_m"] > -0.01
+    assert e["keypoint_err_median_mm"] < 120.0
+    assert traj.positions.shape == traj.velocities.shape == (40, len(traj.joint_names))
+    # the base follows the planned pelvis path (the feet, held harder, may pull it a few cm)
+    assert np.linalg.norm(traj.base_position[:, :2] - joints[:, 0, :2], axis=-1).mean() < 0.1
+
+
+def traj_urdf(robot):
+    from gmd_ros.robots.config import load_robot_config
+
+    return load_robot_config(robot).urdf
+
+
+def test_retarget_plan_slice_with_the_planners_yaw():
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import retarget
+
+    joints, root = plan_joints()
+    traj = retarget(joints, "g1", yaw=root[:, 2])
+    e = evaluate(traj)
+    assert e["limit_violations"] == 0 and e["velocity_violations"] == 0
+    assert e["stance_slip_m"] < 0.02 and e["lowest_sole_m"] > -0.01
+    with pytest.raises(ValueError, match="yaw"):
+        retarget(joints, "g1", yaw=root[:-1, 2])
+
+
+def test_retarget_rejects_bad_input():
+    from gmd_ros.robots.retarget import retarget
+
+    with pytest.raises(ValueError, match="shape"):
+        retarget(np.zeros((10, 22, 2)), "g1")
+    j = synth_joints(frames=5)
+    j[2, 3, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        retarget(j, "g1")
+    with pytest.raises(ValueError, match="no such config"):
+        retarget(synth_joints(frames=5), "r2d2")
+
+
+def test_robot_config_errors_name_the_problem(tmp_path):
+    from gmd_ros.robots.config import load_robot_config
+
+    g1 = load_robot_config("g1")
+    assert g1.urdf.endswith("g1_29dof.urdf") and os.path.isfile(g1.urdf)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("urdf: holosoma://models/g1/g1_29dof.urdf\nbase_link: pelvis\nfeet: {}\n")
+    with pytest.raises(ValueError, match="missing 'keypoints'"):
+        load_robot_config(str(bad))
+    bad.write_text("urdf: holosoma://models/g1/g1_29dof.urdf\nbase_link: pelvis\n"
+                   "keypoints: {elbow: {link: pelvis}}\nfeet: {}\n")
+    with pytest.raises(ValueError, match="'elbow' is not a skeleton joint"):
+        load_robot_config(str(bad))
+    bad.write_text("urdf: nowhere.urdf\nbase_link: pelvis\nkeypoints: {pelvis: {link: pelvis}}\nfeet: {}\n")
+    with pytest.raises(FileNotFoundError, match="nowhere.urdf"):
+        load_robot_config(str(bad))
+
+
+def test_custom_robot_yaml_with_a_relative_urdf(tmp_path):
+    """Any humanoid URDF + keypoint YAML: here the H1 URDF copied next to a YAML of our own."""
+    import shutil
+
+    from gmd_ros.robots.config import load_robot_config
+    from gmd_ros.robots.retarget import retarget
+
+    shutil.copy(traj_urdf("h1"), tmp_path / "robot.urdf")
+    text = open(load_robot_config("h1").source).read().replace("holosoma://models/h1/h1_19dof.urdf", "robot.urdf")
+    (tmp_path / "mine.yaml").write_text(text.replace("name: h1", "name: mine"))
+    traj = retarget(synth_joints(frames=10), str(tmp_path / "mine.yaml"))
+    assert traj.robot == "mine" and len(traj.joint_names) == 19
+
+
+# ----------------------------------------------------------------------------- output + export
+
+
+def test_robot_description_has_a_floating_base_and_absolute_meshes():
+    yourdfpy = pytest.importorskip("yourdfpy")
+    from gmd_ros.robots.output import RobotOutput
+
+    out = RobotOutput("g1")
+    desc = out.describe()
+    urdf = yourdfpy.URDF.load(io.StringIO(desc), load_meshes=False, build_collision_scene_graph=False)
+    assert urdf.base_link == "map"
+    seq = out.joint_sequence(synth_joints(frames=12))
+    assert set(urdf.actuated_joint_names) == set(seq.state_names)
+    assert seq.state_names[:6] == ["gmd_base_x", "gmd_base_y", "gmd_base_z", "gmd_base_yaw", "gmd_base_pitch",
+                                   "gmd_base_roll"]
+    assert 'filename="assets/' not in desc and "file://" in desc
+    # the base joints put the pelvis where the retargeter put it
+    urdf.update_cfg(seq.state_positions[5])
+    assert np.allclose(urdf.get_transform("pelvis", "map")[:3, 3], seq.base_position[5], atol=1e-6)
+
+
+def test_joint_csv_npz_and_robot_motion_csv_round_trip(tmp_path):
+    from gmd_ros.motion.export import read_joint_csv, write_joint_csv, write_joint_npz, write_robot_motion_csv
+    from gmd_ros.robots.output import RobotOutput
+
+    seq = RobotOutput("h1").joint_sequence(synth_joints(frames=8))
+    write_joint_csv(tmp_path / "j.csv", seq.trajectory_names, seq.trajectory_positions, seq.trajectory_velocities,
+                    20, seq.base_position, seq.base_orientation)
+    cols = read_joint_csv(tmp_path / "j.csv")
+    assert np.allclose(cols["time"], np.arange(8) / 20)
+    assert np.allclose(cols["left_knee_joint"], seq.trajectory_positions[:, seq.trajectory_names.index("left_knee_joint")],
+                       atol=1e-6)
+    assert "left_knee_joint_vel" in cols and "base_qw" in cols
+    write_joint_npz(tmp_path / "j.npz", seq.trajectory_names, seq.trajectory_positions, seq.trajectory_velocities)
+    with np.load(tmp_path / "j.npz") as z:
+        assert list(z["joint_names"]) == seq.trajectory_names and z["positions"].shape == (8, 19)
+    write_robot_motion_csv(tmp_path / "m.csv", seq.base_position, seq.base_orientation, seq.trajectory_positions)
+    rows = np.loadtxt(tmp_path / "m.csv", delimiter=",")
+    assert rows.shape == (8, 7 + 19)
+    assert np.allclose(rows[:, 6], seq.base_orientation[:, 0], atol=1e-6)  # qw last
+    with pytest.raises(ValueError, match="joint names"):
+        write_joint_csv(tmp_path / "x.csv", ["a"], np.zeros((3, 2)))
