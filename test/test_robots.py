@@ -189,7 +189,7 @@ def test_robot_description_has_a_floating_base_and_absolute_meshes():
                                    "gmd_base_roll"]
     assert 'filename="assets/' not in desc and "file://" in desc
     # the base joints put the pelvis where the retargeter put it
-    urdf.update_cfg(seq.state_positions[5])
+    urdf.update_cfg(dict(zip(seq.state_names, seq.state_positions[5])))
     assert np.allclose(urdf.get_transform("pelvis", "map")[:3, 3], seq.base_position[5], atol=1e-6)
 
 
