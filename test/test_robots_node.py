@@ -1,0 +1,70 @@
+"""The node's joint output over real rclpy (tiny random models: plumbing and limits, not quality)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from test_node import Harness, motion_request, tiny_planner
+
+pytestmark = pytest.mark.ros
+
+
+def _expected(robot):
+    from gmd_ros.robots import avatar
+    from gmd_ros.robots.config import load_robot_config
+    from gmd_ros.robots.model import RobotModel
+
+    if robot == "avatar":
+        limits = avatar.load_limits()
+        return avatar.joint_names(), {n: limits.get(n, (-np.inf, np.inf)) for n in avatar.joint_names()}
+    cfg = load_robot_config(robot)
+    model = RobotModel(cfg.urdf, cfg.base_link, {})
+    return model.joint_names, {n: (lo, hi) for n, lo, hi in zip(model.joint_names, model.limits.lower,
+                                                                 model.limits.upper)}
+
+
+@pytest.mark.parametrize("robot", ["g1", "avatar"])
+def test_plan_publishes_joint_trajectory_states_and_latched_description(ros_context, robot):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from trajectory_msgs.msg import JointTrajectory
+
+    from gmd_ros.ros.joint_output import LATCHED
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "robot": robot})
+    try:
+        time.sleep(0.2)  # the description was published at start-up: a late subscriber must still get it
+        got = {"states": []}
+        h.client.create_subscription(String, "robot_description", lambda m: got.setdefault("desc", m), LATCHED)
+        h.client.create_subscription(JointTrajectory, "gmd/joint_trajectory",
+                                     lambda m: got.setdefault("traj", m), LATCHED)
+        h.client.create_subscription(JointState, "gmd/joint_states", lambda m: got["states"].append(m), 10)
+        assert h.wait_for(lambda: "desc" in got, 10.0), "robot_description is not latched"
+        assert got["desc"].data.lstrip().startswith("<") and "<robot" in got["desc"].data
+        res = h.call(motion_request(duration=2.0))
+        assert res.success, res.error_msg
+        assert h.wait_for(lambda: "traj" in got, 30.0), "no gmd/joint_trajectory after a plan"
+        assert h.wait_for(lambda: len(got["states"]) >= 3, 10.0), "no gmd/joint_states playback"
+        names, limits = _expected(robot)
+        traj = got["traj"]
+        assert list(traj.joint_names) == names
+        assert len(traj.points) == 40
+        t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points])
+        assert np.all(np.diff(t) > 0) and np.allclose(np.diff(t), 0.05)
+        q = np.array([p.positions for p in traj.points])
+        v = np.array([p.velocities for p in traj.points])
+        assert q.shape == v.shape == (40, len(names)) and np.all(np.isfinite(v))
+        if robot != "avatar":  # the retargeter's hard limits (the avatar's limits describe the data)
+            lo = np.array([limits[n][0] for n in names])
+            hi = np.array([limits[n][1] for n in names])
+            assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+        state = got["states"][-1]
+        assert set(names) <= set(state.name) and len(state.position) == len(state.name) == len(state.velocity)
+    finally:
+        h.close()
+
+
+def test_bad_robot_parameter_fails_at_start_naming_it(ros_context):
+    with pytest.raises(ValueError, match="robot='r2d2'"):
+        Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False, "robot": "r2d2"})
