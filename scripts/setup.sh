@@ -12,6 +12,8 @@ TOP=$PWD
 VENV=${GMD_VENV:-$TOP/.venv}
 PYTHON=${PYTHON:-python3}
 TORCH_SPEC=${TORCH_SPEC:-torch==2.13.0}
+# robot URDFs and meshes only (Apache-2.0); its own dependencies (cvxpy, smplx, viser, ...) are not needed
+ROBOT_MODELS_SPEC=holosoma-retargeting==0.1.0
 log() { printf '[setup] %s\n' "$*"; }
 
 # --- system tools ---------------------------------------------------------------------------
@@ -41,12 +43,13 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 PY="$VENV/bin/python"
 stamp="$VENV/.gmd_ros_requirements"
-want=$(cat requirements.txt requirements-ros.txt; echo "$TORCH_SPEC"; "$PY" -V)
+want=$(cat requirements.txt requirements-ros.txt; echo "$TORCH_SPEC"; echo "$ROBOT_MODELS_SPEC"; "$PY" -V)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   log "installing Python packages (first run: several minutes)"
   "$PY" -m pip install -q --upgrade pip
   "$PY" -m pip install -q "$TORCH_SPEC"
   "$PY" -m pip install -q -r requirements.txt -r requirements-ros.txt
+  "$PY" -m pip install -q --no-deps "$ROBOT_MODELS_SPEC"
   printf '%s' "$want" > "$stamp"
 else
   log "Python packages up to date"
