@@ -81,6 +81,36 @@ def summary(name: str, rows: list[dict]) -> dict:
     }
 
 
+def render_gallery(out_dir: str, plans, plan_index: int, robots) -> list[str]:
+    """A stick-model GIF per robot following plan ``plan_index`` (its links joined to their parents),
+    with the occupied cells of the shipped map near the path as grey dots."""
+    from gmd_ros.evaluate import DEFAULT_MAP
+    from gmd_ros.maps import load_map
+    from gmd_ros.motion.export import render_stick_gif
+    from gmd_ros.robots.retarget import Retargeter
+
+    grid = load_map(DEFAULT_MAP)
+    iy, ix = np.nonzero(grid.data.reshape(grid.height, grid.width) > 50)
+    cells = np.stack([grid.origin.x + (ix + 0.5) * grid.resolution, grid.origin.y + (iy + 0.5) * grid.resolution], -1)
+    p = plans[plan_index]
+    lo, hi = p["joints"][..., :2].min((0, 1)) - 0.6, p["joints"][..., :2].max((0, 1)) + 0.6
+    near = cells[np.all((cells >= lo) & (cells <= hi), axis=1)]
+    paths = []
+    for name in robots:
+        rt = Retargeter(name)
+        traj = rt.run(p["joints"], yaw=p["root"][:, 2])
+        tree = rt.robot.link_tree()
+        links = sorted({n for pair in tree for n in pair} - {"world"})
+        idx = {n: i for i, n in enumerate(links)}
+        q = np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1)
+        pts = rt.robot.body_positions(q, links)
+        bones = [(idx[c], idx[par]) for c, par in tree if c in idx and par in idx]
+        path = os.path.join(out_dir, f"robot_{name}_walk_around_obstacle.gif")
+        render_stick_gif(path, pts, bones, stride=2, size=260, title=f"{name}: {p['text']}", obstacles=near)
+        paths.append(path)
+    return paths
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--plans", default="/tmp/gmd_robot_plans.npz")
@@ -88,9 +118,15 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-avatar", action="store_true")
     ap.add_argument("--json", help="also write the summaries here")
+    ap.add_argument("--gif", help="write a stick-model GIF per robot of --gif-plan into this folder and stop")
+    ap.add_argument("--gif-plan", type=int, default=2, help="plan index for --gif (2: a walk on the map)")
     a = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", str(a.threads))
     plans = load_plans(a.plans)
+    if a.gif:
+        for path in render_gallery(a.gif, plans, a.gif_plan, a.robots):
+            print("wrote", path)
+        return 0
     print(f"load before: {os.getloadavg()}")
     out = []
     for name in a.robots:
