@@ -115,3 +115,23 @@ class RobotOutput:
 
 def _velocities(q: np.ndarray, fps: int) -> np.ndarray:
     return np.gradient(q, 1.0 / fps, axis=0) if len(q) > 1 else np.zeros_like(q)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Write the robot_description the node publishes for --robot.")
+    ap.add_argument("--robot", required=True, help="avatar, g1, h1 or a robot YAML path")
+    ap.add_argument("--urdf", required=True, help="output file")
+    ap.add_argument("--root-link", default="map")
+    a = ap.parse_args(argv)
+    with open(a.urdf, "w") as f:
+        f.write(RobotOutput(a.robot, a.root_link).describe())
+    print("wrote", a.urdf)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
