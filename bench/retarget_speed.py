@@ -61,12 +61,14 @@ def run_robot(name: str, plans) -> list[dict]:
         print(f"{name} {k:2d} {p['text'][:34]:34s} lim {e['limit_violations']} vel {e['velocity_violations']} "
               f"(max {e['max_velocity_share']:.2f} of limit) kp {e['keypoint_err_median_mm']:5.0f}/"
               f"{e['keypoint_err_p90_mm']:4.0f} mm slip {100 * e['stance_slip_m']:4.2f} cm "
-              f"sole {100 * e['lowest_sole_m']:5.2f} cm {1000 * e['seconds']:5.0f} ms / {e['frames']} fr", flush=True)
+              f"sole {100 * e['lowest_sole_m']:5.2f} cm {1000 * e['seconds']:5.0f} ms (cpu {1000 * e['cpu_seconds']:4.0f}) "
+              f"/ {e['frames']} fr", flush=True)
     return rows
 
 
 def summary(name: str, rows: list[dict]) -> dict:
     per120 = [r["seconds"] * 120 / r["frames"] for r in rows]
+    cpu120 = [r["cpu_seconds"] * 120 / r["frames"] for r in rows]
     return {
         "robot": name, "plans": len(rows),
         "limit_violations": sum(r["limit_violations"] for r in rows),
@@ -78,6 +80,8 @@ def summary(name: str, rows: list[dict]) -> dict:
         "lowest_sole_cm": 100 * min(r["lowest_sole_m"] for r in rows),
         "ms_per_120_frames_median": 1000 * float(np.median(per120)),
         "ms_per_120_frames_max": 1000 * float(np.max(per120)),
+        "cpu_ms_per_120_frames_median": 1000 * float(np.median(cpu120)),
+        "plans_with_slip_over_2cm": sum(r["stance_slip_m"] > 0.02 for r in rows),
     }
 
 

@@ -7,7 +7,7 @@ urdf: holosoma://models/g1/g1_29dof.urdf
 base_link: pelvis
 scale: {legs: 0.81, torso: 0.7, arms: 0.68}
 path_scale: 1.0
-steps_per_frame: 3
+steps_per_frame: 2
 velocity_scale: 0.9
 foot_weights: {position: 100, orientation: 20}
 keypoints:

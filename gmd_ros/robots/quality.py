@@ -43,4 +43,5 @@ def evaluate(traj: JointTrajectory) -> dict:
         "stance_share": float(traj.stance.mean()),
         "lowest_sole_m": float(traj.soles[..., 2].min()),
         "seconds": float(traj.seconds),
+        "cpu_seconds": float(traj.cpu_seconds),
     }

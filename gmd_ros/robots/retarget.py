@@ -75,7 +75,8 @@ class JointTrajectory:
     keypoint_positions: np.ndarray = None  # (T, K, 3) where the robot put them
     stance: np.ndarray = None  # (T, 2) bool: left, right toe stands in the plan
     soles: np.ndarray = None  # (T, 2, 2, 3): [left, right] x [toe, heel] robot sole points
-    seconds: float = 0.0  # retargeting time
+    seconds: float = 0.0  # retargeting time (wall clock)
+    cpu_seconds: float = 0.0  # retargeting time (this process's CPU time: less sensitive to load)
 
     @property
     def times(self) -> np.ndarray:
@@ -259,7 +260,7 @@ class Retargeter:
             self.configuration.integrate_inplace(v, dt)
 
     def run(self, joints, fps: int = FPS, yaw=None) -> JointTrajectory:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         j = _checked_joints(joints)
         yaw = facing_yaw(j) if yaw is None else np.unwrap(_checked_yaw(yaw, len(j)))
         cfg = self.cfg
@@ -278,8 +279,9 @@ class Retargeter:
             else:
                 self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit, self.floor_limit])
             q[t] = self.configuration.q
-        seconds = time.perf_counter() - t0
-        return self._trajectory(q, fps, scaled, stance, seconds)
+        traj = self._trajectory(q, fps, scaled, stance, time.perf_counter() - t0)
+        traj.cpu_seconds = time.process_time() - c0
+        return traj
 
     def _trajectory(self, q, fps, scaled, stance, seconds) -> JointTrajectory:
         r, cfg = self.robot, self.cfg
