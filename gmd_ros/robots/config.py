@@ -33,8 +33,21 @@ import yaml
 
 from gmd_ros.motion.skeleton import JOINT_NAMES
 
-TOP = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-CONFIG_DIR = os.path.join(TOP, "config", "robots")
+
+
+def _find_config_dir() -> str:
+    """``config/robots`` beside a checkout, or ``<prefix>/share/gmd_ros/config/robots`` of an ament
+    install (the Python package then lives in ``<prefix>/lib/pythonX.Y/site-packages``)."""
+    d = os.path.dirname(os.path.abspath(__file__))
+    checkout = os.path.join(os.path.dirname(os.path.dirname(d)), "config", "robots")
+    candidates = [checkout]
+    for _ in range(7):
+        d = os.path.dirname(d)
+        candidates.append(os.path.join(d, "share", "gmd_ros", "config", "robots"))
+    return next((c for c in candidates if os.path.isfile(os.path.join(c, "g1.yaml"))), checkout)
+
+
+CONFIG_DIR = _find_config_dir()
 SHIPPED = ("g1", "h1")
 HOLOSOMA_PREFIX = "holosoma://"
 
