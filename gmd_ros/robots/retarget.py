@@ -10,19 +10,21 @@ Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
 - **Targets.**  The human motion is scaled (see ``config``): heights by ``scale.legs``, ground
   positions by ``path_scale`` about the first pelvis position, the upper body about the pelvis by
   ``scale.torso``, the arms about the shoulders by ``scale.arms``.  Each keypoint is a position
-  task on a robot point; the pelvis and chest also get orientation tasks (their frames come from
-  the hips / shoulders and the spine).
-- **Feet.**  Each foot is a full pose task on the foot link: yaw from the human ankle->toe
-  direction, pitch from its change against the foot's flat pitch (median over the stance frames:
-  the heel-off roll), and the robot's toe sole point on the human toe's scaled position, its
-  height measured from the human toe's stance height.  The foot is raised where its heel sole point
-  would go below the floor.  A toe that stands still in the plan (< 1 cm per frame, < 5 cm high)
-  is a stance: its target does not move, so the robot foot does not slide either.
-- **Limits.**  Joint position limits (``mink.ConfigurationLimit``) and velocity limits
-  (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's) are hard constraints of every QP;
-  ``steps_per_frame`` IK steps of ``1 / (fps * steps)`` seconds each keep the per-frame motion
-  within the velocity limits.  A small posture task (towards the zero pose) and damping keep the
-  redundant joints calm.
+  task on a robot point.  The pelvis is held upright facing ``yaw`` (the planner's root yaw, or
+  the smoothed hip + shoulder lines); the chest's frame comes from the shoulder line and the
+  pelvis->neck direction (the model's short spine bones point anywhere).
+- **Feet.**  Each foot is a full pose task on the foot link: the robot's toe sole point on the
+  plan's toe (its height measured from the toe's stance height), yaw held at the body's mean yaw
+  over each stance and interpolated between stances (the plan's own foot directions are noisy),
+  pitch from the plan's ankle->toe pitch against its stance median (the heel-off roll; never
+  toe-up while standing).  The foot is raised where its heel sole point would go below the floor.
+  A toe that stands still in the plan (< 1 cm per frame, < 5 cm high) is a stance: its target
+  does not move and its weights are ``STANCE_WEIGHT`` times higher, so the robot foot stays put.
+- **Limits.**  Joint position limits (``mink.ConfigurationLimit``), velocity limits
+  (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's) and the floor under the sole
+  points (:class:`FloorLimit`) are hard constraints of every QP; ``steps_per_frame`` IK steps of
+  ``1 / (fps * steps)`` seconds each keep the per-frame motion within the velocity limits.  A
+  small posture task (towards the zero pose) and damping keep the redundant joints calm.
 """
 from __future__ import annotations
 
