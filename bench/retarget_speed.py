@@ -82,6 +82,7 @@ def summary(name: str, rows: list[dict]) -> dict:
         "ms_per_120_frames_max": 1000 * float(np.max(per120)),
         "cpu_ms_per_120_frames_median": 1000 * float(np.median(cpu120)),
         "plans_with_slip_over_2cm": sum(r["stance_slip_m"] > 0.02 for r in rows),
+        "relaxed_ik_steps": sum(r["relaxed_steps"] for r in rows),
     }
 
 

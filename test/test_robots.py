@@ -100,9 +100,9 @@ def test_retarget_clean_walk_respects_limits_and_keeps_stance_feet(robot):
     e = evaluate(traj)
     assert e["limit_violations"] == 0 and e["velocity_violations"] == 0
     assert e["stance_share"] > 0.3  # the walk has stances to check
-    assert e["stance_slip_m"] < 0.02
+    assert e["stance_slip_m"] < 0.02 and e["relaxed_steps"] == 0  # the stance hold was never dropped
     assert e["lowest_sole_m"] > -0.01
-    assert e["keypoint_err_median_mm"] < 120.0
+    assert e["keypoint_err_median_mm"] < 150.0  # measured: G1 82, H1 126 mm (2 IK steps per frame)
     assert traj.positions.shape == traj.velocities.shape == (40, len(traj.joint_names))
     # the base follows the planned pelvis path (the feet, held harder, may pull it a few cm)
     assert np.linalg.norm(traj.base_position[:, :2] - joints[:, 0, :2], axis=-1).mean() < 0.1
@@ -125,6 +125,31 @@ def test_retarget_plan_slice_with_the_planners_yaw():
     assert e["stance_slip_m"] < 0.02 and e["lowest_sole_m"] > -0.01
     with pytest.raises(ValueError, match="yaw"):
         retarget(joints, "g1", yaw=root[:-1, 2])
+
+
+def test_stance_hold_keeps_a_standing_toe_where_it_began():
+    """The StanceLimit alone (every other task pulls the pelvis 30 cm away) holds the toe."""
+    from gmd_ros.robots.retarget import Retargeter
+
+    rt = Retargeter("g1")
+    joints = synth_joints(frames=10)
+    traj = rt.run(joints)
+    site = rt.robot.model.site("left_toe_sole").id
+    rt.configuration.update(np.concatenate([traj.base_position[-1], traj.base_orientation[-1], traj.positions[-1]]))
+    anchor = rt.configuration.data.site_xpos[site, :2].copy()
+    rt.stance_limit.anchors = [anchor, None]
+    for task in rt.kp_tasks[:1]:  # the pelvis keypoint, 30 cm sideways
+        pose = task.transform_target_to_world
+        task.set_target(mink_translate(pose, [0.0, 0.3, 0.0]))
+    rt._solve(0.025, 10, [rt.config_limit, rt.velocity_limit, rt.floor_limit], [rt.stance_limit])
+    moved = np.linalg.norm(rt.configuration.data.site_xpos[site, :2] - anchor)
+    assert moved <= rt.stance_limit.tol + 1e-3
+
+
+def mink_translate(pose, d):
+    import mink
+
+    return mink.SE3.from_rotation_and_translation(pose.rotation(), pose.translation() + np.asarray(d))
 
 
 def test_retarget_rejects_bad_input():

@@ -7,7 +7,7 @@ urdf: holosoma://models/h1/h1_19dof.urdf
 base_link: pelvis
 scale: {legs: 1.07, torso: 0.95, arms: 0.97}
 path_scale: 1.0
-steps_per_frame: 3
+steps_per_frame: 2
 velocity_scale: 0.9
 foot_weights: {position: 100, orientation: [2, 20, 20]}  # H1 has no ankle roll: roll held loosely
 keypoints:

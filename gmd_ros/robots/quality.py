@@ -44,4 +44,5 @@ def evaluate(traj: JointTrajectory) -> dict:
         "lowest_sole_m": float(traj.soles[..., 2].min()),
         "seconds": float(traj.seconds),
         "cpu_seconds": float(traj.cpu_seconds),
+        "relaxed_steps": int(traj.relaxed_steps),
     }

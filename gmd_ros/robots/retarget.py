@@ -79,6 +79,7 @@ class JointTrajectory:
     soles: np.ndarray = None  # (T, 2, 2, 3): [left, right] x [toe, heel] robot sole points
     seconds: float = 0.0  # retargeting time (wall clock)
     cpu_seconds: float = 0.0  # retargeting time (this process's CPU time: less sensitive to load)
+    relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance hold and ran without it
 
     @property
     def times(self) -> np.ndarray:
@@ -206,6 +207,32 @@ class FloorLimit(mink.Limit):
         return mink.Constraint(G=np.array(rows), h=np.array(h))  # -J_z dq <= gain z
 
 
+class StanceLimit(mink.Limit):
+    """Holds each standing foot's toe sole point within ``tol`` (m, horizontally) of where it stood
+    when the stance began: ``|p + J dq - anchor| <= tol`` per ground axis.  ``anchors[k]`` is set by
+    the retargeter (None while foot k swings)."""
+
+    def __init__(self, model, sites, tol: float = 0.004):
+        self.model, self.sites, self.tol = model, [model.site(n).id for n in sites], tol
+        self.anchors: list = [None] * len(sites)
+        self._jac = np.zeros((3, model.nv))
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        data = configuration.data
+        rows, h = [], []
+        for sid, anchor in zip(self.sites, self.anchors):
+            if anchor is None:
+                continue
+            mujoco.mj_jacSite(self.model, data, self._jac, None, sid)
+            p = data.site_xpos[sid, :2]
+            for ax in range(2):
+                rows += [self._jac[ax].copy(), -self._jac[ax].copy()]
+                h += [anchor[ax] + self.tol - p[ax], p[ax] - anchor[ax] + self.tol]
+        if not rows:
+            return mink.Constraint()
+        return mink.Constraint(G=np.array(rows), h=np.array(h))
+
+
 def _sites(cfg: RobotConfig) -> dict:
     sites = {f"kp_{k.human}": (k.link, k.offset) for k in cfg.keypoints}
     for side, f in cfg.feet.items():
@@ -234,6 +261,7 @@ class Retargeter:
         self.config_limit = mink.ConfigurationLimit(m)
         self.velocity_limit = mink.VelocityLimit(m, vel)
         self.floor_limit = FloorLimit(m, [f"{side}_{p}_sole" for side in self.cfg.feet for p in ("toe", "heel")])
+        self.stance_limit = StanceLimit(m, [f"{side}_toe_sole" for side in self.cfg.feet])
         self.configuration = mink.Configuration(m)
 
     def _initial_q(self, pelvis_pos: np.ndarray, pelvis_rot: np.ndarray) -> np.ndarray:
@@ -255,11 +283,21 @@ class Retargeter:
             task.set_orientation_cost(gain * np.asarray(self.cfg.foot_orientation_weight))
             task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[t]), pos[t]))
 
-    def _solve(self, dt: float, steps: int, limits) -> None:
+    def _solve(self, dt: float, steps: int, limits, relaxable=()) -> int:
+        """``steps`` IK steps; returns how many had to drop the ``relaxable`` limits (infeasible QP)."""
         tasks = [*self.kp_tasks, *self.foot_tasks.values(), self.posture]
+        relaxed = 0
         for _ in range(steps):
-            v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING, limits=limits)
+            try:
+                v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING,
+                                  limits=[*limits, *relaxable])
+            except mink.NoSolutionFound:
+                if not relaxable:
+                    raise
+                relaxed += 1
+                v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING, limits=limits)
             self.configuration.integrate_inplace(v, dt)
+        return relaxed
 
     def run(self, joints, fps: int = FPS, yaw=None) -> JointTrajectory:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -274,16 +312,28 @@ class Retargeter:
         self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
         q = np.empty((len(j), self.robot.model.nq))
         dt = 1.0 / (fps * cfg.steps_per_frame)
+        relaxed = 0
+        self.stance_limit.anchors = [None] * len(FEET)
         for t in range(len(j)):
             self._set_targets(t, scaled, frames, feet, stance)
+            self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
             if t == 0:
                 self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit])
             else:
-                self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit, self.floor_limit])
+                relaxed += self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit,
+                                                                 self.floor_limit], [self.stance_limit])
             q[t] = self.configuration.q
+            self._update_anchors(stance[t])
         traj = self._trajectory(q, fps, scaled, stance, time.perf_counter() - t0)
-        traj.cpu_seconds = time.process_time() - c0
+        traj.cpu_seconds, traj.relaxed_steps = time.process_time() - c0, relaxed
         return traj
+
+    def _update_anchors(self, standing) -> None:
+        """A foot that stands and has no anchor yet gets one where its toe is now."""
+        data = self.configuration.data
+        for k, sid in enumerate(self.stance_limit.sites):
+            if standing[k] and self.stance_limit.anchors[k] is None:
+                self.stance_limit.anchors[k] = data.site_xpos[sid, :2].copy()
 
     def _trajectory(self, q, fps, scaled, stance, seconds) -> JointTrajectory:
         r, cfg = self.robot, self.cfg
