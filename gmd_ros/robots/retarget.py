@@ -21,8 +21,10 @@ Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
   A toe that stands still in the plan (< 1 cm per frame, < 5 cm high) is a stance: its target
   does not move and its weights are ``STANCE_WEIGHT`` times higher, so the robot foot stays put.
 - **Limits.**  Joint position limits (``mink.ConfigurationLimit``), velocity limits
-  (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's) and the floor under the sole
-  points (:class:`FloorLimit`) are hard constraints of every QP; ``steps_per_frame`` IK steps of
+  (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's), the floor under the sole
+  points (:class:`FloorLimit`) and, for a standing foot, its toe held within 4 mm of where the
+  stance began (:class:`StanceLimit`; dropped only for a step whose QP it makes infeasible,
+  counted in ``JointTrajectory.relaxed_steps``) are hard constraints of every QP; ``steps_per_frame`` IK steps of
   ``1 / (fps * steps)`` seconds each keep the per-frame motion within the velocity limits.  A
   small posture task (towards the zero pose) and damping keep the redundant joints calm.
 """
