@@ -44,6 +44,7 @@ from gmd_ros.maps import MapSettings, SignedDistanceField, sdf_from_grid
 from gmd_ros.msg import MotionPlan
 from gmd_ros.ros import convert, params
 from gmd_ros.ros.params import NODE_PARAMETERS, PREFIX, ParameterError
+from gmd_ros.ros.joint_output import JointOutput
 from gmd_ros.ros.worker import Busy, Job, PlanWorker
 from gmd_ros.srv import GenerateMotion
 from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
@@ -87,6 +88,7 @@ class GmdPlannerNode(Node):
             # a planner without settings (a test double) keeps its own; sets of planner.* are refused
             rebuild = hasattr(planner, "settings") and planner.settings != settings
             applied = self._prepare(values, changed, planner, rebuild)
+            self._joint_output = JointOutput(self, self.p("robot"), applied.resolver.map_frame)
         except BaseException:
             # A half-built node stays registered with its context, whose shutdown would call
             # destroy_node() on it: release it now (bad checkpoint / parameter at start-up).
@@ -441,6 +443,7 @@ class GmdPlannerNode(Node):
         self.pub_joints.publish(plan.joints)
         self.pub_plan.publish(plan)
         self.pub_markers.publish(convert.ghost_markers(result, frame, stamp))
+        self._joint_output.publish_plan(result, stamp)
         end = result.root[-1]
         with self._lock:
             self._start = Pose2D(float(end[0]), float(end[1]), float(end[2]))
@@ -458,6 +461,7 @@ class GmdPlannerNode(Node):
         arr.markers.append(convert.skeleton_marker(result.joints[i], self._resolver.map_frame,
                                                    self.get_clock().now().to_msg(), "gmd_playback", 0))
         self.pub_playback.publish(arr)
+        self._joint_output.on_playback_tick(i)
 
     # -- shutdown ----------------------------------------------------------------------------------
     def begin_shutdown(self) -> None:

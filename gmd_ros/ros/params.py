@@ -48,6 +48,7 @@ NODE_PARAMETERS = {
     "max_keyframes": 32,
     "publish_sdf": True,
     "playback": True,
+    "robot": "none",
 }
 
 # Planner settings (dotted paths below PlannerSettings) that the node sets from its own
@@ -77,6 +78,8 @@ SPECS = {
     "motion_model": Spec(f"motion model checkpoint ('' = the embedded default); {_RELOAD}", read_only=True),
     "device": Spec(f"torch device of the models; {_RELOAD}", read_only=True),
     "torch_threads": Spec("torch intra-op threads (0 = torch's default), applied between plans", 0, 256),
+    "robot": Spec("joint-state output: none, avatar, g1, h1, or a robot YAML path (gmd_ros.robots); "
+                  "read at start-up", read_only=True),
     "map_frame": Spec("frame of the map, the plans and the requests"),
     "static_frames": Spec("'frame_id x y yaw' entries: the pose of frame_id in the map frame"),
     "require_map": Spec("false: plan in open space until a map arrives"),

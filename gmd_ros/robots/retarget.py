@@ -1,0 +1,385 @@
+"""Retarget a planned 22-joint motion onto a humanoid robot URDF (per-frame differential IK, mink).
+
+``retarget(joints, robot)`` takes the planner's ``(T, 22, 3)`` joints (map frame, z up, metres,
+floor at z = 0) and a robot config (:mod:`gmd_ros.robots.config`) and returns a
+:class:`JointTrajectory`: the robot's joint names, positions and velocities per frame and the
+floating-base path.
+
+Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
+
+- **Targets.**  The human motion is scaled (see ``config``): heights by ``scale.legs``, ground
+  positions by ``path_scale`` about the first pelvis position, the upper body about the pelvis by
+  ``scale.torso``, the arms about the shoulders by ``scale.arms``.  Each keypoint is a position
+  task on a robot point.  The pelvis is held upright facing ``yaw`` (the planner's root yaw, or
+  the smoothed hip + shoulder lines); the chest's frame comes from the shoulder line and the
+  pelvis->neck direction (the model's short spine bones point anywhere).
+- **Feet.**  Each foot is a full pose task on the foot link: the robot's toe sole point on the
+  plan's toe (its height measured from the toe's stance height), yaw held at the body's mean yaw
+  over each stance and interpolated between stances (the plan's own foot directions are noisy),
+  pitch from the plan's ankle->toe pitch against its stance median (the heel-off roll; never
+  toe-up while standing).  The foot is raised where its heel sole point would go below the floor.
+  A toe that stands still in the plan (< 1 cm per frame, < 5 cm high) is a stance: its target
+  does not move and its weights are ``STANCE_WEIGHT`` times higher, so the robot foot stays put.
+- **Limits.**  Joint position limits (``mink.ConfigurationLimit``), velocity limits
+  (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's), the floor under the sole
+  points (:class:`FloorLimit`) and, for a standing foot, its toe held within 4 mm of where the
+  stance began (:class:`StanceLimit`; dropped only for a step whose QP it makes infeasible,
+  counted in ``JointTrajectory.relaxed_steps``) are hard constraints of every QP; ``steps_per_frame`` IK steps of
+  ``1 / (fps * steps)`` seconds each keep the per-frame motion within the velocity limits.  A
+  small posture task (towards the zero pose) and damping keep the redundant joints calm.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Union
+
+import mink
+import mujoco
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from gmd_ros.motion.skeleton import JOINT_NAMES, NUM_JOINTS, check_array
+from gmd_ros.robots.config import RobotConfig, load_robot_config
+from gmd_ros.robots.model import RobotModel
+from gmd_ros.types import FPS
+
+J = {n: i for i, n in enumerate(JOINT_NAMES)}
+UPPER_BODY = ["spine1", "spine2", "spine3", "neck", "head", "left_collar", "right_collar",
+              "left_shoulder", "right_shoulder"]
+ARMS = {"left_elbow": "left_shoulder", "left_wrist": "left_shoulder",
+        "right_elbow": "right_shoulder", "right_wrist": "right_shoulder"}
+FEET = {"left": ("left_ankle", "left_foot"), "right": ("right_ankle", "right_foot")}
+STANCE_HEIGHT = 0.05  # m: a toe below this ...
+STANCE_STEP = 0.01  # m per frame: ... that moves less than this stands on the floor
+PITCH_SMOOTHING = 1.5  # frames (Gaussian sigma) on the plan's foot pitch
+MAX_FOOT_PITCH = 0.6  # rad: the foot's roll against flat, at most
+STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while the foot stands
+INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
+LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
+SOLVER_DAMPING = 1e-3  # QP damping of the joint velocities
+
+
+@dataclass
+class JointTrajectory:
+    """A robot's joint trajectory and base path, one row per frame (``fps``)."""
+
+    robot: str
+    joint_names: list[str]
+    fps: int
+    positions: np.ndarray  # (T, n) rad / m
+    velocities: np.ndarray  # (T, n) rad/s / m/s (central differences)
+    base_position: np.ndarray  # (T, 3) map frame
+    base_orientation: np.ndarray  # (T, 4) quaternion w, x, y, z (map frame)
+    lower: np.ndarray  # (n,) URDF limits
+    upper: np.ndarray
+    velocity_limit: np.ndarray
+    keypoint_names: list[str] = field(default_factory=list)
+    keypoint_targets: np.ndarray = None  # (T, K, 3) scaled human keypoints
+    keypoint_positions: np.ndarray = None  # (T, K, 3) where the robot put them
+    stance: np.ndarray = None  # (T, 2) bool: left, right toe stands in the plan
+    soles: np.ndarray = None  # (T, 2, 2, 3): [left, right] x [toe, heel] robot sole points
+    seconds: float = 0.0  # retargeting time (wall clock)
+    cpu_seconds: float = 0.0  # retargeting time (this process's CPU time: less sensitive to load)
+    relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance hold and ran without it
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(self.positions.shape[0]) / float(self.fps)
+
+
+# ----------------------------------------------------------------------------- targets
+
+
+def scale_motion(joints: np.ndarray, cfg: RobotConfig) -> np.ndarray:
+    """The human joints scaled to the robot (module doc); ``(T, 22, 3)`` map frame."""
+    out = joints.copy()
+    origin = joints[0, J["pelvis"], :2]
+    out[..., :2] = origin + cfg.path_scale * (joints[..., :2] - origin)
+    out[..., 2] = cfg.scale_legs * joints[..., 2]
+    pelvis, pelvis_s = joints[:, J["pelvis"]], out[:, J["pelvis"]]
+    for n in UPPER_BODY:
+        out[:, J[n]] = pelvis_s + cfg.scale_torso * (joints[:, J[n]] - pelvis)
+    for n, s in ARMS.items():
+        out[:, J[n]] = out[:, J[s]] + cfg.scale_arms * (joints[:, J[n]] - joints[:, J[s]])
+    return out
+
+
+def stance_mask(joints: np.ndarray) -> np.ndarray:
+    """``(T, 2)`` bool: the left / right toe stands on the floor (low and still)."""
+    toe = joints[:, [J["left_foot"], J["right_foot"]]]
+    step = np.linalg.norm(np.gradient(toe[..., :2], axis=0), axis=-1)
+    return (toe[..., 2] < STANCE_HEIGHT) & (step < STANCE_STEP)
+
+
+def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotations (columns x fwd, y left, z up) from a left and an up vector."""
+    z = up / np.linalg.norm(up, axis=-1, keepdims=True)
+    y = left - (left * z).sum(-1, keepdims=True) * z
+    y /= np.linalg.norm(y, axis=-1, keepdims=True)
+    x = np.cross(y, z)
+    return np.stack([x, y, z], axis=-1)
+
+
+def facing_yaw(joints: np.ndarray, sigma: float = 3.0) -> np.ndarray:
+    """(T,) facing yaw of the body from its hip and shoulder lines, unwrapped and smoothed over
+    ``sigma`` frames (the model's hips and shoulders twist from frame to frame)."""
+    left = (joints[:, J["left_hip"]] - joints[:, J["right_hip"]]
+            + joints[:, J["left_shoulder"]] - joints[:, J["right_shoulder"]])
+    yaw = np.unwrap(np.arctan2(-left[:, 0], left[:, 1]))
+    return gaussian_filter1d(yaw, sigma, mode="nearest") if len(yaw) > 1 else yaw
+
+
+def body_frames(joints: np.ndarray, yaw: np.ndarray) -> dict[str, np.ndarray]:
+    """Orientation targets (T, 3, 3): ``pelvis`` upright facing ``yaw``; ``spine3`` (the chest) from
+    the shoulder line and the pelvis->neck direction (long vectors: the model's short spine bones
+    point anywhere)."""
+    z = np.zeros_like(yaw)
+    pel = _rot_zy(yaw, z)
+    j = joints
+    chest = _frame(j[:, J["left_shoulder"]] - j[:, J["right_shoulder"]], j[:, J["neck"]] - j[:, J["pelvis"]])
+    return {"pelvis": pel, "spine3": chest}
+
+
+def _rot_zy(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    z, o = np.zeros_like(yaw), np.ones_like(yaw)
+    rz = np.stack([np.stack([cy, -sy, z], -1), np.stack([sy, cy, z], -1), np.stack([z, z, o], -1)], -2)
+    ry = np.stack([np.stack([cp, z, sp], -1), np.stack([z, o, z], -1), np.stack([-sp, z, cp], -1)], -2)
+    return rz @ ry
+
+
+def foot_yaw(yaw: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    """A foot's yaw: during each stance run the circular mean of the body's ``yaw`` over the run
+    (a standing foot does not turn), in between linear from one stance's value to the next."""
+    d = np.diff(np.concatenate([[0], stance.astype(int), [0]]))
+    runs = list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+    if not runs:
+        return yaw.copy()
+    held = yaw.copy()
+    for a, b in runs:
+        mean = np.arctan2(np.sin(yaw[a:b]).mean(), np.cos(yaw[a:b]).mean())
+        held[a:b] = yaw[a] + np.angle(np.exp(1j * (mean - yaw[a])))  # on yaw's unwrapped branch
+    t = np.arange(len(yaw))
+    return np.interp(t, t[stance], held[stance])
+
+
+def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw: np.ndarray, cfg: RobotConfig):
+    """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc)."""
+    out = {}
+    for k, side in enumerate(("left", "right")):
+        ankle, toe = joints[:, J[FEET[side][0]]], joints[:, J[FEET[side][1]]]
+        d = toe - ankle
+        pitch = np.arctan2(-d[:, 2], np.linalg.norm(d[:, :2], axis=-1))  # + = toe below ankle
+        pitch = gaussian_filter1d(pitch, PITCH_SMOOTHING, mode="nearest") if len(pitch) > 1 else pitch
+        ref = stance[:, k] if stance[:, k].any() else np.ones(len(stance), bool)
+        pitch_rel = np.clip(pitch - np.median(pitch[ref]), -MAX_FOOT_PITCH, MAX_FOOT_PITCH)
+        pitch_rel[stance[:, k]] = np.maximum(pitch_rel[stance[:, k]], 0.0)  # stance: flat or heel-off
+        toe_z0 = np.median(toe[ref, 2])
+        rot = _rot_zy(foot_yaw(yaw, stance[:, k]), pitch_rel)
+        foot = cfg.feet[side]
+        tgt_toe = np.concatenate([scaled[:, J[FEET[side][1]], :2],
+                                  np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
+        origin = tgt_toe - rot @ np.asarray(foot.toe)
+        heel_z = (origin + rot @ np.asarray(foot.heel))[:, 2]
+        origin[:, 2] += np.maximum(0.0, -heel_z)
+        out[side] = (rot, origin)
+    return out
+
+
+# ----------------------------------------------------------------------------- IK
+
+
+class FloorLimit(mink.Limit):
+    """Hard floor for the sole points: each step keeps ``z + gain * dz >= 0`` (z = the point's
+    height, dz from the site Jacobian), so a sole point never goes below z = 0 by more than the
+    linearisation error, and one already below is pushed up."""
+
+    def __init__(self, model, sites, gain: float = 0.9):
+        self.model, self.sites, self.gain = model, [model.site(n).id for n in sites], gain
+        self._jac = np.zeros((3, model.nv))
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        data = configuration.data
+        rows, h = [], []
+        for sid in self.sites:
+            mujoco.mj_jacSite(self.model, data, self._jac, None, sid)
+            rows.append(-self._jac[2].copy())  # the QP variable is the step dq, not a velocity
+            h.append(self.gain * data.site_xpos[sid, 2])
+        return mink.Constraint(G=np.array(rows), h=np.array(h))  # -J_z dq <= gain z
+
+
+class StanceLimit(mink.Limit):
+    """Holds each standing foot's toe sole point within ``tol`` (m, horizontally) of where it stood
+    when the stance began: ``|p + J dq - anchor| <= tol`` per ground axis.  ``anchors[k]`` is set by
+    the retargeter (None while foot k swings)."""
+
+    def __init__(self, model, sites, tol: float = 0.004):
+        self.model, self.sites, self.tol = model, [model.site(n).id for n in sites], tol
+        self.anchors: list = [None] * len(sites)
+        self._jac = np.zeros((3, model.nv))
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        data = configuration.data
+        rows, h = [], []
+        for sid, anchor in zip(self.sites, self.anchors):
+            if anchor is None:
+                continue
+            mujoco.mj_jacSite(self.model, data, self._jac, None, sid)
+            p = data.site_xpos[sid, :2]
+            for ax in range(2):
+                rows += [self._jac[ax].copy(), -self._jac[ax].copy()]
+                h += [anchor[ax] + self.tol - p[ax], p[ax] - anchor[ax] + self.tol]
+        if not rows:
+            return mink.Constraint()
+        return mink.Constraint(G=np.array(rows), h=np.array(h))
+
+
+def _sites(cfg: RobotConfig) -> dict:
+    sites = {f"kp_{k.human}": (k.link, k.offset) for k in cfg.keypoints}
+    for side, f in cfg.feet.items():
+        sites[f"{side}_toe_sole"] = (f.link, f.toe)
+        sites[f"{side}_heel_sole"] = (f.link, f.heel)
+    return sites
+
+
+class Retargeter:
+    """Holds the robot model and the IK problem; :meth:`run` retargets one motion."""
+
+    def __init__(self, robot: Union[str, RobotConfig]):
+        self.cfg = robot if isinstance(robot, RobotConfig) else load_robot_config(robot)
+        self.robot = RobotModel(self.cfg.urdf, self.cfg.base_link, _sites(self.cfg))
+        m = self.robot.model
+        self.kp_tasks = [mink.FrameTask(f"kp_{k.human}", "site", position_cost=np.asarray(k.position),
+                                        orientation_cost=k.orientation, lm_damping=LM_DAMPING)
+                         for k in self.cfg.keypoints]
+        self.foot_tasks = {side: mink.FrameTask(f.link, "body", position_cost=self.cfg.foot_position_weight,
+                                                orientation_cost=np.asarray(self.cfg.foot_orientation_weight),
+                                                lm_damping=LM_DAMPING)
+                           for side, f in self.cfg.feet.items()}
+        self.posture = mink.PostureTask(m, cost=0.05)
+        vel = {n: v * self.cfg.velocity_scale
+               for n, v in zip(self.robot.joint_names, self.robot.limits.velocity) if np.isfinite(v)}
+        self.config_limit = mink.ConfigurationLimit(m)
+        self.velocity_limit = mink.VelocityLimit(m, vel)
+        self.floor_limit = FloorLimit(m, [f"{side}_{p}_sole" for side in self.cfg.feet for p in ("toe", "heel")])
+        self.stance_limit = StanceLimit(m, [f"{side}_toe_sole" for side in self.cfg.feet])
+        self.configuration = mink.Configuration(m)
+
+    def _initial_q(self, pelvis_pos: np.ndarray, pelvis_rot: np.ndarray) -> np.ndarray:
+        lim = self.robot.limits
+        q = np.zeros(self.robot.model.nq)
+        q[:3] = pelvis_pos
+        q[3:7] = mink.SO3.from_matrix(pelvis_rot).wxyz
+        q[7:] = np.clip(0.0, np.where(np.isfinite(lim.lower), lim.lower, -1.0), np.where(np.isfinite(lim.upper), lim.upper, 1.0))
+        return q
+
+    def _set_targets(self, t: int, scaled, frames, feet, stance) -> None:
+        for task, kp in zip(self.kp_tasks, self.cfg.keypoints):
+            rot = frames[kp.human][t] if kp.human in frames else np.eye(3)
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot), scaled[t, J[kp.human]]))
+        for k, (side, task) in enumerate(self.foot_tasks.items()):
+            rot, pos = feet[side]
+            gain = STANCE_WEIGHT if stance[t, k] else 1.0
+            task.set_position_cost(gain * self.cfg.foot_position_weight)
+            task.set_orientation_cost(gain * np.asarray(self.cfg.foot_orientation_weight))
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[t]), pos[t]))
+
+    def _solve(self, dt: float, steps: int, limits, relaxable=()) -> int:
+        """``steps`` IK steps; returns how many had to drop the ``relaxable`` limits (infeasible QP)."""
+        tasks = [*self.kp_tasks, *self.foot_tasks.values(), self.posture]
+        relaxed = 0
+        for _ in range(steps):
+            try:
+                v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING,
+                                  limits=[*limits, *relaxable])
+            except mink.NoSolutionFound:
+                if not relaxable:
+                    raise
+                relaxed += 1
+                v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING, limits=limits)
+            self.configuration.integrate_inplace(v, dt)
+        return relaxed
+
+    def run(self, joints, fps: int = FPS, yaw=None) -> JointTrajectory:
+        t0, c0 = time.perf_counter(), time.process_time()
+        j = _checked_joints(joints)
+        yaw = facing_yaw(j) if yaw is None else np.unwrap(_checked_yaw(yaw, len(j)))
+        cfg = self.cfg
+        scaled = scale_motion(j, cfg)
+        stance = stance_mask(j)
+        frames = body_frames(scaled, yaw)
+        feet = foot_targets(j, scaled, stance, yaw, cfg)
+        self.posture.set_target(self._initial_q(np.zeros(3), np.eye(3)))
+        self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
+        q = np.empty((len(j), self.robot.model.nq))
+        dt = 1.0 / (fps * cfg.steps_per_frame)
+        relaxed = 0
+        self.stance_limit.anchors = [None] * len(FEET)
+        for t in range(len(j)):
+            self._set_targets(t, scaled, frames, feet, stance)
+            self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
+            if t == 0:
+                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit])
+            else:
+                relaxed += self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit,
+                                                                 self.floor_limit], [self.stance_limit])
+            q[t] = self.configuration.q
+            self._update_anchors(stance[t])
+        traj = self._trajectory(q, fps, scaled, stance, time.perf_counter() - t0)
+        traj.cpu_seconds, traj.relaxed_steps = time.process_time() - c0, relaxed
+        return traj
+
+    def _update_anchors(self, standing) -> None:
+        """A foot that stands and has no anchor yet gets one where its toe is now."""
+        data = self.configuration.data
+        for k, sid in enumerate(self.stance_limit.sites):
+            if standing[k] and self.stance_limit.anchors[k] is None:
+                self.stance_limit.anchors[k] = data.site_xpos[sid, :2].copy()
+
+    def _trajectory(self, q, fps, scaled, stance, seconds) -> JointTrajectory:
+        r, cfg = self.robot, self.cfg
+        sites = r.site_positions(q)
+        nk = len(cfg.keypoints)
+        vel = np.gradient(q[:, 7:], 1.0 / fps, axis=0) if len(q) > 1 else np.zeros_like(q[:, 7:])
+        return JointTrajectory(
+            robot=cfg.name, joint_names=list(r.joint_names), fps=int(fps), positions=q[:, 7:].copy(),
+            velocities=vel, base_position=q[:, :3].copy(), base_orientation=q[:, 3:7].copy(),
+            lower=r.limits.lower, upper=r.limits.upper, velocity_limit=r.limits.velocity,
+            keypoint_names=[k.human for k in cfg.keypoints],
+            keypoint_targets=scaled[:, [J[k.human] for k in cfg.keypoints]], keypoint_positions=sites[:, :nk],
+            stance=stance, soles=sites[:, nk:].reshape(len(q), 2, 2, 3), seconds=seconds)
+
+
+def _checked_joints(joints) -> np.ndarray:
+    if hasattr(joints, "detach"):
+        joints = joints.detach().cpu().numpy()
+    if not isinstance(joints, np.ndarray):
+        raise ValueError(f"joints must be a (T, 22, 3) array, got {type(joints).__name__}")
+    check_array("joints", joints, (None, NUM_JOINTS, 3))
+    if joints.shape[0] < 1:
+        raise ValueError("joints must have at least 1 frame, got 0")
+    return joints.astype(np.float64)
+
+
+def _checked_yaw(yaw, frames: int) -> np.ndarray:
+    yaw = np.asarray(yaw, dtype=np.float64)
+    if yaw.shape != (frames,) or not np.all(np.isfinite(yaw)):
+        raise ValueError(f"yaw must be a finite ({frames},) array (one per frame), got shape {yaw.shape}")
+    return yaw
+
+
+_CACHE: dict[str, Retargeter] = {}
+
+
+def retarget(joints, robot: Union[str, RobotConfig] = "g1", fps: int = FPS, yaw=None) -> JointTrajectory:
+    """Retarget ``joints (T, 22, 3)`` (map frame, z up) onto ``robot`` ('g1', 'h1', a YAML path or a
+    :class:`RobotConfig`).  ``yaw (T,)``: the body's facing (the planner's ``result.root[:, 2]``);
+    default: from the hip and shoulder lines.  Robot models of named robots are cached."""
+    if not (isinstance(fps, (int, float)) and fps > 0):
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    if isinstance(robot, RobotConfig):
+        return Retargeter(robot).run(joints, fps, yaw)
+    if robot not in _CACHE:
+        _CACHE[robot] = Retargeter(robot)
+    return _CACHE[robot].run(joints, fps, yaw)
