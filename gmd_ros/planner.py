@@ -72,6 +72,22 @@ class Planner:
                                    with_trajectory=s.ablation.two_stage)
         return cls(traj, motion, s)
 
+    def warmup(self, text: str = "a person walks forward", num_candidates: int = 1,
+               duration: float = 2.0) -> MotionResult:
+        """Load what the first request would load lazily (the text encoder of each stage) and run
+        one small plan (``num_candidates``, ``duration`` s, no map), so that the first real request
+        costs what later ones do.  Returns that plan's result; raises :class:`PlanningError` when it
+        fails (a planner that cannot plan this should not report ready)."""
+        for stage in (self.trajectory_stage, self.motion_stage):
+            if stage is not None:
+                stage.model.encode_text([text])
+        request = MotionRequest(text=text, goal=Pose2D(1.0, 0.0, 0.0), duration=duration,
+                                num_candidates=num_candidates, seed=0)
+        result = self.plan(request)
+        if not result.ok:
+            raise PlanningError(result.status, f"warm-up plan failed: {result.message}")
+        return result
+
     # ------------------------------------------------------------------------------------------
     def validate(self, request: MotionRequest, sdf=None) -> None:
         """Raise :class:`PlanningError` with the right :class:`Status` for a bad request."""

@@ -274,3 +274,14 @@ def test_split_request_keeps_extends_or_segments():
     assert all(not s.use_goal_heading for s in segs[:-1]) and segs[0].goal.x == pytest.approx(10.0)
     with pytest.raises(PlanningError, match="reach"):
         split_request(far, replace(lim, long_goals="reject"))
+
+
+def test_warmup_encodes_the_text_and_plans(models):
+    p = Planner(models[0], models[1], fast())
+    enc = p.motion_model.text_encoder()
+    enc._cache.pop("warm text", None)
+    r = p.warmup(text="warm text", num_candidates=2)
+    assert r.ok and r.root.shape[0] == 2 * 20 and "warm text" in enc._cache
+    short = Planner(models[0], models[1], fast(limits__max_duration=1.0))
+    with pytest.raises(PlanningError, match="warm-up plan failed"):
+        short.warmup()
