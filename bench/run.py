@@ -69,6 +69,8 @@ import keyframe_task as kt  # noqa: E402
 PUBLISHED_GPU_SECONDS = 110.0   # GMD as published, per sample, data-centre GPU (paper / facts file)
 TARGET_LATENCY = 1.0            # s per plan on 2 CPU cores
 TARGET_SPEEDUP = 100.0          # against the published schedule
+TARGET_LATENCY_1 = 0.4          # s per plan with 1 candidate (node defaults otherwise)
+TARGET_FIRST = 1.2              # first request after loading (and warm-up) over the steady state
 STAGES = ("stage1", "stage2", "select", "cleanup", "total", "cpu")  # cpu: process CPU time per plan, all threads
 SEED = 1000                     # request i of a set is planned with seed SEED + i in every setting
 
@@ -334,6 +336,21 @@ class Runner:
         return out
 
 
+def node_latency(run, world, seeds: int) -> list:
+    """Median plan time at the node's defaults (4 candidates, 6 s = 120 frames, on ``world``'s
+    map: obstacle guidance on) and with 1 candidate, on every pair of ``world`` x ``seeds``."""
+    out = []
+    for cand in (4, 1):
+        rows = []
+        for j, (start, goal) in enumerate(world.pairs):
+            req = MotionRequest(text="a person walks forward", start=start, goal=goal, duration=6.0,
+                                num_candidates=cand, seed=SEED + j)
+            rows += run.time_request({}, req, world.sdf, seeds)
+        out.append({"setting": f"{cand} candidate{'s' if cand > 1 else ''}, 120 frames, map {world.name}",
+                    "candidates": cand, "plans": len(timed(rows)), **stage_medians(rows)})
+    return out
+
+
 def timed(rows):
     """Rows of plans that ran both stages' sampling (a request the planner rejects has no stage times)."""
     return [r for r in rows if isinstance(r.get("stage2"), float) and not math.isnan(r["stage2"])]
@@ -451,22 +468,91 @@ def rss_child(spec: dict) -> None:
                          status=r.status.name, seconds=dt))
     out["configs"] = rows
     out["ru_maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print("RSSJSON " + json.dumps(out), flush=True)
+    print("CHILDJSON " + json.dumps(out), flush=True)
 
 
-def run_rss(args, configs) -> dict:
-    spec = {"threads": args.threads, "config": args.config, "configs": configs,
-            "model_args": {k: getattr(args, k) for k in ("tiny", "random_weights", "model_dir", "trajectory_model",
-                                                         "motion_model", "noproj_model", "data", "weights_label")}}
+def node_targets(R, pub_t: float, pub_kind: str) -> list:
+    """Issue 18's targets: the node's defaults, 1 candidate, against the published schedule, and
+    the first request after ``Planner.warmup()``."""
+    n4, n1 = R["node"]
+    warm = [r for r in R["first_request"] if r["process"].startswith("Planner.warmup")][0]
+    return [
+        {"target": f"latency, node default ({n4['setting']})", "goal": f"<= {TARGET_LATENCY:.1f} s",
+         "measured": f"{n4['total']:.3f} s", "met": n4["total"] <= TARGET_LATENCY,
+         "note": f"median of {n4['plans']} plans; cpu {n4['cpu']:.3f} s"},
+        {"target": f"latency, {n1['setting']}", "goal": f"<= {TARGET_LATENCY_1:.1f} s",
+         "measured": f"{n1['total']:.3f} s", "met": n1["total"] <= TARGET_LATENCY_1,
+         "note": f"median of {n1['plans']} plans; cpu {n1['cpu']:.3f} s"},
+        {"target": "published schedule / 1 candidate on the map", "goal": f">= {TARGET_SPEEDUP:.0f}x",
+         "measured": f"{pub_t / n1['total']:.0f}x", "met": pub_t / n1["total"] >= TARGET_SPEEDUP,
+         "note": f"published {pub_t:.1f} s ({pub_kind}, 1 candidate, same run)"},
+        {"target": "first request after loading + Planner.warmup(), over the steady state",
+         "goal": f"<= {TARGET_FIRST:.1f}x", "measured": f"{warm['first_over_steady']:.2f}x",
+         "met": warm["first_over_steady"] <= TARGET_FIRST,
+         "note": f"fresh process, node default request; cpu ratio {warm['first_over_steady_cpu']:.2f}x"},
+    ]
+
+
+def first_child(spec: dict) -> None:
+    """Runs in a fresh process: load the models, ``Planner.warmup()`` when ``spec["warmup"]``, then
+    plan the node's default request ``1 + spec["reps"]`` times (other seeds); reports each plan's
+    wall-clock and CPU seconds (the first one is the first request after loading)."""
+    torch.set_num_threads(spec["threads"])
+    t0 = time.perf_counter()
+    traj, motion, _, _ = load_models(argparse.Namespace(**spec["model_args"]))
+    planner = Planner(traj, motion, load_settings(spec["config"]))
+    out = {"load_s": time.perf_counter() - t0}
+    if spec["warmup"]:
+        t0 = time.perf_counter()
+        planner.warmup()
+        out["warmup_s"] = time.perf_counter() - t0
+    w = kt.goal_cases(2, MapSettings().body_radius, seed=0, maps=spec["maps"])[0]
+    (start, goal) = w.pairs[0]
+    plans = []
+    for k in range(1 + spec["reps"]):
+        req = MotionRequest(text="a person walks forward", start=start, goal=goal, duration=6.0,
+                            num_candidates=spec["candidates"], seed=k)
+        c0, t0 = time.process_time(), time.perf_counter()
+        r = planner.plan(req, sdf=w.sdf)
+        plans.append({"total": time.perf_counter() - t0, "cpu": time.process_time() - c0, "status": r.status.name})
+    out["plans"] = plans
+    print("CHILDJSON " + json.dumps(out), flush=True)
+
+
+def _child(args, flag: str, spec: dict) -> dict:
+    """Run this script with ``flag`` in a fresh process; its ``CHILDJSON`` line."""
+    spec = dict(spec, threads=args.threads, config=args.config,
+                model_args={k: getattr(args, k) for k in ("tiny", "random_weights", "model_dir", "trajectory_model",
+                                                          "motion_model", "noproj_model", "data", "weights_label")})
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     # through sh (which forks the child) so that ru_maxrss does not start at this process's RSS:
     # Linux keeps the pre-exec high-water mark across fork+exec of the direct child
     p = subprocess.run(["/bin/sh", "-c", '"$0" "$@"; exit $?', sys.executable, os.path.abspath(__file__),
-                        "--_rss-child", json.dumps(spec)], capture_output=True, text=True, env=env, timeout=600)
+                        flag, json.dumps(spec)], capture_output=True, text=True, env=env, timeout=900)
     for ln in p.stdout.splitlines():
-        if ln.startswith("RSSJSON "):
-            return json.loads(ln[8:])
-    raise RuntimeError(f"RSS child failed (rc {p.returncode}): {p.stderr[-2000:]}")
+        if ln.startswith("CHILDJSON "):
+            return json.loads(ln[10:])
+    raise RuntimeError(f"child {flag} failed (rc {p.returncode}): {p.stderr[-2000:]}")
+
+
+def run_rss(args, configs) -> dict:
+    return _child(args, "--_rss-child", {"configs": configs})
+
+
+def first_requests(args, maps, reps: int) -> list:
+    """The first request after loading, without and with ``Planner.warmup()``, against the steady
+    state of the same process (node default: 4 candidates, 6 s, the first map's first pair)."""
+    rows = []
+    for warm in (False, True):
+        c = _child(args, "--_first-child", {"warmup": warm, "maps": maps, "reps": reps, "candidates": 4})
+        first, rest = c["plans"][0], c["plans"][1:]
+        steady, steady_cpu = median([r["total"] for r in rest]), median([r["cpu"] for r in rest])
+        rows.append({"process": "Planner.warmup() after loading" if warm else "no warm-up",
+                     "load_s": c["load_s"], "warmup_s": c.get("warmup_s", float("nan")),
+                     "first_s": first["total"], "steady_s": steady, "first_over_steady": first["total"] / steady,
+                     "first_cpu": first["cpu"], "steady_cpu": steady_cpu,
+                     "first_over_steady_cpu": first["cpu"] / steady_cpu, "steady_plans": len(rest)})
+    return rows
 
 
 # ------------------------------------------------------------------------------------ plot
@@ -582,6 +668,20 @@ def write_doc(path, R, args):
         "## Targets against the measured numbers",
         "",
         md_table(R["targets"], ["target", "goal", "measured", "met", "note"]),
+        "",
+        "## The node's defaults and the first request",
+        "",
+        "Seconds per plan (median) at the node's defaults: a goal request of 6 s (120 frames) on the "
+        "map (obstacle guidance on), every pair of that map's goal task; the same requests with 1 candidate.",
+        "",
+        md_table(R["node"], ["setting", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu"]),
+        "",
+        "The first request after loading, in a fresh process (load the models, optionally "
+        "`Planner.warmup()`, then the node's default request), against the median of the next requests "
+        "of the same process (other seeds). `cpu` ratios: the process CPU time, less sensitive to other load.",
+        "",
+        md_table(R["first_request"], ["process", "load_s", "warmup_s", "first_s", "steady_s", "first_over_steady",
+                                      "first_cpu", "steady_cpu", "first_over_steady_cpu", "steady_plans"]),
         "",
         "## Latency per plan: default fast settings vs the published schedule",
         "",
@@ -759,10 +859,13 @@ def main(argv=None):
     ap.add_argument("--deadline", type=float, default=14.5 * 60, help="full mode: skip sweep rows past this (s)")
     ap.add_argument("--goals", type=int, help="goal-task requests")
     ap.add_argument("--_rss-child", dest="rss_child")
+    ap.add_argument("--_first-child", dest="first_child")
     ap.add_argument("--from-json", help="re-derive the recommendation, plot and doc from a results.json (no runs)")
     args = ap.parse_args(argv)
     if args.rss_child:
         return rss_child(json.loads(args.rss_child))
+    if args.first_child:
+        return first_child(json.loads(args.first_child))
     if args.from_json:
         with open(args.from_json) as f:
             R = json.load(f)
@@ -847,6 +950,16 @@ def main(argv=None):
         c2 = dm["stage2"] / base.stage2.steps
         log(f"default ({base.stage1.steps}/{base.stage2.steps} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
             f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
+
+    # ---------------------------------------------------------------- the node's defaults
+    with section("node"):
+        R["node"] = node_latency(run, worlds[0], 1 if q else 2)
+        for r in R["node"]:
+            log(f"{r['setting']}: median {r['total']:.3f} s (cpu {r['cpu']:.3f} s) over {r['plans']} plans")
+        R["first_request"] = first_requests(args, maps, 2 if q else 4)
+        for r in R["first_request"]:
+            log(f"first request, {r['process']}: {r['first_s']:.3f} s vs steady {r['steady_s']:.3f} s "
+                f"({r['first_over_steady']:.2f}x; cpu {r['first_over_steady_cpu']:.2f}x)")
 
     # ---------------------------------------------------------------- published schedule
     with section("published"):
@@ -1097,11 +1210,7 @@ def main(argv=None):
          "met": PUBLISHED_GPU_SECONDS / dm["total"] >= TARGET_SPEEDUP,
          "note": "different hardware and model sizes: context only"},
     ]
-    c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
-    if c4:
-        R["targets"].append({"target": "latency, node default (4 candidates)", "goal": f"<= {TARGET_LATENCY:.1f} s",
-                             "measured": f"{c4[0]['total']:.3f} s", "met": c4[0]["total"] <= TARGET_LATENCY,
-                             "note": f"scaling section, median of {c4[0]['reps']}"})
+    R["targets"] += node_targets(R, pub_t, pub_kind)
     limitations += [
         "2 CPU cores, one process; latencies are wall-clock medians (perf_counter) of Planner.plan, "
         "text encoding included (LRU-cached per caption)",
@@ -1133,6 +1242,8 @@ def main(argv=None):
         ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
         ("Quality", "quality", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20", "traj_err_50",
                                 "skating", "gt_skating", "goal_plans", "collisions", "reached_20cm"]),
+        ("Node defaults", "node", ["setting", "plans", "stage1", "stage2", "total", "cpu"]),
+        ("First request", "first_request", ["process", "first_s", "steady_s", "first_over_steady", "first_over_steady_cpu"]),
         ("Scaling: frames", "scaling_frames", ["frames", "reps", "stage1", "stage2", "total"]),
         ("Scaling: steps", "scaling_steps", ["steps", "kind", "reps", "stage1", "stage2", "total", "per_step_ms"]),
         ("Scaling: candidates", "scaling_candidates", ["candidates", "reps", "stage1", "stage2", "total", "per_candidate"]),
@@ -1151,7 +1262,7 @@ def main(argv=None):
     print(R["latency_note"])
     print(R.get("steps_note", ""))
     print("Recommendation:", R["recommendation"])
-    for key in ("latency", "quality", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads", "scaling_sdf",
+    for key in ("node", "first_request", "latency", "quality", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads", "scaling_sdf",
                 "ablation", "memory", "flops", "sweep", "targets", "matmul"):
         if R.get(key):
             write_csv(os.path.join(out, f"{key}.csv"), R[key])
