@@ -19,7 +19,7 @@ planner:
     guidance:
       scale: 100.0
       max_step: 0.1
-      dense: true
+      dense: false          # gradient w.r.t. x0 only: the root is imputed every step; through the denoiser costs ~20 % of a plan
       min_t: 20
   ablation:                 # Table 3 switches
     two_stage: true

@@ -246,3 +246,17 @@ def test_orthogonal_emphasis_projection_is_well_conditioned():
     assert float(sg.max() / sg.min()) > 1000.0
     with pytest.raises(ValueError, match="basis"):
         EmphasisProjection(basis="identity")
+
+
+def test_mish_matches_torch_mish_and_its_gradient():
+    from gmd_ros.models.unet import Mish
+    x = torch.cat([torch.linspace(-60, 60, 2001), torch.randn(5000) * 4]).double().float()
+    xa = x.clone().requires_grad_(True)
+    xb = x.clone().requires_grad_(True)
+    ya, yb = Mish()(xa), torch.nn.functional.mish(xb)
+    assert torch.isfinite(ya).all()
+    torch.testing.assert_close(ya, yb, rtol=1e-6, atol=1e-6)
+    g = torch.randn_like(x)
+    ya.backward(g)
+    yb.backward(g)
+    torch.testing.assert_close(xa.grad, xb.grad, rtol=1e-5, atol=1e-5)

@@ -28,7 +28,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-__all__ = ["UNetConfig", "TemporalUNet", "ResidualTemporalBlock", "sinusoidal_embedding"]
+__all__ = ["UNetConfig", "TemporalUNet", "ResidualTemporalBlock", "Mish", "sinusoidal_embedding"]
 
 
 @dataclass
@@ -93,13 +93,41 @@ def sinusoidal_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0)
     return out
 
 
+class _MishFunction(torch.autograd.Function):
+    """``x tanh(softplus(x))`` with one exponential: ``tanh(log(1 + e)) = n / (n + 2)``,
+    ``n = e (e + 2)``, ``e = exp(min(x, 20))`` (above 20, ``n / (n + 2)`` is 1 in float32);
+    the derivative ``w + x (1 - w^2) sigmoid(x)`` reuses ``w`` and ``e``.  Equal to
+    ``torch.nn.functional.mish`` to float rounding, about twice as fast forward and backward on CPU
+    (whose native kernel evaluates exp, log1p and tanh)."""
+
+    @staticmethod
+    def forward(ctx, x):
+        e = torch.exp(x.clamp(max=20.0))
+        n = e * (e + 2)
+        w = n / (n + 2)
+        ctx.save_for_backward(x, w, e)
+        return x * w
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, w, e = ctx.saved_tensors
+        return grad * (w + x * (1 - w * w) * (e / (1 + e)))
+
+
+class Mish(nn.Module):
+    """Drop-in for ``nn.Mish`` (no parameters, same state-dict keys) on :class:`_MishFunction`."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _MishFunction.apply(x)
+
+
 class Conv1dBlock(nn.Module):
     """Conv1d -> (slot 1, Identity) -> GroupNorm -> Mish; keys ``block.0``, ``block.2``."""
 
     def __init__(self, cin: int, cout: int, k: int, groups: int):
         super().__init__()
         self.block = nn.Sequential(nn.Conv1d(cin, cout, k, padding=k // 2), nn.Identity(),
-                                   nn.GroupNorm(groups, cout), nn.Mish())
+                                   nn.GroupNorm(groups, cout), Mish())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.block(x)
@@ -112,7 +140,7 @@ class _AdaGNConv(nn.Module):
         super().__init__()
         self.block1 = nn.Sequential(nn.Conv1d(cin, cout, k, padding=k // 2), nn.Identity(),
                                     nn.GroupNorm(groups, cout))
-        self.act = nn.Mish()
+        self.act = Mish()
 
     def forward(self, x: torch.Tensor, scale: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
         h = self.block1(x)
@@ -125,7 +153,7 @@ class ResidualTemporalBlock(nn.Module):
     def __init__(self, cin: int, cout: int, emb_dim: int, k: int = 5, groups: int = 8):
         super().__init__()
         self.blocks = nn.ModuleList([_AdaGNConv(cin, cout, k, groups), Conv1dBlock(cout, cout, k, groups)])
-        self.time_mlp = nn.Sequential(nn.Mish(), nn.Linear(emb_dim, 2 * cout))
+        self.time_mlp = nn.Sequential(Mish(), nn.Linear(emb_dim, 2 * cout))
         nn.init.zeros_(self.time_mlp[1].weight)
         nn.init.zeros_(self.time_mlp[1].bias)
         nn.init.zeros_(self.blocks[1].block[0].weight)
@@ -165,7 +193,7 @@ class _UNetCore(nn.Module):
         d, k, g = cfg.emb_dim, cfg.kernel_size, cfg.groups
         dims = [cfg.in_channels] + list(cfg.widths)
         pairs = list(zip(dims[:-1], dims[1:]))
-        self.time_mlp = nn.Sequential(nn.Linear(d, cfg.time_mlp_dim), nn.Mish(),
+        self.time_mlp = nn.Sequential(nn.Linear(d, cfg.time_mlp_dim), Mish(),
                                       nn.Linear(cfg.time_mlp_dim, d))
         self.downs = nn.ModuleList()
         for i, (cin, cout) in enumerate(pairs):

@@ -105,7 +105,9 @@ def _stage1() -> StageSettings:
 
 
 def _stage2() -> StageSettings:
-    return StageSettings(steps=10)
+    # the root is imputed from stage 1 at every step, so guiding stage 2 through the denoiser
+    # (Eq. 7) changes little: the gradient w.r.t. x0 keeps its goals at a forward pass per step
+    return StageSettings(steps=10, guidance=GuidanceSettings(dense=False))
 
 
 @dataclass
