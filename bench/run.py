@@ -476,13 +476,13 @@ def node_targets(R, pub_t: float, pub_kind: str) -> list:
     the first request after ``Planner.warmup()``."""
     n4, n1 = R["node"]
     warm = [r for r in R["first_request"] if r["process"].startswith("Planner.warmup")][0]
+    def latency(row, limit):
+        return {"target": f"latency, {row['setting']}", "goal": f"<= {limit:.1f} s", "measured": f"{row['total']:.3f} s",
+                "met": row["total"] <= limit, "note": f"median of {row['plans']} plans; cpu {row['cpu']:.3f} s"}
+
     return [
-        {"target": f"latency, node default ({n4['setting']})", "goal": f"<= {TARGET_LATENCY:.1f} s",
-         "measured": f"{n4['total']:.3f} s", "met": n4["total"] <= TARGET_LATENCY,
-         "note": f"median of {n4['plans']} plans; cpu {n4['cpu']:.3f} s"},
-        {"target": f"latency, {n1['setting']}", "goal": f"<= {TARGET_LATENCY_1:.1f} s",
-         "measured": f"{n1['total']:.3f} s", "met": n1["total"] <= TARGET_LATENCY_1,
-         "note": f"median of {n1['plans']} plans; cpu {n1['cpu']:.3f} s"},
+        latency(n4, TARGET_LATENCY),
+        latency(n1, TARGET_LATENCY_1),
         {"target": "published schedule / 1 candidate on the map", "goal": f">= {TARGET_SPEEDUP:.0f}x",
          "measured": f"{pub_t / n1['total']:.0f}x", "met": pub_t / n1["total"] >= TARGET_SPEEDUP,
          "note": f"published {pub_t:.1f} s ({pub_kind}, 1 candidate, same run)"},
