@@ -112,8 +112,23 @@ class GmdPlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._create_interfaces()
+        self._warm_up()
         self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
 
+
+    def _warm_up(self) -> None:
+        """Load the text encoders and run one small plan before saying ready, so that the first
+        request costs what later ones do. A warm-up plan that fails is logged, not fatal: the models
+        loaded, and each request still gets its own status."""
+        warmup = getattr(self._planner, "warmup", None)
+        if warmup is None:  # a planner stand-in (tests)
+            return
+        t0 = time.perf_counter()
+        try:
+            warmup(text=str(self.p("default_text")), num_candidates=int(self.p("default_candidates")))
+            self.get_logger().info(f"warm-up plan took {time.perf_counter() - t0:.2f} s")
+        except PlanningError as e:
+            self.get_logger().warning(f"warm-up plan failed ({e.status.name}): {e.message}")
     def _create_interfaces(self) -> None:
         self._serve_group = ReentrantCallbackGroup()
         self._topic_group = MutuallyExclusiveCallbackGroup()
