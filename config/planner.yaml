@@ -43,6 +43,7 @@ planner:
     goal_tolerance: 0.5
     collision_margin: 0.0
     whole_body: true        # false: only the root is checked (as published GMD)
+    body_margin: 0.05       # metres each joint keeps from an occupied cell (the SDF's cell-size error)
   limits:
     max_duration: 9.8
     min_frames: 8

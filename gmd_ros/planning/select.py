@@ -61,7 +61,7 @@ def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settin
     clearance, body = clearances(features_to_joints(feats, absolute=True), xz, sdf, problem.start)
     if not sel.whole_body:
         body = torch.full_like(body, float("inf"))
-    collides = (clearance <= sel.collision_margin) | (body <= 0.0)
+    collides = (clearance <= sel.collision_margin) | (body <= sel.body_margin)
     misses = torch.maximum(kf_err, kf_err_sampled) > sel.goal_tolerance  # no snap by more than that
     valid = ~(collides | misses)
     rank = total + 1e6 * (~valid).float() + 1e3 * collides.float()
@@ -137,7 +137,7 @@ def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, t
             break
         f = sel.features[b].cpu().numpy().astype(np.float32)
         joints, rotations, foot = _post_process(f, problem, settings.post, timings)
-        if not settings.selection.whole_body or _delivered_clearance(joints, sdf) > 0.0:
+        if not settings.selection.whole_body or _delivered_clearance(joints, sdf) > settings.selection.body_margin:
             delivered = (b, f, joints, rotations, foot)
             break
     b = delivered[0] if delivered is not None else sel.best

@@ -77,6 +77,7 @@ class SelectionSettings:
     goal_tolerance: float = 0.5
     collision_margin: float = 0.0
     whole_body: bool = True     # every joint out of the occupied cells too (False: the root only, as published)
+    body_margin: float = 0.05   # metres a joint keeps from an occupied cell (covers the SDF's cell-size error)
 
 
 @dataclass
