@@ -34,8 +34,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- safetensors and sentence-transformers (optional: clip / open_clip text encoders) have no rosdep
-       keys: pip install -r requirements.txt -->
+  <!-- safetensors, sentence-transformers / transformers (optional: clip / open_clip text encoders) and
+       the robot retargeting stack (mink, mujoco, holosoma-retargeting) have no rosdep keys:
+       pip install -r requirements.txt -->
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>

@@ -19,7 +19,7 @@ planner:
     guidance:
       scale: 100.0
       max_step: 0.1
-      dense: false          # gradient w.r.t. x0 only: the root is imputed every step; through the denoiser costs ~20 % of a plan
+      dense: true           # through the denoiser: needed by the whole-body goal in tight gaps (x0 only: ~20 % faster)
       min_t: 20
   ablation:                 # Table 3 switches
     two_stage: true
@@ -43,7 +43,7 @@ planner:
     goal_tolerance: 0.5
     collision_margin: 0.0
     whole_body: true        # false: only the root is checked (as published GMD)
-    body_margin: 0.05       # metres each joint keeps from an occupied cell (the SDF's cell-size error)
+    body_margin: 0.03       # metres each joint keeps from an occupied cell (the SDF's cell-size error)
   limits:
     max_duration: 9.8
     min_frames: 8

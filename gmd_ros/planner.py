@@ -75,15 +75,21 @@ class Planner:
     def warmup(self, text: str = "a person walks forward", num_candidates: int = 1,
                duration: float = 2.0) -> MotionResult:
         """Load what the first request would load lazily (the text encoder of each stage) and run
-        one small plan (``num_candidates``, ``duration`` s, no map), so that the first real request
-        costs what later ones do.  Returns that plan's result; raises :class:`PlanningError` when it
-        fails (a planner that cannot plan this should not report ready)."""
+        one small plan (``num_candidates``, ``duration`` s, no map, two steps per stage, any goal
+        error accepted) on the same models, so that the first real request costs what later ones
+        do.  Returns that plan's result; raises :class:`PlanningError` when it fails."""
         for stage in (self.trajectory_stage, self.motion_stage):
             if stage is not None:
                 stage.model.encode_text([text])
         request = MotionRequest(text=text, goal=Pose2D(1.0, 0.0, 0.0), duration=duration,
                                 num_candidates=num_candidates, seed=0)
-        result = self.plan(request)
+        # the same models and shapes, two steps per stage: the first-call costs without a full plan
+        s = self.settings
+        quick = Planner(self.trajectory_stage.model if self.trajectory_stage is not None else None,
+                        self.motion_stage.model,
+                        s.updated({"stage1.steps": min(2, s.stage1.steps), "stage2.steps": min(2, s.stage2.steps),
+                                   "selection.goal_tolerance": float("inf")}))
+        result = quick.plan(request)
         if not result.ok:
             raise PlanningError(result.status, f"warm-up plan failed: {result.message}")
         return result
@@ -150,14 +156,17 @@ class Planner:
 
     def _plan_one(self, piece: PlanPiece, sdf, progress: Progress, should_cancel: ShouldCancel,
                   t0: float) -> MotionResult:
-        """One plan; when every candidate collides, one repair: a new batch whose trajectory follows
-        the route's reference at every denoising step (imputed down to t = 0 instead of tau)."""
+        """One plan; when every candidate collides, one repair: a new batch of twice the candidates
+        whose trajectory follows the route's reference at every denoising step (imputed down to
+        t = 0 instead of tau)."""
         problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps)
         result = self._algorithm1(problem, sdf, progress, should_cancel, t0)
         if result.status == Status.NO_VALID_PLAN and problem.route is not None and sdf is not None \
                 and self.settings.ablation.p2p_imputation and self.settings.imputation.tau > 0:
             seed = None if piece.request.seed is None else piece.request.seed + 7919
-            retry = PlanProblem.from_request(replace(piece.request, seed=seed), piece.route, piece.ramps)
+            more = min(2 * int(piece.request.num_candidates), self.settings.limits.max_candidates)
+            retry = PlanProblem.from_request(replace(piece.request, seed=seed, num_candidates=more),
+                                             piece.route, piece.ramps)
             retry.follow_route = True
             repaired = self._algorithm1(retry, sdf, progress, should_cancel, t0)
             repaired.timings["first_try"] = result.timings.get("total", 0.0)

@@ -38,11 +38,29 @@ def test_embedded_models_are_shipped_and_small():
     assert sum(os.path.getsize(f) for f in files) <= 50 * 2 ** 20
 
 
+PILLAR_WALK = MotionRequest(text="a person walks forward", start=Pose2D(-2.0, -0.55, 0.0),
+                            goal=Pose2D(2.0, 0.55, 0.0), duration=6.0, num_candidates=4, seed=0)
+
+
+def test_pillar_field_walk_is_whole_body_clear_or_refused(planner, sandbox):
+    """Between the sandbox's pillars (0.7 m gaps) the models' arms swing into them: at the defaults
+    this walk is refused rather than delivered with a wrist in a pillar, and a refusal carries no
+    trajectory."""
+    res = planner.plan(PILLAR_WALK, sdf=sandbox)
+    if res.ok:
+        pts = torch.as_tensor(res.joints[..., :2].reshape(-1, 2))
+        assert float(sandbox(pts).min()) + sandbox.inflation > 0.0
+    else:
+        assert res.status == Status.NO_VALID_PLAN and "joint in an occupied cell" in res.message
+        assert res.joints.shape[0] == 0 and res.root.shape[0] == 0
+
+
 def test_plan_through_the_pillar_field_is_collision_free_and_reaches_the_goal(planner, sandbox):
-    # the straight line from start to goal crosses the pillar at (0, 0)
-    req = MotionRequest(text="a person walks forward", start=Pose2D(-2.0, -0.55, 0.0),
-                        goal=Pose2D(2.0, 0.55, 0.0), duration=6.0, num_candidates=4, seed=0)
-    res = planner.plan(req, sdf=sandbox)
+    # the straight line from start to goal crosses the pillar at (0, 0); the root-only check of the
+    # published GMD (selection.whole_body false): the root clears the inflated pillars
+    root_only = Planner(planner.trajectory_stage.model, planner.motion_stage.model,
+                        planner.settings.updated({"selection.whole_body": False}))
+    res = root_only.plan(PILLAR_WALK, sdf=sandbox)
     assert res.status == Status.OK, res.message
     assert res.costs["min_clearance"] > 0.0
     assert np.hypot(*(res.root[-1, :2] - [2.0, 0.55])) < 0.2

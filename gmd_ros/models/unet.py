@@ -107,32 +107,13 @@ def sinusoidal_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0)
     return out
 
 
-class _MishFunction(torch.autograd.Function):
-    """``x tanh(softplus(x))`` with one exponential: ``tanh(log(1 + e)) = n / (n + 2)``,
-    ``n = e (e + 2)``, ``e = exp(min(x, 20))`` (above 20, ``n / (n + 2)`` is 1 in float32);
-    the derivative ``w + x (1 - w^2) sigmoid(x)`` reuses ``w`` and ``e``.  Equal to
-    ``torch.nn.functional.mish`` to float rounding, about twice as fast forward and backward on CPU
-    (whose native kernel evaluates exp, log1p and tanh)."""
-
-    @staticmethod
-    def forward(ctx, x):
-        e = torch.exp(x.clamp(max=20.0))
-        n = e * (e + 2)
-        w = n / (n + 2)
-        ctx.save_for_backward(x, w, e)
-        return x * w
-
-    @staticmethod
-    def backward(ctx, grad):
-        x, w, e = ctx.saved_tensors
-        return grad * (w + x * (1 - w * w) * (e / (1 + e)))
-
-
 class Mish(nn.Module):
-    """Drop-in for ``nn.Mish`` (no parameters, same state-dict keys) on :class:`_MishFunction`."""
+    """``torch.nn.functional.mish`` with ``nn.Mish``'s (empty) state-dict keys.  The native kernel
+    is kept on purpose: imported published models must match the authors' outputs to 1e-5 (their
+    t = 990 step magnifies rounding differences ~70x) and run under fp16 autocast."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return _MishFunction.apply(x)
+        return F.mish(x)
 
 
 class Conv1dBlock(nn.Module):

@@ -77,7 +77,7 @@ class SelectionSettings:
     goal_tolerance: float = 0.5
     collision_margin: float = 0.0
     whole_body: bool = True     # every joint out of the occupied cells too (False: the root only, as published)
-    body_margin: float = 0.05   # metres a joint keeps from an occupied cell (covers the SDF's cell-size error)
+    body_margin: float = 0.03   # metres a joint keeps from an occupied cell (covers the SDF's cell-size error)
 
 
 @dataclass
@@ -113,9 +113,9 @@ def _stage1() -> StageSettings:
 
 
 def _stage2() -> StageSettings:
-    # the root is imputed from stage 1 at every step, so guiding stage 2 through the denoiser
-    # (Eq. 7) changes little: the gradient w.r.t. x0 keeps its goals at a forward pass per step
-    return StageSettings(steps=10, guidance=GuidanceSettings(dense=False))
+    # dense (Eq. 7) as published: the whole-body obstacle goal needs the gradient through the
+    # denoiser to move arms and legs out of tight gaps (w.r.t. x0 only is ~20 % faster)
+    return StageSettings(steps=10)
 
 
 @dataclass

@@ -111,8 +111,8 @@ class GmdPlannerNode(Node):
         self._worker = PlanWorker(max_queue=int(self.p("max_queue")))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._warm_up()  # before the interfaces appear: a client never waits on the warm-up
         self._create_interfaces()
-        self._warm_up()
         self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
 
 
