@@ -39,6 +39,7 @@ planner:
   selection:                # candidate validity
     goal_tolerance: 0.5
     collision_margin: 0.0
+    heading_tolerance_deg: 20.0  # a final yaw further off the goal heading is reported (not invalid)
   limits:
     max_duration: 9.8
     min_frames: 8

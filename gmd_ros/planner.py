@@ -8,6 +8,7 @@ Everything the caller sees is in the map frame (``gmd_ros.frames`` does every co
 """
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import replace
 from typing import Callable, Optional
@@ -24,6 +25,8 @@ from .planning.stages import MotionStage, TrajectoryStage
 from .types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 __all__ = ["PlannerSettings", "Planner", "load_settings"]
+
+_log = logging.getLogger(__name__)
 
 Progress = Optional[Callable[[float], None]]
 ShouldCancel = Optional[Callable[[], bool]]
@@ -83,7 +86,8 @@ class Planner:
 
     def plan(self, request: MotionRequest, sdf=None, progress: Progress = None,
              should_cancel: ShouldCancel = None) -> MotionResult:
-        """Plan a motion; never raises for planning errors (the status says what went wrong)."""
+        """Plan a motion; never raises: the status says what went wrong (MODEL_ERROR for a model or
+        checkpoint fault, UNKNOWN with the traceback logged for a bug in the planner itself)."""
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
@@ -97,9 +101,10 @@ class Planner:
         except PlanningError as e:
             return MotionResult(e.status, e.message, text=getattr(request, "text", ""),
                                 timings={"total": time.perf_counter() - t0})
-        except (RuntimeError, ValueError) as e:  # model / shape failures
-            return MotionResult(Status.MODEL_ERROR, f"{type(e).__name__}: {e}", text=request.text,
-                                timings={"total": time.perf_counter() - t0})
+        except Exception as e:  # noqa: BLE001 -- a bug in this code: UNKNOWN, the traceback logged
+            _log.exception("planning failed with an internal error")
+            return MotionResult(Status.UNKNOWN, f"internal error: {type(e).__name__}: {e}",
+                                text=getattr(request, "text", ""), timings={"total": time.perf_counter() - t0})
 
     def _plan_segments(self, segs, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
         parts = []

@@ -43,6 +43,13 @@ class PlanningError(Exception):
         self.message = message
 
 
+class ModelError(PlanningError):
+    """A fault of a model or its checkpoint (load, forward pass, non-finite output): MODEL_ERROR."""
+
+    def __init__(self, message: str):
+        super().__init__(Status.MODEL_ERROR, message)
+
+
 def _check_finite(name: str, *values: float) -> None:
     for v in values:
         if not math.isfinite(v):

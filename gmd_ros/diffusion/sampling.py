@@ -30,7 +30,7 @@ from typing import Callable, Optional
 
 import torch
 
-from ..types import PlanningError, Status
+from ..types import ModelError, PlanningError, Status
 
 __all__ = [
     "GuidanceSettings", "ModelSpace", "Denoiser", "Imputation", "Canceled", "Imputer", "SampleImputer", "X0Imputer",
@@ -141,7 +141,10 @@ class Denoiser:
         self.space, self.text_emb, self.cfg = space, text_emb, cfg
 
     def __call__(self, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        return self.space.model.predict_x0(x_t, t, self.text_emb, self.cfg)
+        try:
+            return self.space.model.predict_x0(x_t, t, self.text_emb, self.cfg)
+        except RuntimeError as e:  # shape/dtype/device/memory faults of the network
+            raise ModelError(f"the model's forward pass failed: {type(e).__name__}: {e}") from e
 
 
 @dataclass

@@ -2,6 +2,7 @@
 are cleaned up, given global rotations and turned into the map frame."""
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -14,7 +15,7 @@ from ..diffusion.sampling import ModelSpace
 from ..motion import skeleton
 from ..motion.metrics import foot_contact_shares, foot_skating_ratio
 from ..motion.representation import features_to_joints, heading_to_yaw
-from ..types import MotionResult, PlanningError, Status
+from ..types import ModelError, MotionResult, Status
 from .problem import PlanProblem
 from .settings import PlannerSettings, PostSettings
 
@@ -48,7 +49,7 @@ def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settin
     feats = space.features(x)  # (B, T, 263)
     xz, heading = space.root(x)
     if not torch.isfinite(feats).all():
-        raise PlanningError(Status.MODEL_ERROR, "the motion model produced non-finite values")
+        raise ModelError("the motion model produced non-finite values")
     B = x.shape[0]
     goal = problem.goal(settings.goals, sdf)
     terms = goal.terms(xz, heading) if goal is not None else {}
@@ -99,6 +100,20 @@ def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings
     return joints, rotations, costs
 
 
+def _heading_report(problem: PlanProblem, final_yaw: float, settings: PlannerSettings, costs: dict) -> str:
+    """``costs["heading_error"]``: |final yaw - goal yaw| (rad) when the request asks for the goal
+    heading; returns the message's note when that exceeds ``selection.heading_tolerance_deg``."""
+    req = problem.request
+    if req.goal is None or not req.use_goal_heading:
+        return ""
+    err = abs(float(frames.wrap_angle(final_yaw - req.goal.yaw)))
+    costs["heading_error"] = err
+    tol = settings.selection.heading_tolerance_deg
+    if math.degrees(err) <= tol:
+        return ""
+    return f"; the final heading misses the goal heading by {math.degrees(err):.0f} deg (> {tol:g} deg)"
+
+
 def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, timings: dict,
               t0: float) -> MotionResult:
     """The chosen candidate as a map-frame MotionResult (status OK, or NO_VALID_PLAN saying why)."""
@@ -113,6 +128,7 @@ def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, t
     costs.update(total=float(sel.total[b]), goal_error=kf_err, goal_error_sampled=kf_sampled,
                  min_clearance=float(sel.clearance[b]), valid_candidates=float(sel.valid.sum()),
                  colliding_candidates=float(sel.collides.sum()), **foot)
+    heading_note = _heading_report(problem, float(root[-1, 2]) if len(root) else 0.0, settings, costs)
     timings["total"] = time.perf_counter() - t0
     B, T = problem.B, problem.T
     if not bool(sel.valid[b]):
@@ -120,6 +136,6 @@ def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, t
             f"misses the goal by {max(kf_err, kf_sampled):.2f} m (> {settings.selection.goal_tolerance} m)"
         status, msg = Status.NO_VALID_PLAN, f"no valid candidate out of {B}: the best {why}"
     else:
-        status, msg = Status.OK, f"planned {T} frames, best of {B} (goal error {kf_err:.3f} m)"
+        status, msg = Status.OK, f"planned {T} frames, best of {B} (goal error {kf_err:.3f} m){heading_note}"
     return MotionResult(status, msg, joints=joints, root=root, rotations=rotations, features=f_best,
                         timings=timings, costs=costs, text=problem.request.text)

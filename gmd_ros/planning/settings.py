@@ -68,10 +68,13 @@ class GoalSettings:
 @dataclass
 class SelectionSettings:
     """Best of N: a candidate farther than ``goal_tolerance`` (m) from its goal/keyframes, or with a
-    root point within ``collision_margin`` of the inflated obstacles, is invalid."""
+    root point within ``collision_margin`` of the inflated obstacles, is invalid.  A chosen plan
+    whose final yaw misses the requested goal heading by more than ``heading_tolerance_deg``
+    (degrees) stays valid, and its message says so (``costs["heading_error"]``, radians)."""
 
     goal_tolerance: float = 0.5
     collision_margin: float = 0.0
+    heading_tolerance_deg: float = 20.0
 
 
 @dataclass
@@ -134,6 +137,9 @@ class PlannerSettings:
             raise ValueError("limits.max_speed and limits.max_keyframe_speed must be positive (m/s)")
         if post.foot_cleanup_method not in ("plant", "lock"):
             raise ValueError(f"post.foot_cleanup_method must be plant|lock, got {post.foot_cleanup_method!r}")
+        if not 0 <= self.selection.heading_tolerance_deg <= 180:
+            raise ValueError("selection.heading_tolerance_deg must be within 0..180 degrees, "
+                             f"got {self.selection.heading_tolerance_deg}")
         if not post.trajectory_smoothing >= 0:
             raise ValueError(f"post.trajectory_smoothing must be >= 0 frames, got {post.trajectory_smoothing}")
 
