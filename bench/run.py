@@ -1094,8 +1094,8 @@ def main(argv=None):
          "note": f"published {pub_t:.1f} s ({pub_kind}) / default {dm['total']:.3f} s"},
         {"target": "speed-up vs published GMD on a data-centre GPU (110 s, paper)", "goal": f">= {TARGET_SPEEDUP:.0f}x",
          "measured": f"{PUBLISHED_GPU_SECONDS / dm['total']:.0f}x",
-         "met": PUBLISHED_GPU_SECONDS / dm["total"] >= TARGET_SPEEDUP,
-         "note": "different hardware and model sizes: context only"},
+         "met": "n/a",  # another machine and other model sizes: no like-for-like comparison
+         "note": "different hardware and model sizes: context only, not a target that can be met"},
     ]
     c4 = [r for r in R["scaling_candidates"] if r["candidates"] == 4]
     if c4:

@@ -72,6 +72,7 @@ from .maps import OccupancyGrid, SignedDistanceField, load_map, sdf_from_grid
 from .models.loading import model_dir
 from .motion import metrics as M
 from .motion.representation import features_to_joints, heading_to_yaw, root_from_features
+from .models.loading import share_file
 from .planner import Planner, PlannerSettings, load_settings
 from .planning.settings import flatten
 from .types import FPS, Keyframe, MotionRequest, Pose2D, Status
@@ -83,8 +84,7 @@ __all__ = [
     "motion_direction_stats", "ABLATIONS", "main",
 ]
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_MAP = os.path.join(ROOT, "maps", "tb3_sandbox.yaml")
+DEFAULT_MAP = share_file(os.path.join("maps", "tb3_sandbox.yaml"))  # a checkout's, else the install's
 HORIZON = 120          # frames: the published keyframe evaluation uses the first 6 s
 NUM_KEYFRAMES = 5
 THRESHOLDS = (0.2, 0.5)

@@ -22,6 +22,7 @@ TOP="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 WORK="${MUTATION_DIR:-$(mktemp -d /tmp/gmd_mutation.XXXXXX)}"
 JOBS="${MUTATION_JOBS:-2}"
 PY="${PYTHON:-python}"
+MUTMUT="${MUTMUT:-mutmut}"  # the console script: `python -m mutmut` breaks mutmut's trampolines
 
 CORE_GLOBS=(
   'gmd_ros.planning.select.x_select__mutmut_*'
@@ -78,8 +79,8 @@ EOF
 [ -d "$TOP/install" ] && ln -sfn "$TOP/install" install
 
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-nice -n 10 "$PY" -m mutmut run --max-children "$JOBS" "${CORE_GLOBS[@]}" || true
-"$PY" -m mutmut results --all true > results.txt || true
+nice -n 10 "$MUTMUT" run --max-children "$JOBS" "${CORE_GLOBS[@]}" || true
+"$MUTMUT" results --all true > results.txt || true
 "$PY" - "${CORE_GLOBS[@]}" <<'EOF'
 import fnmatch
 import sys
@@ -104,4 +105,4 @@ for name, status in rows:
     if status not in ("killed", "timeout"):
         print(f"[mutation] {status}: {name}")
 EOF
-echo "[mutation] diff of a survivor: cd $WORK && $PY -m mutmut show NAME"
+echo "[mutation] diff of a survivor: cd $WORK && $MUTMUT show NAME"
