@@ -56,27 +56,25 @@ grep -q '^def select(' gmd_ros/planning/select.py
 
 cat > setup.cfg <<EOF
 [mutmut]
-paths_to_mutate =
+source_paths = gmd_ros/
+only_mutate =
     gmd_ros/planning/select.py
     gmd_ros/goals.py
     gmd_ros/diffusion/sampling.py
     gmd_ros/maps.py
     gmd_ros/ros/node.py
-tests_dir = ${TESTS// /
+pytest_add_cli_args_test_selection = ${TESTS// /
     }
 also_copy =
-    gmd_ros/
     config/
     maps/
     models/
     scripts/
-    test/
     pytest.ini
-    install/
 pytest_add_cli_args = -p no:cacheprovider
+use_git_change_detection = false
 EOF
-# the ROS interfaces live in the checkout's install/ (scripts/setup.sh); the copy links to it
-[ -d "$TOP/install" ] && ln -sfn "$TOP/install" install
+# The ROS interfaces come from the checkout's install/ through PYTHONPATH (. ./env.sh).
 
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 nice -n 10 "$MUTMUT" run --max-children "$JOBS" "${CORE_GLOBS[@]}" || true
