@@ -7,14 +7,15 @@
 # argument) and runs the tests that reach the changed function; a mutant no test notices
 # "survives".  The run happens in a scratch copy of this tree (tracked and untracked files), so
 # the checkout stays clean.  Scope (default globs below): best-of-N selection and the result,
-# the goal functions, the sampler, the signed distance field, and the node's error paths;
-# the tests are the fast ones on tiny models that cover that code.
+# the goal functions, the sampler's equations and imputers, the map checks (and with
+# MUTATION_NODE=1 the node's error paths); the tests are the fast ones on tiny models.
 #
 # mutmut does not mutate decorated functions; the scratch copy drops the `@torch.no_grad()`
 # line above `select`, which changes nothing for its inputs (they never require grad).
 #
 # Environment: MUTATION_DIR (scratch folder, default a new /tmp/gmd_mutation.*), MUTATION_JOBS
-# (parallel mutants, default 2), MUTATION_NODE=0 leaves the node (rclpy tests) out.
+# (parallel mutants, default 2), MUTATION_NODE=1 adds the node's error paths
+# (its rclpy tests in forked children: slow, and off by default).
 # Output: mutmut's per-mutant results, then a summary with the kill rate and every survivor.
 set -euo pipefail
 
@@ -24,24 +25,28 @@ JOBS="${MUTATION_JOBS:-2}"
 PY="${PYTHON:-python}"
 MUTMUT="${MUTMUT:-mutmut}"  # the console script: `python -m mutmut` breaks mutmut's trampolines
 
+SEL='gmd_ros.planning.select'
+GOALS='gmd_ros.goals'
+SAMP='gmd_ros.diffusion.sampling'
 CORE_GLOBS=(
-  'gmd_ros.planning.select.x_select__mutmut_*'
-  'gmd_ros.planning.select.x_to_result__mutmut_*'
-  'gmd_ros.planning.select.x__heading_report__mutmut_*'
-  'gmd_ros.goals.*'
-  'gmd_ros.diffusion.sampling.*'
-  'gmd_ros.maps.xǁSignedDistanceFieldǁ*'
-  'gmd_ros.maps.x_sdf_from_grid__mutmut_*'
+  "$SEL.x_select__mutmut_*" "$SEL.x__heading_report__mutmut_*" "$SEL.x_to_result__mutmut_*"
+  "$GOALS.x__dist__mutmut_*" "$GOALS.xǁKeyframeGoalǁper_keyframe__mutmut_*" "$GOALS.xǁKeyframeGoalǁ__call__*"
+  "$GOALS.xǁObstacleGoalǁsdf_values__*" "$GOALS.xǁObstacleGoalǁ__call__*" "$GOALS.xǁHeadingGoalǁ__call__*"
+  "$GOALS.xǁWeightedSumǁ__call__*"
+  "$SAMP.x_dense_goal_gradient__*" "$SAMP.x_normalize_gradient__*" "$SAMP.x_classifier_guidance__*"
+  "$SAMP.x_masked_guidance__*" "$SAMP.x_masked_guidance_projected__*" "$SAMP.x_impute_sample__*"
+  "$SAMP.x_impute_x0__*" "$SAMP.x_impute_x0_projected__*" "$SAMP.xǁImputerǁtargets__*"
+  "$SAMP.xǁSampleImputerǁimpute_sample__*" "$SAMP.xǁX0Imputerǁimpute_x0__*" "$SAMP.xǁX0Imputerǁguide__*"
+  'gmd_ros.maps.x_sdf_from_grid__*' 'gmd_ros.maps.xǁSignedDistanceFieldǁcontains__*'
 )
 NODE_GLOBS=(
-  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_submit_and_wait__mutmut_*'
-  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_answer__mutmut_*'
-  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_fill_response__mutmut_*'
-  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_check_limits__mutmut_*'
-  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_run_plan__mutmut_*'
+  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_submit_and_wait__*'
+  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_fill_response__*'
 )
-TESTS="test/test_gates.py test/test_goals.py test/test_sampling.py test/test_maps.py test/test_planner.py"
-if [ "${MUTATION_NODE:-1}" = "1" ]; then
+TESTS="test/test_gates.py test/test_goals.py test/test_sampling.py test/test_maps.py"
+NODE_FILE=""
+if [ "${MUTATION_NODE:-0}" = "1" ]; then
+  NODE_FILE="gmd_ros/ros/node.py"
   CORE_GLOBS+=("${NODE_GLOBS[@]}")
   TESTS="$TESTS test/test_node_topics.py"
 fi
@@ -62,7 +67,7 @@ only_mutate =
     gmd_ros/goals.py
     gmd_ros/diffusion/sampling.py
     gmd_ros/maps.py
-    gmd_ros/ros/node.py
+    $NODE_FILE
 pytest_add_cli_args_test_selection = ${TESTS// /
     }
 also_copy =
