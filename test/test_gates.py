@@ -197,6 +197,31 @@ def test_goal_heading_error_is_reported(models, goal_yaw):
     assert "heading_error" not in free.costs and "heading" not in free.message
 
 
+OK_MESSAGE = r"planned \d+ frames, best of \d+ \(goal error \d+\.\d{3} m\)"
+
+
+@pytest.mark.parametrize("goal_yaw,tolerance,note", [
+    (0.0, 0.001, ""),  # the right heading (float32 noise: 5e-7 rad)
+    (math.pi / 2, 20.0, "; the final heading misses the goal heading by 90 deg (> 20 deg)"),
+    (math.pi / 2, 90.0, ""),
+    (-math.pi / 2, 89.0, "; the final heading misses the goal heading by 90 deg (> 89 deg)"),
+])
+def test_heading_report_on_a_crafted_candidate(space, goal_yaw, tolerance, note):
+    """A candidate facing +x (heading 0) all the way: the miss is |goal yaw| exactly."""
+    import re
+
+    s = settings(selection__heading_tolerance_deg=tolerance)
+    prob = problem_for(1, goal=Pose2D(GOAL.x, GOAL.y, goal_yaw), use_goal_heading=True)
+    sel = select(prob, space, candidates(space, [straight()]), None, s)
+    r = to_result(prob, sel, s, {}, 0.0)
+    assert r.status == Status.OK
+    assert r.costs["heading_error"] == pytest.approx(abs(goal_yaw), abs=1e-6)
+    assert re.fullmatch(OK_MESSAGE + re.escape(note), r.message), r.message
+    plain = to_result(problem_for(1), select(problem_for(1), space, candidates(space, [straight()]), None, s),
+                      s, {}, 0.0)
+    assert re.fullmatch(OK_MESSAGE, plain.message) and "heading_error" not in plain.costs
+
+
 def test_heading_tolerance_is_validated():
     with pytest.raises(ValueError, match="heading_tolerance_deg"):
         settings(selection__heading_tolerance_deg=-1.0)
