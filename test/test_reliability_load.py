@@ -17,6 +17,7 @@ from reliability_util import format_load, node_output, rss_mb, run_load, start_n
 pytestmark = pytest.mark.ros
 
 SEQUENTIAL, CLIENTS, PER_CLIENT = 200, 8, 3
+LEAK_MB_PER_REQUEST = 0.1
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +69,10 @@ def test_load_no_lost_responses(node_process, ctx):
     assert c["ok"] == CLIENTS * PER_CLIENT  # every client got all its plans
     assert c["calls"] == c["ok"] + c["busy"]  # every call answered: a plan or BUSY
     assert proc.poll() is None, "the node process died"
-    # a leak of even 0.2 MB per request would show here; allocator noise is a few MB
-    assert r["rss_growth_mb"] < 48.0, r
+    # a leak of 0.1 MB per request (22 MB over these ~224 plans) fails this; the growth measured
+    # without a leak was 1.5 MB (2026-12-16)
+    requests = SEQUENTIAL + c["ok"]
+    assert r["rss_growth_mb"] < LEAK_MB_PER_REQUEST * requests, r
     assert r["sequential_s"] < 150.0 and r["concurrent_s"] < 150.0
 
 
