@@ -1,0 +1,105 @@
+"""Known answers for small pieces of the core that the mutation run (scripts/mutation.sh) found
+untested: the map rectangle's edges, sdf_from_grid's settings, the obstacle goal's frame mask,
+masked guidance with its scale and clipping, and the stage-2 imputer's choice of guidance."""
+import numpy as np
+import pytest
+import torch
+
+from gmd_ros.diffusion.sampling import (GuidanceSettings, Imputation, ModelSpace, X0Imputer, classifier_guidance,
+                                        masked_guidance, masked_guidance_projected)
+from gmd_ros.goals import ObstacleGoal
+from gmd_ros.maps import MapSettings, OccupancyGrid, SignedDistanceField, sdf_from_grid
+from gmd_ros.types import Pose2D
+from tiny_models import tiny_motion_model, tiny_trajectory_model
+
+
+def grid_4x2(value=0):
+    """A 4 m x 2 m grid (8 x 4 cells of 0.5 m) at the origin."""
+    return OccupancyGrid.from_array(np.full((4, 8), value, np.int8), 0.5, Pose2D(0.0, 0.0, 0.0))
+
+
+def test_contains_is_the_half_open_rectangle_of_a_non_square_map():
+    sdf = SignedDistanceField.from_grid(grid_4x2(), inflation=0.0)
+    pts = [(0.0, 0.0), (3.99, 1.99), (4.0, 1.0), (1.0, 2.0), (-0.01, 1.0), (1.0, -0.01), (3.0, 1.5), (2.5, 3.0)]
+    assert sdf.contains(np.array(pts)).tolist() == [True, True, False, False, False, False, True, False]
+    assert bool(sdf.contains([0.0, 0.0])) and not bool(sdf.contains([4.5, 0.5]))
+
+
+def test_sdf_from_grid_applies_every_map_setting():
+    a = np.zeros((4, 8), np.int8)
+    a[1, 1] = 50   # occupied only under a threshold <= 50
+    a[2, 6] = -1   # unknown
+    grid = OccupancyGrid.from_array(a, 0.5, Pose2D(0.0, 0.0, 0.0))
+    for settings in (MapSettings(), MapSettings(40, "free", 0.1), MapSettings(90, "obstacle", 0.4)):
+        got = sdf_from_grid(grid, settings)
+        want = SignedDistanceField.from_grid(grid, occupied_threshold=settings.occupied_threshold,
+                                             unknown=settings.unknown, inflation=settings.body_radius)
+        assert np.array_equal(got.values, want.values)
+    assert np.array_equal(sdf_from_grid(grid).values, sdf_from_grid(grid, MapSettings()).values)
+    low, high = sdf_from_grid(grid, MapSettings(40, "free", 0.1)), sdf_from_grid(grid, MapSettings(90, "free", 0.1))
+    cell = np.array([[0.75, 0.75]])  # the 50 cell
+    assert low.query_np(cell)[0] < 0 < high.query_np(cell)[0]
+    unknown = np.array([[3.25, 1.25]])
+    assert sdf_from_grid(grid, MapSettings(unknown="obstacle")).query_np(unknown)[0] < 0
+    assert sdf_from_grid(grid, MapSettings(unknown="free")).query_np(unknown)[0] > 0
+
+
+def test_obstacle_goal_frame_mask_counts_only_its_frames():
+    sdf = SignedDistanceField.from_grid(grid_4x2(), inflation=0.0)  # free: SDF = distance to the edge
+    start = Pose2D(2.0, 1.0, 0.0)  # the map's centre: 1 m from the nearest edge
+    xz = torch.zeros(2, 5, 2)
+    full = ObstacleGoal(sdf, start, safe_distance=1.5)
+    per_frame = torch.relu(1.5 - full.sdf_values(xz))  # (2, 5), 0.5 each
+    assert full(xz).tolist() == pytest.approx(per_frame.sum(-1).tolist())
+    mask = [True, False, False, True, False]
+    masked = ObstacleGoal(sdf, start, safe_distance=1.5, frames_mask=mask)
+    assert masked(xz).tolist() == pytest.approx((per_frame[:, [0, 3]].sum(-1)).tolist())
+    assert masked(xz).dtype == xz.dtype and masked(xz).shape == (2,)
+
+
+def test_masked_guidance_scales_and_clips_only_the_free_entries():
+    mu = torch.zeros(1, 2, 4)
+    grad = torch.ones(1, 2, 4)
+    mask = torch.zeros(1, 2, 4, dtype=torch.bool)
+    mask[:, 0] = True
+    out = masked_guidance(mu, grad, mask, 0.5, 3.0)  # shift s * Sigma * grad = 1.5 where free
+    assert out[:, 0].abs().max() == 0 and torch.allclose(out[:, 1], torch.full((1, 4), -1.5))
+    clipped = masked_guidance(mu, grad, mask, 0.5, 3.0, max_step=0.3)  # RMS 1.5 / sqrt(2) -> 0.3
+    assert clipped[:, 0].abs().max() == 0
+    assert torch.allclose(clipped[:, 1], torch.full((1, 4), -0.3 * 2 ** 0.5))
+
+
+def imputation_targets(space, T=8):
+    B = 2
+    mask = torch.zeros(B, T, dtype=torch.bool)
+    mask[:, :3] = True
+    imp = Imputation(torch.randn(B, T, 2, generator=torch.Generator().manual_seed(0)), mask)
+    return space.imputation_values(imp, T, torch.device("cpu"), torch.float32)
+
+
+@pytest.mark.parametrize("model", ["trajectory", "motion"])
+def test_x0_imputer_guides_only_where_nothing_is_imputed(model):
+    m = tiny_trajectory_model() if model == "trajectory" else tiny_motion_model()
+    space = ModelSpace(m)
+    T = 8
+    g = torch.Generator().manual_seed(1)
+    mu, grad = torch.randn(2, space.C, T, generator=g), torch.randn(2, space.C, T, generator=g)
+    guidance = GuidanceSettings(scale=3.0, max_step=None)
+    imputer = X0Imputer(space)
+    free = imputer.guide(mu, grad, 0.5, guidance, None)
+    assert torch.allclose(free, classifier_guidance(mu, grad, 0.5, 3.0))
+    targets = imputation_targets(space, T)
+    _, mask = targets
+    out = imputer.guide(mu, grad, 0.5, guidance, targets)
+    if space.projection is None:
+        assert torch.allclose(out, masked_guidance(mu, grad, mask, 0.5, 3.0))
+        assert torch.equal(out[mask], mu[mask])  # imputed entries: no guidance
+        assert torch.allclose(out[~mask], (mu - 1.5 * grad)[~mask])
+    else:
+        want = masked_guidance_projected(mu, grad, mask, space.projection, 0.5, 3.0)
+        assert torch.allclose(out, want)
+        shift = space.projection.unproject(out - mu, channel_dim=1)
+        assert shift[mask].abs().max() < 1e-4 and shift[~mask].abs().max() > 1e-2
+    clipped = imputer.guide(mu, grad, 0.5, GuidanceSettings(scale=3.0, max_step=0.05), targets)
+    rms = (clipped - mu).flatten(1).pow(2).mean(1).sqrt()
+    assert torch.all(rms <= 0.05 * 1.001) and not torch.allclose(clipped, out)
