@@ -43,7 +43,7 @@ NODE_GLOBS=(
   'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_submit_and_wait__*'
   'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_fill_response__*'
 )
-TESTS="test/test_gates.py test/test_goals.py test/test_sampling.py test/test_maps.py"
+TESTS="test/test_gates.py test/test_core_known.py test/test_goals.py test/test_sampling.py test/test_maps.py"
 NODE_FILE=""
 if [ "${MUTATION_NODE:-0}" = "1" ]; then
   NODE_FILE="gmd_ros/ros/node.py"

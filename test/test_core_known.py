@@ -103,3 +103,49 @@ def test_x0_imputer_guides_only_where_nothing_is_imputed(model):
     clipped = imputer.guide(mu, grad, 0.5, GuidanceSettings(scale=3.0, max_step=0.05), targets)
     rms = (clipped - mu).flatten(1).pow(2).mean(1).sqrt()
     assert torch.all(rms <= 0.05 * 1.001) and not torch.allclose(clipped, out)
+
+
+def test_heading_goal_without_a_heading_says_so():
+    from gmd_ros.goals import HeadingGoal
+
+    with pytest.raises(ValueError, match=r"^HeadingGoal needs the heading \(B, T\)$"):
+        HeadingGoal(0.5)(torch.zeros(1, 4, 2))
+
+
+@pytest.mark.parametrize("i", [1, 3])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_impute_sample_draws_its_noise_from_the_generator(i, dtype):
+    """Eq. 3's y_{t-1}: q_sample(y, i - 1) with noise from the given generator in y's dtype (also
+    at i = 1, the level of the last step's output, which is not y itself)."""
+    from gmd_ros.diffusion.sampling import impute_sample
+
+    chain = tiny_trajectory_model().schedule.respace(4)
+    y = torch.full((2, 4, 6), 1.5, dtype=dtype)
+    mask = torch.ones_like(y, dtype=torch.bool)
+    out = impute_sample(torch.zeros_like(y), y, mask, chain, i, torch.Generator().manual_seed(3))
+    noise = torch.randn(y.shape, generator=torch.Generator().manual_seed(3), dtype=dtype)
+    assert out.dtype == dtype
+    assert torch.equal(out, chain.q_sample(y, i - 1, noise=noise))
+    assert not torch.equal(out, y)
+
+
+def test_impute_sample_and_x0_under_a_projection_work_in_unprojected_space():
+    from gmd_ros.diffusion.sampling import SampleImputer, impute_sample, impute_x0_projected
+
+    space = ModelSpace(tiny_motion_model())
+    proj = space.projection
+    T = 8
+    g = torch.Generator().manual_seed(2)
+    x = torch.randn(2, space.C, T, generator=g)
+    y, mask = imputation_targets(space, T)
+    chain = tiny_motion_model().schedule.respace(4)
+    out = proj.unproject(impute_sample(x, y, mask, chain, 0, None, proj), channel_dim=1)
+    assert torch.allclose(out[mask], y[mask], atol=1e-4)
+    assert torch.allclose(out[~mask], proj.unproject(x, channel_dim=1)[~mask], rtol=1e-3, atol=1e-3)
+    via = SampleImputer(space).impute_sample(x, (y, mask), chain, 0, None)
+    assert torch.allclose(via, impute_sample(x, y, mask, chain, 0, None, proj))
+    a = SampleImputer(space).impute_sample(x, (y, mask), chain, 2, torch.Generator().manual_seed(5))
+    b = impute_sample(x, y, mask, chain, 2, torch.Generator().manual_seed(5), proj)
+    assert torch.equal(a, b)  # the imputer passes its generator on
+    # without a projection, Eq. 5 itself
+    assert torch.equal(impute_x0_projected(x, y, mask, None), torch.where(mask, y, x))
