@@ -149,3 +149,29 @@ def test_impute_sample_and_x0_under_a_projection_work_in_unprojected_space():
     assert torch.equal(a, b)  # the imputer passes its generator on
     # without a projection, Eq. 5 itself
     assert torch.equal(impute_x0_projected(x, y, mask, None), torch.where(mask, y, x))
+
+
+def test_normalize_gradient_only_shrinks():
+    from gmd_ros.diffusion.sampling import normalize_gradient
+
+    shift = torch.full((2, 3, 4), 0.01)
+    assert torch.equal(normalize_gradient(shift, 1.0), shift)  # below max_step: untouched
+    assert torch.allclose(normalize_gradient(shift * 100, 0.5), torch.full((2, 3, 4), 0.5))
+    assert torch.equal(normalize_gradient(shift, None), shift)
+
+
+def test_dense_goal_gradient_is_dense_by_default():
+    from gmd_ros.diffusion.sampling import dense_goal_gradient
+
+    w = torch.randn(3, 3, generator=torch.Generator().manual_seed(0))
+
+    def predict(x):
+        return torch.einsum("ij,bjt->bit", w, x)
+
+    def goal(x0):
+        return (x0[:, 0] ** 2).sum(-1)
+
+    x = torch.randn(2, 3, 5, generator=torch.Generator().manual_seed(1))
+    default = dense_goal_gradient(predict, x, goal)[2]
+    assert torch.allclose(default, dense_goal_gradient(predict, x, goal, dense=True)[2])
+    assert not torch.allclose(default, dense_goal_gradient(predict, x, goal, dense=False)[2])

@@ -104,6 +104,8 @@ def test_clean_candidate_beats_a_colliding_one_with_lower_goal_cost(space, box_s
     assert r.costs["min_clearance"] > 0.1 and r.costs["colliding_candidates"] == 1.0
     assert r.costs["valid_candidates"] == 1.0
     assert r.costs["goal_error"] == pytest.approx(0.3, abs=1e-3)
+    assert r.features.dtype == np.float32 and r.features.shape == (T, 263)
+    assert np.allclose(r.features, sel.features[1].numpy())
 
 
 def test_all_colliding_is_no_valid_plan(space, box_sdf):
