@@ -4,6 +4,7 @@ by the sampler itself, the Table 3 switches (a spy on what the sampler receives)
 codes of Planner.plan.  Tiny models, fixed seeds."""
 import logging
 import math
+import time
 
 import numpy as np
 import pytest
@@ -99,8 +100,13 @@ def test_clean_candidate_beats_a_colliding_one_with_lower_goal_cost(space, box_s
     assert float(sel.total[0]) < float(sel.total[1])
     assert sel.collides.tolist() == [True, False] and sel.valid.tolist() == [False, True]
     assert sel.best == 1
-    r = to_result(prob, sel, s, {}, 0.0)
+    timings, t0 = {"select": 0.5}, time.perf_counter()
+    r = to_result(prob, sel, s, timings, t0)
+    elapsed = time.perf_counter() - t0
     assert r.status == Status.OK, r.message
+    assert r.timings is timings and timings["select"] == 0.5 and 0.0 < timings["total"] <= elapsed
+    assert r.costs["total"] == pytest.approx(float(sel.total[1]))
+    assert {"foot_skating", "foot_skating_raw", "foot_support"} <= set(r.costs)
     assert r.costs["min_clearance"] > 0.1 and r.costs["colliding_candidates"] == 1.0
     assert r.costs["valid_candidates"] == 1.0
     assert r.costs["goal_error"] == pytest.approx(0.3, abs=1e-3)
