@@ -175,3 +175,15 @@ def test_dense_goal_gradient_is_dense_by_default():
     default = dense_goal_gradient(predict, x, goal)[2]
     assert torch.allclose(default, dense_goal_gradient(predict, x, goal, dense=True)[2])
     assert not torch.allclose(default, dense_goal_gradient(predict, x, goal, dense=False)[2])
+
+
+@pytest.mark.parametrize("p,want", [(1.0, 7.0), (2.0, 5.0), (3.0, (27 + 64) ** (1 / 3))])
+def test_keyframe_goal_norms(p, want):
+    from gmd_ros.goals import KeyframeGoal
+
+    xz = torch.zeros(2, 4, 2)
+    g = KeyframeGoal([1, 3], [[3.0, 4.0], [0.0, 0.0]], p=p)
+    assert g.per_keyframe(xz)[:, 0].tolist() == pytest.approx([want, want], abs=1e-3)
+    assert g(xz).tolist() == pytest.approx([want, want], abs=0.01)  # the second is met (eps^(1/p) left)
+    with pytest.raises(ValueError, match=r"^keyframe frame 4 past trajectory length 4$"):
+        KeyframeGoal([4], [[0.0, 0.0]], p=p)(xz)

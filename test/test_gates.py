@@ -120,9 +120,28 @@ def test_all_colliding_is_no_valid_plan(space, box_sdf):
     x = candidates(space, [straight(), straight(end=(2.5, 0.2))])
     sel = select(prob, space, x, box_sdf, s)
     assert not sel.valid.any() and sel.collides.all()
+    assert (sel.terms["obstacle"] > 0).all()  # the map reaches the goal terms too
     r = to_result(prob, sel, s, {}, 0.0)
     assert r.status == Status.NO_VALID_PLAN and not r.ok
     assert "no valid candidate out of 2" in r.message and "collides with an obstacle" in r.message
+
+
+def test_among_invalid_candidates_colliding_ones_rank_last(space, box_sdf):
+    """No valid candidate: the one that only misses the goal is reported, not the colliding one
+    with the lower goal cost."""
+    s = settings(goals__obstacle_weight=0.0)
+    prob = problem_for(2)
+    sel = select(prob, space, candidates(space, [straight(), detour(end=(2.5, 1.5))]), box_sdf, s)
+    assert sel.valid.tolist() == [False, False] and sel.collides.tolist() == [True, False]
+    assert float(sel.total[0]) < float(sel.total[1]) and sel.best == 1
+    r = to_result(prob, sel, s, {}, 0.0)
+    assert r.status == Status.NO_VALID_PLAN and "misses the goal by 1.50 m" in r.message
+
+
+def test_no_goal_terms_without_a_goal(space):
+    prob = PlanProblem.from_request(MotionRequest(start=START, duration=T / 20, num_candidates=2, seed=0))
+    sel = select(prob, space, candidates(space, [straight(), detour()]), None, settings())
+    assert sel.terms == {} and sel.total.tolist() == [0.0, 0.0] and sel.valid.all()
 
 
 def test_collision_margin_widens_the_hard_check(space, box_sdf):
@@ -131,6 +150,7 @@ def test_collision_margin_widens_the_hard_check(space, box_sdf):
     clearance = float(select(prob, space, x, box_sdf, settings()).clearance[0])
     assert 0.2 < clearance < 0.6
     assert bool(select(prob, space, x, box_sdf, settings(selection__collision_margin=clearance - 0.05)).valid[0])
+    assert bool(select(prob, space, x, box_sdf, settings(selection__collision_margin=clearance)).collides[0])
     tight = select(prob, space, x, box_sdf, settings(selection__collision_margin=clearance + 0.05))
     assert bool(tight.collides[0]) and not bool(tight.valid[0])
 
@@ -142,6 +162,8 @@ def test_goal_tolerance_is_a_hard_gate(space, tolerance, status):
     prob = problem_for(1)
     sel = select(prob, space, candidates(space, [straight(end=(2.2, 0.0))]), None, s)
     assert float(sel.keyframe_error[0]) == pytest.approx(0.3, abs=1e-3)
+    exact = settings(selection__goal_tolerance=float(sel.keyframe_error[0]))  # a miss of exactly the tolerance
+    assert bool(select(prob, space, candidates(space, [straight(end=(2.2, 0.0))]), None, exact).valid[0])
     r = to_result(prob, sel, s, {}, 0.0)
     assert r.status == status, r.message
     if status == Status.NO_VALID_PLAN:
@@ -166,7 +188,7 @@ def test_keyframe_error_before_the_snap_counts_against_validity(space):
 def test_non_finite_model_output_is_a_model_error(space):
     x = candidates(space, [straight()])
     x[0, 0, 5] = float("nan")
-    with pytest.raises(ModelError) as e:
+    with pytest.raises(ModelError, match="^the motion model produced non-finite values$") as e:
         select(problem_for(1), space, x, None, settings())
     assert e.value.status == Status.MODEL_ERROR
 
