@@ -44,6 +44,7 @@ planner:
     collision_margin: 0.0
     whole_body: true        # false: only the root is checked (as published GMD)
     body_margin: 0.03       # metres each joint keeps from an occupied cell (the SDF's cell-size error)
+    heading_tolerance_deg: 20.0  # a final yaw further off the goal heading is reported (not invalid)
   limits:
     max_duration: 9.8
     min_frames: 8
