@@ -197,7 +197,8 @@ def test_non_finite_model_output_is_a_model_error(space):
 # Planner.plan end to end
 # ------------------------------------------------------------------------------------------------
 def test_obstacle_on_the_straight_line_is_planned_around(models, box_sdf):
-    planner = Planner(*models, settings())
+    # random tiny models put joints anywhere: the root's way round the box is what is tested
+    planner = Planner(*models, settings(selection__whole_body=False))
     req = MotionRequest(start=START, goal=GOAL, duration=3.0, num_candidates=2, seed=0)
     r = planner.plan(req, sdf=box_sdf)
     assert r.status == Status.OK, r.message
@@ -312,7 +313,9 @@ def test_two_stages_get_sample_then_x0_imputation_and_dense_guidance(models, mon
     # stage 1 imputes the keyframe (and the start) into the sample
     mask = s1["imputer"].target.mask[0]
     f = Keyframe(1.0, 1.0, 0.5).frame()
-    assert mask[0] and mask[f] and mask[-1] and int(mask.sum()) == 3
+    # the keyframe, and the reference's first and last ramp frames (where the walk speeds up and stops)
+    r = 6
+    assert mask[:r].all() and mask[f] and mask[-r:].all() and int(mask.sum()) == 2 * r + 1
     kxz = s1["imputer"].target.xz[0, f]
     assert np.allclose(frames.canonical_to_map(kxz.double().numpy(), Pose2D()), [1.0, 0.5], atol=1e-5)
 
@@ -334,7 +337,8 @@ def test_p2p_switch_adds_or_removes_the_route(models, monkeypatch):
     f, last = Keyframe(1.0, 1.0, 0.5).frame(), KF_REQUEST.num_frames - 1
     route = frames.canonical_to_map(line.xz[0].double().numpy(), Pose2D())
     assert np.allclose(route[[0, f, last]], [[0, 0], [1.0, 0.5], [2.0, 0.0]], atol=1e-5)
-    assert np.allclose(route[f // 2], [0.5, 0.25], atol=0.05)
+    mid = route[f // 2]  # on the straight leg to the keyframe (the walk speeds up on it: not its midpoint)
+    assert abs(mid[0] * 0.5 - mid[1] * 1.0) < 1e-4 and 0.2 < mid[0] < 0.8
     spy.calls.clear()
     Planner(*models, settings(ablation__p2p_imputation=False)).plan(KF_REQUEST)
     assert spy.calls[0]["imputer"].line is None
