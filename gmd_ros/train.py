@@ -42,7 +42,7 @@ from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
 from gmd_ros.models.projection import EmphasisProjection
 from gmd_ros.models.unet import UNetConfig
 
-__all__ = ["DataConfig", "OptimConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
+__all__ = ["DataConfig", "OptimConfig", "LossConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
 
 
 # --------------------------------------------------------------------------- config
@@ -70,6 +70,29 @@ class OptimConfig:
     decay_start: int = 0
     min_lr: float = 0.0
     cond_drop: float = 0.1         # classifier-free guidance text dropout
+    init_from: str = ""            # model file whose weights start the run (net and EMA), e.g. a fine-tune
+
+
+@dataclass
+class LossConfig:
+    """Terms beside the diffusion MSE (all off by default: the published objective).
+
+    ``min_snr_gamma``: Min-SNR-gamma weighting over t (Hang et al. 2023): the x0-space weight
+    ``min(SNR_t, gamma)``, expressed for the model's target (x0: itself; v: divided by SNR+1;
+    epsilon: divided by SNR).  The rest are MDM's geometric losses (Tevet et al. 2023) on the
+    joints decoded from the predicted x0 by the differentiable ``features_to_joints`` (motion
+    model only; squared metres, per frame): ``joints`` (positions), ``velocity`` (frame-to-frame
+    joint displacement), ``accel`` (second differences), ``foot_contact`` (displacement of the
+    foot joints 7, 10, 8, 11 in the frames the data's contact labels mark as contact).
+    """
+    min_snr_gamma: Optional[float] = None
+    joints: float = 0.0
+    velocity: float = 0.0
+    accel: float = 0.0
+    foot_contact: float = 0.0
+
+    def geometric(self) -> bool:
+        return any(w > 0 for w in (self.joints, self.velocity, self.accel, self.foot_contact))
 
 
 @dataclass
@@ -88,6 +111,7 @@ class TrainConfig:
     model: ModelSection = field(default_factory=ModelSection)
     data: DataConfig = field(default_factory=DataConfig)
     train: OptimConfig = field(default_factory=OptimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
     out: str = "runs/default"
     device: str = "cpu"
     seed: int = 0
@@ -112,12 +136,18 @@ class TrainConfig:
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"unknown training config keys: {sorted(unknown)}")
-        cfg = cls(**{k: v for k, v in d.items() if k not in ("model", "data", "train")})
+        cfg = cls(**{k: v for k, v in d.items() if k not in ("model", "data", "train", "loss")})
         cfg.model = sub(ModelSection, d.get("model"))
         cfg.data = sub(DataConfig, d.get("data"))
         cfg.train = sub(OptimConfig, d.get("train"))
+        cfg.loss = sub(LossConfig, d.get("loss"))
         if cfg.kind not in ("trajectory", "motion"):
             raise ValueError(f"kind must be trajectory|motion, got {cfg.kind!r}")
+        if cfg.kind == "trajectory" and cfg.loss.geometric():
+            raise ValueError("geometric losses need the full 263-d motion model (kind: motion)")
+        g = cfg.loss.min_snr_gamma
+        if g is not None and not g > 0:
+            raise ValueError(f"loss.min_snr_gamma must be > 0 or null, got {g}")
         return cfg
 
     def model_config(self) -> ModelConfig:
@@ -207,10 +237,60 @@ def ema_update(ema: torch.nn.Module, net: torch.nn.Module, decay: float) -> None
         be.copy_(b)
 
 
+def min_snr_weight(model: GMDModel, t: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Per-sample Min-SNR-gamma weight of the model's target loss at original timesteps ``t``."""
+    ab = model.schedule.alphas_cumprod.to(t.device)[t].float()
+    snr = ab / (1.0 - ab).clamp(min=1e-12)
+    w = snr.clamp(max=gamma)
+    if model.prediction == "v":
+        return w / (snr + 1.0)
+    return w / snr.clamp(min=1e-12) if model.prediction == "epsilon" else w
+
+
+def model_to_features(model: GMDModel, x: torch.Tensor) -> torch.Tensor:
+    """Motion-model space ``(B, 263, T)`` (normalised, projected) -> features ``(B, T, 263)``."""
+    x = x.transpose(1, 2)
+    if model.projection is not None:
+        x = x @ model.projection.A_inv.to(x)
+    return x * model.std.to(x) + model.mean.to(x)
+
+
+def _masked_mean(err: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """Mean of ``err (B, T, ...)`` over the frames where ``m (B, T)`` is 1."""
+    mm = m.reshape(m.shape + (1,) * (err.ndim - 2))
+    return (err * mm).sum() / (mm.sum() * err[0, 0].numel()).clamp(min=1.0)
+
+
+def geometric_losses(model: GMDModel, x0_hat: torch.Tensor, x0: torch.Tensor, mask: torch.Tensor) -> dict:
+    """MDM's geometric terms (see :class:`LossConfig`) between predicted and data x0 (model space)."""
+    from gmd_ros.motion.representation import feature_slices, features_to_joints
+    from gmd_ros.motion.skeleton import LEFT_FOOT_JOINTS, RIGHT_FOOT_JOINTS
+
+    f = model_to_features(model, x0)
+    j_hat = features_to_joints(model_to_features(model, x0_hat))
+    j = features_to_joints(f).detach()
+    m = mask.to(x0.dtype)
+    m1 = m[:, 1:] * m[:, :-1]
+    v_hat, v = j_hat[:, 1:] - j_hat[:, :-1], j[:, 1:] - j[:, :-1]
+    a_hat, a = v_hat[:, 1:] - v_hat[:, :-1], v[:, 1:] - v[:, :-1]
+    contact = (f[:, :-1, feature_slices()["contact"]] > 0.5).to(x0.dtype) * m1[..., None]
+    foot_v = v_hat[:, :, LEFT_FOOT_JOINTS + RIGHT_FOOT_JOINTS]  # the contact dims' joint order
+    return {
+        "joints": _masked_mean(((j_hat - j) ** 2).sum(-1), m),
+        "velocity": _masked_mean(((v_hat - v) ** 2).sum(-1), m1),
+        "accel": _masked_mean(((a_hat - a) ** 2).sum(-1), m1[:, 1:] * m1[:, :-1]),
+        "foot_contact": ((foot_v ** 2).sum(-1) * contact).sum() / contact.sum().clamp(min=1.0),
+    }
+
+
 def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
                    text_emb: Optional[torch.Tensor], cond_drop: float,
-                   generator: Optional[torch.Generator] = None) -> torch.Tensor:
-    """Masked MSE on the model's target for random ``t`` (x0 (B,C,T), mask (B,T) bool)."""
+                   generator: Optional[torch.Generator] = None, loss: Optional[LossConfig] = None,
+                   terms: Optional[dict] = None) -> torch.Tensor:
+    """Training loss for random ``t`` (x0 (B,C,T), mask (B,T) bool): masked MSE on the model's
+    target, Min-SNR weighted and plus the geometric terms as ``loss`` says; ``terms`` (a dict, if
+    given) receives each term's detached value."""
+    loss = loss or LossConfig()
     B = x0.shape[0]
     dev = x0.device
     t = torch.randint(0, model.schedule.num_steps, (B,), device=dev)
@@ -220,16 +300,57 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     out = net(x_t, t, text_emb, cond_mask)
     target = model.target(x0, noise, t)
     m = mask.to(x0.dtype).unsqueeze(1)
-    return ((out - target) ** 2 * m).sum() / (m.sum() * x0.shape[1]).clamp(min=1.0)
+    per_sample = ((out - target) ** 2 * m).sum(dim=(1, 2))
+    if loss.min_snr_gamma is not None:
+        per_sample = per_sample * min_snr_weight(model, t, loss.min_snr_gamma)
+    total = per_sample.sum() / (m.sum() * x0.shape[1]).clamp(min=1.0)
+    if terms is not None:
+        terms["diffusion"] = float(total.detach())
+    if loss.geometric():
+        if model.prediction == "v":
+            x0_hat = model.schedule.v_to_x0(x_t, out, t)
+        elif model.prediction == "epsilon":
+            x0_hat = model.schedule.eps_to_x0(x_t, out, t)
+        else:
+            x0_hat = out
+        for name, value in geometric_losses(model, x0_hat, x0, mask).items():
+            w = getattr(loss, name)
+            if terms is not None:
+                terms[name] = float(value.detach())
+            if w > 0:
+                total = total + w * value
+    return total
 
 
 # --------------------------------------------------------------------------- training
-def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path]:
-    """Run training; returns the final model path on rank 0 (None on other ranks)."""
-    import torch.distributed as dist
-    from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+class TextEmbeddings:
+    """Caption -> embedding on ``device``: a precomputed table when the data set offers one
+    (``dataset.caption_embeddings(encoder)``, computed once and stored beside the data), else the
+    encoder with an in-memory cache (each caption is encoded once per run)."""
 
-    from gmd_ros.models.text import get_text_encoder
+    def __init__(self, dataset, encoder_name: str, device, log=print):
+        from gmd_ros.models.text import get_text_encoder
+
+        self.encoder = get_text_encoder(encoder_name)
+        self.device = device
+        self.cache: Dict[str, torch.Tensor] = {}
+        if hasattr(dataset, "caption_embeddings"):
+            t0 = time.perf_counter()
+            table = dataset.caption_embeddings(self.encoder, encoder_name)
+            self.cache = {c: torch.as_tensor(e) for c, e in table.items()}
+            log(f"text embeddings: {len(self.cache)} captions ready in {time.perf_counter() - t0:.1f} s")
+
+    def __call__(self, texts: List[str]) -> torch.Tensor:
+        new = [t for t in dict.fromkeys(texts) if t not in self.cache]
+        if new:
+            for t, e in zip(new, self.encoder.encode(new)):
+                self.cache[t] = e
+        return torch.stack([self.cache[t] for t in texts]).to(self.device)
+
+
+def _setup_device(cfg: TrainConfig):
+    """``(world, rank, device, ddp)``; joins the process group under torchrun."""
+    import torch.distributed as dist
 
     world, rank, local = _dist_info()
     use_cuda = cfg.device.startswith("cuda")
@@ -241,6 +362,118 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
     device = torch.device(f"cuda:{local}" if use_cuda and ddp else cfg.device)
     if use_cuda:
         torch.cuda.set_device(device)
+    return world, rank, device, ddp
+
+
+def _init_weights(net: torch.nn.Module, ema: torch.nn.Module, path: str, mean, std) -> None:
+    """Start ``net`` and ``ema`` from the model file ``path`` (same shape and normalisation)."""
+    from gmd_ros.models.checkpoint import load_model
+
+    src = load_model(path)
+    if not (torch.allclose(src.mean, mean.cpu()) and torch.allclose(src.std, std.cpu())):
+        raise ValueError(f"train.init_from {path}: its mean/std differ from the data set's; "
+                         "it was trained on other data (regenerate the same data set)")
+    try:
+        net.load_state_dict(src.net.state_dict())
+    except RuntimeError as e:
+        raise ValueError(f"train.init_from {path}: weights do not fit model.unet: {e}") from e
+    ema.load_state_dict(src.net.state_dict())
+
+
+def _make_loader(cfg: TrainConfig, dataset, world: int, rank: int, ddp: bool):
+    from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+
+    if ddp:
+        sampler = DistributedSampler(dataset, num_replicas=world, rank=rank, shuffle=True, seed=cfg.seed)
+    else:
+        sampler = RandomSampler(dataset, replacement=len(dataset) < cfg.train.batch_size,
+                                num_samples=max(len(dataset), cfg.train.batch_size),
+                                generator=torch.Generator().manual_seed(cfg.seed))
+    loader = DataLoader(dataset, batch_size=max(1, cfg.train.batch_size // world), sampler=sampler,
+                        drop_last=False, num_workers=cfg.data.num_workers, collate_fn=_collate,
+                        persistent_workers=cfg.data.num_workers > 0)
+    return loader, sampler
+
+
+class _RunLog:
+    """losses.csv (step, loss, lr, samples_per_s and each loss term), train_config.yaml, progress."""
+
+    TERMS = ("diffusion", "joints", "velocity", "accel", "foot_contact")
+
+    def __init__(self, cfg: TrainConfig, out: Path, resume: bool, step: int, enabled: bool):
+        self.cfg, self.enabled, self.file, self.bar = cfg, enabled, None, None
+        self.sums: Dict[str, float] = {}
+        self.n, self.samples, self.t_last = 0, 0, time.perf_counter()
+        if not enabled:
+            return
+        path = out / "losses.csv"
+        new = not (resume and path.is_file())
+        self.file = open(path, "w" if new else "a", newline="")
+        self.writer = csv.writer(self.file)
+        if new:
+            self.writer.writerow(["step", "loss", "lr", "samples_per_s"] + list(self.TERMS))
+        import yaml
+        with open(out / "train_config.yaml", "w") as f:
+            yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
+        if cfg.progress:
+            from tqdm import tqdm
+            self.bar = tqdm(total=cfg.train.steps, initial=step, desc=f"train {cfg.kind}", dynamic_ncols=True)
+
+    def update(self, step: int, loss: float, terms: dict, samples: int, lr: float) -> None:
+        self.sums["loss"] = self.sums.get("loss", 0.0) + loss
+        for k, v in terms.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        self.n += 1
+        self.samples += samples
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(loss=f"{self.sums['loss'] / self.n:.4f}")
+        if step % self.cfg.log_every == 0 or step == self.cfg.train.steps:
+            now = time.perf_counter()
+            sps = self.samples / max(now - self.t_last, 1e-9)
+            avg = {k: v / self.n for k, v in self.sums.items()}
+            self.writer.writerow([step, f"{avg['loss']:.6f}", f"{lr:.3g}", f"{sps:.2f}"]
+                                 + [f"{avg[k]:.6g}" if k in avg else "" for k in self.TERMS])
+            self.file.flush()
+            self.sums, self.n, self.samples, self.t_last = {}, 0, 0, now
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if self.file is not None:
+            self.file.close()
+
+
+def _batch_to_model(batch: dict, model: GMDModel, dims, device):
+    """``(x0 (B, C, P), mask (B, P))`` with the frames zero-padded to the UNet's multiple."""
+    x0 = batch["motion"][..., dims].transpose(1, 2).to(device)
+    mask = batch["mask"].to(device)
+    P = model.net.pad_frames(x0.shape[-1])
+    if P != x0.shape[-1]:
+        x0 = F.pad(x0, (0, P - x0.shape[-1]))
+        mask = F.pad(mask, (0, P - mask.shape[-1]))
+    return x0, mask
+
+
+def _optim_step(cfg: TrainConfig, opt, net, ema, loss: torch.Tensor, step: int) -> None:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if cfg.train.grad_clip and cfg.train.grad_clip > 0:
+        torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.train.grad_clip)
+    opt.step()
+    decay = cfg.train.ema_decay
+    if cfg.train.ema_warmup:
+        decay = min(decay, (1 + step) / (10 + step))
+    ema_update(ema, net, decay)
+
+
+def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path]:
+    """Run training; returns the final model path on rank 0 (None on other ranks)."""
+    import torch.distributed as dist
+
+    world, rank, device, ddp = _setup_device(cfg)
     torch.manual_seed(cfg.seed + rank)
     is_main = rank == 0
     out = Path(cfg.out)
@@ -255,10 +488,9 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
         raise RuntimeError("training dataset is empty")
     mean, std = _mean_std(dataset, cfg.data.root)
     mcfg.info = {"data": str(cfg.data.root), "window": cfg.data.window, "kind": cfg.kind}
-    model = GMDModel(mcfg, mean, std, projection)
-    net = model.net.to(device)
+    model = GMDModel(mcfg, mean, std, projection).to(device)
+    net = model.net
     ema = copy.deepcopy(net).requires_grad_(False)
-    model.schedule  # noqa: B018  (schedule constants are CPU float64; moved per call)
     train_net = torch.nn.parallel.DistributedDataParallel(net) if ddp else net
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
 
@@ -272,45 +504,13 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
         step = int(st["step"])
         if is_main:
             print(f"resumed from {state_path} at step {step}", flush=True)
+    elif cfg.train.init_from:
+        _init_weights(net, ema, cfg.train.init_from, mean, std)
 
-    encoder = get_text_encoder(cfg.model.text_encoder)
-    emb_cache: Dict[str, torch.Tensor] = {}
-
-    def embed(texts: List[str]) -> torch.Tensor:
-        new = [t for t in dict.fromkeys(texts) if t not in emb_cache]
-        if new:
-            for t, e in zip(new, encoder.encode(new)):
-                emb_cache[t] = e
-        return torch.stack([emb_cache[t] for t in texts]).to(device)
-
-    if ddp:
-        sampler = DistributedSampler(dataset, num_replicas=world, rank=rank, shuffle=True, seed=cfg.seed)
-    else:
-        sampler = RandomSampler(dataset, replacement=len(dataset) < cfg.train.batch_size,
-                                num_samples=max(len(dataset), cfg.train.batch_size),
-                                generator=torch.Generator().manual_seed(cfg.seed))
-    per_rank_bs = max(1, cfg.train.batch_size // world)
-    loader = DataLoader(dataset, batch_size=per_rank_bs, sampler=sampler, drop_last=False,
-                        num_workers=cfg.data.num_workers, collate_fn=_collate,
-                        persistent_workers=cfg.data.num_workers > 0)
-    dims = mcfg.dims
-
-    csv_path = out / "losses.csv"
-    csv_file = writer = None
-    if is_main:
-        new_csv = not (resume and csv_path.is_file())
-        csv_file = open(csv_path, "w" if new_csv else "a", newline="")
-        writer = csv.writer(csv_file)
-        if new_csv:
-            writer.writerow(["step", "loss", "lr", "samples_per_s"])
-        import yaml
-        with open(out / "train_config.yaml", "w") as f:
-            yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
-
-    bar = None
-    if is_main and cfg.progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg.train.steps, initial=step, desc=f"train {cfg.kind}", dynamic_ncols=True)
+    embed = TextEmbeddings(dataset, cfg.model.text_encoder, device,
+                           log=(lambda s: print(s, flush=True)) if is_main else (lambda s: None))
+    loader, sampler = _make_loader(cfg, dataset, world, rank, ddp)
+    log = _RunLog(cfg, out, resume, step, is_main)
 
     def save_state():
         if is_main:
@@ -320,7 +520,6 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
             os.replace(tmp, state_path)
 
     epoch = 0
-    run_loss, run_n, t_last, samples = 0.0, 0, time.perf_counter(), 0
     net.train()
     try:
         while step < cfg.train.steps:
@@ -332,39 +531,16 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
             for batch in loader:
                 if step >= cfg.train.steps:
                     break
-                x0 = batch["motion"][..., dims].transpose(1, 2).to(device)  # (B, C, W)
-                mask = batch["mask"].to(device)
-                P = model.net.pad_frames(x0.shape[-1])
-                if P != x0.shape[-1]:
-                    x0 = F.pad(x0, (0, P - x0.shape[-1]))
-                    mask = F.pad(mask, (0, P - mask.shape[-1]))
-                text = embed(batch["text"])
+                x0, mask = _batch_to_model(batch, model, mcfg.dims, device)
                 lr = learning_rate(cfg.train, step)
                 for g in opt.param_groups:
                     g["lr"] = lr
-                loss = diffusion_loss(model, train_net, x0, mask, text, cfg.train.cond_drop)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                if cfg.train.grad_clip and cfg.train.grad_clip > 0:
-                    torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.train.grad_clip)
-                opt.step()
-                decay = cfg.train.ema_decay
-                if cfg.train.ema_warmup:
-                    decay = min(decay, (1 + step) / (10 + step))
-                ema_update(ema, net, decay)
+                terms: dict = {}
+                loss = diffusion_loss(model, train_net, x0, mask, embed(batch["text"]), cfg.train.cond_drop,
+                                      loss=cfg.loss, terms=terms)
+                _optim_step(cfg, opt, net, ema, loss, step)
                 step += 1
-                samples += x0.shape[0] * world
-                run_loss += float(loss.detach())
-                run_n += 1
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(loss=f"{run_loss / max(run_n, 1):.4f}")
-                if is_main and (step % cfg.log_every == 0 or step == cfg.train.steps):
-                    now = time.perf_counter()
-                    sps = samples / max(now - t_last, 1e-9)
-                    writer.writerow([step, f"{run_loss / run_n:.6f}", f"{lr:.3g}", f"{sps:.2f}"])
-                    csv_file.flush()
-                    run_loss, run_n, samples, t_last = 0.0, 0, 0, now
+                log.update(step, float(loss.detach()), terms, x0.shape[0] * world, lr)
                 if cfg.save_every and step % cfg.save_every == 0:
                     save_state()
         save_state()
@@ -377,10 +553,7 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
             dist.barrier()
         return final
     finally:
-        if bar is not None:
-            bar.close()
-        if csv_file is not None:
-            csv_file.close()
+        log.close()
         if ddp and dist.is_initialized():
             dist.destroy_process_group()
 

@@ -8,6 +8,8 @@ Layout read (as HumanML3D)::
     root/<split>.txt                 names, one per line
     root/variant.txt                 optional: "absolute" or "relative" (absent: relative, as the
                                      real HumanML3D release)
+    root/text_embeddings/<enc>.npz   written by :meth:`HumanML3DDataset.caption_embeddings`: every
+                                     caption's text embedding (arrays ``captions``, ``emb``)
 
 The items are random windows of ``window`` frames (zero-padded past the end with ``mask`` False),
 normalised with the stored mean/std (recomputed over the training split when the stored variant is
@@ -17,6 +19,7 @@ optionally passed through an emphasis projection (``projection.project(x)``, row
 from __future__ import annotations
 
 import os
+import re
 from typing import Optional
 
 import numpy as np
@@ -141,6 +144,33 @@ class HumanML3DDataset:
         if np.any(std <= 0) or not np.all(np.isfinite(std)):
             raise ValueError("Std.npy has non-positive or non-finite entries")
         return mean, std
+
+    def captions(self) -> list[str]:
+        """Every distinct caption of the items, in first-seen order."""
+        return list(dict.fromkeys(c for texts in self.texts for c, _, _ in texts))
+
+    def caption_embeddings(self, encoder, encoder_name: str, chunk: int = 512) -> dict:
+        """``{caption: (D,) float32}`` for :meth:`captions`, encoded once with ``encoder``
+        (``.encode(list) -> (N, D)``) and kept in ``root/text_embeddings/<encoder_name>.npz``; a
+        later call (another run, another split) encodes only captions the file lacks."""
+        path = os.path.join(self.root, "text_embeddings", re.sub(r"[^A-Za-z0-9_.-]", "_", encoder_name) + ".npz")
+        table: dict = {}
+        if os.path.isfile(path):
+            with np.load(path, allow_pickle=False) as z:
+                table = dict(zip(z["captions"].tolist(), z["emb"].astype(np.float32)))
+        missing = [c for c in self.captions() if c not in table]
+        for i in range(0, len(missing), chunk):
+            part = missing[i:i + chunk]
+            emb = encoder.encode(part)
+            emb = emb.detach().cpu().numpy() if hasattr(emb, "detach") else np.asarray(emb)
+            table.update(zip(part, emb.astype(np.float32)))
+        if missing:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            caps = list(table)
+            tmp = path[:-4] + ".tmp.npz"
+            np.savez(tmp, captions=np.array(caps, dtype=str), emb=np.stack([table[c] for c in caps]))
+            os.replace(tmp, path)
+        return table
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
