@@ -78,7 +78,7 @@ __all__ = [
     "model_from_training_state", "load_planner", "KeyframeCase", "make_keyframe_cases",
     "run_keyframe_task", "summarize_keyframes", "keyframe_diversity", "ground_truth_row",
     "procedural_map", "sample_pairs", "evaluate_pairs", "map_eval", "text_steering",
-    "motion_direction_stats", "ABLATIONS", "main",
+    "motion_direction_stats", "smoothness_report", "ABLATIONS", "main",
 ]
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -516,6 +516,63 @@ def text_steering(planner: Planner, prompts: Sequence[str] = (RUN, SLOW, BACK), 
     return out
 
 
+def smoothness_report(planner: Planner, root: str, split: str = "test", per_group: int = 5, seed: int = 0,
+                      still_samples: int = 5, printer: Callable[[str], None] = print) -> dict:
+    """Jitter (cm, ``metrics.jitter``) and mean joint jerk (m/s^3) of the data, the model's own
+    joints (``MotionResult.features`` decoded, before any clean-up) and the delivered joints
+    (``MotionResult.joints``), on matched prompts: per action group (walks, runs, turns, stands),
+    ``per_group`` held-out motions of ``split`` (``meta.csv`` actions), each planned text-only for
+    6 s with its own first caption (seed ``seed + k``) beside its first 120 frames; plus the prompt
+    "a person stands still" (``still_samples`` seeds). Prints a table; returns the numbers."""
+    from .data.humanml3d import read_texts
+
+    groups = {"walks": ("walk", "walk_style"), "runs": ("run", "jog"),
+              "turns": ("walk_turn", "run_turn", "arc", "turn_in_place"), "stands": ("stand",)}
+    meta = _read_meta(root)
+    names = select_motions(root, split, None, seed, min_len=HORIZON // 2)
+
+    def stats(joint_list):
+        return dict(jitter=float(np.mean([M.jitter(j) for j in joint_list])),
+                    jerk=float(np.mean([M.mean_jerk(j) for j in joint_list])), n=len(joint_list))
+
+    def plan(text, k):
+        r = planner.plan(MotionRequest(text=text, start=Pose2D(), duration=HORIZON / FPS, seed=seed + k))
+        if r.features.shape[0] < 4:
+            return None
+        return features_to_joints(np.asarray(r.features, np.float64)), np.asarray(r.joints, np.float64)
+
+    out, k = {}, 0
+    for g, actions in groups.items():
+        picked = [n for n in names if meta.get(n, {}).get("action") in actions][:per_group]
+        data, own, dlv = [], [], []
+        for n in picked:
+            data.append(features_to_joints(load_motion(root, n)[:HORIZON]))
+            res = plan(read_texts(os.path.join(root, "texts", n + ".txt"))[0][0], k)
+            k += 1
+            if res is not None:
+                own.append(res[0])
+                dlv.append(res[1])
+        if picked:
+            out[g] = {"data": stats(data), "own": stats(own) if own else None,
+                      "delivered": stats(dlv) if dlv else None}
+    still = [r for r in (plan("a person stands still", 1000 + i) for i in range(still_samples)) if r]
+    if still:
+        out["prompt: a person stands still"] = {"data": None, "own": stats([r[0] for r in still]),
+                                                "delivered": stats([r[1] for r in still])}
+    printer(f"\n## Smoothness (text-only 6 s plans with the captions of {per_group} held-out motions per "
+            f"group; jitter = RMS of joints minus their Gaussian-smoothed copy, sigma 2 frames, cm)\n")
+    printer("| group | data jitter | model's own jitter | delivered jitter | delivered / data | "
+            "data jerk | own jerk | delivered jerk |")
+    printer("|---|---|---|---|---|---|---|---|")
+    for g, r in out.items():
+        cell = lambda s, key, f="{:.2f}": f.format(s[key]) if s else "-"  # noqa: E731
+        ratio = f"{r['delivered']['jitter'] / r['data']['jitter']:.2f}x" if r["data"] and r["delivered"] else "-"
+        printer(f"| {g} | {cell(r['data'], 'jitter')} | {cell(r['own'], 'jitter')} | "
+                f"{cell(r['delivered'], 'jitter')} | {ratio} | {cell(r['data'], 'jerk', '{:.0f}')} | "
+                f"{cell(r['own'], 'jerk', '{:.0f}')} | {cell(r['delivered'], 'jerk', '{:.0f}')} |")
+    return out
+
+
 # ============================================================================ printing
 def _pct(x):
     return "   -  " if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:5.1f}%"
@@ -736,6 +793,8 @@ def main(argv=None) -> int:
               f"moving = root speed > {MOVING_SPEED} m/s; {time.perf_counter() - t0:.0f} s)\n")
         print(text_table(text_res))
         report["text"] = text_res
+
+    report["smoothness"] = smoothness_report(planner, a.data, a.split, 2 if a.quick else 5, a.seed, 2 if a.quick else 5)
 
     print("\n## Gates\n")
     g = gates(kf_summary, text_res, maps_res, kf_sampled)

@@ -228,3 +228,20 @@ def mean_jerk(joints, fps: int = FPS) -> float:
         raise ValueError(f"joints must have at least 4 frames for jerk, got {j.shape[0]}")
     jerk = np.diff(j, n=3, axis=0) * float(fps) ** 3
     return float(np.linalg.norm(jerk, axis=-1).mean())
+
+
+def jitter(joints, sigma: float = 2.0) -> float:
+    """High-frequency shake of a motion, in **centimetres**: the RMS distance of the joints from
+    their Gaussian-smoothed copy (``sigma`` frames, 2 by default = 0.1 s at 20 fps; the ends use
+    "nearest" padding).  ``joints``: ``(T, 22, 3)`` metres (any frame), T >= 2.  Procedural walks
+    score about 3, real captured walks 2.4-3.3, a person standing still well under 1."""
+    from scipy.ndimage import gaussian_filter1d
+
+    j = _np(joints, "joints")
+    check_array("joints", j, (None, NUM_JOINTS, 3))
+    if j.shape[0] < 2:
+        raise ValueError(f"joints must have at least 2 frames for jitter, got {j.shape[0]}")
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise ValueError(f"sigma must be finite and > 0, got {sigma}")
+    smooth = gaussian_filter1d(j, sigma, axis=0, mode="nearest")
+    return float(np.sqrt(((j - smooth) ** 2).sum(-1).mean()) * 100.0)

@@ -1,0 +1,150 @@
+"""Training objective beyond the plain MSE: Min-SNR weighting, MDM geometric losses, init_from,
+precomputed caption embeddings."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_train_tinydata import write_tiny_hml3d  # noqa: E402
+from tiny_models import tiny_motion_model  # noqa: E402
+
+from gmd_ros.data.humanml3d import HumanML3DDataset  # noqa: E402
+from gmd_ros.models.checkpoint import load_model  # noqa: E402
+from gmd_ros.models.text import get_text_encoder  # noqa: E402
+from gmd_ros.motion.representation import features_to_joints, joints_to_features  # noqa: E402
+from gmd_ros.motion.skeleton import rest_pose  # noqa: E402
+from gmd_ros.train import (LossConfig, TrainConfig, diffusion_loss, geometric_losses,  # noqa: E402
+                           min_snr_weight, model_to_features, train)
+
+torch.set_num_threads(1)
+
+
+def _standing_features(T=33):
+    """Absolute features of a person standing still (every foot contact label is 1)."""
+    j = np.repeat(np.asarray(rest_pose(), np.float64)[None], T, 0)
+    j[..., 1] -= j[..., 1].min()
+    f = joints_to_features(j)
+    assert f[:, 259:263].min() == 1.0
+    return f
+
+
+def _model_space(model, f):
+    x = model.normalize(torch.as_tensor(f, dtype=torch.float32))
+    return model.projection.project(x).transpose(0, 1)[None]  # (1, 263, T)
+
+
+def test_min_snr_weight_per_prediction_type():
+    m = tiny_motion_model()
+    t = torch.tensor([5, 900])                       # SNR far above / below gamma = 5
+    ab = m.schedule.alphas_cumprod[t].float()
+    snr = ab / (1 - ab)
+    assert snr[0] > 5 > snr[1]
+    m.config.prediction = "v"
+    assert torch.allclose(min_snr_weight(m, t, 5.0), torch.stack([5 / (snr[0] + 1), snr[1] / (snr[1] + 1)]))
+    m.config.prediction = "x0"
+    assert torch.allclose(min_snr_weight(m, t, 5.0), torch.stack([torch.tensor(5.0), snr[1]]))
+    m.config.prediction = "epsilon"
+    assert torch.allclose(min_snr_weight(m, t, 5.0), torch.stack([5 / snr[0], torch.tensor(1.0)]))
+
+
+def test_model_to_features_inverts_normalise_and_projection():
+    m = tiny_motion_model()
+    f = _standing_features()
+    back = model_to_features(m, _model_space(m, f))[0]
+    assert torch.allclose(back.double(), torch.as_tensor(f), atol=1e-4)
+
+
+def test_geometric_losses_zero_on_data_and_see_sliding_feet():
+    m = tiny_motion_model()
+    f = _standing_features()
+    x0 = _model_space(m, f)
+    mask = torch.ones(1, f.shape[0], dtype=torch.bool)
+    same = geometric_losses(m, x0.clone(), x0, mask)
+    assert all(float(v) < 1e-8 for v in same.values()), same
+    # slide the left toe (joint 10) along x by 1 cm per frame in the predicted features
+    moved = f.copy()
+    moved[:, 4 + 9 * 3] += 0.01 * np.arange(f.shape[0])
+    x_hat = _model_space(m, moved).requires_grad_(True)
+    terms = geometric_losses(m, x_hat, x0, mask)
+    assert terms["foot_contact"].item() == pytest.approx(1e-4 / 4, rel=1e-3)  # 1 of the 4 contact joints
+    assert terms["velocity"].item() == pytest.approx(1e-4 / 22, rel=1e-3)
+    assert terms["accel"].item() < 1e-8  # constant velocity
+    terms["foot_contact"].backward()
+    assert x_hat.grad.abs().sum() > 0
+
+
+def test_diffusion_loss_reports_terms_and_rejects_geometry_for_trajectory():
+    m = tiny_motion_model()
+    x0 = _model_space(m, _standing_features(33)).repeat(2, 1, 1)
+    mask = torch.ones(2, 32, dtype=torch.bool)
+    text = m.encode_text(["a", "b"])
+    terms = {}
+    torch.manual_seed(0)
+    plain = diffusion_loss(m, m.net, x0, mask, text, 0.0)
+    torch.manual_seed(0)
+    total = diffusion_loss(m, m.net, x0, mask, text, 0.0, loss=LossConfig(joints=2.0, velocity=3.0), terms=terms)
+    assert terms["diffusion"] == pytest.approx(float(plain.detach()), rel=1e-5)
+    assert float(total.detach()) == pytest.approx(terms["diffusion"] + 2 * terms["joints"] + 3 * terms["velocity"], rel=1e-5)
+    with pytest.raises(ValueError, match="geometric"):
+        TrainConfig.from_dict({"kind": "trajectory", "loss": {"joints": 1.0}})
+    with pytest.raises(ValueError, match="min_snr_gamma"):
+        TrainConfig.from_dict({"kind": "motion", "loss": {"min_snr_gamma": 0}})
+
+
+class CountingEncoder:
+    def __init__(self):
+        self.inner, self.seen = get_text_encoder("hashing-16"), []
+
+    def encode(self, texts):
+        self.seen.extend(texts)
+        return self.inner.encode(texts)
+
+
+def test_caption_embeddings_are_computed_once_and_stored(tmp_path):
+    root = write_tiny_hml3d(tmp_path / "data", n=4, frames=48)
+    ds = HumanML3DDataset(str(root), "train", window=32, min_len=16)
+    enc = CountingEncoder()
+    table = ds.caption_embeddings(enc, "hashing-16")
+    assert sorted(table) == sorted(ds.captions()) and len(enc.seen) == len(ds.captions())
+    assert (root / "text_embeddings" / "hashing-16.npz").is_file()
+    again = CountingEncoder()
+    table2 = ds.caption_embeddings(again, "hashing-16")
+    assert again.seen == []
+    for c in table:
+        assert np.array_equal(table[c], table2[c])
+        assert np.allclose(table[c], enc.inner.encode([c])[0].numpy())
+
+
+def _cfg(root, out, steps, **kw):
+    d = {"kind": "motion",
+         "model": {"text_encoder": "hashing-16", "unet": {"widths": [16, 32], "emb_dim": 16, "time_mlp_dim": 32},
+                   "projection": {"c": 10.0, "seed": 0, "basis": "orthogonal"}, "prediction": "v"},
+         "data": {"root": str(root), "window": 32, "min_len": 16},
+         "train": {"steps": steps, "batch_size": 4, "lr": 1e-3, "ema_decay": 0.9},
+         "loss": {"min_snr_gamma": 5.0, "joints": 1.0, "velocity": 1.0, "accel": 1.0, "foot_contact": 1.0},
+         "out": str(out), "log_every": 2, "save_every": 0, "progress": False}
+    for k, v in kw.items():
+        d[k].update(v)
+    return TrainConfig.from_dict(d)
+
+
+def test_training_with_all_terms_and_init_from(tmp_path):
+    import csv
+    root = write_tiny_hml3d(tmp_path / "data", n=4, frames=48)
+    first = train(_cfg(root, tmp_path / "a", 4))
+    with open(tmp_path / "a" / "losses.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["step"]) for r in rows] == [2, 4]
+    assert all(float(r["foot_contact"]) >= 0 and float(r["joints"]) > 0 for r in rows)
+    # a run started from that model begins at its weights (lr 0: nothing moves; EMA of equal weights)
+    second = train(_cfg(root, tmp_path / "b", 1, train={"init_from": str(first), "lr": 0.0}))
+    a, b = load_model(first), load_model(second)
+    for (k, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values()):
+        assert torch.allclose(pa, pb, atol=1e-6), k
+    # weights from a model trained on other data (other mean/std) are refused
+    other = write_tiny_hml3d(tmp_path / "other", n=4, frames=48, seed=1)
+    with pytest.raises(ValueError, match="mean/std"):
+        train(_cfg(other, tmp_path / "c", 1, train={"init_from": str(first)}))
