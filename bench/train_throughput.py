@@ -72,6 +72,7 @@ def bench_loop(code, config, data, batch, steps, threads, log_every=10):
         with open(config) as f:
             d = yaml.safe_load(f)
         d.update(log_every=log_every, save_every=0)
+        d.get("train", {}).pop("init_from", None)  # random weights: the speed is the same
         with open(cfg, "w") as f:
             yaml.safe_dump(d, f)
         t0 = time.perf_counter()

@@ -1,12 +1,13 @@
 """Train a GMD denoiser (trajectory or motion model).
 
     python -m gmd_ros.train --config config/train_motion.yaml [--data data/synth] [--out runs/x]
-                            [--steps N] [--device cuda] [--resume] [--batch-size B]
+                            [--steps N] [--device cuda] [--resume] [--batch-size B] [--init-from FILE]
     torchrun --nproc_per_node 2 -m gmd_ros.train --config ...        # DDP (gloo on CPU, nccl on cuda)
 
 Objective (paper section 3.1 / 4.2): ``t ~ U{0..T-1}``, ``x_t = sqrt(abar_t) x0 + sqrt(1-abar_t) eps``,
-MSE between the network output and its target (``eps`` for the trajectory model, ``x0`` for the
-motion model), masked by the sequence-length mask.  10 % of the samples drop their text
+MSE between the network output and its target (``eps`` for the trajectory model, ``x0`` or ``v``
+for the motion model), masked by the sequence-length mask; optionally Min-SNR weighted over t and
+with MDM's geometric losses on the decoded joints (:class:`LossConfig`, the config's ``loss:``).  10 % of the samples drop their text
 (classifier-free guidance).  AdamW, gradient clipping, EMA of the weights (the EMA weights are
 what the final model file holds).
 
@@ -568,6 +569,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float)
     ap.add_argument("--device", help="cpu | cuda")
     ap.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")
+    ap.add_argument("--init-from", help="model file whose weights start a new run; overrides train.init_from")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     cfg = load_config(a.config)
@@ -583,6 +585,8 @@ def main(argv=None) -> int:
         cfg.train.lr = a.lr
     if a.device:
         cfg.device = a.device
+    if a.init_from is not None:
+        cfg.train.init_from = a.init_from
     if a.no_progress:
         cfg.progress = False
     path = train(cfg, resume=a.resume)
