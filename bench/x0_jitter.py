@@ -85,14 +85,13 @@ def _root_jitter(xz) -> float:
 
 def plan_jitter(motion: str, seeds=(0, 1)) -> list:
     """``[(prompt, mode, joints jitter, root jitter)]``: two-stage vs the motion model alone."""
-    from gmd_ros.planner import PlannerSettings
+    from gmd_ros.planner import Planner, PlannerSettings
     from gmd_ros.types import MotionRequest, Pose2D
 
     rows = []
+    base, _ = ev.load_planner(motion=motion)
     for mode, two in (("two-stage", True), ("motion only", False)):
-        planner, _ = ev.load_planner(motion=motion if motion.endswith(".pt") else None,
-                                     models=None if motion.endswith(".pt") else os.path.dirname(motion),
-                                     settings=PlannerSettings(two_stage=two))
+        planner = Planner(base.traj_model, base.motion_model, PlannerSettings(two_stage=two))
         for p in PROMPTS:
             js, rs = [], []
             for s in seeds:

@@ -192,3 +192,18 @@ def test_model_from_training_state_matches_final_model(data, tmp_path):
     t = torch.tensor([500])
     emb = m.encode_text(["a person walks"])
     assert torch.allclose(m.predict_x0(x, t, emb), final.predict_x0(x, t, emb))
+
+
+def test_smoothness_report_on_matched_prompts(data, planner):
+    from gmd_ros.motion.metrics import jitter
+    from gmd_ros.motion.representation import features_to_joints
+    lines = []
+    res = ev.smoothness_report(planner, str(data), per_group=1, still_samples=1, printer=lines.append)
+    assert {"walks", "stands", "prompt: a person stands still"} <= set(res)  # walk_backward is in no group
+    walk = features_to_joints(ev.load_motion(str(data), "000000")[:ev.HORIZON])
+    assert res["walks"]["data"]["jitter"] == pytest.approx(jitter(walk))
+    assert res["stands"]["data"]["jitter"] < 0.5 * res["walks"]["data"]["jitter"]
+    for r in res.values():
+        for key in ("own", "delivered"):
+            assert r[key]["n"] == 1 and math.isfinite(r[key]["jitter"]) and r[key]["jerk"] >= 0
+    assert any(line.startswith("| walks |") for line in lines)

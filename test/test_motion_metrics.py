@@ -132,3 +132,19 @@ def test_metric_validation():
         M.obstacle_penetration(np.array([[np.nan, 0.0]]), lambda xy: np.ones(len(xy)))
     with pytest.raises(ValueError, match="goal_yaw contains inf"):
         M.heading_error(0.0, np.inf)
+
+
+def test_jitter_of_sines_follows_the_gaussian_gain():
+    T, sigma = 400, 2.0
+    t = np.arange(T)[:, None]
+    j = np.zeros((T, 22, 3))
+    j[..., 0] = 0.03 * np.sin(2 * np.pi * 0.01 * t)  # a 0.2 Hz sway, 3 cm amplitude on every joint
+    assert M.jitter(j, sigma) < 0.03  # under 1 % of the amplitude (the smoothing keeps it; ends aside)
+    j[..., 0] = 0.03 * np.sin(2 * np.pi * 0.25 * t)  # a 5 Hz shake: the smoothing removes it
+    gain = math.exp(-2 * math.pi ** 2 * sigma ** 2 * 0.25 ** 2)
+    assert M.jitter(j, sigma) == pytest.approx(3.0 * (1 - gain) / math.sqrt(2), rel=0.03)
+    assert M.jitter(j + np.array([1.0, 2.0, 3.0])) == pytest.approx(M.jitter(j))  # translation invariant
+    with pytest.raises(ValueError, match="sigma"):
+        M.jitter(j, 0.0)
+    with pytest.raises(ValueError, match="2 frames"):
+        M.jitter(j[:1])
