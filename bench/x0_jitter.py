@@ -16,6 +16,9 @@ Part 2 (``--plans``): full planner samples at the defaults for a few prompts, tw
 imputes the stage-1 root trajectory, Eq. 6) against single-stage without any goal (the motion model
 alone); jitter of the model's own joints and of the root path (x, z) each way.  If imputation
 injected high-frequency content, the two-stage root and joints would shake more.
+
+Part 3 (``--chain``): the x0 prediction's jitter at every stage-2 step of one default plan
+(the trajectory model's steps are not recorded: it predicts epsilon of the root only).
 """
 from __future__ import annotations
 
@@ -103,6 +106,30 @@ def plan_jitter(motion: str, seeds=(0, 1)) -> list:
     return rows
 
 
+def chain_jitter(motion: str, prompt: str = PROMPTS[0], seed: int = 0) -> list:
+    """``[(t, jitter cm)]`` of the motion model's x0 prediction at each stage-2 step of one default
+    two-stage plan (no goal): where along the sampling chain the shake appears."""
+    from gmd_ros.types import MotionRequest, Pose2D
+
+    planner, _ = ev.load_planner(motion=motion)
+    model = planner.motion_model
+    seen = []
+    inner = model.predict_x0
+
+    def recording(x_t, t, *args, **kw):
+        out = inner(x_t, t, *args, **kw)
+        j = features_to_joints(model_to_features(model, out.detach()[:1]).double())[0].numpy()
+        seen.append((int(t.reshape(-1)[0]), jitter(j)))
+        return out
+
+    model.predict_x0 = recording
+    try:
+        planner.plan(MotionRequest(text=prompt, start=Pose2D(0, 0, 0), duration=6.0, seed=seed))
+    finally:
+        del model.predict_x0
+    return seen
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--motion", default=os.path.join(ROOT, "models", "motion.safetensors"),
@@ -112,6 +139,7 @@ def main(argv=None) -> int:
     ap.add_argument("--t", type=int, nargs="+", default=[10, 50, 200, 500])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--plans", action="store_true", help="also part 2 (planner samples)")
+    ap.add_argument("--chain", action="store_true", help="also part 3: x0 jitter along one plan's chain")
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
@@ -130,6 +158,10 @@ def main(argv=None) -> int:
         print(f"\n{'prompt':40s} {'mode':12s} {'joints jitter cm':>16s} {'root jitter cm':>14s}")
         for p, mode, jj, rj in plan_jitter(a.motion):
             print(f"{p:40s} {mode:12s} {jj:16.2f} {rj:14.2f}")
+    if a.chain:
+        steps = chain_jitter(a.motion)
+        print(f"\nstage-2 chain, '{PROMPTS[0]}': x0 jitter (cm) per step: "
+              + ", ".join(f"t={t}: {v:.2f}" for t, v in steps))
     return 0
 
 
