@@ -74,7 +74,7 @@ from .motion import metrics as M
 from .motion.representation import features_to_joints, heading_to_yaw, root_from_features
 from .planner import Planner, PlannerSettings, load_settings
 from .planning.settings import flatten
-from .resources import data_file
+from .models.loading import share_file
 from .types import FPS, Keyframe, MotionRequest, Pose2D, Status
 
 __all__ = [
@@ -93,7 +93,10 @@ MOVING_SPEED = 0.2     # m/s: frames slower than this do not count for the direc
 
 def default_map() -> str:
     """``maps/tb3_sandbox.yaml`` of the checkout, or of the ament install (``share/gmd_ros/maps``)."""
-    return data_file("maps", "tb3_sandbox.yaml")
+    path = share_file(os.path.join("maps", "tb3_sandbox.yaml"))
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"the default map {path} is missing (neither the checkout nor the install has it)")
+    return path
 
 
 def __getattr__(name: str):
