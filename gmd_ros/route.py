@@ -42,14 +42,22 @@ def pace_for_text(text: str) -> float:
     return WALK_PACE
 
 
+MAX_GRAPH_CELLS = 2_000_000  # larger maps are searched on every k-th cell (k the smallest that fits)
+
+
 class RouteGraph:
-    """The whole map's free cells as a weighted 8-connected graph (built once per SDF)."""
+    """The whole map's free cells as a weighted 8-connected graph (built once per SDF).
+
+    A map of more than ``MAX_GRAPH_CELLS`` cells is searched on every ``step``-th cell in each
+    direction (the selection still checks the plan on the full-resolution SDF)."""
 
     def __init__(self, sdf, cost_weight: float = 10.0, cost_decay: float = 0.15):
         from scipy.sparse import coo_matrix
 
-        v = sdf.values
+        self.step = max(1, int(math.ceil(math.sqrt(sdf.values.size / MAX_GRAPH_CELLS))))
+        v = sdf.values[::self.step, ::self.step]
         self.sdf = sdf
+        self.cell_size = sdf.resolution * self.step
         self.h, self.w = v.shape
         self.free = v > 0.0
         pen = 1.0 + cost_weight * np.exp(-np.maximum(v, 0.0) / cost_decay)
@@ -62,7 +70,7 @@ class RouteGraph:
             ok = self.free[a] & self.free[b]
             rows.append(idx[a][ok])
             cols.append(idx[b][ok])
-            wts.append((0.5 * (pen[a] + pen[b]) * sdf.resolution * math.hypot(dr, dc))[ok])
+            wts.append((0.5 * (pen[a] + pen[b]) * self.cell_size * math.hypot(dr, dc))[ok])
         n = self.h * self.w
         self.graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
                                 shape=(n, n)).tocsr()
@@ -71,7 +79,7 @@ class RouteGraph:
     def cell(self, xy) -> tuple[int, int]:
         o = self.sdf.origin
         local = frames.map_to_local(np.asarray(xy, np.float64)[None], o.x, o.y, o.yaw)[0]
-        i, j = np.floor(local / self.sdf.resolution).astype(int)
+        i, j = np.floor(local / self.cell_size).astype(int)
         return int(np.clip(j, 0, self.h - 1)), int(np.clip(i, 0, self.w - 1))
 
     def labels(self) -> np.ndarray:
@@ -101,7 +109,7 @@ class RouteGraph:
             node = pred[node]
         rc = np.array(path[::-1])
         r, c = rc // self.w, rc % self.w
-        local = np.stack([(c + 0.5) * self.sdf.resolution, (r + 0.5) * self.sdf.resolution], -1)
+        local = np.stack([(c * self.step + 0.5) * self.sdf.resolution, (r * self.step + 0.5) * self.sdf.resolution], -1)
         o = self.sdf.origin
         pts = frames.local_to_map(local, o.x, o.y, o.yaw)
         pts[0], pts[-1] = a_xy, b_xy
