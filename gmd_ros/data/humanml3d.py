@@ -167,7 +167,7 @@ class HumanML3DDataset:
         if missing:
             os.makedirs(os.path.dirname(path), exist_ok=True)
             caps = list(table)
-            tmp = path[:-4] + ".tmp.npz"
+            tmp = f"{path[:-4]}.{os.getpid()}.tmp.npz"  # one per process: DDP ranks write the same table
             np.savez(tmp, captions=np.array(caps, dtype=str), emb=np.stack([table[c] for c in caps]))
             os.replace(tmp, path)
         return table
