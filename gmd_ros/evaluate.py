@@ -138,6 +138,8 @@ def model_from_training_state(path: str, data_root: Optional[str] = None, weight
 
 
 def _model_steps(model) -> Optional[int]:
+    if model is None:  # the single-stage ablation loads no trajectory model
+        return None
     info = getattr(model.config, "info", None) or {}
     s = info.get("steps")
     return int(s) if s is not None else None
