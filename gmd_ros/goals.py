@@ -14,6 +14,7 @@ from typing import Optional, Sequence
 import torch
 
 from . import frames
+from .maps import obstacle_distance
 from .types import Pose2D
 
 _EPS = 1e-8
@@ -164,7 +165,6 @@ class BodyObstacleGoal(Goal):
         self.sdf = sdf
         self.start = start
         self.c = float(safe_distance)
-        self.inflation = float(getattr(sdf, "inflation", 0.0))
         self.name = name
 
     def __call__(self, xz, heading=None, joints=None):
@@ -172,7 +172,7 @@ class BodyObstacleGoal(Goal):
             return xz.new_zeros(xz.shape[0])
         B = joints.shape[0]
         ground = joints[..., [0, 2]].reshape(B, -1, 2)
-        d = self.sdf(frames.canonical_to_map(ground, self.start)) + self.inflation
+        d = obstacle_distance(self.sdf, frames.canonical_to_map(ground, self.start))
         return torch.relu(self.c - d).sum(-1)
 
 

@@ -397,6 +397,12 @@ class MapSettings:
     body_radius: float = 0.25
 
 
+def obstacle_distance(sdf, xy_map):
+    """Distance (m) of map-frame points to the occupied cells themselves: the inflated SDF plus its
+    inflation (<= 0 inside an occupied cell). ``sdf`` may be any callable SDF (no inflation: as is)."""
+    return sdf(xy_map) + float(getattr(sdf, "inflation", 0.0))
+
+
 def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None) -> SignedDistanceField:
     """The SDF every caller of the planner uses (:class:`MapSettings` defaults unless given)."""
     s = settings or MapSettings()
@@ -406,4 +412,5 @@ def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None) -
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
 __all__ = ["OccupancyGrid", "SignedDistanceField", "MapError", "MapSettings", "load_map", "image_to_occupancy",
+           "obstacle_distance",
            "sdf_from_grid", "UNKNOWN"]

@@ -12,6 +12,7 @@ import torch
 
 from .. import frames
 from ..diffusion.sampling import ModelSpace
+from ..maps import obstacle_distance
 from ..motion import skeleton
 from ..motion.metrics import foot_contact_shares, foot_skating_ratio
 from ..motion.representation import features_to_joints, heading_to_yaw
@@ -81,7 +82,7 @@ def clearances(joints: torch.Tensor, xz: torch.Tensor, sdf, start) -> tuple:
         return inf, inf
     root = sdf(frames.canonical_to_map(xz, start)).min(-1).values
     ground = frames.canonical_to_map(joints[..., [0, 2]].reshape(B, -1, 2), start)
-    body = (sdf(ground) + float(getattr(sdf, "inflation", 0.0))).min(-1).values
+    body = obstacle_distance(sdf, ground).min(-1).values
     return root, body
 
 
@@ -123,7 +124,7 @@ def _delivered_clearance(joints_map: np.ndarray, sdf) -> float:
         return float("inf")
     pts = torch.as_tensor(joints_map[..., :2].reshape(-1, 2), dtype=torch.float32)
     with torch.no_grad():
-        return float(sdf(pts).min()) + float(getattr(sdf, "inflation", 0.0))
+        return float(obstacle_distance(sdf, pts).min())
 
 
 def _heading_report(problem: PlanProblem, final_yaw: float, settings: PlannerSettings, costs: dict) -> str:
