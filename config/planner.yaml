@@ -12,6 +12,7 @@ planner:
       max_step: 0.1         # per-sample RMS clip of s*Sigma*grad, normalised units: keeps few-step paths smooth
       dense: true           # Eq. 7: gradient through the denoiser (Table 3 switch)
       min_t: 20             # no guidance below t = 20 (published)
+    dense_keyframes_only: true  # a request with only a goal: w.r.t. x0 (its route leads the path; -25 % time)
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
     steps: 10
@@ -19,7 +20,7 @@ planner:
     guidance:
       scale: 100.0
       max_step: 0.1
-      dense: true           # through the denoiser: needed by the whole-body goal in tight gaps (x0 only: ~20 % faster)
+      dense: false          # w.r.t. x0: the root is imputed every step; the body goal moves the limbs in x0
       min_t: 20
   ablation:                 # Table 3 switches
     two_stage: true
@@ -36,8 +37,8 @@ planner:
     heading_weight: 1.0
     trajectory_weight: 1.0
     safe_distance: 0.1      # c of Eq. 13 (metres beyond the inflated obstacles)
-    body_obstacle_weight: 30.0 # stage 2: Eq. 13 on every joint's horizontal position
-    body_safe_distance: 0.1    # metres each joint keeps from the occupied cells themselves
+    body_obstacle_weight: 300.0 # stage 2: Eq. 13 on every joint's horizontal position
+    body_safe_distance: 0.25   # metres each joint keeps from the occupied cells themselves
   selection:                # candidate validity: root clear of the inflated obstacles, every joint out of
                             # the occupied cells (also after the clean-up), keyframes within goal_tolerance
     goal_tolerance: 0.5

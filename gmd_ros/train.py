@@ -104,6 +104,7 @@ class ModelSection:
     guidance: float = 2.5
     frames: int = 120
     prediction: Optional[str] = None            # None: the published choice (epsilon traj., x0 motion); "v"
+    x0_smoothing: float = 0.0                   # sigma (frames) of the x0 head's low-pass (ModelConfig)
 
 
 @dataclass
@@ -166,7 +167,8 @@ class TrainConfig:
                                     prediction=self.model.prediction or "x0",
                                     basis=str(p.get("basis", "gaussian")),
                                     text_encoder=self.model.text_encoder,
-                                    guidance=self.model.guidance, frames=self.model.frames)
+                                    guidance=self.model.guidance, frames=self.model.frames,
+                                    x0_smoothing=float(self.model.x0_smoothing))
         return mc
 
 
@@ -299,6 +301,8 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     x_t = model.schedule.q_sample(x0, t, noise)
     cond_mask = torch.rand(B, device=dev) >= cond_drop
     out = net(x_t, t, text_emb, cond_mask)
+    if model.config.x0_smoothing > 0:  # the loss sees the output the model's x0 head gives
+        out = model.x0_to_output(x_t, model.output_to_x0(x_t, out, t), t)
     target = model.target(x0, noise, t)
     m = mask.to(x0.dtype).unsqueeze(1)
     per_sample = ((out - target) ** 2 * m).sum(dim=(1, 2))
@@ -308,12 +312,7 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     if terms is not None:
         terms["diffusion"] = float(total.detach())
     if loss.geometric():
-        if model.prediction == "v":
-            x0_hat = model.schedule.v_to_x0(x_t, out, t)
-        elif model.prediction == "epsilon":
-            x0_hat = model.schedule.eps_to_x0(x_t, out, t)
-        else:
-            x0_hat = out
+        x0_hat = model.output_to_x0(x_t, out, t)
         for name, value in geometric_losses(model, x0_hat, x0, mask).items():
             w = getattr(loss, name)
             if terms is not None:

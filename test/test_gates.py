@@ -5,6 +5,7 @@ codes of Planner.plan.  Tiny models, fixed seeds."""
 import logging
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -304,7 +305,7 @@ KF_REQUEST = MotionRequest(goal=Pose2D(2.0, 0.0, 1.0), duration=2.0, keyframes=(
 
 def test_two_stages_get_sample_then_x0_imputation_and_dense_guidance(models, monkeypatch):
     spy = SamplerSpy(monkeypatch)
-    r = Planner(*models, settings()).plan(KF_REQUEST)
+    r = Planner(*models, settings(stage2__guidance__dense=True)).plan(KF_REQUEST)  # dense as published
     assert r.status == Status.OK, r.message
     assert len(spy.calls) == 2
     s1, s2 = spy.calls
@@ -323,9 +324,25 @@ def test_two_stages_get_sample_then_x0_imputation_and_dense_guidance(models, mon
 @pytest.mark.parametrize("stage", [1, 2])
 def test_dense_switch_reaches_the_gradient(models, monkeypatch, stage):
     spy = SamplerSpy(monkeypatch)
-    Planner(*models, settings(**{f"stage{stage}__guidance__dense": False})).plan(KF_REQUEST)
+    Planner(*models, settings(**{"stage2__guidance__dense": True, f"stage{stage}__guidance__dense": False})).plan(KF_REQUEST)
     for k, flags in enumerate(spy.dense):
         assert flags and all(flag == (k + 1 != stage) for flag in flags), (k, flags)
+
+
+def test_defaults_guide_densely_only_where_keyframes_need_it(models, monkeypatch):
+    """Stage 1 back-propagates through the denoiser for a request with keyframes and takes the
+    gradient w.r.t. x0 for a bare goal; stage 2 always takes it w.r.t. x0 (its root is imputed)."""
+    spy = SamplerSpy(monkeypatch)
+    planner = Planner(*models, settings())
+    planner.plan(KF_REQUEST)
+    planner.plan(replace(KF_REQUEST, keyframes=()))
+    (kf1, kf2, goal1, goal2) = spy.dense
+    assert kf1 and all(kf1) and goal1 and not any(goal1)
+    assert kf2 and goal2 and not any(kf2 + goal2)
+    switched_off = Planner(*models, settings(stage1__dense_keyframes_only=False))
+    spy.dense.clear()
+    switched_off.plan(replace(KF_REQUEST, keyframes=()))
+    assert all(spy.dense[0])
 
 
 def test_p2p_switch_adds_or_removes_the_route(models, monkeypatch):

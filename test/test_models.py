@@ -260,3 +260,41 @@ def test_mish_matches_torch_mish_and_its_gradient():
     ya.backward(g)
     yb.backward(g)
     torch.testing.assert_close(xa.grad, xb.grad, rtol=1e-5, atol=1e-5)
+
+
+def test_temporal_lowpass_keeps_ends_and_lines_and_removes_shake():
+    from gmd_ros.models.checkpoint import temporal_lowpass
+    T = 40
+    t = torch.arange(T, dtype=torch.float32)
+    line = (0.3 * t - 2.0).expand(2, 3, T).clone()
+    assert torch.allclose(temporal_lowpass(line, 1.0), line, atol=1e-5)  # a walk at constant speed passes
+    shake = line + 0.5 * (-1.0) ** t  # frame-to-frame alternation: the shake the issue measures
+    out = temporal_lowpass(shake, 1.0)
+    assert torch.allclose(out[..., [0, -1]], shake[..., [0, -1]])  # start and end frames kept
+    inner = (out - line)[..., 3:-3]
+    assert inner.abs().max() < 0.05 * 0.5  # the alternation is damped by > 95 %
+    assert temporal_lowpass(shake, 0.0) is shake
+
+
+def test_x0_smoothing_is_part_of_the_model_and_saved(tmp_path):
+    m = _model("motion")
+    x, t, te = torch.randn(2, m.channels, 24), torch.tensor([10, 700]), torch.randn(2, 16)
+    with torch.no_grad():
+        raw = m.predict_x0(x, t, te, 2.5)
+        m.config.x0_smoothing = 1.5
+        smooth = m.predict_x0(x, t, te, 2.5)
+    from gmd_ros.models.checkpoint import temporal_lowpass
+    assert torch.allclose(smooth, temporal_lowpass(raw, 1.5), atol=1e-5)
+    assert not torch.allclose(smooth, raw)
+    m2 = load_model(save_model(tmp_path / "m.safetensors", m))
+    assert m2.config.x0_smoothing == 1.5
+    with torch.no_grad():
+        assert torch.equal(m2.predict_x0(x, t, te, 2.5), smooth)
+    # the raw output that gives an x0 back: the inverse conversion of each prediction type
+    for pred in ("x0", "v", "epsilon"):
+        m.config.prediction = pred
+        x0 = torch.randn_like(x)
+        m.config.x0_smoothing = 0.0
+        assert torch.allclose(m.output_to_x0(x, m.x0_to_output(x, x0, t), t), x0, atol=1e-4), pred
+    with pytest.raises(ValueError, match="x0_smoothing"):
+        ModelConfig.motion(UNetConfig(263, [16, 32], 32, 64, 16), x0_smoothing=-1.0).validate()

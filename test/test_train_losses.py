@@ -148,3 +148,26 @@ def test_training_with_all_terms_and_init_from(tmp_path):
     other = write_tiny_hml3d(tmp_path / "other", n=4, frames=48, seed=1)
     with pytest.raises(ValueError, match="mean/std"):
         train(_cfg(other, tmp_path / "c", 1, train={"init_from": str(first)}))
+
+
+def test_smooth_x0_head_trains_and_its_loss_sees_the_filtered_prediction(tmp_path):
+    root = write_tiny_hml3d(tmp_path / "data", n=4, frames=48)
+    path = train(_cfg(root, tmp_path / "s", 2, model={"x0_smoothing": 1.0}))
+    model = load_model(path)
+    assert model.config.x0_smoothing == 1.0
+    # a network whose x0 alternates frame to frame: the head removes that shake, so the loss on the
+    # filtered prediction of a smooth target is far below the loss on the raw one
+    m = tiny_motion_model()
+    m.config.prediction = "x0"
+    x0 = torch.zeros(2, 263, 32)
+    shake = torch.ones(2, 263, 32) * (-1.0) ** torch.arange(32)
+
+    def shaking(x_t, t, emb, mask):
+        return shake
+
+    losses = []
+    for sigma in (0.0, 1.5):
+        m.config.x0_smoothing = sigma
+        torch.manual_seed(0)
+        losses.append(float(diffusion_loss(m, shaking, x0, torch.ones(2, 32, dtype=torch.bool), None, 0.0)))
+    assert losses[1] < 0.1 * losses[0]

@@ -237,6 +237,11 @@ class Chain:
         return _extract(self.sqrt_alphas_cumprod, i, x_t) * x_t - \
             _extract(self.sqrt_one_minus_alphas_cumprod, i, x_t) * v
 
+    def x0_to_v(self, x_t: torch.Tensor, x0: torch.Tensor, i: Index) -> torch.Tensor:
+        """The inverse of :meth:`v_to_x0`: ``v = (sqrt(abar) x_t - x_0) / sqrt(1 - abar)``."""
+        return (_extract(self.sqrt_alphas_cumprod, i, x_t) * x_t - x0) / \
+            _extract(self.sqrt_one_minus_alphas_cumprod, i, x_t)
+
     def v_target(self, x0: torch.Tensor, noise: torch.Tensor, i: Index) -> torch.Tensor:
         """``v = sqrt(abar) eps - sqrt(1 - abar) x_0`` (the v-model's training target)."""
         return _extract(self.sqrt_alphas_cumprod, i, x0) * noise - \

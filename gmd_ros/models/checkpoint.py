@@ -14,6 +14,7 @@ naming the file.  The authors' published GMD checkpoints are converted into this
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,12 +22,13 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
 from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_combine, cfg_forward
 from gmd_ros.models.projection import EmphasisProjection
 from gmd_ros.models.unet import TemporalUNet, UNetConfig, autocast_denoiser
 
-__all__ = ["CheckpointError", "ModelConfig", "GMDModel", "build_model", "save_model", "load_model",
+__all__ = ["CheckpointError", "ModelConfig", "GMDModel", "temporal_lowpass", "build_model", "save_model", "load_model",
            "FORMAT"]
 
 FORMAT = "gmd_ros.checkpoint/1"
@@ -51,6 +53,8 @@ class ModelConfig:
     ``text_tokens``: the CLIP token context the model was trained with (22 published; ``None`` =
     the encoder's default).  The frame padding is ``unet.pad_to``; an imported projection has
     ``projection["basis"] == "imported"``.
+    ``x0_smoothing``: sigma (frames) of a fixed Gaussian low-pass along time that ends the model's
+    x0 head (:func:`temporal_lowpass`), in sampling and in training alike; 0 = none (published).
     """
 
     kind: str = "trajectory"
@@ -65,6 +69,7 @@ class ModelConfig:
     guidance: float = 2.5
     frames: int = 120
     projection: Optional[dict] = None  # EmphasisProjection.config() or None
+    x0_smoothing: float = 0.0
     info: dict = field(default_factory=dict)  # free-form (training run, data, step ...)
 
     def validate(self) -> None:
@@ -72,6 +77,8 @@ class ModelConfig:
             raise ValueError(f"kind must be trajectory|motion, got {self.kind!r}")
         if self.prediction not in ("epsilon", "x0", "v"):
             raise ValueError(f"prediction must be epsilon|x0|v, got {self.prediction!r}")
+        if not (self.x0_smoothing >= 0):
+            raise ValueError(f"x0_smoothing must be >= 0 frames, got {self.x0_smoothing}")
         if len(self.dims) != self.unet.in_channels:
             raise ValueError(f"{len(self.dims)} dims but the UNet has {self.unet.in_channels} channels")
 
@@ -100,6 +107,26 @@ class ModelConfig:
         unet = unet or UNetConfig(in_channels=263, widths=[256, 256, 512])
         return cls(kind="motion", prediction=prediction, unet=unet, dims=list(range(263)), clip_x0=None,
                    projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed, "basis": basis}, **kw)
+
+
+def temporal_lowpass(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Gaussian low-pass of ``x (B, C, T)`` along time (sigma in frames; <= 0: ``x`` itself),
+    differentiable.  The ends are padded by point reflection (``2 x_0 - x_k``), so the first and last
+    frames keep their values and a linear trend (a root walking on) passes through unchanged.  A
+    per-channel filter commutes with the normalisation and the emphasis projection, so model space
+    and feature space give the same result."""
+    if not sigma or sigma <= 0 or x.shape[-1] < 3:
+        return x
+    T = x.shape[-1]
+    r = min(int(math.ceil(3 * sigma)), T - 1)
+    k = torch.arange(-r, r + 1, dtype=x.dtype, device=x.device)
+    kernel = torch.exp(-0.5 * (k / sigma) ** 2)
+    kernel = (kernel / kernel.sum()).view(1, 1, -1)
+    head = 2 * x[..., :1] - x[..., 1:r + 1].flip(-1)
+    tail = 2 * x[..., -1:] - x[..., -r - 1:-1].flip(-1)
+    padded = torch.cat([head, x, tail], -1)
+    B, C = x.shape[0], x.shape[1]
+    return F.conv1d(padded.reshape(B * C, 1, -1), kernel).reshape(B, C, T)
 
 
 class GMDModel(nn.Module):
@@ -200,14 +227,27 @@ class GMDModel(nn.Module):
             out = cfg_forward(net, x_in, t, text_emb, guidance)
         else:
             out = cfg_combine(net(x_in, t, text_emb, None), net(x_in, t, None, None), float(guidance))
-        out = out[..., :T]
+        return self.output_to_x0(x_t, out[..., :T], t)
+
+    def output_to_x0(self, x_t: torch.Tensor, out: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """The network's raw output -> x0: the conversion of its prediction type (Sec. 3.1), the
+        fixed low-pass ``config.x0_smoothing``, then the clamp ``+-clip_x0``."""
         if self.config.prediction == "epsilon":
             out = self.schedule.eps_to_x0(x_t, out, t)
         elif self.config.prediction == "v":
             out = self.schedule.v_to_x0(x_t, out, t)
+        out = temporal_lowpass(out, self.config.x0_smoothing)
         if self.config.clip_x0 is not None:
             out = out.clamp(-self.config.clip_x0, self.config.clip_x0)
         return out
+
+    def x0_to_output(self, x_t: torch.Tensor, x0: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """The raw output that gives ``x0`` at ``(x_t, t)`` (the inverse conversion, no filter)."""
+        if self.config.prediction == "epsilon":
+            return self.schedule.x0_to_eps(x_t, x0, t)
+        if self.config.prediction == "v":
+            return self.schedule.x0_to_v(x_t, x0, t)
+        return x0
 
     def num_parameters(self) -> int:
         return self.net.num_parameters()

@@ -25,11 +25,21 @@ __all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSetti
 
 @dataclass
 class StageSettings:
-    """One stage of Algorithm 1: respaced steps, classifier-free guidance weight, goal guidance."""
+    """One stage of Algorithm 1: respaced steps, classifier-free guidance weight, goal guidance.
+    ``dense_keyframes_only``: with ``guidance.dense`` on, a request without keyframes of its own (a
+    goal, which the route or the p2p line already leads to) is guided w.r.t. x0 instead, without the
+    backward pass through the denoiser."""
 
     steps: int = 20
     cfg: float = 2.5
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
+    dense_keyframes_only: bool = False
+
+    def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
+        """The guidance of a request with or without keyframes of its own."""
+        if self.guidance.dense and self.dense_keyframes_only and not has_keyframes:
+            return dataclasses.replace(self.guidance, dense=False)
+        return self.guidance
 
 
 @dataclass
@@ -65,8 +75,8 @@ class GoalSettings:
     heading_weight: float = 1.0
     trajectory_weight: float = 1.0
     safe_distance: float = 0.1
-    body_obstacle_weight: float = 30.0
-    body_safe_distance: float = 0.1
+    body_obstacle_weight: float = 300.0
+    body_safe_distance: float = 0.25
 
 
 @dataclass
@@ -112,13 +122,14 @@ class PostSettings:
 
 
 def _stage1() -> StageSettings:
-    return StageSettings(steps=20)
+    # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route (docs/benchmarks.md)
+    return StageSettings(steps=20, dense_keyframes_only=True)
 
 
 def _stage2() -> StageSettings:
-    # dense (Eq. 7) as published: the whole-body obstacle goal needs the gradient through the
-    # denoiser to move arms and legs out of tight gaps (w.r.t. x0 only is ~20 % faster)
-    return StageSettings(steps=10)
+    # w.r.t. x0: stage 1's root is imputed at every step, and the whole-body obstacle goal moves the
+    # limbs in x0 directly (through the denoiser it cost twice the time for no better plans)
+    return StageSettings(steps=10, guidance=GuidanceSettings(dense=False))
 
 
 @dataclass

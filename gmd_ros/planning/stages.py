@@ -1,7 +1,7 @@
 """The two stages of Algorithm 1 on a :class:`~gmd_ros.planning.problem.PlanProblem`.
 
-Stage 1 (lines 1-11): the trajectory model samples the root with dense guidance toward the goal
-(Eq. 2, 7) and keyframe imputation on the sample (Eq. 3), the p2p route while t >= tau (Sec. 5.2);
+Stage 1 (lines 1-11): the trajectory model samples the root with guidance toward the goal (Eq. 2;
+dense, Eq. 7, for keyframe requests) and keyframe imputation on the sample (Eq. 3), the p2p route while t >= tau (Sec. 5.2);
 the path is then smoothed and snapped to the keyframes.  Stage 2 (lines 12-25): the motion model
 imputes that trajectory into its x0 prediction (Eq. 6) with masked guidance (Eq. 9-10).  Without
 stage 1 (the single-stage ablation) the motion model imputes the keyframes and the p2p route into
@@ -57,8 +57,9 @@ class _Stage:
         emb = self.model.encode_text([text]).to(self.device).expand(problem.B, -1) if text else None
         shape = (problem.B, self.space.C, problem.T)
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
+        guidance = self.stage.guidance_for(bool(problem.request.keyframes))
         return guided_sample(Denoiser(self.space, emb, self.stage.cfg), x_T, self.chain, goal=goal,
-                             guidance=self.stage.guidance, imputer=imputer, callback=callback,
+                             guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator)
 
     def keyframe_imputer(self, problem: PlanProblem, sdf, kind=SampleImputer) -> Imputer:

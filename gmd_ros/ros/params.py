@@ -27,7 +27,7 @@ NODE_PARAMETERS = {
     "trajectory_model": "",
     "motion_model": "",
     "device": "cpu",
-    "torch_threads": 1,
+    "torch_threads": 2,
     "map_frame": "map",
     "static_frames": [""],
     "require_map": True,

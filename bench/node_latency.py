@@ -1,0 +1,191 @@
+"""Latency at the node's defaults, beside the published schedule and the first request, in one run.
+
+    PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/node_latency.py [--pairs 12] [--threads 1 2]
+                                  [--published 2] [--doc docs/node_latency.md]
+
+What the node does with a goal on a map: the map suite's short start/goal pairs (bench/map_suite.py:
+2-6 m, 0.4 m from obstacles) on tb3_sandbox and the suite's maps in turn, ``config/planner.yaml``,
+the node's default request (``default_text``, 6 s = 120 frames, 4 candidates, goal heading), the
+inflated SDF the node builds.  Per thread count: median and p90 of the whole ``Planner.plan`` (repairs
+included) with 4 candidates and with 1.  Then, on the first ``--published`` of those requests with 1
+candidate, the published schedule (1000 + 1000 steps, everything else equal) with the default on
+the same requests: seconds, ratio, status, goal error, collisions on the raw grid.  Last, the first
+request after loading (each in a fresh process, after ``Planner.warmup()`` as the node does before
+it says ready) over the median of the next four.  Prints markdown; ``--doc`` also writes it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+for _p in (ROOT, HERE):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import torch  # noqa: E402
+
+import map_suite  # noqa: E402
+from gmd_ros import plan_checks  # noqa: E402
+from gmd_ros.maps import SignedDistanceField  # noqa: E402
+from gmd_ros.planner import Planner  # noqa: E402
+from gmd_ros.planning.settings import default_config_path, load_settings  # noqa: E402
+from gmd_ros.types import MotionRequest, Status  # noqa: E402
+
+TEXT = "a person walks forward"
+BODY_RADIUS = 0.25
+PUBLISHED = {"stage1.steps": 1000, "stage2.steps": 1000}
+
+
+def requests(n: int, seed: int = 0):
+    """``n`` (grid, sdf, request) over the suite's maps in turn (the node's default request)."""
+    worlds = list(map_suite.suite_maps(os.path.join(HERE, "maps"), 0, 0))
+    worlds.sort(key=lambda w: w[0] != "tb3_sandbox")  # the issue's map first
+    per_map = {name: map_suite.draw_pairs(grid, n, 2.0, 6.0, seed=seed + 17 * k)
+               for k, (name, grid) in enumerate(worlds)}
+    sdfs = {name: SignedDistanceField.from_grid(grid, inflation=BODY_RADIUS) for name, grid in worlds}
+    out = []
+    for k in range(n):
+        name, grid = worlds[k % len(worlds)]
+        a, b = per_map[name][k // len(worlds)]
+        out.append((name, grid, sdfs[name], MotionRequest(text=TEXT, start=a, goal=b, duration=6.0,
+                                                            num_candidates=4, seed=k, use_goal_heading=True)))
+    return out
+
+
+def timed_plan(planner: Planner, req: MotionRequest, sdf):
+    t0 = time.perf_counter()
+    r = planner.plan(req, sdf=sdf)
+    return time.perf_counter() - t0, r
+
+
+def quality(r, grid, goal) -> dict:
+    if not r.ok:
+        return dict(status=Status(r.status).name, goal_error=float("nan"), body_hits=0)
+    return dict(status="OK", goal_error=float(np.linalg.norm(r.root[-1, :2] - [goal.x, goal.y])),
+                body_hits=int(plan_checks.body_collisions(r.joints, grid).any(axis=1).sum()))
+
+
+def pct(v, q):
+    return float(np.percentile(v, q)) if len(v) else float("nan")
+
+
+def latency_rows(planner: Planner, reqs, threads) -> list:
+    rows = []
+    for th in threads:
+        torch.set_num_threads(th)
+        for cand in (4, 1):
+            ts, ok = [], 0
+            for _, _, sdf, req in reqs:
+                dt, r = timed_plan(planner, replace(req, num_candidates=cand), sdf)
+                ts.append(dt)
+                ok += r.ok
+            rows.append(dict(threads=th, candidates=cand, plans=len(ts), ok=ok,
+                             median=statistics.median(ts), p90=pct(ts, 90)))
+            print(f"  threads {th} candidates {cand}: median {rows[-1]['median']:.3f} s p90 "
+                  f"{rows[-1]['p90']:.3f} s ({ok}/{len(ts)} OK)", flush=True)
+    return rows
+
+
+def published_rows(planner: Planner, published: Planner, reqs, threads: int) -> list:
+    torch.set_num_threads(threads)
+    rows = []
+    for name, grid, sdf, req in reqs:
+        one = replace(req, num_candidates=1)
+        for label, p in (("default", planner), ("published 1000+1000", published)):
+            dt, r = timed_plan(p, one, sdf)
+            rows.append(dict(map=name, setting=label, seconds=dt, **quality(r, grid, req.goal)))
+            print(f"  {name} {label}: {dt:.2f} s {rows[-1]['status']}", flush=True)
+    return rows
+
+
+CHILD = r"""
+import json, statistics, sys, time
+sys.path[:0] = [{root!r}, {here!r}]
+import torch
+torch.set_num_threads({threads})
+import node_latency as nl
+from gmd_ros.planner import Planner
+from gmd_ros.planning.settings import default_config_path, load_settings
+reqs = nl.requests(5)
+planner = Planner.from_default(settings=load_settings(default_config_path()))
+planner.warmup(num_candidates=4)
+ts = [nl.timed_plan(planner, req, sdf)[0] for _, _, sdf, req in reqs]
+print(json.dumps(dict(first=ts[0], steady=statistics.median(ts[1:]))))
+"""
+
+
+def first_request(threads: int) -> dict:
+    code = CHILD.format(root=ROOT, here=HERE, threads=threads)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    if out.returncode != 0:
+        raise RuntimeError(f"first-request child failed: {out.stderr[-2000:]}")
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    d["ratio"] = d["first"] / d["steady"]
+    return d
+
+
+def markdown(machine: str, lat, pub, first, threads) -> str:
+    lines = [f"# Latency at the node's defaults ({machine})", "",
+             "`PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/node_latency.py` (bench/node_latency.py says what "
+             "it runs).", "", "| threads | candidates | plans | OK | median (s) | p90 (s) |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['threads']} | {r['candidates']} | {r['plans']} | {r['ok']} | {r['median']:.3f} | {r['p90']:.3f} |"
+              for r in lat]
+    d = [r for r in pub if r["setting"] == "default"]
+    p = [r for r in pub if r["setting"] != "default"]
+    if p:
+        ratio = statistics.median(r["seconds"] for r in p) / statistics.median(r["seconds"] for r in d)
+        lines += ["", f"Published schedule (1000 + 1000 steps), 1 candidate, {threads} threads, the same requests:", "",
+                  "| map | setting | seconds | status | goal error (m) | frames with a joint in an obstacle |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['map']} | {r['setting']} | {r['seconds']:.2f} | {r['status']} | {r['goal_error']:.3f} | "
+                  f"{r['body_hits']} |" for r in pub]
+        lines += ["", f"Published / default (medians): **{ratio:.0f}x**."]
+    lines += ["", f"First request after `Planner.warmup()` in a fresh process ({threads} threads): "
+              f"{first['first']:.3f} s against a steady {first['steady']:.3f} s: **{first['ratio']:.2f}x**."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=12)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--published", type=int, default=2, help="requests planned with the published schedule")
+    ap.add_argument("--doc", help="also write the markdown here")
+    args = ap.parse_args(argv)
+    settings = load_settings(default_config_path())
+    planner = Planner.from_default(settings=settings)
+    planner.warmup(num_candidates=4)
+    reqs = requests(args.pairs)
+    load = os.getloadavg()[0]
+    print(f"load average before the run: {load:.2f}", flush=True)
+    lat = latency_rows(planner, reqs, args.threads)
+    best = max(args.threads)
+    pub = []
+    if args.published:
+        published = Planner(planner.traj_model, planner.motion_model, settings.updated(PUBLISHED))
+        pub = published_rows(planner, published, reqs[:args.published], best)
+    first = first_request(best)
+    import platform
+    machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
+               f"load average {load:.2f} before and {os.getloadavg()[0]:.2f} after")
+    doc = markdown(machine, lat, pub, first, best)
+    print(doc)
+    if args.doc:
+        with open(args.doc, "w") as f:
+            f.write(doc)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
