@@ -4,8 +4,8 @@
                                   [--published 2] [--doc docs/node_latency.md]
 
 What the node does with a goal on a map: the map suite's short start/goal pairs (bench/map_suite.py:
-2-6 m, 0.4 m from obstacles) on tb3_sandbox and the suite's maps in turn, ``config/planner.yaml``,
-the node's default request (``default_text``, 6 s = 120 frames, 4 candidates, goal heading), the
+2-6 m, 0.4 m from obstacles) on tb3_sandbox and the suite's maps in turn, those whose route is walked
+in the requested 6 s (120 frames, one piece), ``config/planner.yaml``, the node's default request (``default_text``, 6 s = 120 frames, 4 candidates, goal heading), the
 inflated SDF the node builds.  Per thread count: median and p90 of the whole ``Planner.plan`` (repairs
 included) with 4 candidates and with 1.  Then, on the first ``--published`` of those requests with 1
 candidate, the published schedule (1000 + 1000 steps, everything else equal) with the default on
@@ -39,27 +39,36 @@ import map_suite  # noqa: E402
 from gmd_ros import plan_checks  # noqa: E402
 from gmd_ros.maps import SignedDistanceField  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
+from gmd_ros.planning.long_goals import split_request  # noqa: E402
 from gmd_ros.planning.settings import default_config_path, load_settings  # noqa: E402
-from gmd_ros.types import MotionRequest, Status  # noqa: E402
+from gmd_ros.types import MotionRequest, PlanningError, Status  # noqa: E402
 
 TEXT = "a person walks forward"
 BODY_RADIUS = 0.25
 PUBLISHED = {"stage1.steps": 1000, "stage2.steps": 1000}
 
 
-def requests(n: int, seed: int = 0):
-    """``n`` (grid, sdf, request) over the suite's maps in turn (the node's default request)."""
+def requests(planner: Planner, n: int, seed: int = 0):
+    """``n`` (map name, grid, sdf, request) over the suite's maps in turn: the node's default request
+    on pairs whose route the planner walks in the requested 6 s (120 frames, one piece)."""
     worlds = list(map_suite.suite_maps(os.path.join(HERE, "maps"), 0, 0))
     worlds.sort(key=lambda w: w[0] != "tb3_sandbox")  # the issue's map first
-    per_map = {name: map_suite.draw_pairs(grid, n, 2.0, 6.0, seed=seed + 17 * k)
-               for k, (name, grid) in enumerate(worlds)}
     sdfs = {name: SignedDistanceField.from_grid(grid, inflation=BODY_RADIUS) for name, grid in worlds}
+    fitting = {}
+    for k, (name, grid) in enumerate(worlds):
+        fitting[name] = []
+        for a, b in map_suite.draw_pairs(grid, 4 * n, 2.0, 6.0, seed=seed + 17 * k):
+            req = MotionRequest(text=TEXT, start=a, goal=b, duration=6.0, num_candidates=4, use_goal_heading=True)
+            try:
+                pieces = split_request(req, planner.settings.limits, planner.reach, sdfs[name])
+            except PlanningError:  # no route
+                continue
+            if len(pieces) == 1 and pieces[0].request.num_frames == req.num_frames:
+                fitting[name].append(req)
     out = []
     for k in range(n):
         name, grid = worlds[k % len(worlds)]
-        a, b = per_map[name][k // len(worlds)]
-        out.append((name, grid, sdfs[name], MotionRequest(text=TEXT, start=a, goal=b, duration=6.0,
-                                                            num_candidates=4, seed=k, use_goal_heading=True)))
+        out.append((name, grid, sdfs[name], replace(fitting[name][k // len(worlds)], seed=k)))
     return out
 
 
@@ -117,9 +126,9 @@ torch.set_num_threads({threads})
 import node_latency as nl
 from gmd_ros.planner import Planner
 from gmd_ros.planning.settings import default_config_path, load_settings
-reqs = nl.requests(5)
 planner = Planner.from_default(settings=load_settings(default_config_path()))
 planner.warmup(num_candidates=4)
+reqs = nl.requests(planner, 5)
 ts = [nl.timed_plan(planner, req, sdf)[0] for _, _, sdf, req in reqs]
 print(json.dumps(dict(first=ts[0], steady=statistics.median(ts[1:]))))
 """
@@ -133,6 +142,15 @@ def first_request(threads: int) -> dict:
     d = json.loads(out.stdout.strip().splitlines()[-1])
     d["ratio"] = d["first"] / d["steady"]
     return d
+
+
+def cpu_name() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):
+        return "unknown CPU"
+    names = [ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name:")]
+    return names[0] if names else "unknown CPU"
 
 
 def markdown(machine: str, lat, pub, first, threads) -> str:
@@ -166,7 +184,7 @@ def main(argv=None) -> int:
     settings = load_settings(default_config_path())
     planner = Planner.from_default(settings=settings)
     planner.warmup(num_candidates=4)
-    reqs = requests(args.pairs)
+    reqs = requests(planner, args.pairs)
     load = os.getloadavg()[0]
     print(f"load average before the run: {load:.2f}", flush=True)
     lat = latency_rows(planner, reqs, args.threads)
@@ -176,8 +194,7 @@ def main(argv=None) -> int:
         published = Planner(planner.traj_model, planner.motion_model, settings.updated(PUBLISHED))
         pub = published_rows(planner, published, reqs[:args.published], best)
     first = first_request(best)
-    import platform
-    machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
+    machine = (f"{cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, "
                f"load average {load:.2f} before and {os.getloadavg()[0]:.2f} after")
     doc = markdown(machine, lat, pub, first, best)
     print(doc)

@@ -53,7 +53,7 @@ planner:
     max_speed: 1.6          # m/s, bare goals without a route (the route's pace comes from the text, gmd_ros.route)
     max_keyframe_speed: 4.0 # m/s, timed keyframes are honoured up to running pace, else retimed
     long_goals: extend      # extend | segments | reject
-    max_segments: 5
+    max_segments: 10        # a route of up to ~120 m at a walk (a goal behind long racks)
   post:
     trajectory_smoothing: 1.5  # Gaussian sigma (frames) on the stage-1 root path, ends kept; 0 = off
     retime: true               # with a route: the stage-1 path walked at the route's pace (no speed bursts)

@@ -104,7 +104,7 @@ class LimitSettings:
     max_speed: float = 1.6
     max_keyframe_speed: float = 4.0
     long_goals: str = "extend"
-    max_segments: int = 5
+    max_segments: int = 10
 
 
 @dataclass
