@@ -12,4 +12,5 @@ python -m gmd_ros.train --config config/train_trajectory.yaml --data "$DATA" --o
 python -m gmd_ros.train --config config/train_motion.yaml --data "$DATA" --out runs/motion
 cp runs/trajectory/model.safetensors models/trajectory.safetensors
 cp runs/motion/model.safetensors models/motion.safetensors
+python scripts/set_x0_smoothing.py models/motion.safetensors --sigma 1.0  # the x0 head's low-pass
 python -m gmd_ros.evaluate --models models --data "$DATA"
