@@ -301,8 +301,9 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     x_t = model.schedule.q_sample(x0, t, noise)
     cond_mask = torch.rand(B, device=dev) >= cond_drop
     out = net(x_t, t, text_emb, cond_mask)
+    x0_hat = model.output_to_x0(x_t, out, t) if model.config.x0_smoothing > 0 or loss.geometric() else None
     if model.config.x0_smoothing > 0:  # the loss sees the output the model's x0 head gives
-        out = model.x0_to_output(x_t, model.output_to_x0(x_t, out, t), t)
+        out = model.x0_to_output(x_t, x0_hat, t)
     target = model.target(x0, noise, t)
     m = mask.to(x0.dtype).unsqueeze(1)
     per_sample = ((out - target) ** 2 * m).sum(dim=(1, 2))
@@ -312,7 +313,6 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     if terms is not None:
         terms["diffusion"] = float(total.detach())
     if loss.geometric():
-        x0_hat = model.output_to_x0(x_t, out, t)
         for name, value in geometric_losses(model, x0_hat, x0, mask).items():
             w = getattr(loss, name)
             if terms is not None:
