@@ -5,8 +5,8 @@
 
 What the node does with a goal on a map: the map suite's short start/goal pairs (bench/map_suite.py:
 2-6 m, 0.4 m from obstacles) on tb3_sandbox and the suite's maps in turn, those whose route is walked
-in the requested 6 s (120 frames, one piece), ``config/planner.yaml``, the node's default request (``default_text``, 6 s = 120 frames, 4 candidates, goal heading), the
-inflated SDF the node builds.  Per thread count: median and p90 of the whole ``Planner.plan`` (repairs
+in the requested 6 s (120 frames, one piece); ``config/planner.yaml``; the node's default request
+(``default_text``, 4 candidates, goal heading); the inflated SDF the node builds.  Per thread count: median and p90 of the whole ``Planner.plan`` (repairs
 included) with 4 candidates and with 1.  Then, on the first ``--published`` of those requests with 1
 candidate, the published schedule (1000 + 1000 steps, everything else equal) with the default on
 the same requests: seconds, ratio, status, goal error, collisions on the raw grid.  Last, the first
@@ -36,7 +36,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import torch  # noqa: E402
 
 import map_suite  # noqa: E402
-from gmd_ros import plan_checks  # noqa: E402
+from run import cpu_model  # noqa: E402
 from gmd_ros.maps import SignedDistanceField  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
 from gmd_ros.planning.long_goals import split_request  # noqa: E402
@@ -79,10 +79,10 @@ def timed_plan(planner: Planner, req: MotionRequest, sdf):
 
 
 def quality(r, grid, goal) -> dict:
-    if not r.ok:
-        return dict(status=Status(r.status).name, goal_error=float("nan"), body_hits=0)
-    return dict(status="OK", goal_error=float(np.linalg.norm(r.root[-1, :2] - [goal.x, goal.y])),
-                body_hits=int(plan_checks.body_collisions(r.joints, grid).any(axis=1).sum()))
+    """Status, goal error and frames with a joint in an obstacle cell, as the map suite measures them."""
+    row = map_suite.measure(map_suite.Row("", "", Status(r.status).name, 0.0, True), r, grid,
+                            SignedDistanceField.from_grid(grid), goal, BODY_RADIUS)
+    return dict(status=row.status, goal_error=row.goal_error, body_hits=row.body_hits)
 
 
 def pct(v, q):
@@ -144,15 +144,6 @@ def first_request(threads: int) -> dict:
     return d
 
 
-def cpu_name() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-    except (OSError, subprocess.SubprocessError):
-        return "unknown CPU"
-    names = [ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name:")]
-    return names[0] if names else "unknown CPU"
-
-
 def markdown(machine: str, lat, pub, first, threads) -> str:
     lines = [f"# Latency at the node's defaults ({machine})", "",
              "`PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/node_latency.py` (bench/node_latency.py says what "
@@ -194,7 +185,7 @@ def main(argv=None) -> int:
         published = Planner(planner.traj_model, planner.motion_model, settings.updated(PUBLISHED))
         pub = published_rows(planner, published, reqs[:args.published], best)
     first = first_request(best)
-    machine = (f"{cpu_name()}, {os.cpu_count()} cores, torch {torch.__version__}, "
+    machine = (f"{cpu_model() or 'unknown CPU'}, {os.cpu_count()} cores, torch {torch.__version__}, "
                f"load average {load:.2f} before and {os.getloadavg()[0]:.2f} after")
     doc = markdown(machine, lat, pub, first, best)
     print(doc)

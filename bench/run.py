@@ -150,9 +150,8 @@ def write_csv(path, rows, cols=None):
 
 
 # ------------------------------------------------------------------------------------ machine
-def machine_info(threads: int) -> dict:
-    import psutil
-
+def cpu_model() -> str:
+    """The CPU's model name (lscpu), else ``platform.processor()``."""
     model = platform.processor() or ""
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
@@ -161,6 +160,13 @@ def machine_info(threads: int) -> dict:
                 model = ln.split(":", 1)[1].strip()
     except (OSError, subprocess.SubprocessError):
         pass
+    return model
+
+
+def machine_info(threads: int) -> dict:
+    import psutil
+
+    model = cpu_model()
     busy = psutil.cpu_percent(interval=1.0)
     others = []
     me = os.getpid()

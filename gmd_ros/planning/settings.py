@@ -122,7 +122,7 @@ class PostSettings:
 
 
 def _stage1() -> StageSettings:
-    # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route (docs/benchmarks.md)
+    # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route (docs/node_latency.md)
     return StageSettings(steps=20, dense_keyframes_only=True)
 
 
