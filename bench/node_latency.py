@@ -40,12 +40,12 @@ from run import cpu_model  # noqa: E402
 from gmd_ros.maps import SignedDistanceField  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
 from gmd_ros.planning.long_goals import split_request  # noqa: E402
-from gmd_ros.planning.settings import default_config_path, load_settings  # noqa: E402
+from gmd_ros.planning.settings import default_config_path, fixed_steps, load_settings  # noqa: E402
 from gmd_ros.types import MotionRequest, PlanningError, Status  # noqa: E402
 
 TEXT = "a person walks forward"
 BODY_RADIUS = 0.25
-PUBLISHED = {"stage1.steps": 1000, "stage2.steps": 1000}
+PUBLISHED = fixed_steps(1000, 1000)
 
 
 def requests(planner: Planner, n: int, seed: int = 0):

@@ -22,6 +22,7 @@ sys.path.insert(0, ROOT)
 
 from gmd_ros import evaluate as _ev  # noqa: E402
 from gmd_ros.planner import Planner, load_settings  # noqa: E402
+from gmd_ros.planning.settings import fixed_steps, unflatten  # noqa: E402
 
 
 # The reusable core lives in gmd_ros.evaluate (its map report uses it too); these names stay
@@ -50,7 +51,7 @@ def main(argv=None):
     if args.device:
         ov["models"] = {"device": args.device}
     if args.steps:
-        ov.update(stage1={"steps": args.steps[0]}, stage2={"steps": args.steps[1]})
+        ov.update(unflatten(fixed_steps(*args.steps)))
     settings = load_settings(args.config, **ov)
     if args.tiny:
         from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model

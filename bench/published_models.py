@@ -25,6 +25,7 @@ from gmd_ros.models import text as text_mod  # noqa: E402
 from gmd_ros.models.import_gmd import PE_KEYS, config_from_args, import_published  # noqa: E402
 from gmd_ros.models.unet import TemporalUNet, sinusoidal_embedding  # noqa: E402
 from gmd_ros.planner import Planner, PlannerSettings  # noqa: E402
+from gmd_ros.planning.settings import fixed_steps  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D  # noqa: E402
 
 FIX = ROOT / "test" / "data" / "gmd_fixture"
@@ -82,7 +83,7 @@ def main() -> None:
         motion = import_published(*write_published("motion", d, 1), f["mean"], f["std"], f["proj"], f["inv_proj"])
         print(f"wrote + imported both in {time.perf_counter() - t0:.1f} s: trajectory "
               f"{traj.num_parameters():,}, motion {motion.num_parameters():,} parameters")
-    s = PlannerSettings().updated({"models.device": a.device, "stage1.steps": a.steps[0], "stage2.steps": a.steps[1]})
+    s = PlannerSettings().updated({"models.device": a.device, **fixed_steps(*a.steps)})
     planner = Planner(traj, motion, s)
     planner.traj_model.fp16_autocast = planner.motion_model.fp16_autocast = a.fp16
     req = MotionRequest(text="a person walks forward", start=Pose2D(0, 0, 0), goal=Pose2D(2, 0, 0),

@@ -64,6 +64,7 @@ import torch  # noqa: E402
 
 from gmd_ros.maps import MapSettings  # noqa: E402
 from gmd_ros.planner import Planner, PlannerSettings, load_settings  # noqa: E402
+from gmd_ros.planning.settings import fixed_steps  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D  # noqa: E402
 
 import keyframe_task as kt  # noqa: E402
@@ -948,7 +949,7 @@ def default_section(b: Bench) -> DefaultRun:
 def _published_measured(b: Bench, d: DefaultRun, n_pub: int):
     """The published schedule on ``n_pub`` requests (half keyframe, half goal): its latency row,
     the quality rows of it and of the default on the same subset, and the (keyframe, goal) counts."""
-    pub = {"stage1.steps": 1000, "stage2.steps": 1000}
+    pub = fixed_steps(1000, 1000)
     n_k = (n_pub + 1) // 2
     n_g = n_pub - n_k
     ik = [i for i, r in enumerate(d.kf["rows"]) if r.get("planned")][:n_k]  # skip rejected requests
@@ -1017,7 +1018,7 @@ def _scaling_steps(b: Bench, R: BenchResults, req0, sdf, reps) -> None:
     published run when there is one."""
     R.scaling_steps = []
     for n in ((10, 20, 50) if b.quick else (10, 20, 50, 100)):
-        ts = b.run.time_request({"stage1.steps": n, "stage2.steps": n}, req0, sdf, reps if n < 100 else 2)
+        ts = b.run.time_request(fixed_steps(n, n), req0, sdf, reps if n < 100 else 2)
         m_ = stage_medians(ts)
         R.scaling_steps.append({"steps": n, "kind": "measured", "reps": len(ts), **m_,
                                 "per_step_ms": (m_["stage1"] + m_["stage2"]) / (2 * n) * 1e3})
@@ -1191,7 +1192,7 @@ def sweep_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     cf = {r["candidates"]: r["total"] / R.scaling_candidates[0]["total"] for r in R.scaling_candidates}
     R.sweep_skipped = []
     for (s1, s2), c in _sweep_plan(b):
-        ov = {} if (s1, s2) == (b1, b2) else {"stage1.steps": s1, "stage2.steps": s2}
+        ov = {} if (s1, s2) == (b1, b2) else fixed_steps(s1, s2)
         est_c = (n_swk + n_swg) * (s1 * d.c1 + s2 * d.c2) * cf.get(c, c)
         if not q and elapsed() + est_c > b.args.deadline:
             R.sweep_skipped.append(f"{s1}/{s2} x{c}")

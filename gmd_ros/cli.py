@@ -17,7 +17,7 @@ import sys
 import numpy as np
 
 from .maps import MapSettings, load_map, sdf_from_grid
-from .planning.settings import default_config_path
+from .planning.settings import default_config_path, fixed_steps, unflatten
 from .types import Keyframe, MotionRequest, PlanningError, Pose2D, Status
 
 
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
 
     overrides = {}
     if args.steps:
-        overrides.update(stage1={"steps": args.steps[0]}, stage2={"steps": args.steps[1]})
+        overrides.update(unflatten(fixed_steps(*args.steps)))
     if args.device:
         overrides["models"] = {"device": args.device}
     settings = load_settings(args.config if args.config and os.path.isfile(args.config) else None, **overrides)

@@ -318,25 +318,12 @@ class SignedDistanceField:
             raise ValueError(f"query points must have shape (..., 2), got {tuple(xy_map.shape)}")
         table = self._table(xy_map.device, xy_map.dtype)
         local = frames.map_to_local(xy_map, self.origin.x, self.origin.y, self.origin.yaw)
-        # continuous cell coordinates of cell centres: centre of cell (i, j) at (i, j)
-        u = local[..., 0] / self.resolution - 0.5
-        v = local[..., 1] / self.resolution - 0.5
-        uc = u.clamp(0.0, self.width - 1.0)
-        vc = v.clamp(0.0, self.height - 1.0)
-        i0 = torch.floor(uc).clamp(max=max(self.width - 2, 0)).long()
-        j0 = torch.floor(vc).clamp(max=max(self.height - 2, 0)).long()
-        i1 = (i0 + 1).clamp(max=self.width - 1)
-        j1 = (j0 + 1).clamp(max=self.height - 1)
-        fu = uc - i0.to(uc.dtype)
-        fv = vc - j0.to(vc.dtype)
-        flat = table.reshape(-1)
-        w = self.width
-
-        def g(j, i):
-            return flat[(j * w + i).reshape(-1)].reshape(i.shape)
-
-        val = (g(j0, i0) * (1 - fu) * (1 - fv) + g(j0, i1) * fu * (1 - fv)
-               + g(j1, i0) * (1 - fu) * fv + g(j1, i1) * fu * fv)
+        # bilinear between cell centres (centre of cell (i, j) at (i, j)), clamped at the border cells:
+        # grid_sample with align_corners maps -1 / +1 to the first / last centre
+        g = torch.stack([2.0 * (local[..., 0] / self.resolution - 0.5) / max(self.width - 1, 1) - 1.0,
+                         2.0 * (local[..., 1] / self.resolution - 0.5) / max(self.height - 1, 1) - 1.0], -1)
+        val = torch.nn.functional.grid_sample(table[None, None], g.reshape(1, 1, -1, 2), mode="bilinear",
+                                              padding_mode="border", align_corners=True).reshape(g.shape[:-1])
         if self.outside == "obstacle":
             # signed distance to the map rectangle (positive inside), a wall around the map
             wx, wy = self.size_m

@@ -184,8 +184,8 @@ class Planner:
                     t0: float) -> MotionResult:
         """Algorithm 1 on one problem: trajectory stage, motion stage, best of N, the result."""
         s = self.settings
-        n1 = s.stage1.steps if s.ablation.two_stage else 0
-        n_total = n1 + s.stage2.steps
+        n1 = self.trajectory_stage.steps(problem) if s.ablation.two_stage else 0
+        n_total = n1 + self.motion_stage.steps(problem)
         timings: dict[str, float] = {}
         trajectory = None
         if s.ablation.two_stage:

@@ -42,6 +42,7 @@ def pace_for_text(text: str) -> float:
     return WALK_PACE
 
 
+SEARCH_BOUND = 4.0  # a route's first search is bounded by this many times the straight-line length
 MAX_GRAPH_CELLS = 2_000_000  # larger maps are searched on every k-th cell (k the smallest that fits)
 
 
@@ -72,7 +73,9 @@ class RouteGraph:
             cols.append(idx[b][ok])
             wts.append((0.5 * (pen[a] + pen[b]) * self.cell_size * math.hypot(dr, dc))[ok])
         n = self.h * self.w
-        self.graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+        rows, cols, wts = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
+        # both directions stored: the search runs on the graph as it is (no per-query conversion)
+        self.graph = coo_matrix((np.concatenate([wts, wts]), (np.concatenate([rows, cols]), np.concatenate([cols, rows]))),
                                 shape=(n, n)).tocsr()
         self._labels = None
 
@@ -102,7 +105,12 @@ class RouteGraph:
             return None
         sa, sb = self.cell(a_xy), self.cell(b_xy)
         ia, ib = sa[0] * self.w + sa[1], sb[0] * self.w + sb[1]
-        _, pred = dijkstra(self.graph, directed=False, indices=ia, return_predecessors=True)
+        # the search stops at a cost bound first (SEARCH_BOUND x the straight line; the same path if
+        # the goal lies within it), and searches the whole map only when it does not
+        bound = SEARCH_BOUND * float(np.hypot(sa[0] - sb[0], sa[1] - sb[1]) + 2.0) * self.cell_size
+        _, pred = dijkstra(self.graph, indices=ia, return_predecessors=True, limit=bound)
+        if pred[ib] < 0 and ia != ib:
+            _, pred = dijkstra(self.graph, indices=ia, return_predecessors=True)
         node, path = ib, []
         while node >= 0:
             path.append(node)

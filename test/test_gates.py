@@ -287,7 +287,7 @@ class SamplerSpy:
         real_sample, real_grad = stages.guided_sample, sampling.dense_goal_gradient
 
         def sample(denoiser, x_T, chain, **kw):
-            self.calls.append(kw)
+            self.calls.append(dict(kw, steps=len(chain)))
             self.dense.append([])
             return real_sample(denoiser, x_T, chain, **kw)
 
@@ -343,6 +343,22 @@ def test_defaults_guide_densely_only_where_keyframes_need_it(models, monkeypatch
     spy.dense.clear()
     switched_off.plan(replace(KF_REQUEST, keyframes=()))
     assert all(spy.dense[0])
+
+
+def test_a_goal_its_route_leads_samples_stage1_with_route_steps(models, box_sdf, monkeypatch):
+    """A bare goal (its route on the map, or the straight line without one, imputed above tau) takes
+    ``stage1.route_steps``; a request with keyframes, or with a text only, ``stage1.steps``; stage 2
+    always ``stage2.steps``."""
+    spy = SamplerSpy(monkeypatch)
+    planner = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage2__steps=4))
+    goal = MotionRequest(goal=Pose2D(2.5, 0.0, 0.0), duration=3.0, num_candidates=1, seed=0)
+    for request, sdf, stage1_steps in ((goal, box_sdf, 3), (replace(goal, keyframes=(Keyframe(1.0, 1.4, 1.5),)), box_sdf, 5),
+                                       (goal, None, 3), (replace(goal, goal=None), None, 5)):
+        spy.calls.clear()
+        planner.plan(request, sdf=sdf)
+        steps = [c["steps"] for c in spy.calls]  # (stage 1, stage 2) per batch, a repair included
+        assert steps and steps == [stage1_steps, 4] * (len(steps) // 2), (request, steps)
+        assert (spy.calls[0]["imputer"].line is not None) == (request.goal is not None)  # the route / p2p line
 
 
 def test_p2p_switch_adds_or_removes_the_route(models, monkeypatch):

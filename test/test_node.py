@@ -11,6 +11,8 @@ import pytest
 import yaml
 from reliability_util import action_goal, pose
 
+from gmd_ros.planning.settings import fixed_steps
+
 pytestmark = pytest.mark.ros
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -211,7 +213,7 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
     from gmd_ros.types import Status
 
-    h = Harness(ros_context, tiny_planner({"stage1.steps": 40, "stage2.steps": 40}), {"require_map": False, "playback": False})
+    h = Harness(ros_context, tiny_planner(fixed_steps(40, 40)), {"require_map": False, "playback": False})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
         assert client.wait_for_server(timeout_sec=10.0)
@@ -279,7 +281,7 @@ def test_action_goal_is_rejected_when_the_queue_is_full(ros_context):
 
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
 
-    h = Harness(ros_context, tiny_planner({"stage1.steps": 200, "stage2.steps": 200}),
+    h = Harness(ros_context, tiny_planner(fixed_steps(200, 200)),
                 {"require_map": False, "playback": False, "max_queue": 0})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")

@@ -286,6 +286,7 @@ def long_plan_node(models, ctx, tag):
     _d, traj, motion = models
     ns = f"/{tag}{os.getpid()}"
     proc = start_node_process(traj, motion, namespace=ns, **{"planner.stage1.steps": 500,
+                                                            "planner.stage1.route_steps": 500,
                                                             "planner.stage2.steps": 500})
     c = Caller(ctx, f"{tag}_client", f"{ns}/generate_motion")
     try:

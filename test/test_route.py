@@ -55,6 +55,28 @@ def test_ramp_profile_speeds_up_and_slows_down():
     assert np.allclose(w, w[0])                                 # a join keeps its pace
 
 
+@pytest.mark.parametrize("a, b", [((1.5, 1.2), (1.5, 3.8)),     # around the rack: costs more than the bound
+                                  ((1.0, 1.0), (7.0, 4.0)),     # an open diagonal, within it
+                                  ((6.5, 1.0), (6.5, 4.0))])    # past the rack's end
+def test_the_bounded_search_finds_the_whole_maps_shortest_path(rack, a, b):
+    from scipy.sparse.csgraph import dijkstra
+
+    from gmd_ros.route import route_graph
+
+    g = route_graph(rack)
+    ia, ib = (c[0] * g.w + c[1] for c in (g.cell(a), g.cell(b)))
+    _, pred = dijkstra(g.graph, indices=ia, return_predecessors=True)  # the whole map, no bound
+    node, cells = ib, []
+    while node >= 0:
+        cells.append(node)
+        node = pred[node]
+    path = g.shortest(a, b)
+    assert len(path) == len(cells)
+    r, c = np.array(cells[::-1]) // g.w, np.array(cells[::-1]) % g.w
+    centres = np.stack([(c + 0.5) * g.cell_size, (r + 0.5) * g.cell_size], -1)
+    assert np.allclose(path[1:-1], centres[1:-1])
+
+
 def test_route_goes_around_the_rack(rack):
     a, b = (1.5, 1.2), (1.5, 3.8)  # 2.6 m apart in a straight line, through the rack
     r = plan_route(rack, [a, b])

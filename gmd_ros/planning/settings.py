@@ -20,7 +20,7 @@ from ..models.loading import ModelSettings, share_file
 
 __all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSettings", "SelectionSettings",
            "LimitSettings", "PostSettings", "PlannerSettings", "load_settings", "flatten", "unflatten",
-           "settings_from_dict", "default_config_path"]
+           "settings_from_dict", "default_config_path", "fixed_steps"]
 
 
 @dataclass
@@ -28,12 +28,20 @@ class StageSettings:
     """One stage of Algorithm 1: respaced steps, classifier-free guidance weight, goal guidance.
     ``dense_keyframes_only``: with ``guidance.dense`` on, a request without keyframes of its own (a
     goal, which the route or the p2p line already leads to) is guided w.r.t. x0 instead, without the
-    backward pass through the denoiser."""
+    backward pass through the denoiser.  ``route_steps``: at most this many respaced steps for a
+    request that its route leads (a goal without keyframes of its own; the route on the map, else
+    the straight line), None = ``steps`` always: the route is imputed while t >= ``imputation.tau``,
+    which the steps above tau only repeat."""
 
     steps: int = 20
     cfg: float = 2.5
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     dense_keyframes_only: bool = False
+    route_steps: Optional[int] = None
+
+    def steps_for(self, route_led: bool) -> int:
+        """The respaced steps of a request its route leads (or not)."""
+        return min(self.steps, self.route_steps) if route_led and self.route_steps is not None else self.steps
 
     def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
         """The guidance of a request with or without keyframes of its own."""
@@ -122,8 +130,9 @@ class PostSettings:
 
 
 def _stage1() -> StageSettings:
-    # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route (docs/node_latency.md)
-    return StageSettings(steps=20, dense_keyframes_only=True)
+    # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route, which the chain
+    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md)
+    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6)
 
 
 def _stage2() -> StageSettings:
@@ -150,6 +159,9 @@ class PlannerSettings:
         lim, post = self.limits, self.post
         if self.stage1.steps < 1 or self.stage2.steps < 1:
             raise ValueError("stage1.steps and stage2.steps must be >= 1")
+        for name, st in (("stage1", self.stage1), ("stage2", self.stage2)):
+            if st.route_steps is not None and st.route_steps < 1:
+                raise ValueError(f"{name}.route_steps must be >= 1 or null, got {st.route_steps}")
         if lim.long_goals not in ("extend", "segments", "reject"):
             raise ValueError(f"limits.long_goals must be extend|segments|reject, got {lim.long_goals!r}")
         if lim.max_duration <= 0 or lim.max_candidates < 1:
@@ -170,6 +182,12 @@ class PlannerSettings:
 
 
 # ----------------------------------------------------------------------------------------------
+def fixed_steps(stage1: int, stage2: int) -> dict:
+    """The changes that sample every request with ``stage1`` + ``stage2`` respaced steps (a route
+    led goal too: ``stage1.route_steps`` off), e.g. the published 1000 + 1000."""
+    return {"stage1.steps": int(stage1), "stage1.route_steps": None, "stage2.steps": int(stage2)}
+
+
 def unflatten(values: Mapping[str, Any]) -> dict:
     """``{"a.b": 1, "c": {"d": 2}}`` -> ``{"a": {"b": 1}, "c": {"d": 2}}``."""
     out: dict = {}

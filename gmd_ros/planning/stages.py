@@ -49,8 +49,18 @@ class _Stage:
     def __init__(self, model, stage: StageSettings, settings: PlannerSettings, device, use_projection=True):
         self.model = model.to(device).eval()
         self.space = ModelSpace(self.model, use_projection=use_projection)
-        self.chain = self.model.schedule.respace(stage.steps)
+        self.chains = {n: self.model.schedule.respace(n) for n in {stage.steps, stage.steps_for(True)}}
         self.stage, self.settings, self.device = stage, settings, device
+
+    def route_led(self, problem: PlanProblem) -> bool:
+        """Whether the problem's route leads its path: a goal without keyframes of its own, its route
+        (on the map, else the straight line) imputed as the p2p reference (Sec. 5.2)."""
+        return (problem.route is not None and not problem.request.keyframes
+                and self.settings.ablation.p2p_imputation)
+
+    def steps(self, problem: PlanProblem) -> int:
+        """The respaced steps this stage samples the problem with."""
+        return self.stage.steps_for(self.route_led(problem))
 
     def _sample(self, problem: PlanProblem, goal, imputer, callback: Callback) -> torch.Tensor:
         text = problem.request.text
@@ -58,7 +68,8 @@ class _Stage:
         shape = (problem.B, self.space.C, problem.T)
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
         guidance = self.stage.guidance_for(bool(problem.request.keyframes))
-        return guided_sample(Denoiser(self.space, emb, self.stage.cfg), x_T, self.chain, goal=goal,
+        chain = self.chains[self.steps(problem)]
+        return guided_sample(Denoiser(self.space, emb, self.stage.cfg), x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator)
 
