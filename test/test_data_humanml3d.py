@@ -73,6 +73,28 @@ def test_dataset_items(root):
     assert b["motion"].shape == (4, 64, 263) and b["mask"].dtype == torch.bool
 
 
+def test_a_window_from_inside_a_motion_starts_at_the_origin(root):
+    """Absolute-root windows start where a plan starts (origin, facing +z), whatever frame they are
+    cut at, and keep the motion: the same joints up to a turn and shift on the ground."""
+    from gmd_ros.motion import representation as rep
+    ds = HumanML3DDataset(root, "train", window=32, min_len=40, seed=0)
+    for i in range(len(ds)):
+        for _ in range(4):
+            it = ds[i]
+            x = it["motion"][: it["length"]] * ds.std + ds.mean
+            assert np.abs(x[0, :3]).max() < 1e-4, (i, x[0, :3])  # heading r, root x, root z
+    f = next(m for m in map(ds._load, range(len(ds))) if np.hypot(*m[20, 1:3]) > 0.3).astype(np.float64)
+    seg = f[20:52]  # a cut that starts away from the origin in the stored motion
+    moved = rep.start_at_origin(seg)
+    assert np.abs(moved[0, :3]).max() < 1e-9 and np.allclose(moved[:, 3:], seg[:, 3:])
+    ja, jb = rep.features_to_joints(seg), rep.features_to_joints(moved)
+    pairwise = lambda j: np.linalg.norm(j[:, None] - j[:, :, None], axis=-1)  # noqa: E731
+    assert np.allclose(pairwise(ja), pairwise(jb), atol=1e-6)            # the same poses, frame by frame
+    assert np.allclose(ja[..., 1], jb[..., 1], atol=1e-6)                 # at the same heights
+    steps = lambda j: np.linalg.norm(np.diff(j[:, 0], axis=0), axis=-1)  # noqa: E731
+    assert np.allclose(steps(ja), steps(jb), atol=1e-6)                   # along the same path
+
+
 def test_projection_applied(root):
     class P:
         def __init__(self):

@@ -210,11 +210,11 @@ class HumanML3DDataset:
             if hi - lo < self.min_len:
                 lo, hi = 0, T
         n = hi - lo
-        if n > self.window:
-            start = lo + int(rng.integers(0, n - self.window + 1))
-            seg = f[start:start + self.window]
-        else:
-            seg = f[lo:hi]
+        first = lo + int(rng.integers(0, n - self.window + 1)) if n > self.window else lo
+        seg = f[first:first + min(n, self.window)]
+        if self.absolute and first > 0:  # a window from inside a motion starts where a plan starts
+            from gmd_ros.motion.representation import start_at_origin
+            seg = start_at_origin(seg)
         length = seg.shape[0]
         x = self.normalize(seg).astype(np.float32)
         x = self._project(x)

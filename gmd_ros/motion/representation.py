@@ -298,6 +298,12 @@ def relative_to_absolute(features):
     return out.numpy().astype(features.dtype) if np_in else out
 
 
+def start_at_origin(features):
+    """Absolute-root features of the same motion moved on the ground so that it starts at the origin
+    facing +z (``r[0] = 0``, ``xz[0] = 0``): dims 0-2 change, the others are root-relative already."""
+    return relative_to_absolute(absolute_to_relative(features))
+
+
 def absolute_to_relative(features):
     """Absolute-root features -> relative variant.
 
