@@ -2,6 +2,7 @@
 # every window cut from inside a motion there), with the smooth x0 head (model.x0_smoothing: a fixed
 # Gaussian low-pass, sigma 1 frame, that ends the x0 prediction in sampling and training alike) and
 # MDM's geometric losses, foot contact, velocity and acceleration weighted up.
+# Tried (issue 22) and not shipped: it did not lower the own foot skating or jitter (docs/evaluation.md).
 #   python -m gmd_ros.train --config config/train_motion_canonical.yaml --data DATA --out runs/motion_canonical
 # The model sections equal the shipped model's (its weights start this run).
 kind: motion

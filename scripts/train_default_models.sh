@@ -10,7 +10,10 @@ DATA=${DATA:-data/synth}
 [ -f "$DATA/Mean.npy" ] || python -m gmd_ros.data.synth --out "$DATA" --num 20000 --seed 0
 python -m gmd_ros.train --config config/train_trajectory.yaml --data "$DATA" --out runs/trajectory
 python -m gmd_ros.train --config config/train_motion.yaml --data "$DATA" --out runs/motion
-cp runs/trajectory/model.safetensors models/trajectory.safetensors
+# the shipped trajectory model's second run: windows that start at the origin (models/README.md)
+python -m gmd_ros.train --config config/train_trajectory_canonical.yaml --data "$DATA" \
+    --out runs/trajectory_canonical --init-from runs/trajectory/model.safetensors
+cp runs/trajectory_canonical/model.safetensors models/trajectory.safetensors
 cp runs/motion/model.safetensors models/motion.safetensors
 python scripts/set_x0_smoothing.py models/motion.safetensors --sigma 1.0  # the x0 head's low-pass
 python -m gmd_ros.evaluate --models models --data "$DATA"
