@@ -105,8 +105,8 @@ SPECS = {
     # planner settings ("planner.<group>.<key>", gmd_ros.planning.settings; config/planner.yaml documents each)
     f"{PREFIX}.stage1.steps": Spec("respaced denoising steps of the trajectory stage", 1, 10000),
     f"{PREFIX}.stage2.steps": Spec("respaced denoising steps of the motion stage", 1, 10000),
-    f"{PREFIX}.stage1.route_steps": Spec("respaced steps of the trajectory stage for a goal its route leads",
-                                         1, 10000),
+    f"{PREFIX}.stage1.route_steps": Spec("at most this many trajectory-stage steps for a goal its route leads "
+                                         "(>= planner.stage1.steps: no cap)", 1, 10000),
     f"{PREFIX}.stage1.cfg": Spec("classifier-free guidance weight of the trajectory stage", 0.0, 100.0),
     f"{PREFIX}.stage2.cfg": Spec("classifier-free guidance weight of the motion stage", 0.0, 100.0),
     f"{PREFIX}.stage1.guidance.min_t": Spec("no trajectory-stage guidance below this timestep", 0, 1000),
