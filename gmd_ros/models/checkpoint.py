@@ -109,16 +109,16 @@ class ModelConfig:
                    projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed, "basis": basis}, **kw)
 
 
-def temporal_lowpass(x: torch.Tensor, sigma: float) -> torch.Tensor:
-    """Gaussian low-pass of ``x (B, C, T)`` along time (sigma in frames; <= 0: ``x`` itself),
-    differentiable.  The ends are padded by point reflection (``2 x_0 - x_k``), so the first and last
+def temporal_lowpass(x: torch.Tensor, sigma: float, truncate: float = 3.0) -> torch.Tensor:
+    """Gaussian low-pass of ``x (B, C, T)`` along time (sigma in frames; <= 0: ``x`` itself; the
+    kernel reaches ``truncate`` sigmas, at most T - 1 frames), differentiable.  The ends are padded by point reflection (``2 x_0 - x_k``), so the first and last
     frames keep their values and a linear trend (a root walking on) passes through unchanged.  A
     per-channel filter commutes with the normalisation and the emphasis projection, so model space
     and feature space give the same result."""
     if not sigma or sigma <= 0 or x.shape[-1] < 3:
         return x
     T = x.shape[-1]
-    r = min(int(math.ceil(3 * sigma)), T - 1)
+    r = min(int(math.ceil(truncate * sigma)), T - 1)
     k = torch.arange(-r, r + 1, dtype=x.dtype, device=x.device)
     kernel = torch.exp(-0.5 * (k / sigma) ** 2)
     kernel = (kernel / kernel.sum()).view(1, 1, -1)

@@ -623,12 +623,9 @@ def smooth_path(path, sigma: float, keep=()):
     T = p.shape[-2]
     if T < 3:
         return path
-    r = min(int(math.ceil(4 * sigma)), T - 1)
-    head = 2 * p[..., :1, :] - p[..., 1:r + 1, :][..., ::-1, :]
-    tail = 2 * p[..., -1:, :] - p[..., -r - 1:-1, :][..., ::-1, :]
-    padded = np.concatenate([head, p, tail], axis=-2)
-    from scipy.ndimage import gaussian_filter1d
-    out = gaussian_filter1d(padded, sigma, axis=-2, mode="nearest", truncate=r / sigma)[..., r:r + T, :]
+    from gmd_ros.models.checkpoint import temporal_lowpass  # the x0 head's filter, 4 sigmas wide here
+    x = torch.from_numpy(np.ascontiguousarray(np.moveaxis(p, -2, -1)))  # (..., D, T)
+    out = np.moveaxis(temporal_lowpass(x.reshape(-1, 1, T), sigma, truncate=4.0).reshape(x.shape).numpy(), -1, -2)
     anchors = sorted({int(k) % T for k in keep} | {0, T - 1})
     if len(anchors) > 2:
         a = np.asarray(anchors)
