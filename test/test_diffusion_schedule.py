@@ -176,3 +176,15 @@ def test_quad_spacing_is_dense_at_low_noise():
     assert len(space_timesteps(1000, "quad400")) == 400       # duplicates at the dense end are bumped
     with pytest.raises(ValueError):
         space_timesteps(10, "quad11")
+
+
+def test_thin_above_keeps_the_steps_below_tau_and_n_at_or_above_it():
+    from gmd_ros.diffusion.schedule import space_timesteps, thin_above
+    kept = space_timesteps(1000, 20)                          # 0, 53, 105, 158, ..., 999
+    assert thin_above(kept, 100, 3) == [0, 53, 105, 552, 999]  # 105 .. 999 in 3 even steps
+    assert thin_above(kept, 100, 1) == [0, 53, 999]
+    assert thin_above(kept, 100, 18) == kept                  # 18 steps lie at or above 100: none dropped
+    assert thin_above(kept, 0, 2) == [0, 999]
+    assert thin_above(kept, 1000, 1) == kept                  # nothing at or above tau
+    with pytest.raises(ValueError):
+        thin_above(kept, 100, 0)

@@ -287,7 +287,7 @@ class SamplerSpy:
         real_sample, real_grad = stages.guided_sample, sampling.dense_goal_gradient
 
         def sample(denoiser, x_T, chain, **kw):
-            self.calls.append(dict(kw, steps=len(chain)))
+            self.calls.append(dict(kw, steps=len(chain), timesteps=sorted(int(t) for t in chain.timestep_map)))
             self.dense.append([])
             return real_sample(denoiser, x_T, chain, **kw)
 
@@ -345,19 +345,27 @@ def test_defaults_guide_densely_only_where_keyframes_need_it(models, monkeypatch
     assert all(spy.dense[0])
 
 
-def test_a_goal_its_route_leads_samples_stage1_with_route_steps(models, box_sdf, monkeypatch):
+def test_stage1_chain_per_request_route_steps_and_line_steps(models, box_sdf, monkeypatch):
     """A bare goal (its route on the map, or the straight line without one, imputed above tau) takes
-    ``stage1.route_steps``; a request with keyframes, or with a text only, ``stage1.steps``; stage 2
-    always ``stage2.steps``."""
+    ``stage1.route_steps`` evenly spaced; a request with keyframes (their p2p line imputed above tau)
+    keeps ``stage1.line_steps`` of the steps at or above tau and every step below it; a text only
+    takes all ``stage1.steps``; stage 2 always ``stage2.steps``."""
     spy = SamplerSpy(monkeypatch)
-    planner = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage2__steps=4))
+    planner = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage1__line_steps=2,
+                                        stage2__steps=4, imputation__tau=300))
     goal = MotionRequest(goal=Pose2D(2.5, 0.0, 0.0), duration=3.0, num_candidates=1, seed=0)
-    for request, sdf, stage1_steps in ((goal, box_sdf, 3), (replace(goal, keyframes=(Keyframe(1.0, 1.4, 1.5),)), box_sdf, 5),
-                                       (goal, None, 3), (replace(goal, goal=None), None, 5)):
+    keyframes = replace(goal, keyframes=(Keyframe(1.0, 1.4, 1.5),))
+    # 5 evenly spaced steps are 0, 250, 500, 749, 999: below tau = 300 only 0 and 250; the repair of a
+    # colliding batch imputes the line at every step (tau = 0), which leaves a keyframe request 2 steps
+    for request, sdf, first, repair in ((goal, box_sdf, [0, 500, 999], [0, 500, 999]),
+                                        (keyframes, box_sdf, [0, 250, 500, 999], [0, 999]),
+                                        (goal, None, [0, 500, 999], None),
+                                        (replace(goal, goal=None), None, [0, 250, 500, 749, 999], None)):
         spy.calls.clear()
         planner.plan(request, sdf=sdf)
-        steps = [c["steps"] for c in spy.calls]  # (stage 1, stage 2) per batch, a repair included
-        assert steps and steps == [stage1_steps, 4] * (len(steps) // 2), (request, steps)
+        kept = [c["timesteps"] for c in spy.calls]  # (stage 1, stage 2) per batch, a repair included
+        assert kept[:2] == [first, [0, 333, 666, 999]], (request, kept)
+        assert kept[2:] in ([], [repair, [0, 333, 666, 999]]), (request, kept)
         assert (spy.calls[0]["imputer"].line is not None) == (request.goal is not None)  # the route / p2p line
 
 

@@ -39,6 +39,7 @@ __all__ = [
     "linear_alphas_cumprod",
     "space_timesteps",
     "space_timesteps_published",
+    "thin_above",
     "Chain",
     "NoiseSchedule",
     "Respaced",
@@ -155,6 +156,22 @@ def space_timesteps_published(T: int, sections: Union[int, Iterable[int], str]) 
             pos += stride
         start += size
     return sorted(kept)
+
+
+def thin_above(kept: Sequence[int], tau: int, n: int) -> list:
+    """``kept`` (ascending original steps) with at most ``n`` of its steps at or above ``tau``,
+    evenly spaced from the lowest of them to the highest (the highest alone for ``n == 1``); the
+    steps below ``tau`` stay as they are.  E.g. ``thin_above(space_timesteps(1000, 20), 100, 3)``
+    is ``[0, 53, 105, 552, 999]``."""
+    if n < 1:
+        raise ValueError(f"thin_above keeps at least 1 step at or above tau, got {n}")
+    below = [t for t in kept if t < tau]
+    above = [t for t in kept if t >= tau]
+    if len(above) <= n:
+        return list(kept)
+    lo, hi = above[0], above[-1]
+    picks = [hi] if n == 1 else sorted({int(round(lo + k * (hi - lo) / (n - 1))) for k in range(n)})
+    return below + picks
 
 
 def _extract(arr: torch.Tensor, i: Index, x: torch.Tensor) -> torch.Tensor:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional
 
 from ..diffusion.sampling import GuidanceSettings
+from ..diffusion.schedule import space_timesteps, thin_above
 from ..models.loading import ModelSettings, share_file
 
 __all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSettings", "SelectionSettings",
@@ -31,17 +32,29 @@ class StageSettings:
     backward pass through the denoiser.  ``route_steps``: at most this many respaced steps for a
     request that its route leads (a goal without keyframes of its own; the route on the map, else
     the straight line), None = ``steps`` always: the route is imputed while t >= ``imputation.tau``,
-    which the steps above tau only repeat."""
+    which the steps above tau only repeat.  ``line_steps``: any other request whose p2p line is
+    imputed (the line through its keyframes) keeps at most this many of its ``steps`` at or above
+    tau and all of those below it (:func:`~gmd_ros.diffusion.schedule.thin_above`): above tau the
+    line replaces the sampled path and only the heading moves; None = all ``steps``."""
 
     steps: int = 20
     cfg: float = 2.5
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     dense_keyframes_only: bool = False
     route_steps: Optional[int] = None
+    line_steps: Optional[int] = None
 
-    def steps_for(self, route_led: bool) -> int:
-        """The respaced steps of a request its route leads (or not)."""
-        return min(self.steps, self.route_steps) if route_led and self.route_steps is not None else self.steps
+    def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
+        """The original steps (ascending) of the chain for a request of a T-step model: a request its
+        route leads takes ``min(steps, route_steps)`` evenly spaced; another takes ``steps`` evenly
+        spaced, thinned to ``line_steps`` at or above ``line_tau`` when its p2p line is imputed
+        while t >= ``line_tau`` (None: no line)."""
+        if route_led and self.route_steps is not None:
+            return space_timesteps(T, min(self.steps, self.route_steps))
+        kept = space_timesteps(T, self.steps)
+        if line_tau is not None and self.line_steps is not None:
+            kept = thin_above(kept, line_tau, self.line_steps)
+        return kept
 
     def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
         """The guidance of a request with or without keyframes of its own."""
@@ -131,8 +144,9 @@ class PostSettings:
 
 def _stage1() -> StageSettings:
     # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route, which the chain
-    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md)
-    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6)
+    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md); keyframes keep
+    # the two steps of 20 below tau and 3 above it (docs/benchmarks.md)
+    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=3)
 
 
 def _stage2() -> StageSettings:
@@ -160,8 +174,10 @@ class PlannerSettings:
         if self.stage1.steps < 1 or self.stage2.steps < 1:
             raise ValueError("stage1.steps and stage2.steps must be >= 1")
         for name, st in (("stage1", self.stage1), ("stage2", self.stage2)):
-            if st.route_steps is not None and st.route_steps < 1:
-                raise ValueError(f"{name}.route_steps must be >= 1 or null, got {st.route_steps}")
+            for key in ("route_steps", "line_steps"):
+                v = getattr(st, key)
+                if v is not None and v < 1:
+                    raise ValueError(f"{name}.{key} must be >= 1 or null, got {v}")
         if lim.long_goals not in ("extend", "segments", "reject"):
             raise ValueError(f"limits.long_goals must be extend|segments|reject, got {lim.long_goals!r}")
         if lim.max_duration <= 0 or lim.max_candidates < 1:
@@ -183,9 +199,10 @@ class PlannerSettings:
 
 # ----------------------------------------------------------------------------------------------
 def fixed_steps(stage1: int, stage2: int) -> dict:
-    """The changes that sample every request with ``stage1`` + ``stage2`` respaced steps (a route
-    led goal too: ``stage1.route_steps`` off), e.g. the published 1000 + 1000."""
-    return {"stage1.steps": int(stage1), "stage1.route_steps": None, "stage2.steps": int(stage2)}
+    """The changes that sample every request with ``stage1`` + ``stage2`` evenly spaced respaced
+    steps (``stage1.route_steps`` and ``stage1.line_steps`` off), e.g. the published 1000 + 1000."""
+    return {"stage1.steps": int(stage1), "stage1.route_steps": None, "stage1.line_steps": None,
+            "stage2.steps": int(stage2)}
 
 
 def unflatten(values: Mapping[str, Any]) -> dict:

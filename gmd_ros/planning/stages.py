@@ -49,8 +49,8 @@ class _Stage:
     def __init__(self, model, stage: StageSettings, settings: PlannerSettings, device, use_projection=True):
         self.model = model.to(device).eval()
         self.space = ModelSpace(self.model, use_projection=use_projection)
-        self.chains = {n: self.model.schedule.respace(n) for n in {stage.steps, stage.steps_for(True)}}
         self.stage, self.settings, self.device = stage, settings, device
+        self._chains: dict = {}
 
     def route_led(self, problem: PlanProblem) -> bool:
         """Whether the problem's route leads its path: a goal without keyframes of its own, its route
@@ -58,9 +58,23 @@ class _Stage:
         return (problem.route is not None and not problem.request.keyframes
                 and self.settings.ablation.p2p_imputation)
 
+    def line_tau(self, problem: PlanProblem) -> Optional[int]:
+        """The original t down to which this stage imputes the problem's p2p line (the route, or the
+        line through its keyframes; Sec. 5.2), or None when it imputes none."""
+        if not (self.settings.ablation.p2p_imputation and problem.kf_frames):
+            return None
+        return 0 if problem.follow_route else self.settings.imputation.tau
+
+    def chain(self, problem: PlanProblem):
+        """The respaced chain this stage samples the problem with (``StageSettings.timesteps``)."""
+        kept = tuple(self.stage.timesteps(self.model.schedule.T, self.route_led(problem), self.line_tau(problem)))
+        if kept not in self._chains:
+            self._chains[kept] = self.model.schedule.respace(kept)
+        return self._chains[kept]
+
     def steps(self, problem: PlanProblem) -> int:
         """The respaced steps this stage samples the problem with."""
-        return self.stage.steps_for(self.route_led(problem))
+        return len(self.chain(problem))
 
     def _sample(self, problem: PlanProblem, goal, imputer, callback: Callback) -> torch.Tensor:
         text = problem.request.text
@@ -68,7 +82,7 @@ class _Stage:
         shape = (problem.B, self.space.C, problem.T)
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
         guidance = self.stage.guidance_for(bool(problem.request.keyframes))
-        chain = self.chains[self.steps(problem)]
+        chain = self.chain(problem)
         return guided_sample(Denoiser(self.space, emb, self.stage.cfg), x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator)
@@ -88,8 +102,8 @@ class _Stage:
             kmask[:, 0] = True
             hmask[:, 0] = True
         heading = torch.zeros(B, T)
-        line = None
-        if self.settings.ablation.p2p_imputation and problem.kf_frames:
+        line, tau = None, self.line_tau(problem)
+        if tau is not None:
             ref = problem.reference()[None].expand(B, T, 2)
             if problem.route is not None:
                 # the first and last frames follow the reference like keyframes: the walk speeds up
@@ -101,8 +115,7 @@ class _Stage:
                 if goal_r is not None:
                     heading[:, T - r:], hmask[:, T - r:] = goal_r[:, None], True
             line = Imputation(ref, torch.ones(B, T, dtype=torch.bool), heading, hmask)
-        tau = 0 if problem.follow_route else imp.tau
-        return kind(self.space, Imputation(kxz, kmask, heading, hmask), line, tau, imp.min_t)
+        return kind(self.space, Imputation(kxz, kmask, heading, hmask), line, imp.tau if tau is None else tau, imp.min_t)
 
 
 class TrajectoryStage(_Stage):
@@ -136,6 +149,10 @@ class MotionStage(_Stage):
     def __init__(self, model, settings: PlannerSettings, device):
         super().__init__(model, settings.stage2, settings, device,
                          use_projection=settings.ablation.emphasis_projection)
+
+    def line_tau(self, problem: PlanProblem) -> Optional[int]:
+        """Stage 2 imputes stage 1's trajectory, a line only in the single-stage ablation."""
+        return None if self.settings.ablation.two_stage else super().line_tau(problem)
 
     def run(self, problem: PlanProblem, trajectory: Optional[Trajectory], sdf=None,
             callback: Callback = None) -> torch.Tensor:
