@@ -36,7 +36,9 @@ DEFAULT_MAP = ev.DEFAULT_MAP
 
 
 class TimingProxy:
-    """Duck-types ``Planner.plan`` for the evaluator; records timings, may override candidates."""
+    """Duck-types ``Planner.plan`` for the evaluator; records timings and the denoising steps each
+    stage ran (``steps1``/``steps2``, counted from the planner's progress reports), may override
+    candidates."""
 
     def __init__(self, planner, candidates=None):
         self.planner, self.candidates = planner, candidates
@@ -46,10 +48,19 @@ class TimingProxy:
     def plan(self, req, sdf=None, **kw):
         if self.candidates is not None:
             req = replace(req, num_candidates=int(self.candidates))
+        steps = {"trajectory": 0, "motion": 0}
+        outer = kw.pop("progress", None)
+
+        def progress(fraction, stage):  # one report per denoising step
+            steps[stage] += 1
+            if outer is not None:
+                outer(fraction, stage)
+
         c0 = time.process_time()
-        r = self.planner.plan(req, sdf=sdf, **kw)
+        r = self.planner.plan(req, sdf=sdf, progress=progress, **kw)
         cpu = time.process_time() - c0
-        self.timings.append({k: float(r.timings.get(k, float("nan"))) for k in STAGES} | {"cpu": cpu})
+        self.timings.append({k: float(r.timings.get(k, float("nan"))) for k in STAGES}
+                            | {"cpu": cpu, "steps1": steps["trajectory"], "steps2": steps["motion"]})
         return r
 
 

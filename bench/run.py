@@ -343,6 +343,14 @@ class Runner:
         return out
 
 
+def steps_label(rows) -> str:
+    """The denoising steps the rows' plans ran per stage (a range where requests differ): "5-6+10"."""
+    def span(key):
+        n = sorted({int(r[key]) for r in timed(rows) if r.get(key)})
+        return "?" if not n else str(n[0]) if n[0] == n[-1] else f"{n[0]}-{n[-1]}"
+    return f"{span('steps1')}+{span('steps2')}"
+
+
 def timed(rows):
     """Rows of plans that ran both stages' sampling (a request the planner rejects has no stage times)."""
     return [r for r in rows if isinstance(r.get("stage2"), float) and not math.isnan(r["stage2"])]
@@ -616,7 +624,9 @@ def _doc_latency(R) -> list:
         "`bench/planner_eval.py` start/goal pairs (tb3_sandbox + a procedural map), 6 s, 1 candidate; "
         "collision = a root point with inflated SDF <= 0, reached = final root within 20 cm. Both tasks are "
         "`gmd_ros.evaluate`'s (a keyframe request the planner rejects counts as missing all keyframes; "
-        "`retimed` = stretched to respect max_speed).",
+        "`retimed` = stretched to respect max_speed). The first row is what the user receives (the keyframe "
+        "snap on); the two rows that compare the default with the published schedule have the snap off, so "
+        "their keyframe errors are the sampler's own.",
         "",
         md_table(R.quality, ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20",
                                 "traj_err_50", "skating", "gt_skating", "retimed", "rejected", "goal_plans", "collisions",
@@ -939,9 +949,9 @@ def default_section(b: Bench) -> DefaultRun:
     goal_def = b.run.goal({}, b.worlds)
     def_rows = kf_def["rows"] + goal_def["rows"]
     dm = stage_medians(def_rows)
-    c1 = dm["stage1"] / b.base.stage1.steps
-    c2 = dm["stage2"] / b.base.stage2.steps
-    log(f"default ({b.base.stage1.steps}/{b.base.stage2.steps} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
+    c1 = median([r["stage1"] / r["steps1"] for r in timed(def_rows) if r.get("steps1")])
+    c2 = median([r["stage2"] / r["steps2"] for r in timed(def_rows) if r.get("steps2")])
+    log(f"default ({steps_label(def_rows)} steps): median {dm['total']:.3f} s over {len(timed(def_rows))} plans "
         f"(stage1 {dm['stage1']:.3f}, stage2 {dm['stage2']:.3f}); per step {c1 * 1e3:.1f} / {c2 * 1e3:.1f} ms")
     return DefaultRun(kf_def, goal_def, def_rows, dm, c1, c2)
 
@@ -954,18 +964,18 @@ def _published_measured(b: Bench, d: DefaultRun, n_pub: int):
     n_g = n_pub - n_k
     ik = [i for i, r in enumerate(d.kf["rows"]) if r.get("planned")][:n_k]  # skip rejected requests
     n_k = len(ik)
-    kf_pub = b.run.keyframe(pub, [b.cases[i] for i in ik], idx=ik)
+    kf_pub = b.run.keyframe(sampler_only(pub), [b.cases[i] for i in ik], idx=ik)
     gsub = goal_subset(b.worlds, n_g) if n_g else []
     goal_pub = b.run.goal(pub, gsub) if n_g else None
     prow = kf_pub["rows"] + (goal_pub["rows"] if goal_pub else [])
     pm = stage_medians(prow)
     lat = {"setting": "published (1000+1000 steps)", "kind": "measured", "plans": len(timed(prow)), **pm,
            "ratio_vs_default": pm["total"] / d.medians["total"]}
-    kf_sub = b.run.keyframe({}, [b.cases[i] for i in ik], idx=ik)
+    kf_sub = b.run.keyframe(sampler_only({}), [b.cases[i] for i in ik], idx=ik)
     goal_sub = b.run.goal({}, gsub) if n_g else None
-    qual = [quality_row(f"default ({b.base.stage1.steps}+{b.base.stage2.steps}), the published subset",
+    qual = [quality_row(f"default ({steps_label(kf_sub['rows'] + (goal_sub['rows'] if goal_sub else []))}), the published subset, keyframe snap off",
                         kf=kf_sub, goal=goal_sub),
-            quality_row("published (1000+1000), the same subset", kf=kf_pub, goal=goal_pub)]
+            quality_row("published (1000+1000), the same subset, keyframe snap off", kf=kf_pub, goal=goal_pub)]
     return lat, qual, n_k, n_g
 
 
@@ -978,9 +988,9 @@ def published_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     n_pub = int(min(10, budget // (est * 1.1))) if est > 0 else 0
     log(f"published schedule: estimated {est:.1f} s per plan from the measured per-step costs; budget "
         f"{budget:.0f} s -> {n_pub} measured plan(s)")
-    lat = [{"setting": f"default ({base.stage1.steps}+{base.stage2.steps} steps)", "kind": "measured",
+    lat = [{"setting": f"default ({steps_label(d.rows)} steps)", "kind": "measured",
             "plans": len(timed(d.rows)), **dm, "ratio_vs_default": 1.0}]
-    qual = [quality_row(f"default ({base.stage1.steps}+{base.stage2.steps}), all requests", kf=d.kf, goal=d.goal)]
+    qual = [quality_row(f"default ({steps_label(d.rows)}), all requests", kf=d.kf, goal=d.goal)]
     if n_pub > 0:
         lat_pub, qual_pub, n_k, n_g = _published_measured(b, d, n_pub)
         lat.append(lat_pub)
@@ -996,8 +1006,11 @@ def published_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     R.latency, R.quality = lat, qual
     meas = [r for r in lat if r["setting"].startswith("published") and r["kind"] == "measured"]
     R.latency_note = (
-        f"Per-step cost at the default: stage 1 {c1 * 1e3:.2f} ms, stage 2 {c2 * 1e3:.2f} ms (from the default "
-        f"medians). " + (f"The published schedule was MEASURED on {meas[0]['plans']} plans "
+        f"The default's steps are those its plans ran, stage 1 + stage 2, counted from the planner's progress "
+        f"reports (a range where requests differ: a goal its route leads takes stage1.route_steps, keyframes "
+        f"stage1.line_steps above tau and the steps below it; a repair batch adds its own). "
+        f"Per-step cost at the default: stage 1 {c1 * 1e3:.2f} ms, stage 2 {c2 * 1e3:.2f} ms (median over "
+        f"plans of stage time / steps run). " + (f"The published schedule was MEASURED on {meas[0]['plans']} plans "
                          f"({n_k} keyframe + {n_g} goal requests); "
                          f"the extrapolated row is shown beside it as a check."
                          if meas else "The published schedule was NOT measured in this run: its row is an "
@@ -1087,12 +1100,12 @@ def flops_section(b: Bench, d: DefaultRun):
     f_def = count_flops(p, req)
     fl = [{"what": "FLOPs per plan, default (1 candidate, 120 frames)", "value": f_def,
            "note": "torch.utils.flop_counter (matmul/conv/bmm; elementwise ops not counted)"}]
-    if not b.quick:
-        f_a = count_flops(b.run.planner({"stage1.steps": 2 * base.stage1.steps}), req)
-        f_b = count_flops(b.run.planner({"stage2.steps": 2 * base.stage2.steps}), req)
-        k1 = (f_a - f_def) / base.stage1.steps
-        k2 = (f_b - f_def) / base.stage2.steps
-        f_pub = f_def + (1000 - base.stage1.steps) * k1 + (1000 - base.stage2.steps) * k2
+    if not b.quick:  # per-step FLOPs from evenly spaced chains of n and 2n steps
+        n1, n2 = base.stage1.steps, base.stage2.steps
+        f_n = count_flops(b.run.planner(fixed_steps(n1, n2)), req)
+        k1 = (count_flops(b.run.planner(fixed_steps(2 * n1, n2)), req) - f_n) / n1
+        k2 = (count_flops(b.run.planner(fixed_steps(n1, 2 * n2)), req) - f_n) / n2
+        f_pub = f_n + (1000 - n1) * k1 + (1000 - n2) * k2
         fl += [{"what": "FLOPs per stage-1 step", "value": k1, "note": "difference of two counted plans"},
                {"what": "FLOPs per stage-2 step", "value": k2, "note": "difference of two counted plans"},
                {"what": "FLOPs per plan, published schedule (1000+1000)", "value": f_pub,

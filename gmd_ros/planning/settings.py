@@ -145,8 +145,8 @@ class PostSettings:
 def _stage1() -> StageSettings:
     # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route, which the chain
     # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md); keyframes keep
-    # the two steps of 20 below tau and 3 above it (docs/benchmarks.md)
-    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=3)
+    # the two steps of 20 below tau and 6 above it (docs/evaluation.md, "Fewer trajectory steps for keyframes")
+    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=6)
 
 
 def _stage2() -> StageSettings:
