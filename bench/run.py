@@ -72,6 +72,7 @@ import keyframe_task as kt  # noqa: E402
 PUBLISHED_GPU_SECONDS = 110.0   # GMD as published, per sample, data-centre GPU (paper / facts file)
 TARGET_LATENCY = 1.0            # s per plan on 2 CPU cores
 TARGET_SPEEDUP = 100.0          # against the published schedule
+TARGET_LATENCY_ONE = 0.4        # s per plan with 1 candidate, a goal on a map (issue 18)
 STAGES = ("stage1", "stage2", "select", "cleanup", "total", "cpu")  # cpu: process CPU time per plan, all threads
 SEED = 1000                     # request i of a set is planned with seed SEED + i in every setting
 
@@ -1265,6 +1266,12 @@ def targets(b: Bench, d: DefaultRun, R: BenchResults) -> None:
          "met": "n/a",  # another machine and other model sizes: no like-for-like comparison
          "note": "different hardware and model sizes: context only, not a target that can be met"},
     ]
+    g1 = timed(d.goal["rows"])
+    if g1:
+        g_med = median([r["total"] for r in g1])
+        R.targets.append({"target": "latency, 1 candidate, a goal on a map", "goal": f"<= {TARGET_LATENCY_ONE:.1f} s",
+                          "measured": f"{g_med:.3f} s", "met": g_med <= TARGET_LATENCY_ONE,
+                          "note": f"the goal task's {len(g1)} plans above (different pairs and maps)"})
     c4 = [r for r in R.scaling_candidates if r["candidates"] == 4]
     if c4:
         R.targets.append({"target": "latency, node default (4 candidates)", "goal": f"<= {TARGET_LATENCY:.1f} s",
