@@ -85,8 +85,11 @@ class LossConfig:
     model only; squared metres, per frame): ``joints`` (positions), ``velocity`` (frame-to-frame
     joint displacement), ``accel`` (second differences), ``foot_contact`` (displacement of the
     foot joints 7, 10, 8, 11 in the frames the data's contact labels mark as contact).
+    ``t_focus``: ``[lo, hi, share]``, that share of every batch draws its t from ``[lo, hi)``
+    instead of from all T steps (e.g. the noise levels where the motion model decides the feet).
     """
     min_snr_gamma: Optional[float] = None
+    t_focus: Optional[list] = None
     joints: float = 0.0
     velocity: float = 0.0
     accel: float = 0.0
@@ -150,6 +153,9 @@ class TrainConfig:
         g = cfg.loss.min_snr_gamma
         if g is not None and not g > 0:
             raise ValueError(f"loss.min_snr_gamma must be > 0 or null, got {g}")
+        tf = cfg.loss.t_focus
+        if tf is not None and not (len(tf) == 3 and 0 <= tf[0] < tf[1] and 0 < tf[2] <= 1):
+            raise ValueError(f"loss.t_focus must be [lo, hi, share] with 0 <= lo < hi and 0 < share <= 1, got {tf}")
         return cfg
 
     def model_config(self) -> ModelConfig:
@@ -297,6 +303,10 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     B = x0.shape[0]
     dev = x0.device
     t = torch.randint(0, model.schedule.num_steps, (B,), device=dev)
+    if loss.t_focus is not None:
+        lo, hi, share = loss.t_focus
+        k = int(round(share * B))
+        t[:k] = torch.randint(int(lo), min(int(hi), model.schedule.num_steps), (k,), device=dev)
     noise = torch.randn_like(x0)
     x_t = model.schedule.q_sample(x0, t, noise)
     cond_mask = torch.rand(B, device=dev) >= cond_drop

@@ -178,3 +178,23 @@ def test_smooth_x0_head_trains_and_its_loss_sees_the_filtered_prediction(tmp_pat
     diffusion_loss(m, shaking, x0, mask, None, 0.0, loss=LossConfig(joints=1.0), terms=terms)
     once = geometric_losses(m, temporal_lowpass(shake, 1.5), x0, mask)["joints"]
     assert terms["joints"] == pytest.approx(float(once), rel=1e-5)
+
+
+def test_t_focus_draws_its_share_of_the_batch_from_its_range():
+    m = tiny_motion_model()
+    x0 = _model_space(m, _standing_features(33)).repeat(8, 1, 1)
+    mask = torch.ones(8, 32, dtype=torch.bool)
+    seen = []
+
+    def net(x_t, t, text_emb, cond_mask):
+        seen.append(t.clone())
+        return m.net(x_t, t, text_emb, cond_mask)
+
+    torch.manual_seed(0)
+    for _ in range(5):
+        diffusion_loss(m, net, x0, mask, None, 0.0, loss=LossConfig(t_focus=[100, 110, 0.5]))
+    t = torch.stack(seen)                                   # (5 batches, 8)
+    assert ((t[:, :4] >= 100) & (t[:, :4] < 110)).all()       # half of each batch in [100, 110)
+    assert not ((t[:, 4:] >= 100) & (t[:, 4:] < 110)).all()   # the rest over all T
+    with pytest.raises(ValueError, match="t_focus"):
+        TrainConfig.from_dict({"kind": "motion", "loss": {"t_focus": [300, 20, 0.5]}})
