@@ -633,7 +633,18 @@ def _doc_latency(R) -> list:
                                 "traj_err_50", "skating", "gt_skating", "retimed", "rejected", "goal_plans", "collisions",
                                 "reached_20cm", "median_goal_err"]),
         "",
-    ]
+    ] + ([
+        "### The sampler's keyframe error, paired with the published stage 1",
+        "",
+        "The first keyframe requests of the task above (the same seeds), keyframe snap off, planned with the "
+        "default and with the published 1000-step stage 1 (stage 2 at the default: it imputes stage 1's root "
+        "at every step, so the keyframe error is stage 1's). `paired_diff` is the mean over requests of "
+        "(default - published) Avg. err in metres, `se` its standard error; requests that either setting "
+        "rejected are left out of the pairs.",
+        "",
+        md_table(R.published_kf, PUBLISHED_KF_COLUMNS),
+        "",
+    ] if R.published_kf else [])
 
 
 def _doc_scaling(R) -> list:
@@ -791,6 +802,7 @@ class BenchResults:
     latency: list = field(default_factory=list)
     quality: list = field(default_factory=list)
     latency_note: str = ""
+    published_kf: list = field(default_factory=list)  # the paired sampler keyframe error (one row)
     # scaling tables
     scaling_frames: list = field(default_factory=list)
     scaling_steps: list = field(default_factory=list)
@@ -878,6 +890,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--out", help="results folder (default bench/results, quick: bench/results/quick)")
     ap.add_argument("--doc", help="markdown to write (default docs/benchmarks.md; quick: none)")
     ap.add_argument("--published-budget", type=float, help="seconds for measured published-schedule plans")
+    ap.add_argument("--published-kf", type=int,
+                    help="keyframe requests for the paired sampler-error comparison with the published "
+                         "1000-step stage 1 (default 12; quick: 0)")
     ap.add_argument("--sweep", choices=("auto", "on", "off"), default="auto")
     ap.add_argument("--kf", type=int, help="keyframe-task requests")
     ap.add_argument("--deadline", type=float, default=14.5 * 60, help="full mode: skip sweep rows past this (s)")
@@ -1243,6 +1258,36 @@ def flops_rows(b: Bench, d: DefaultRun, R: BenchResults, fl, f_def, mm0) -> None
     ]
 
 
+PUBLISHED_STAGE1 = {k: v for k, v in fixed_steps(1000, 1).items() if k.startswith("stage1.")}
+
+
+def published_keyframe_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
+    """The sampler's own keyframe error (snap off) of the default and of the published 1000-step
+    stage 1, paired on the same ``--published-kf`` keyframe requests and seeds.  Stage 2 stays at
+    the default: it imputes stage 1's root at every step, so the keyframe error is stage 1's, and a
+    plan costs ~20 s instead of ~40 s, which buys 4x the requests of the full published rows."""
+    n = b.args.published_kf if b.args.published_kf is not None else (0 if b.quick else 12)
+    ik = [i for i, r in enumerate(d.kf["rows"]) if r.get("planned")][:n]
+    if not ik:
+        return
+    cases = [b.cases[i] for i in ik]
+    ours = b.run.keyframe(sampler_only({}), cases, idx=ik)["rows"]
+    theirs = b.run.keyframe(sampler_only(PUBLISHED_STAGE1), cases, idx=ik)["rows"]
+    both = [(a, p) for a, p in zip(ours, theirs) if a.get("planned") and p.get("planned")]
+    diff = np.array([a["distances"].mean() - p["distances"].mean() for a, p in both])
+    se = float(diff.std(ddof=1) / math.sqrt(len(diff))) if len(diff) > 1 else float("nan")
+    R.published_kf = [{
+        "requests": len(ik), "paired": len(both),
+        "default_rejected": sum(not r.get("planned") for r in ours),
+        "published_rejected": sum(not r.get("planned") for r in theirs),
+        "default_avg_err": float(np.mean([a["distances"].mean() for a, _ in both])) if both else float("nan"),
+        "published_avg_err": float(np.mean([p["distances"].mean() for _, p in both])) if both else float("nan"),
+        "paired_diff": float(diff.mean()) if both else float("nan"), "se": se}]
+    r = R.published_kf[0]
+    log(f"sampler keyframe error, paired on {r['paired']} requests: default {r['default_avg_err']:.4f} m, "
+        f"published stage 1 {r['published_avg_err']:.4f} m, difference {r['paired_diff']:+.4f} +- {se:.4f}")
+
+
 def targets(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     """The headline numbers and the targets table."""
     args, dm = b.args, d.medians
@@ -1272,6 +1317,14 @@ def targets(b: Bench, d: DefaultRun, R: BenchResults) -> None:
         R.targets.append({"target": "latency, 1 candidate, a goal on a map", "goal": f"<= {TARGET_LATENCY_ONE:.1f} s",
                           "measured": f"{g_med:.3f} s", "met": g_med <= TARGET_LATENCY_ONE,
                           "note": f"the goal task's {len(g1)} plans above (different pairs and maps)"})
+    if R.published_kf and R.published_kf[0]["paired"] > 1:
+        k = R.published_kf[0]
+        R.targets.append({"target": "sampler's keyframe error vs the published stage 1 (paired)",
+                          "goal": "no worse beyond noise: difference <= 2 s.e.",
+                          "measured": f"{k['paired_diff']:+.4f} +- {k['se']:.4f} m",
+                          "met": k["paired_diff"] <= 2 * k["se"],
+                          "note": f"{k['paired']} keyframe requests: default {k['default_avg_err']:.4f} m, "
+                                  f"published {k['published_avg_err']:.4f} m (snap off)"})
     c4 = [r for r in R.scaling_candidates if r["candidates"] == 4]
     if c4:
         R.targets.append({"target": "latency, node default (4 candidates)", "goal": f"<= {TARGET_LATENCY:.1f} s",
@@ -1307,10 +1360,13 @@ def limitations(b: Bench, R: BenchResults) -> None:
 
 
 # ------------------------------------------------------------------------------------ print + write
+PUBLISHED_KF_COLUMNS = ["requests", "paired", "default_rejected", "published_rejected", "default_avg_err",
+                        "published_avg_err", "paired_diff", "se"]
 PRINTED = [
     ("Latency per plan (s)", "latency", ["setting", "kind", "plans", "stage1", "stage2", "select", "cleanup", "total", "cpu", "ratio_vs_default"]),
     ("Quality", "quality", ["setting", "kf_plans", "avg_err", "loc_err_20", "loc_err_50", "traj_err_20", "traj_err_50",
                             "skating", "gt_skating", "goal_plans", "collisions", "reached_20cm"]),
+    ("Sampler keyframe error, paired with the published stage 1", "published_kf", PUBLISHED_KF_COLUMNS),
     ("Scaling: frames", "scaling_frames", ["frames", "reps", "stage1", "stage2", "total"]),
     ("Scaling: steps", "scaling_steps", ["steps", "kind", "reps", "stage1", "stage2", "total", "per_step_ms"]),
     ("Scaling: candidates", "scaling_candidates", ["candidates", "reps", "stage1", "stage2", "total", "per_candidate"]),
@@ -1324,7 +1380,7 @@ PRINTED = [
     ("Cheaper settings", "sweep", ["setting", "latency_median", "avg_err", "loc_err_50", "traj_err_50", "skating",
                                    "collisions", "reached_20cm", "keeps_quality", "keeps_skating", "meets_1s"]),
 ]
-CSV_TABLES = ("latency", "quality", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads",
+CSV_TABLES = ("latency", "quality", "published_kf", "scaling_frames", "scaling_steps", "scaling_candidates", "scaling_threads",
               "scaling_sdf", "ablation", "memory", "flops", "sweep", "targets", "matmul")
 
 
@@ -1381,6 +1437,8 @@ def main(argv=None):
         d = default_section(b)
     with section(sec, "published"):
         published_section(b, d, R)
+    with section(sec, "published_kf"):
+        published_keyframe_section(b, d, R)
     with section(sec, "scaling"):
         scaling_section(b, R)
     with section(sec, "flops"):

@@ -7,8 +7,9 @@ planner's samples with and without the stage-1 trajectory.
 Part 1 (always): ``--num`` held-out motions (test split, >= 120 frames, their own first caption);
 the first 120 frames are noised to ``x_t`` (fixed seed) at each ``--t`` and the model's x0
 prediction (classifier-free guidance at the model's own scale, as the sampler uses) is decoded to
-joints.  Prints per t the jitter (cm, ``gmd_ros.motion.metrics.jitter``), mean jerk (m/s^3) and
-foot skating of those joints beside the data's.  A denoiser that has learned the structure of
+joints.  Prints per t the jitter (cm, ``gmd_ros.motion.metrics.jitter``), mean jerk (m/s^3), foot
+skating and stride amplitude (m, ``stride_amplitude``: how far the toes swing about the pelvis) of
+those joints beside the data's.  A denoiser that has learned the structure of
 motion gives a smooth conditional mean at high t; a shaking one passes its high-frequency content
 on to the low-noise steps.
 
@@ -35,7 +36,7 @@ if ROOT not in sys.path:
 
 from gmd_ros import evaluate as ev  # noqa: E402
 from gmd_ros.data.humanml3d import read_texts  # noqa: E402
-from gmd_ros.motion.metrics import foot_skating_ratio, jitter, mean_jerk  # noqa: E402
+from gmd_ros.motion.metrics import foot_skating_ratio, jitter, mean_jerk, stride_amplitude  # noqa: E402
 from gmd_ros.motion.representation import features_to_joints  # noqa: E402
 from gmd_ros.train import model_to_features  # noqa: E402
 
@@ -45,7 +46,7 @@ FRAMES = 120
 
 
 def _stats(joints) -> tuple:
-    return jitter(joints), mean_jerk(joints), float(foot_skating_ratio(joints))
+    return jitter(joints), mean_jerk(joints), float(foot_skating_ratio(joints)), stride_amplitude(joints)
 
 
 def data_windows(root: str, num: int, seed: int = 0):
@@ -61,7 +62,7 @@ def data_windows(root: str, num: int, seed: int = 0):
 
 @torch.no_grad()
 def x0_jitter(model, windows, ts, seed: int = 0) -> dict:
-    """``{t: [(jitter, jerk, skating) per window]}`` of the decoded one-step x0, plus ``"data"``."""
+    """``{t: [(jitter, jerk, skating, stride) per window]}`` of the decoded one-step x0, plus ``"data"``."""
     f = torch.as_tensor(np.stack([w[2] for w in windows]), dtype=torch.float32)
     x0 = model.normalize(f)
     if model.projection is not None:
@@ -148,12 +149,12 @@ def main(argv=None) -> int:
     windows = data_windows(a.data, a.num, a.seed)
     res = x0_jitter(model, windows, a.t, a.seed)
     print(f"motion model {a.motion} (steps {steps}); {len(windows)} held-out windows of {FRAMES} frames")
-    print(f"{'x0 of':>8s} {'jitter cm (per window)':>34s} {'mean':>6s} {'jerk m/s^3':>11s} {'skating':>8s}")
+    print(f"{'x0 of':>8s} {'jitter cm (per window)':>34s} {'mean':>6s} {'jerk m/s^3':>11s} {'skating':>8s} {'stride m':>8s}")
     for k, rows in res.items():
         r = np.asarray(rows)
         per = " ".join(f"{v:5.2f}" for v in r[:, 0])
         label = "data" if k == "data" else f"t={k}"
-        print(f"{label:>8s} {per:>34s} {r[:, 0].mean():6.2f} {r[:, 1].mean():11.0f} {r[:, 2].mean():8.3f}")
+        print(f"{label:>8s} {per:>34s} {r[:, 0].mean():6.2f} {r[:, 1].mean():11.0f} {r[:, 2].mean():8.3f} {r[:, 3].mean():8.3f}")
     if a.plans:
         print(f"\n{'prompt':40s} {'mode':12s} {'joints jitter cm':>16s} {'root jitter cm':>14s}")
         for p, mode, jj, rj in plan_jitter(a.motion):

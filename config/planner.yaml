@@ -14,7 +14,8 @@ planner:
       min_t: 20             # no guidance below t = 20 (published)
     dense_keyframes_only: true  # a request with only a goal: w.r.t. x0 (its route leads the path; -25 % time)
     route_steps: 6          # at most, for a goal its route leads (imputed while t >= tau: 6 steps leave one below it); null = steps
-    line_steps: 6           # keyframes: at most 6 of the steps at or above tau (their p2p line is imputed there), all below it; null = steps
+    line_steps: 5           # keyframes: at most 5 of the steps at or above tau (their p2p line is imputed there); null = steps
+    line_below: [20, 22]    # keyframes: below tau only 0 and these (imputed and guided: >= imputation.min_t, guidance.min_t); null = those of steps
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
     steps: 10

@@ -542,9 +542,10 @@ def text_steering(planner: Planner, prompts: Sequence[str] = (RUN, SLOW, BACK), 
 
 def smoothness_report(planner: Planner, root: str, split: str = "test", per_group: int = 5, seed: int = 0,
                       still_samples: int = 5, printer: Callable[[str], None] = print) -> dict:
-    """Jitter (cm, ``metrics.jitter``) and mean joint jerk (m/s^3) of the data, the model's own
-    joints (``MotionResult.features`` decoded, before any clean-up) and the delivered joints
-    (``MotionResult.joints``), on matched prompts: per action group (walks, runs, turns, stands),
+    """Jitter (cm, ``metrics.jitter``), mean joint jerk (m/s^3) and stride amplitude (m,
+    ``metrics.stride_amplitude``: how far the toes swing about the pelvis) of the data, the
+    model's own joints (``MotionResult.features`` decoded, before any clean-up) and the delivered
+    joints (``MotionResult.joints``), on matched prompts: per action group (walks, runs, turns, stands),
     ``per_group`` held-out motions of ``split`` (``meta.csv`` actions), each planned text-only for
     6 s with its own first caption (seed ``seed + k``) beside its first 120 frames; plus the prompt
     "a person stands still" (``still_samples`` seeds). Prints a table; returns the numbers."""
@@ -557,7 +558,8 @@ def smoothness_report(planner: Planner, root: str, split: str = "test", per_grou
 
     def stats(joint_list):
         return dict(jitter=float(np.mean([M.jitter(j) for j in joint_list])),
-                    jerk=float(np.mean([M.mean_jerk(j) for j in joint_list])), n=len(joint_list))
+                    jerk=float(np.mean([M.mean_jerk(j) for j in joint_list])),
+                    stride=float(np.mean([M.stride_amplitude(j) for j in joint_list])), n=len(joint_list))
 
     def plan(text, k):
         r = planner.plan(MotionRequest(text=text, start=Pose2D(), duration=HORIZON / FPS, seed=seed + k))
@@ -586,14 +588,15 @@ def smoothness_report(planner: Planner, root: str, split: str = "test", per_grou
     printer(f"\n## Smoothness (text-only 6 s plans with the captions of {per_group} held-out motions per "
             f"group; jitter = RMS of joints minus their Gaussian-smoothed copy, sigma 2 frames, cm)\n")
     printer("| group | data jitter | model's own jitter | delivered jitter | delivered / data | "
-            "data jerk | own jerk | delivered jerk |")
-    printer("|---|---|---|---|---|---|---|---|")
+            "data jerk | own jerk | delivered jerk | data stride (m) | own stride (m) |")
+    printer("|---|---|---|---|---|---|---|---|---|---|")
     for g, r in out.items():
         cell = lambda s, key, f="{:.2f}": f.format(s[key]) if s else "-"  # noqa: E731
         ratio = f"{r['delivered']['jitter'] / r['data']['jitter']:.2f}x" if r["data"] and r["delivered"] else "-"
         printer(f"| {g} | {cell(r['data'], 'jitter')} | {cell(r['own'], 'jitter')} | "
                 f"{cell(r['delivered'], 'jitter')} | {ratio} | {cell(r['data'], 'jerk', '{:.0f}')} | "
-                f"{cell(r['own'], 'jerk', '{:.0f}')} | {cell(r['delivered'], 'jerk', '{:.0f}')} |")
+                f"{cell(r['own'], 'jerk', '{:.0f}')} | {cell(r['delivered'], 'jerk', '{:.0f}')} | "
+                f"{cell(r['data'], 'stride', '{:.3f}')} | {cell(r['own'], 'stride', '{:.3f}')} |")
     return out
 
 

@@ -188,3 +188,14 @@ def test_thin_above_keeps_the_steps_below_tau_and_n_at_or_above_it():
     assert thin_above(kept, 1000, 1) == kept                  # nothing at or above tau
     with pytest.raises(ValueError):
         thin_above(kept, 100, 0)
+
+
+def test_set_below_ends_the_chain_at_the_given_steps_below_tau():
+    from gmd_ros.diffusion.schedule import set_below, space_timesteps, thin_above
+    kept = thin_above(space_timesteps(1000, 20), 100, 5)      # 0, 53, 105, 328, 552, 776, 999
+    assert set_below(kept, 100, [22, 20]) == [0, 20, 22, 105, 328, 552, 776, 999]
+    assert set_below(kept, 100, [20, 150]) == [0, 20, 105, 328, 552, 776, 999]  # 150 is not below tau
+    assert set_below(kept, 100, []) == [0, 105, 328, 552, 776, 999]
+    assert set_below([105, 999], 100, [20]) == [105, 999]     # nothing below tau: nothing to set
+    assert set_below(kept, 0, [20]) == kept                   # tau = 0 (the line at every step)
+    assert set_below(kept, 1001, [20]) == kept                # no line: the chain keeps its top step

@@ -206,4 +206,8 @@ def test_smoothness_report_on_matched_prompts(data, planner):
     for r in res.values():
         for key in ("own", "delivered"):
             assert r[key]["n"] == 1 and math.isfinite(r[key]["jitter"]) and r[key]["jerk"] >= 0
+            assert r[key]["stride"] >= 0
+    from gmd_ros.motion.metrics import stride_amplitude
+    assert res["walks"]["data"]["stride"] == pytest.approx(stride_amplitude(walk))
+    assert res["stands"]["data"]["stride"] < res["walks"]["data"]["stride"]  # a walk swings its feet
     assert any(line.startswith("| walks |") for line in lines)

@@ -345,22 +345,29 @@ def test_defaults_guide_densely_only_where_keyframes_need_it(models, monkeypatch
     assert all(spy.dense[0])
 
 
-def test_stage1_chain_per_request_route_steps_and_line_steps(models, box_sdf, monkeypatch):
+def test_stage1_chain_per_request_route_steps_line_steps_and_line_below(models, box_sdf, monkeypatch):
     """A bare goal (its route on the map, or the straight line without one, imputed above tau) takes
     ``stage1.route_steps`` evenly spaced; a request with keyframes (their p2p line imputed above tau)
-    keeps ``stage1.line_steps`` of the steps at or above tau and every step below it; a text only
+    keeps ``stage1.line_steps`` of the steps at or above tau and 0 and ``stage1.line_below`` (or every
+    step of ``stage1.steps``) below it; a text only
     takes all ``stage1.steps``; stage 2 always ``stage2.steps``."""
     spy = SamplerSpy(monkeypatch)
     planner = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage1__line_steps=2,
-                                        stage2__steps=4, imputation__tau=300))
+                                        stage1__line_below=None, stage2__steps=4, imputation__tau=300))
     goal = MotionRequest(goal=Pose2D(2.5, 0.0, 0.0), duration=3.0, num_candidates=1, seed=0)
     keyframes = replace(goal, keyframes=(Keyframe(1.0, 1.4, 1.5),))
     # 5 evenly spaced steps are 0, 250, 500, 749, 999: below tau = 300 only 0 and 250; the repair of a
     # colliding batch imputes the line at every step (tau = 0), which leaves a keyframe request 2 steps
-    for request, sdf, first, repair in ((goal, box_sdf, [0, 500, 999], [0, 500, 999]),
-                                        (keyframes, box_sdf, [0, 250, 500, 999], [0, 999]),
-                                        (goal, None, [0, 500, 999], None),
-                                        (replace(goal, goal=None), None, [0, 250, 500, 749, 999], None)):
+    cases = ((goal, box_sdf, [0, 500, 999], [0, 500, 999]),
+             (keyframes, box_sdf, [0, 250, 500, 999], [0, 999]),
+             (goal, None, [0, 500, 999], None),
+             (replace(goal, goal=None), None, [0, 250, 500, 749, 999], None))
+    # stage1.line_below (50, 150, 400) sets a keyframe request's steps below tau (0, 250) to 0, 50, 150
+    # (400 is not below tau); the others, and the repair (nothing below tau = 0), keep their chains
+    ended = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage1__line_steps=2,
+                                      stage1__line_below=(50, 150, 400), stage2__steps=4, imputation__tau=300))
+    for planner, (request, sdf, first, repair) in [(planner, c) for c in cases] + [
+            (ended, (keyframes, box_sdf, [0, 50, 150, 500, 999], [0, 999])), (ended, cases[0])]:
         spy.calls.clear()
         planner.plan(request, sdf=sdf)
         kept = [c["timesteps"] for c in spy.calls]  # (stage 1, stage 2) per batch, a repair included

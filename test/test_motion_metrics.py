@@ -52,6 +52,16 @@ def test_contact_shares_tell_standing_from_sliding_and_floating():
         M.foot_contact_shares(j[:1])
 
 
+def test_stride_amplitude_is_the_toes_swing_about_the_pelvis():
+    j = standing()
+    glide = j + np.array([0.0, 0.0, 1.0])[None, None] * (np.arange(40) / 20.0)[:, None, None]
+    assert M.stride_amplitude(j) < 1e-12 and M.stride_amplitude(glide) < 1e-12  # legs held under the body
+    swing = j.copy()
+    swing[:, 10, 2] += 0.3 * np.sin(np.linspace(0, 4 * np.pi, 40, endpoint=False))  # left toe +-0.3 m along z
+    # std of a sine of amplitude 0.3 is 0.3 / sqrt(2); one of 2 toes x 2 axes moves: a quarter of it
+    assert M.stride_amplitude(swing) == pytest.approx(0.3 / math.sqrt(2) / 4, rel=1e-9)
+
+
 def test_keyframe_errors_all_30cm_off():
     T = 120
     pred = np.stack([np.linspace(0, 5, T), np.zeros(T)], -1)

@@ -171,7 +171,9 @@ def test_stage1_post_processes_are_applied(models):
     snapped = Planner(*models, fast(**dict(base, post__keyframe_snap=True))).plan(req)
     assert raw.ok and snapped.ok, (raw.message, snapped.message)
     assert snapped.costs["goal_error"] < 1e-3 < raw.costs["goal_error"]
-    assert snapped.costs["goal_error_sampled"] == pytest.approx(raw.costs["goal_error"], abs=1e-5)
+    assert snapped.costs["goal_error_sampled"] == pytest.approx(raw.costs["goal_error_sampled"], abs=1e-9)
+    # without the keyframe snap only the start snap (frame 0 onto the start) moves the sampled path
+    assert raw.costs["goal_error"] == pytest.approx(raw.costs["goal_error_sampled"], abs=1e-3)
     smooth = Planner(*models, fast(**dict(base, post__trajectory_smoothing=2.0))).plan(req)
     jitter = lambda r: np.abs(np.diff(r.root[:, :2], 2, axis=0)).mean()  # noqa: E731
     assert jitter(smooth) < 0.5 * jitter(raw)

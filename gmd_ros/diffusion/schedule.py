@@ -40,6 +40,7 @@ __all__ = [
     "space_timesteps",
     "space_timesteps_published",
     "thin_above",
+    "set_below",
     "Chain",
     "NoiseSchedule",
     "Respaced",
@@ -172,6 +173,17 @@ def thin_above(kept: Sequence[int], tau: int, n: int) -> list:
     lo, hi = above[0], above[-1]
     picks = [hi] if n == 1 else sorted({int(round(lo + k * (hi - lo) / (n - 1))) for k in range(n)})
     return below + picks
+
+
+def set_below(kept: Sequence[int], tau: int, steps: Sequence[int]) -> list:
+    """``kept`` (ascending original steps) with its steps below ``tau`` replaced by 0 and those of
+    ``steps`` below ``tau``; the steps at or above ``tau`` stay as they are, and so does a chain with
+    no step below ``tau`` or none at or above it (its top step starts the chain).  E.g.
+    ``set_below([0, 53, 105, 552, 999], 100, [20, 22])`` is ``[0, 20, 22, 105, 552, 999]``."""
+    if not any(t < tau for t in kept) or not any(t >= tau for t in kept):
+        return list(kept)
+    low = sorted({int(t) for t in steps if 0 < t < tau})
+    return [0] + low + [t for t in kept if t >= tau]
 
 
 def _extract(arr: torch.Tensor, i: Index, x: torch.Tensor) -> torch.Tensor:

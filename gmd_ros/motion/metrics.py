@@ -104,6 +104,18 @@ def foot_contact_shares(joints, fps: int = FPS, height_threshold: float = 0.05, 
     return dict(per_foot=float(stand.mean()), support=float(stand.any(1).mean()), double=float(stand.all(1).mean()))
 
 
+def stride_amplitude(joints) -> float:
+    """How far the feet swing about the pelvis: the standard deviation over time of the toes'
+    (joints 10 / 11) horizontal offsets from the pelvis (joint 0), mean over both toes and both
+    axes, metres.  A walk whose toes stand while the body passes over them swings them by about the
+    half stride; a body that glides with its legs held under it scores near 0, and its feet then
+    slide at the root's speed.  ``joints``: ``(T, 22, 3)``, HumanML3D frame (y up)."""
+    j = _np(joints, "joints")
+    check_array("joints", j, (None, NUM_JOINTS, 3))
+    offsets = j[:, list(SKATING_FEET)][..., [0, 2]] - j[:, None, 0, [0, 2]]
+    return float(offsets.std(axis=0).mean())
+
+
 @dataclass
 class KeyframeErrors:
     """Keyframe errors (metres); ``traj_err`` / ``loc_err`` map threshold (m) -> share in [0, 1]."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional
 
 from ..diffusion.sampling import GuidanceSettings
-from ..diffusion.schedule import space_timesteps, thin_above
+from ..diffusion.schedule import set_below, space_timesteps, thin_above
 from ..models.loading import ModelSettings, share_file
 
 __all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSettings", "SelectionSettings",
@@ -34,8 +34,13 @@ class StageSettings:
     the straight line), None = ``steps`` always: the route is imputed while t >= ``imputation.tau``,
     which the steps above tau only repeat.  ``line_steps``: any other request whose p2p line is
     imputed (the line through its keyframes) keeps at most this many of its ``steps`` at or above
-    tau and all of those below it (:func:`~gmd_ros.diffusion.schedule.thin_above`): above tau the
-    line replaces the sampled path and only the heading moves; None = all ``steps``."""
+    tau (:func:`~gmd_ros.diffusion.schedule.thin_above`): above tau the line replaces the sampled
+    path and only the heading moves; None = all ``steps``.  ``line_below``: such a request's steps
+    below tau are 0 and these original steps (those of them below tau;
+    :func:`~gmd_ros.diffusion.schedule.set_below`).  The last x0 comes from the lowest of them, so
+    keep them at or above ``imputation.min_t`` and this stage's ``guidance.min_t``, where the
+    keyframes are imputed and guided (a step below them doubles the keyframe error:
+    docs/evaluation.md); None = the steps of ``steps`` below tau."""
 
     steps: int = 20
     cfg: float = 2.5
@@ -43,17 +48,24 @@ class StageSettings:
     dense_keyframes_only: bool = False
     route_steps: Optional[int] = None
     line_steps: Optional[int] = None
+    line_below: Optional[tuple] = None
+
+    def __post_init__(self):
+        if isinstance(self.line_below, list):  # as YAML gives it
+            self.line_below = tuple(self.line_below)
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
         """The original steps (ascending) of the chain for a request of a T-step model: a request its
         route leads takes ``min(steps, route_steps)`` evenly spaced; another takes ``steps`` evenly
-        spaced, thinned to ``line_steps`` at or above ``line_tau`` when its p2p line is imputed
-        while t >= ``line_tau`` (None: no line)."""
+        spaced, thinned to ``line_steps`` at or above ``line_tau`` and set to 0 and ``line_below``
+        below it when its p2p line is imputed while t >= ``line_tau`` (None: no line)."""
         if route_led and self.route_steps is not None:
             return space_timesteps(T, min(self.steps, self.route_steps))
         kept = space_timesteps(T, self.steps)
         if line_tau is not None and self.line_steps is not None:
             kept = thin_above(kept, line_tau, self.line_steps)
+        if line_tau is not None and self.line_below is not None:
+            kept = set_below(kept, line_tau, self.line_below)
         return kept
 
     def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
@@ -144,15 +156,26 @@ class PostSettings:
 
 def _stage1() -> StageSettings:
     # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route, which the chain
-    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md); keyframes keep
-    # the two steps of 20 below tau and 6 above it (docs/evaluation.md, "Fewer trajectory steps for keyframes")
-    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=6)
+    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md); keyframes take
+    # 5 steps above tau and end at the lowest guided ones, 22 and 20 (docs/evaluation.md, "Fewer
+    # trajectory steps for keyframes")
+    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=5, line_below=(20, 22))
 
 
 def _stage2() -> StageSettings:
     # w.r.t. x0: stage 1's root is imputed at every step, and the whole-body obstacle goal moves the
     # limbs in x0 directly (through the denoiser it cost twice the time for no better plans)
     return StageSettings(steps=10, guidance=GuidanceSettings(dense=False))
+
+
+def _check_line_below(name: str, steps) -> None:
+    """``line_below`` is null or a list of distinct positive original steps."""
+    if steps is None:
+        return
+    if (not isinstance(steps, (list, tuple)) or len(set(steps)) != len(steps)
+            or not all(isinstance(t, int) and not isinstance(t, bool) and t > 0 for t in steps)):
+        raise ValueError(f"{name}.line_below must be null or a list of distinct positive integer steps, "
+                         f"got {steps!r}")
 
 
 @dataclass
@@ -178,6 +201,7 @@ class PlannerSettings:
                 v = getattr(st, key)
                 if v is not None and v < 1:
                     raise ValueError(f"{name}.{key} must be >= 1 or null, got {v}")
+            _check_line_below(name, st.line_below)
         if lim.long_goals not in ("extend", "segments", "reject"):
             raise ValueError(f"limits.long_goals must be extend|segments|reject, got {lim.long_goals!r}")
         if lim.max_duration <= 0 or lim.max_candidates < 1:
@@ -200,9 +224,9 @@ class PlannerSettings:
 # ----------------------------------------------------------------------------------------------
 def fixed_steps(stage1: int, stage2: int) -> dict:
     """The changes that sample every request with ``stage1`` + ``stage2`` evenly spaced respaced
-    steps (``stage1.route_steps`` and ``stage1.line_steps`` off), e.g. the published 1000 + 1000."""
+    steps (``stage1.route_steps``, ``stage1.line_steps`` and ``stage1.line_below`` off), e.g. the published 1000 + 1000."""
     return {"stage1.steps": int(stage1), "stage1.route_steps": None, "stage1.line_steps": None,
-            "stage2.steps": int(stage2)}
+            "stage1.line_below": None, "stage2.steps": int(stage2)}
 
 
 def unflatten(values: Mapping[str, Any]) -> dict:

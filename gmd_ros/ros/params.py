@@ -109,7 +109,8 @@ SPECS = {
                                          "(>= planner.stage1.steps: no cap)", 1, 10000),
     f"{PREFIX}.stage1.line_steps": Spec("at most this many trajectory-stage steps at or above imputation.tau "
                                         "for keyframes (their p2p line is imputed there); the steps below "
-                                        "tau stay (>= planner.stage1.steps: none dropped)", 1, 10000),
+                                        "tau are set by stage1.line_below of planner_config "
+                                        "(>= planner.stage1.steps: none dropped)", 1, 10000),
     f"{PREFIX}.stage1.cfg": Spec("classifier-free guidance weight of the trajectory stage", 0.0, 100.0),
     f"{PREFIX}.stage2.cfg": Spec("classifier-free guidance weight of the motion stage", 0.0, 100.0),
     f"{PREFIX}.stage1.guidance.min_t": Spec("no trajectory-stage guidance below this timestep", 0, 1000),
