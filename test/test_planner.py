@@ -210,6 +210,10 @@ def test_settings_yaml_and_from_default(tmp_path):
         s.updated({"steps_stage1": 4})
     with pytest.raises(ValueError, match="limits.long_goals"):
         s.updated({"limits.long_goals": "teleport"})
+    assert s.stage1.line_below == (20, 22)  # the YAML list, as the default's tuple
+    for bad in ([20, 20], [0, 20], "20", [20.5], [[20]]):
+        with pytest.raises(ValueError, match="stage1.line_below"):
+            s.updated({"stage1.line_below": bad})
     flat = flatten(s)
     assert flat["stage1.guidance.scale"] == 100.0 and flat["post.foot_cleanup_method"] == "plant"
     assert settings_from_dict(flat) == s

@@ -172,8 +172,9 @@ def _check_line_below(name: str, steps) -> None:
     """``line_below`` is null or a list of distinct positive original steps."""
     if steps is None:
         return
-    if (not isinstance(steps, (list, tuple)) or len(set(steps)) != len(steps)
-            or not all(isinstance(t, int) and not isinstance(t, bool) and t > 0 for t in steps)):
+    if (not isinstance(steps, (list, tuple))
+            or not all(isinstance(t, int) and not isinstance(t, bool) and t > 0 for t in steps)
+            or len(set(steps)) != len(steps)):
         raise ValueError(f"{name}.line_below must be null or a list of distinct positive integer steps, "
                          f"got {steps!r}")
 
