@@ -6,6 +6,7 @@ planner:
   # (The published schedule is 1000 + 1000 steps; docs/benchmarks.md compares the costs.)
   stage1:
     steps: 20               # respaced sampling steps
+    spacing: even           # even | quad (dense at low noise) | rquad (dense at high noise)
     cfg: 2.5                # classifier-free guidance weight (published)
     guidance:               # classifier guidance (Eq. 2) with the respaced posterior variance
       scale: 100.0
@@ -19,6 +20,7 @@ planner:
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
     steps: 10
+    spacing: even           # rquad (dense at high noise) gives the model's own feet longer strides: docs/evaluation.md
     cfg: 2.5
     guidance:
       scale: 100.0

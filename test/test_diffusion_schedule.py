@@ -190,6 +190,13 @@ def test_thin_above_keeps_the_steps_below_tau_and_n_at_or_above_it():
         thin_above(kept, 100, 0)
 
 
+def test_rquad_is_the_quad_spacing_mirrored_dense_at_high_noise():
+    from gmd_ros.diffusion.schedule import space_timesteps
+    q, r = space_timesteps(1000, "quad10"), space_timesteps(1000, "rquad10")
+    assert r == sorted(999 - t for t in q) == [0, 210, 395, 555, 691, 802, 888, 950, 987, 999]
+    assert r[-1] - r[-2] < r[1] - r[0]  # the short gaps lie at high noise
+
+
 def test_set_below_ends_the_chain_at_the_given_steps_below_tau():
     from gmd_ros.diffusion.schedule import set_below, space_timesteps, thin_above
     kept = thin_above(space_timesteps(1000, 20), 100, 5)      # 0, 53, 105, 328, 552, 776, 999

@@ -81,14 +81,17 @@ def space_timesteps(T: int, steps: Union[int, Iterable[int], str], rule: str = "
     ``steps`` an int ``n``: ``n`` evenly spaced steps from 0 to ``T-1`` inclusive
     (``round(k (T-1)/(n-1))``); ``"ddimN"``: the DDIM stride ``range(0, T, T//N)``; ``"quadN"``:
     ``N`` steps spaced quadratically, ``round((k/(N-1))^2 (T-1))`` (DDIM's "quad" spacing: dense at
-    low noise, where a few-step chain otherwise leaves frame-to-frame jitter); an iterable: exactly
-    those original steps.
+    low noise, where a few-step chain otherwise leaves frame-to-frame jitter); ``"rquadN"``: the
+    quadratic spacing mirrored, ``T-1`` minus those, dense at high noise, where the motion model
+    chooses its gait phase; an iterable: exactly those original steps.
     """
     if rule == "published":
         return space_timesteps_published(T, steps)
     if rule != "project":
         raise ValueError(f"respacing rule must be 'project' or 'published', got {rule!r}")
     if isinstance(steps, str):
+        if steps.startswith("rquad"):
+            return sorted(T - 1 - t for t in space_timesteps(T, steps[1:]))
         if steps.startswith("quad"):
             n = int(steps[4:])
             if not 2 <= n <= T:

@@ -24,9 +24,14 @@ __all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSetti
            "settings_from_dict", "default_config_path", "fixed_steps"]
 
 
+SPACINGS = ("even", "quad", "rquad")
+
+
 @dataclass
 class StageSettings:
     """One stage of Algorithm 1: respaced steps, classifier-free guidance weight, goal guidance.
+    ``spacing``: how the ``steps`` lie over the T original ones: ``even``, ``quad`` (dense at low
+    noise) or ``rquad`` (dense at high noise; :func:`~gmd_ros.diffusion.schedule.space_timesteps`).
     ``dense_keyframes_only``: with ``guidance.dense`` on, a request without keyframes of its own (a
     goal, which the route or the p2p line already leads to) is guided w.r.t. x0 instead, without the
     backward pass through the denoiser.  ``route_steps``: at most this many respaced steps for a
@@ -43,6 +48,7 @@ class StageSettings:
     docs/evaluation.md); None = the steps of ``steps`` below tau."""
 
     steps: int = 20
+    spacing: str = "even"
     cfg: float = 2.5
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     dense_keyframes_only: bool = False
@@ -60,13 +66,16 @@ class StageSettings:
         spaced, thinned to ``line_steps`` at or above ``line_tau`` and set to 0 and ``line_below``
         below it when its p2p line is imputed while t >= ``line_tau`` (None: no line)."""
         if route_led and self.route_steps is not None:
-            return space_timesteps(T, min(self.steps, self.route_steps))
-        kept = space_timesteps(T, self.steps)
+            return space_timesteps(T, self._spaced(min(self.steps, self.route_steps)))
+        kept = space_timesteps(T, self._spaced(self.steps))
         if line_tau is not None and self.line_steps is not None:
             kept = thin_above(kept, line_tau, self.line_steps)
         if line_tau is not None and self.line_below is not None:
             kept = set_below(kept, line_tau, self.line_below)
         return kept
+
+    def _spaced(self, n: int):
+        return n if self.spacing == "even" or n < 2 else f"{self.spacing}{n}"
 
     def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
         """The guidance of a request with or without keyframes of its own."""
@@ -198,6 +207,8 @@ class PlannerSettings:
         if self.stage1.steps < 1 or self.stage2.steps < 1:
             raise ValueError("stage1.steps and stage2.steps must be >= 1")
         for name, st in (("stage1", self.stage1), ("stage2", self.stage2)):
+            if st.spacing not in SPACINGS:
+                raise ValueError(f"{name}.spacing must be one of {', '.join(SPACINGS)}, got {st.spacing!r}")
             for key in ("route_steps", "line_steps"):
                 v = getattr(st, key)
                 if v is not None and v < 1:
