@@ -1274,14 +1274,15 @@ def published_keyframe_section(b: Bench, d: DefaultRun, R: BenchResults) -> None
     ours = b.run.keyframe(sampler_only({}), cases, idx=ik)["rows"]
     theirs = b.run.keyframe(sampler_only(PUBLISHED_STAGE1), cases, idx=ik)["rows"]
     both = [(a, p) for a, p in zip(ours, theirs) if a.get("planned") and p.get("planned")]
-    diff = np.array([a["distances"].mean() - p["distances"].mean() for a, p in both])
+    err = np.array([[a["distances"].mean(), p["distances"].mean()] for a, p in both]).reshape(-1, 2)
+    diff = err[:, 0] - err[:, 1]
     se = float(diff.std(ddof=1) / math.sqrt(len(diff))) if len(diff) > 1 else float("nan")
+    mean = err.mean(0) if both else np.full(2, np.nan)
     R.published_kf = [{
         "requests": len(ik), "paired": len(both),
         "default_rejected": sum(not r.get("planned") for r in ours),
         "published_rejected": sum(not r.get("planned") for r in theirs),
-        "default_avg_err": float(np.mean([a["distances"].mean() for a, _ in both])) if both else float("nan"),
-        "published_avg_err": float(np.mean([p["distances"].mean() for _, p in both])) if both else float("nan"),
+        "default_avg_err": float(mean[0]), "published_avg_err": float(mean[1]),
         "paired_diff": float(diff.mean()) if both else float("nan"), "se": se}]
     r = R.published_kf[0]
     log(f"sampler keyframe error, paired on {r['paired']} requests: default {r['default_avg_err']:.4f} m, "

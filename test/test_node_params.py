@@ -236,3 +236,10 @@ def test_nested_settings_become_dotted_parameters():
     values["planner.stage2.steps"] = 5
     settings, _ = params.check(values, template, ["planner.stage2.steps"])
     assert settings.stage2.steps == 5
+
+
+def test_spacing_parameters_offer_the_settings_spacings():
+    from gmd_ros.planning.settings import SPACINGS
+    from gmd_ros.ros.params import PREFIX, SPECS
+    for stage in ("stage1", "stage2"):
+        assert SPECS[f"{PREFIX}.{stage}.spacing"].choices == SPACINGS

@@ -236,9 +236,11 @@ class PlannerSettings:
 # ----------------------------------------------------------------------------------------------
 def fixed_steps(stage1: int, stage2: int) -> dict:
     """The changes that sample every request with ``stage1`` + ``stage2`` evenly spaced respaced
-    steps (``stage1.route_steps``, ``stage1.line_steps`` and ``stage1.line_below`` off), e.g. the published 1000 + 1000."""
+    steps (``stage1.route_steps``, ``stage1.line_steps`` and ``stage1.line_below`` off, both
+    stages' ``spacing`` even), e.g. the published 1000 + 1000."""
     return {"stage1.steps": int(stage1), "stage1.route_steps": None, "stage1.line_steps": None,
-            "stage1.line_below": None, "stage2.steps": int(stage2)}
+            "stage1.line_below": None, "stage1.spacing": "even", "stage2.steps": int(stage2),
+            "stage2.spacing": "even"}
 
 
 def unflatten(values: Mapping[str, Any]) -> dict:

@@ -111,10 +111,9 @@ SPECS = {
                                         "for keyframes (their p2p line is imputed there); the steps below "
                                         "tau are set by stage1.line_below of planner_config "
                                         "(>= planner.stage1.steps: none dropped)", 1, 10000),
-    f"{PREFIX}.stage1.spacing": Spec("how the trajectory-stage steps lie over the model's: even, quad (dense at "
-                                     "low noise), rquad (dense at high noise)", choices=("even", "quad", "rquad")),
-    f"{PREFIX}.stage2.spacing": Spec("how the motion-stage steps lie over the model's: even, quad (dense at "
-                                     "low noise), rquad (dense at high noise)", choices=("even", "quad", "rquad")),
+    **{f"{PREFIX}.{stage}.spacing": Spec(f"how the {what}-stage steps lie over the model's: even, quad (dense at "
+                                         "low noise), rquad (dense at high noise)", choices=("even", "quad", "rquad"))
+       for stage, what in (("stage1", "trajectory"), ("stage2", "motion"))},
     f"{PREFIX}.stage1.cfg": Spec("classifier-free guidance weight of the trajectory stage", 0.0, 100.0),
     f"{PREFIX}.stage2.cfg": Spec("classifier-free guidance weight of the motion stage", 0.0, 100.0),
     f"{PREFIX}.stage1.guidance.min_t": Spec("no trajectory-stage guidance below this timestep", 0, 1000),
