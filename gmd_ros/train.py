@@ -41,6 +41,7 @@ import torch.nn.functional as F
 
 from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
 from gmd_ros.models.projection import EmphasisProjection
+from gmd_ros.models.trajectory_condition import COND_CHANNELS, trajectory_condition
 from gmd_ros.models.unet import UNetConfig
 
 __all__ = ["DataConfig", "OptimConfig", "LossConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
@@ -71,6 +72,8 @@ class OptimConfig:
     decay_start: int = 0
     min_lr: float = 0.0
     cond_drop: float = 0.1         # classifier-free guidance text dropout
+    trajectory_given: float = 0.8  # share of samples given their own ground path as the trajectory
+                                   # condition (models with model.trajectory_condition; the rest get none)
     init_from: str = ""            # model file whose weights start the run (net and EMA), e.g. a fine-tune
 
 
@@ -108,6 +111,8 @@ class ModelSection:
     frames: int = 120
     prediction: Optional[str] = None            # None: the published choice (epsilon traj., x0 motion); "v"
     x0_smoothing: float = 0.0                   # sigma (frames) of the x0 head's low-pass (ModelConfig)
+    trajectory_condition: bool = False          # the ground path as clean input channels (motion model;
+                                                # gmd_ros.models.trajectory_condition)
 
 
 @dataclass
@@ -156,12 +161,17 @@ class TrainConfig:
         tf = cfg.loss.t_focus
         if tf is not None and not (len(tf) == 3 and 0 <= tf[0] < tf[1] and 0 < tf[2] <= 1):
             raise ValueError(f"loss.t_focus must be [lo, hi, share] with 0 <= lo < hi and 0 < share <= 1, got {tf}")
+        if cfg.model.trajectory_condition and cfg.kind != "motion":
+            raise ValueError("model.trajectory_condition is for the motion model (kind: motion)")
+        if not 0 <= cfg.train.trajectory_given <= 1:
+            raise ValueError(f"train.trajectory_given must be in [0, 1], got {cfg.train.trajectory_given}")
         return cfg
 
     def model_config(self) -> ModelConfig:
         from gmd_ros.models.text import text_dim
         u = dict(self.model.unet)
         u["in_channels"] = 4 if self.kind == "trajectory" else 263
+        u["cond_channels"] = COND_CHANNELS if self.model.trajectory_condition else 0
         u["text_dim"] = text_dim(self.model.text_encoder)
         unet = UNetConfig.from_dict(u)
         if self.kind == "trajectory":
@@ -292,13 +302,21 @@ def geometric_losses(model: GMDModel, x0_hat: torch.Tensor, x0: torch.Tensor, ma
     }
 
 
+def data_trajectory_condition(model: GMDModel, x0: torch.Tensor, mask: torch.Tensor, given: float) -> torch.Tensor:
+    """The trajectory condition (B, 5, T) of a batch: each sample's own ground path with
+    probability ``given``, else none (zeros), as stage 2 and text-only sampling give it."""
+    xz = model_to_features(model, x0)[..., 1:3]
+    keep = torch.rand(x0.shape[0], device=x0.device) < given
+    return trajectory_condition(model, xz, mask & keep[:, None])
+
+
 def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
                    text_emb: Optional[torch.Tensor], cond_drop: float,
                    generator: Optional[torch.Generator] = None, loss: Optional[LossConfig] = None,
-                   terms: Optional[dict] = None) -> torch.Tensor:
+                   terms: Optional[dict] = None, traj_cond: Optional[torch.Tensor] = None) -> torch.Tensor:
     """Training loss for random ``t`` (x0 (B,C,T), mask (B,T) bool): masked MSE on the model's
     target, Min-SNR weighted and plus the geometric terms as ``loss`` says; ``terms`` (a dict, if
-    given) receives each term's detached value."""
+    given) receives each term's detached value; ``traj_cond`` the trajectory condition (or None)."""
     loss = loss or LossConfig()
     B = x0.shape[0]
     dev = x0.device
@@ -310,7 +328,7 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     noise = torch.randn_like(x0)
     x_t = model.schedule.q_sample(x0, t, noise)
     cond_mask = torch.rand(B, device=dev) >= cond_drop
-    out = net(x_t, t, text_emb, cond_mask)
+    out = net(x_t, t, text_emb, cond_mask) if traj_cond is None else net(x_t, t, text_emb, cond_mask, traj_cond)
     x0_hat = model.output_to_x0(x_t, out, t) if model.config.x0_smoothing > 0 or loss.geometric() else None
     if model.config.x0_smoothing > 0:  # the loss sees the output the model's x0 head gives
         out = model.x0_to_output(x_t, x0_hat, t)
@@ -376,18 +394,27 @@ def _setup_device(cfg: TrainConfig):
 
 
 def _init_weights(net: torch.nn.Module, ema: torch.nn.Module, path: str, mean, std) -> None:
-    """Start ``net`` and ``ema`` from the model file ``path`` (same shape and normalisation)."""
+    """Start ``net`` and ``ema`` from the model file ``path`` (same shape and normalisation).
+    A source without the trajectory condition starts a model with it: the condition's input
+    weights start at zero, so the new model starts as the source's function."""
     from gmd_ros.models.checkpoint import load_model
 
     src = load_model(path)
     if not (torch.allclose(src.mean, mean.cpu()) and torch.allclose(src.std, std.cpu())):
         raise ValueError(f"train.init_from {path}: its mean/std differ from the data set's; "
                          "it was trained on other data (regenerate the same data set)")
+    state = src.net.state_dict()
+    extra = net.cfg.cond_channels - src.net.cfg.cond_channels
+    if extra > 0 and src.net.cfg.in_channels == net.cfg.in_channels:
+        target = net.state_dict()
+        for k, w in state.items():  # the first block's convolutions take the extra input channels
+            if k in target and w.ndim == 3 and target[k].shape[1] == w.shape[1] + extra and target[k].shape[0] == w.shape[0]:
+                state[k] = torch.cat([w, w.new_zeros(w.shape[0], extra, w.shape[2])], 1)
     try:
-        net.load_state_dict(src.net.state_dict())
+        net.load_state_dict(state)
     except RuntimeError as e:
         raise ValueError(f"train.init_from {path}: weights do not fit model.unet: {e}") from e
-    ema.load_state_dict(src.net.state_dict())
+    ema.load_state_dict(state)
 
 
 def _make_loader(cfg: TrainConfig, dataset, world: int, rank: int, ddp: bool):
@@ -546,8 +573,10 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
                 for g in opt.param_groups:
                     g["lr"] = lr
                 terms: dict = {}
+                traj = (data_trajectory_condition(model, x0, mask, cfg.train.trajectory_given)
+                        if model.takes_trajectory else None)
                 loss = diffusion_loss(model, train_net, x0, mask, embed(batch["text"]), cfg.train.cond_drop,
-                                      loss=cfg.loss, terms=terms)
+                                      loss=cfg.loss, terms=terms, traj_cond=traj)
                 _optim_step(cfg, opt, net, ema, loss, step)
                 step += 1
                 log.update(step, float(loss.detach()), terms, x0.shape[0] * world, lr)

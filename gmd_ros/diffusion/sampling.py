@@ -134,15 +134,17 @@ class ModelSpace:
 
 
 class Denoiser:
-    """A model in its space bound to a text embedding (or None) and a classifier-free guidance
-    weight: ``denoiser(x_t, t) -> x0`` in model space (``t`` the (B,) original timesteps)."""
+    """A model in its space bound to a text embedding (or None), a classifier-free guidance
+    weight and, for a model that takes one, a trajectory condition (B, 5, T) (or None):
+    ``denoiser(x_t, t) -> x0`` in model space (``t`` the (B,) original timesteps)."""
 
-    def __init__(self, space: ModelSpace, text_emb: Optional[torch.Tensor] = None, cfg: Optional[float] = 2.5):
-        self.space, self.text_emb, self.cfg = space, text_emb, cfg
+    def __init__(self, space: ModelSpace, text_emb: Optional[torch.Tensor] = None, cfg: Optional[float] = 2.5,
+                 traj_cond: Optional[torch.Tensor] = None):
+        self.space, self.text_emb, self.cfg, self.traj_cond = space, text_emb, cfg, traj_cond
 
     def __call__(self, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         try:
-            return self.space.model.predict_x0(x_t, t, self.text_emb, self.cfg)
+            return self.space.model.predict_x0(x_t, t, self.text_emb, self.cfg, self.traj_cond)
         except RuntimeError as e:  # shape/dtype/device/memory faults of the network
             raise ModelError(f"the model's forward pass failed: {type(e).__name__}: {e}") from e
 

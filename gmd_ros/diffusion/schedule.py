@@ -369,22 +369,26 @@ def cfg_combine(cond: torch.Tensor, uncond: torch.Tensor, w: float) -> torch.Ten
 
 def cfg_forward(net: Callable, x: torch.Tensor, t: torch.Tensor,
                 text_emb: Optional[torch.Tensor], guidance: Optional[float] = 2.5,
-                force_batched: bool = False) -> torch.Tensor:
+                force_batched: bool = False, traj_cond: Optional[torch.Tensor] = None) -> torch.Tensor:
     """Network output under classifier-free guidance, in ONE batched forward.
 
-    ``net(x, t, text_emb, cond_mask)`` is a :class:`~gmd_ros.models.unet.TemporalUNet`-like
-    callable.  ``text_emb is None`` or ``guidance is None``: a single forward (unconditional,
+    ``net(x, t, text_emb, cond_mask[, traj_cond])`` is a
+    :class:`~gmd_ros.models.unet.TemporalUNet`-like callable; ``traj_cond`` (the trajectory
+    condition, or None) goes to both halves: guidance drops only the text.  ``text_emb is None`` or ``guidance is None``: a single forward (unconditional,
     resp. conditional).  ``guidance == 1`` is exactly the conditional output (one forward unless
     ``force_batched``).  Otherwise conditional and unconditional halves run as one batch of 2B.
     """
     B = x.shape[0]
+    kw = {} if traj_cond is None else {"traj_cond": traj_cond}
     if text_emb is None:
-        return net(x, t, None, None)
+        return net(x, t, None, None, **kw)
     if guidance is None or (guidance == 1.0 and not force_batched):
-        return net(x, t, text_emb, None)
+        return net(x, t, text_emb, None, **kw)
     mask = torch.cat([torch.ones(B, dtype=torch.bool, device=x.device),
                       torch.zeros(B, dtype=torch.bool, device=x.device)])
-    out = net(torch.cat([x, x]), torch.cat([t, t]), torch.cat([text_emb, text_emb]), mask)
+    if traj_cond is not None:
+        kw = {"traj_cond": torch.cat([traj_cond, traj_cond])}
+    out = net(torch.cat([x, x]), torch.cat([t, t]), torch.cat([text_emb, text_emb]), mask, **kw)
     return cfg_combine(out[:B], out[B:], float(guidance))
 
 

@@ -81,6 +81,10 @@ class ModelConfig:
             raise ValueError(f"x0_smoothing must be >= 0 frames, got {self.x0_smoothing}")
         if len(self.dims) != self.unet.in_channels:
             raise ValueError(f"{len(self.dims)} dims but the UNet has {self.unet.in_channels} channels")
+        from gmd_ros.models.trajectory_condition import COND_CHANNELS
+        if self.unet.cond_channels not in (0, COND_CHANNELS) or (self.unet.cond_channels and self.kind != "motion"):
+            raise ValueError(f"unet.cond_channels must be 0, or {COND_CHANNELS} (the trajectory condition) "
+                             f"for a motion model; got {self.unet.cond_channels} for a {self.kind} model")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -177,6 +181,11 @@ class GMDModel(nn.Module):
     def channels(self) -> int:
         return self.config.unet.in_channels
 
+    @property
+    def takes_trajectory(self) -> bool:
+        """Trained with the trajectory condition (:mod:`gmd_ros.models.trajectory_condition`)."""
+        return self.config.unet.cond_channels > 0
+
     def text_encoder(self):
         """The (cached) :class:`~gmd_ros.models.text.TextEncoder` this model was trained with."""
         from gmd_ros.models.text import get_text_encoder
@@ -196,9 +205,9 @@ class GMDModel(nn.Module):
 
     # ---- the denoiser
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, text_emb: Optional[torch.Tensor] = None,
-                cond_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+                cond_mask: Optional[torch.Tensor] = None, traj_cond: Optional[torch.Tensor] = None) -> torch.Tensor:
         """Raw network output (epsilon or x0, per ``config.prediction``)."""
-        return self.net(x_t, t, text_emb, cond_mask)
+        return self.net(x_t, t, text_emb, cond_mask, traj_cond)
 
     def target(self, x0: torch.Tensor, noise: torch.Tensor, t: Optional[torch.Tensor] = None) -> torch.Tensor:
         """Training target of the raw output: ``noise`` (epsilon), ``x0``, or ``v`` (needs ``t``)."""
@@ -207,10 +216,11 @@ class GMDModel(nn.Module):
         return noise if self.config.prediction == "epsilon" else x0
 
     def predict_x0(self, x_t: torch.Tensor, t: torch.Tensor, text_emb: Optional[torch.Tensor] = None,
-                   guidance: Optional[float] = 2.5) -> torch.Tensor:
+                   guidance: Optional[float] = 2.5, traj_cond: Optional[torch.Tensor] = None) -> torch.Tensor:
         """``x0`` in model space under classifier-free guidance (one batched forward).
 
-        ``t`` are original timesteps (B,).  An epsilon model's output is converted with
+        ``t`` are original timesteps (B,).  ``traj_cond`` (B, 5, T): the trajectory condition of a
+        model that :attr:`takes_trajectory` (None: none given).  An epsilon model's output is converted with
         ``x0 = (x_t - sqrt(1-abar_t) eps) / sqrt(abar_t)`` and clamped to ``+-clip_x0``.
         Frames are zero-padded the model's way (:meth:`TemporalUNet.pad`) and cropped back.
         With ``fp16_autocast`` the network runs under CUDA fp16 autocast (output in float32);
@@ -223,10 +233,11 @@ class GMDModel(nn.Module):
         if t.shape[0] == 1 and x_t.shape[0] > 1:
             t = t.expand(x_t.shape[0])
         net = autocast_denoiser(self.net, self.fp16_autocast)
+        c = None if traj_cond is None else self.net.pad(traj_cond)
         if self.cfg_batched or text_emb is None or guidance is None or guidance == 1.0:
-            out = cfg_forward(net, x_in, t, text_emb, guidance)
+            out = cfg_forward(net, x_in, t, text_emb, guidance, traj_cond=c)
         else:
-            out = cfg_combine(net(x_in, t, text_emb, None), net(x_in, t, None, None), float(guidance))
+            out = cfg_combine(net(x_in, t, text_emb, None, c), net(x_in, t, None, None, c), float(guidance))
         return self.output_to_x0(x_t, out[..., :T], t)
 
     def output_to_x0(self, x_t: torch.Tensor, out: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

@@ -41,9 +41,12 @@ def tiny_trajectory_model(seed: int = 0):
     return _randomise(build_model(cfg, mean, std), seed)
 
 
-def tiny_motion_model(seed: int = 1, projection: bool = True):
+def tiny_motion_model(seed: int = 1, projection: bool = True, trajectory_condition: bool = False):
+    from .trajectory_condition import COND_CHANNELS
+
     torch.manual_seed(seed)
-    unet = UNetConfig(in_channels=263, widths=[16, 16], emb_dim=16, time_mlp_dim=32, text_dim=TEXT_DIM, groups=4)
+    unet = UNetConfig(in_channels=263, widths=[16, 16], emb_dim=16, time_mlp_dim=32, text_dim=TEXT_DIM, groups=4,
+                      cond_channels=COND_CHANNELS if trajectory_condition else 0)
     cfg = ModelConfig.motion(unet=unet, text_encoder=TEXT_ENCODER, seed=seed)
     if not projection:
         cfg.projection = None
@@ -75,7 +78,13 @@ class GaussianDenoiser(torch.nn.Module):
     def encode_text(self, texts):
         return self.like.encode_text(texts)
 
-    def predict_x0(self, x_t, t, text_emb=None, guidance=None):
+    @property
+    def takes_trajectory(self):
+        return False
+
+    def predict_x0(self, x_t, t, text_emb=None, guidance=None, traj_cond=None):
+        if traj_cond is not None:
+            raise ValueError("the analytic denoiser takes no trajectory condition")
         ab = self.schedule.alphas_cumprod.to(x_t)[t.reshape(-1).long()].reshape(-1, 1, 1)
         k = torch.ones(x_t.shape[1], 1, self.width, dtype=x_t.dtype) / self.width
         sm = torch.nn.functional.conv1d(x_t, k, padding=self.width // 2, groups=x_t.shape[1])

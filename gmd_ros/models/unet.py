@@ -49,7 +49,10 @@ class UNetConfig:
     (512 published), ``time_mlp_dim`` the hidden width of ``unet.time_mlp`` (4 d published),
     ``text_dim`` the text encoder's feature size (512 CLIP, 384 MiniLM).  ``pad_to``: the fixed
     frame count every input is padded to (224 for the published models); ``None`` pads to the
-    next multiple of ``2**(levels-1)``.
+    next multiple of ``2**(levels-1)``.  ``cond_channels``: extra input channels beside ``x`` that
+    carry a clean condition (the trajectory condition of
+    :mod:`gmd_ros.models.trajectory_condition`); the output keeps ``in_channels`` (0: none, as
+    published).
     """
 
     in_channels: int = 4
@@ -61,6 +64,7 @@ class UNetConfig:
     kernel_size: int = 5
     max_period: float = 10000.0
     pad_to: Optional[int] = None
+    cond_channels: int = 0
 
     @property
     def levels(self) -> int:
@@ -88,6 +92,8 @@ class UNetConfig:
                 raise ValueError(f"width {w} is not divisible by groups={self.groups}")
         if self.emb_dim % 2:
             raise ValueError("emb_dim must be even (sinusoidal embedding)")
+        if int(self.cond_channels) < 0:
+            raise ValueError(f"cond_channels must be >= 0, got {self.cond_channels}")
         if self.pad_to is not None and (int(self.pad_to) < 1 or int(self.pad_to) % self.frame_multiple):
             raise ValueError(f"pad_to={self.pad_to} must be a positive multiple of {self.frame_multiple}")
 
@@ -186,7 +192,7 @@ class _UNetCore(nn.Module):
     def __init__(self, cfg: UNetConfig):
         super().__init__()
         d, k, g = cfg.emb_dim, cfg.kernel_size, cfg.groups
-        dims = [cfg.in_channels] + list(cfg.widths)
+        dims = [cfg.in_channels + cfg.cond_channels] + list(cfg.widths)
         pairs = list(zip(dims[:-1], dims[1:]))
         self.time_mlp = nn.Sequential(nn.Linear(d, cfg.time_mlp_dim), Mish(),
                                       nn.Linear(cfg.time_mlp_dim, d))
@@ -243,12 +249,15 @@ class _TimestepEmbedder(nn.Module):
 
 
 class TemporalUNet(nn.Module):
-    """GMD denoiser: ``forward(x (B,C,T), t (B,), text_emb (B,text_dim)|None, cond_mask (B,)|None)``.
+    """GMD denoiser: ``forward(x (B,C,T), t (B,), text_emb (B,text_dim)|None, cond_mask (B,)|None,
+    traj_cond (B,cond_channels,T)|None)``.
 
     ``t`` are original timesteps (0..T-1, long).  ``cond_mask[b] = True`` keeps the text of
     sample ``b``; ``False`` (or ``text_emb=None``) zeroes the text feature, leaving
-    ``embed_text``'s bias (the unconditional model of classifier-free guidance).  ``T`` (frames)
-    must be a multiple of ``2**(levels-1)``; see :meth:`pad_frames` / :meth:`pad`.
+    ``embed_text``'s bias (the unconditional model of classifier-free guidance).  ``traj_cond``
+    goes beside ``x`` into the first block of a model with ``cond_channels`` (None: zeros, no
+    condition).  ``T`` (frames) must be a multiple of ``2**(levels-1)``; see :meth:`pad_frames` /
+    :meth:`pad`.
     """
 
     def __init__(self, cfg: UNetConfig):
@@ -291,7 +300,7 @@ class TemporalUNet(nn.Module):
         return self.embed_timestep(t) + self.embed_text(text_emb.to(self.embed_text.weight.dtype))
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, text_emb: Optional[torch.Tensor] = None,
-                cond_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+                cond_mask: Optional[torch.Tensor] = None, traj_cond: Optional[torch.Tensor] = None) -> torch.Tensor:
         if x.ndim != 3 or x.shape[1] != self.cfg.in_channels:
             raise ValueError(f"x must be (B, {self.cfg.in_channels}, T), got {tuple(x.shape)}")
         if x.shape[-1] % self.cfg.frame_multiple:
@@ -304,7 +313,19 @@ class TemporalUNet(nn.Module):
         if t.shape[0] == 1 and x.shape[0] > 1:
             t = t.expand(x.shape[0])
         emb = self.embed(t, text_emb, cond_mask)
-        return self.unet(x, emb)
+        return self.unet(self._with_condition(x, traj_cond), emb)
+
+    def _with_condition(self, x: torch.Tensor, traj_cond: Optional[torch.Tensor]) -> torch.Tensor:
+        K = self.cfg.cond_channels
+        if traj_cond is not None and not K:
+            raise ValueError("this model takes no trajectory condition (cond_channels = 0)")
+        if not K:
+            return x
+        if traj_cond is None:
+            traj_cond = x.new_zeros(x.shape[0], K, x.shape[-1])
+        elif traj_cond.shape != (x.shape[0], K, x.shape[-1]):
+            raise ValueError(f"traj_cond must be {(x.shape[0], K, x.shape[-1])}, got {tuple(traj_cond.shape)}")
+        return torch.cat([x, traj_cond.to(x)], dim=1)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

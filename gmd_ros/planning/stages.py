@@ -14,6 +14,7 @@ from typing import Callable, Optional
 
 import torch
 
+from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
@@ -76,14 +77,14 @@ class _Stage:
         """The respaced steps this stage samples the problem with."""
         return len(self.chain(problem))
 
-    def _sample(self, problem: PlanProblem, goal, imputer, callback: Callback) -> torch.Tensor:
+    def _sample(self, problem: PlanProblem, goal, imputer, callback: Callback, traj_cond=None) -> torch.Tensor:
         text = problem.request.text
         emb = self.model.encode_text([text]).to(self.device).expand(problem.B, -1) if text else None
         shape = (problem.B, self.space.C, problem.T)
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
         guidance = self.stage.guidance_for(bool(problem.request.keyframes))
         chain = self.chain(problem)
-        return guided_sample(Denoiser(self.space, emb, self.stage.cfg), x_T, chain, goal=goal,
+        return guided_sample(Denoiser(self.space, emb, self.stage.cfg, traj_cond), x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator)
 
@@ -162,7 +163,10 @@ class MotionStage(_Stage):
             return self._sample(problem, goal, self.keyframe_imputer(problem, sdf, X0Imputer), callback)
         goal = problem.goal(self.settings.goals, sdf, keyframes=False, trajectory=trajectory.xz, body=True)
         target = self._trajectory_target(problem, trajectory)
-        return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback)  # every step
+        cond = None
+        if self.model.takes_trajectory:  # the path also goes in clean (models/trajectory_condition.py)
+            cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device))
+        return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback, cond)  # every step
 
     def _trajectory_target(self, problem: PlanProblem, trajectory: Trajectory) -> Imputation:
         """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame; the start heading, and with

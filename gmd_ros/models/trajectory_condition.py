@@ -1,0 +1,49 @@
+"""The trajectory condition: a ground path given to the motion model as clean input channels.
+
+GMD's stage 2 hands the motion model stage 1's path by imputation alone (Eq. 6): the path enters
+the denoiser only through the noised sample ``x_t``.  Measured on the models trained here, the
+legs then follow the text and not the path: imposed root speeds of 0.5 to 2.5 m/s leave the
+stride and the cadence unchanged, so the feet slide whenever the path's speed differs from the
+text's usual one (docs/evaluation.md, "The gait ignores the path's speed").  A model trained with
+``cond_channels`` = :data:`COND_CHANNELS` also sees the path clean, beside ``x_t``, at every noise
+level, the way inpainting diffusion models see the known part of an image; the imputation still
+runs as published.
+
+Channels of :func:`trajectory_condition`, ``(B, 5, T)``, zero where the path is not given:
+
+0. the mask ``m`` (1 where the path is given);
+1. - 2. root x, z, normalised like the model's feature dims 1 and 2;
+3. - 4. the ground velocity (x, z), m/s, central differences within the given frames.
+
+A model with the channels and no path (text-only single-stage sampling) gets zeros, which it
+was trained on too (``train.trajectory_given``).
+"""
+from __future__ import annotations
+
+import torch
+
+from gmd_ros.types import FPS
+
+COND_CHANNELS = 5
+
+
+def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``(B, 5, T)`` condition channels of the ground path ``xz`` (B, T, 2) canonical metres where
+    ``mask`` (B, T) is True (the given frames of a sample are its first ``mask.sum()`` frames; the
+    rest, e.g. padding, is zero).  ``model`` supplies the normalisation of feature dims 1 and 2."""
+    if xz.ndim != 3 or xz.shape[-1] != 2 or mask.shape != xz.shape[:2]:
+        raise ValueError(f"xz must be (B, T, 2) and mask (B, T), got {tuple(xz.shape)} and {tuple(mask.shape)}")
+    m = mask.to(xz.dtype)
+    T = xz.shape[1]
+    if T < 2:
+        raise ValueError("the trajectory condition needs at least 2 frames")
+    n = mask.sum(1).clamp(min=2) - 1  # the last given frame
+    last = xz.gather(1, n.view(-1, 1, 1).expand(-1, 1, 2))
+    step = last - xz.gather(1, (n - 1).view(-1, 1, 1).expand(-1, 1, 2))
+    ahead = (torch.arange(T, device=xz.device).view(1, T, 1) - n.view(-1, 1, 1)).to(xz)
+    held = torch.where(mask[..., None], xz, last + ahead * step)  # the path goes on at its last step
+    vel = torch.gradient(held, dim=1)[0] * FPS
+    mean, std = model.mean[1:3].to(xz), model.std[1:3].to(xz)
+    pos = (xz - mean) / std
+    out = torch.cat([m[..., None], pos, vel], -1) * m[..., None]
+    return out.transpose(1, 2).contiguous()
