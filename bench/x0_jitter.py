@@ -37,6 +37,7 @@ if ROOT not in sys.path:
 from gmd_ros import evaluate as ev  # noqa: E402
 from gmd_ros.data.humanml3d import read_texts  # noqa: E402
 from gmd_ros.motion.metrics import foot_skating_ratio, jitter, mean_jerk, stride_amplitude  # noqa: E402
+from gmd_ros.models.trajectory_condition import trajectory_condition  # noqa: E402
 from gmd_ros.motion.representation import features_to_joints  # noqa: E402
 from gmd_ros.train import model_to_features  # noqa: E402
 
@@ -62,7 +63,8 @@ def data_windows(root: str, num: int, seed: int = 0):
 
 @torch.no_grad()
 def x0_jitter(model, windows, ts, seed: int = 0) -> dict:
-    """``{t: [(jitter, jerk, skating, stride) per window]}`` of the decoded one-step x0, plus ``"data"``."""
+    """``{t: [(jitter, jerk, skating, stride) per window]}`` of the decoded one-step x0, plus ``"data"``.
+    A model with the trajectory condition gets each window's own ground path, as stage 2 gives it."""
     f = torch.as_tensor(np.stack([w[2] for w in windows]), dtype=torch.float32)
     x0 = model.normalize(f)
     if model.projection is not None:
@@ -72,10 +74,13 @@ def x0_jitter(model, windows, ts, seed: int = 0) -> dict:
     res = {"data": [_stats(features_to_joints(w[2])) for w in windows]}
     g = torch.Generator().manual_seed(seed)
     noise = torch.randn(x0.shape, generator=g)
+    cond = None
+    if model.takes_trajectory:
+        cond = trajectory_condition(model, f[..., 1:3], torch.ones(f.shape[:2], dtype=torch.bool))
     for t in ts:
         tt = torch.full((x0.shape[0],), int(t), dtype=torch.long)
         x_t = model.schedule.q_sample(x0, tt, noise)
-        x0_hat = model.predict_x0(x_t, tt, text, guidance=model.config.guidance)
+        x0_hat = model.predict_x0(x_t, tt, text, guidance=model.config.guidance, traj_cond=cond)
         j = features_to_joints(model_to_features(model, x0_hat).double()).numpy()
         res[t] = [_stats(ji) for ji in j]
     return res

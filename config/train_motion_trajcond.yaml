@@ -2,16 +2,17 @@
 # ground path as clean input channels beside x_t.  With imputation alone the models trained here
 # pick their gait from the text and ignore the speed of the path they are given, so their feet
 # slide on any path whose speed differs from the text's usual one (docs/evaluation.md).
-# Starts from config/train_motion_large.yaml's EMA (its condition weights start at zero, so the
-# run starts as that model) and trains the shipped objective with 80 % of the windows given their
-# own path.
+# Starts from the shipped-size model's weights (models/motion.safetensors, widths [64, 128, 192];
+# the condition's input weights start at zero, so the run starts as that model) and trains the
+# shipped objective with the smooth x0 head trained through and 80 % of the windows given their
+# own path.  config/train_motion_large_trajcond.yaml is the same on the 1.5x wider network.
 #   python -m gmd_ros.train --config config/train_motion_trajcond.yaml --data DATA \
-#       --out runs/motion_trajcond --init-from runs/motion_large/model.safetensors
+#       --out runs/motion_trajcond --init-from models/motion.safetensors
 kind: motion
 model:
   text_encoder: all-MiniLM-L6-v2
   unet:
-    widths: [96, 192, 288]
+    widths: [64, 128, 192]
     emb_dim: 256
     time_mlp_dim: 512
     groups: 8
@@ -30,11 +31,11 @@ data:
   dataset_class: gmd_ros.data.humanml3d:HumanML3DDataset
   num_workers: 0
 train:
-  steps: 6000
+  steps: 3000
   batch_size: 32
   lr: 2.0e-4
-  decay: cosine                      # lr 2e-4 -> 3e-5 over steps 500..6000
-  decay_start: 500
+  decay: cosine                      # lr 2e-4 -> 3e-5 over steps 300..3000
+  decay_start: 300
   min_lr: 3.0e-5
   weight_decay: 0.01
   grad_clip: 1.0

@@ -506,8 +506,10 @@ def _optim_step(cfg: TrainConfig, opt, net, ema, loss: torch.Tensor, step: int) 
     ema_update(ema, net, decay)
 
 
-def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path]:
-    """Run training; returns the final model path on rank 0 (None on other ranks)."""
+def train(cfg: TrainConfig, dataset=None, resume: bool = False, stop_at: Optional[int] = None) -> Optional[Path]:
+    """Run training; returns the final model path on rank 0 (None on other ranks).  ``stop_at``
+    ends the run at that step with the learning-rate schedule of ``train.steps`` (to reproduce a
+    run that was stopped early)."""
     import torch.distributed as dist
 
     world, rank, device, ddp = _setup_device(cfg)
@@ -556,17 +558,18 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False) -> Optional[Path
                         "step": step, "config": json.dumps(cfg.to_dict())}, tmp)
             os.replace(tmp, state_path)
 
+    last = cfg.train.steps if stop_at is None else min(int(stop_at), cfg.train.steps)
     epoch = 0
     net.train()
     try:
-        while step < cfg.train.steps:
+        while step < last:
             if ddp:
                 sampler.set_epoch(epoch)
             if hasattr(dataset, "set_epoch"):
                 dataset.set_epoch(epoch)
             epoch += 1
             for batch in loader:
-                if step >= cfg.train.steps:
+                if step >= last:
                     break
                 x0, mask = _batch_to_model(batch, model, mcfg.dims, device)
                 lr = learning_rate(cfg.train, step)
@@ -607,6 +610,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float)
     ap.add_argument("--device", help="cpu | cuda")
     ap.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")
+    ap.add_argument("--stop-at", type=int, help="end the run at this step, keeping the schedule of the total steps")
     ap.add_argument("--init-from", help="model file whose weights start a new run; overrides train.init_from")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
@@ -627,7 +631,7 @@ def main(argv=None) -> int:
         cfg.train.init_from = a.init_from
     if a.no_progress:
         cfg.progress = False
-    path = train(cfg, resume=a.resume)
+    path = train(cfg, resume=a.resume, stop_at=a.stop_at)
     if path is not None:
         print(f"saved {path}", flush=True)
     return 0

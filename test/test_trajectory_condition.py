@@ -110,6 +110,19 @@ def test_training_starts_from_a_model_without_the_condition_and_learns_its_weigh
     assert len(w) == 2 and all(v[:, 263:].abs().sum() > 0 for v in w)  # the first block's two convolutions
 
 
+def test_a_run_stopped_early_keeps_the_schedule_of_its_total_steps(tmp_path):
+    import csv
+    root = write_tiny_hml3d(tmp_path / "data", n=3, frames=40)
+    cfg = _cfg(root, tmp_path / "run", 8, decay="cosine", min_lr=0.0)
+    m = load_model(train(cfg, stop_at=4))
+    assert m.config.info["steps"] == 4
+    with open(tmp_path / "run" / "losses.csv") as f:
+        rows = list(csv.DictReader(f))
+    from gmd_ros.train import learning_rate
+    assert [int(r["step"]) for r in rows] == [2, 4]
+    assert float(rows[-1]["lr"]) == pytest.approx(learning_rate(cfg.train, 3), rel=1e-3) and learning_rate(cfg.train, 3) > 4e-4
+
+
 def test_batches_give_their_own_path_to_the_given_share():
     m = tiny_motion_model(trajectory_condition=True)
     T = 20
