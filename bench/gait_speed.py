@@ -33,8 +33,8 @@ PROMPTS = ("a person walks forward", "a person runs forward")
 class StraightPath:
     """Stands in for stage 1: a straight path along +z at ``speed`` m/s, facing +z."""
 
-    def __init__(self, stage, speed: float):
-        self.stage, self.speed = stage, speed
+    def __init__(self, speed: float):
+        self.speed = speed
 
     def steps(self, problem):
         return 0
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     print("prompt                  path m/s | root m/s  low toe m/s  stride m  cadence Hz  skating")
     for text in PROMPTS:
         for v in a.speeds:
-            planner.trajectory_stage = StraightPath(stage1, v)
+            planner.trajectory_stage = StraightPath(v)
             rows = []
             for seed in range(a.seeds):
                 r = planner.plan(MotionRequest(text=text, start=Pose2D(), duration=6.0, seed=seed))
