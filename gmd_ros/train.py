@@ -90,6 +90,8 @@ class LossConfig:
     foot joints 7, 10, 8, 11 in the frames the data's contact labels mark as contact).
     ``t_focus``: ``[lo, hi, share]``, that share of every batch draws its t from ``[lo, hi)``
     instead of from all T steps (e.g. the noise levels where the motion model decides the feet).
+    ``geometric_t_max``: the geometric terms count only the samples whose t is below it (None: all),
+    so that they shape the x0 of the noise levels where the data's feet are still determined.
     """
     min_snr_gamma: Optional[float] = None
     t_focus: Optional[list] = None
@@ -97,6 +99,7 @@ class LossConfig:
     velocity: float = 0.0
     accel: float = 0.0
     foot_contact: float = 0.0
+    geometric_t_max: Optional[int] = None
 
     def geometric(self) -> bool:
         return any(w > 0 for w in (self.joints, self.velocity, self.accel, self.foot_contact))
@@ -161,6 +164,9 @@ class TrainConfig:
         tf = cfg.loss.t_focus
         if tf is not None and not (len(tf) == 3 and 0 <= tf[0] < tf[1] and 0 < tf[2] <= 1):
             raise ValueError(f"loss.t_focus must be [lo, hi, share] with 0 <= lo < hi and 0 < share <= 1, got {tf}")
+        gt = cfg.loss.geometric_t_max
+        if gt is not None and not (isinstance(gt, int) and gt > 0):
+            raise ValueError(f"loss.geometric_t_max must be a positive integer step or null, got {gt!r}")
         if cfg.model.trajectory_condition and cfg.kind != "motion":
             raise ValueError("model.trajectory_condition is for the motion model (kind: motion)")
         if not 0 <= cfg.train.trajectory_given <= 1:
@@ -341,7 +347,8 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     if terms is not None:
         terms["diffusion"] = float(total.detach())
     if loss.geometric():
-        for name, value in geometric_losses(model, x0_hat, x0, mask).items():
+        gm = mask if loss.geometric_t_max is None else mask & (t < loss.geometric_t_max)[:, None]
+        for name, value in geometric_losses(model, x0_hat, x0, gm).items():
             w = getattr(loss, name)
             if terms is not None:
                 terms[name] = float(value.detach())

@@ -198,3 +198,34 @@ def test_t_focus_draws_its_share_of_the_batch_from_its_range():
     assert not ((t[:, 4:] >= 100) & (t[:, 4:] < 110)).all()   # the rest over all T
     with pytest.raises(ValueError, match="t_focus"):
         TrainConfig.from_dict({"kind": "motion", "loss": {"t_focus": [300, 20, 0.5]}})
+
+
+def test_geometric_t_max_counts_only_the_samples_below_it():
+    m = tiny_motion_model()
+    f = _standing_features(33)
+    sliding = f.copy()
+    sliding[:, 4 + 9 * 3] += 0.05 * np.arange(f.shape[0])    # the left toe slides 5 cm per frame
+    still = _model_space(m, f).repeat(8, 1, 1)
+    mixed = still.clone()
+    mixed[4:] = _model_space(m, sliding)                      # samples 4..7 differ
+    mask = torch.ones(8, 32, dtype=torch.bool)
+    seen = []
+
+    def net(x_t, t, text_emb, cond_mask):
+        seen.append(t.clone())
+        return m.net(x_t, t, text_emb, cond_mask)
+
+    def terms_of(x0, t_max):
+        terms = {}
+        torch.manual_seed(0)                                  # the same t and noise in every call
+        diffusion_loss(m, net, x0, mask, None, 0.0, terms=terms,
+                       loss=LossConfig(foot_contact=1.0, velocity=1.0, t_focus=[0, 10, 0.5], geometric_t_max=t_max))
+        return terms
+
+    a, b = terms_of(still, 10), terms_of(mixed, 10)
+    assert (seen[0][:4] < 10).all() and (seen[0][4:] >= 10).all()
+    assert a["velocity"] == pytest.approx(b["velocity"], rel=1e-6)          # samples 4..7 do not count
+    assert a["foot_contact"] == pytest.approx(b["foot_contact"], rel=1e-6)
+    assert terms_of(mixed, None)["velocity"] != pytest.approx(a["velocity"], rel=1e-3)  # without it they do
+    with pytest.raises(ValueError, match="geometric_t_max"):
+        TrainConfig.from_dict({"kind": "motion", "loss": {"geometric_t_max": 0}})
