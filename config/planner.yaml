@@ -19,7 +19,7 @@ planner:
     line_below: [20, 22]    # keyframes: below tau only 0 and these (imputed and guided: >= imputation.min_t, guidance.min_t); null = those of steps
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
-    steps: 10
+    steps: 8                # the 7.85 M motion model costs 1.4x per call of the 4.1 M one at 10 (docs/evaluation.md)
     spacing: even           # rquad (dense at high noise) gives the model's own feet longer strides: docs/evaluation.md
     cfg: 2.5
     guidance:

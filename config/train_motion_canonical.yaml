@@ -39,7 +39,7 @@ train:
   ema_warmup: true
   warmup_steps: 0
   cond_drop: 0.1
-  init_from: models/motion.safetensors
+  init_from: runs/motion_4m.safetensors    # the 4.1 M model shipped until 2026-12-17: git show 312d4e9:models/motion.safetensors
 loss:
   # Min-SNR keeps the low-t steps from dominating.  The geometric terms are squared metres per frame:
   # at these weights, in the first steps, foot contact is about 4 % of the diffusion term, velocity

@@ -1,11 +1,13 @@
-# Fine-tune of the larger motion model with the trajectory condition (config/train_motion_large_trajcond.yaml,
+# Fine-tune of the shipped motion model (models/motion.safetensors: config/train_motion_large_trajcond.yaml,
 # its EMA at step 4250) with MDM's foot-contact term weighted to matter: the x0 of the noise levels
 # where the data's feet are still determined (t < 400, loss.geometric_t_max) is asked to keep the
 # feet still in the frames the data's contact labels mark.  At t = 100 the one-step x0 of a noised
 # data window slid in 58 % of its frames (bench/x0_jitter.py), and the default stage 2 ends on such
 # an x0.
+# Tried and stopped at step 1000: the x0 of noised data windows kept their feet, samples from noise
+# did not change (docs/evaluation.md, "Levers tried on the shipped model").
 #   python -m gmd_ros.train --config config/train_motion_large_trajcond_fc.yaml --data DATA \
-#       --out runs/motion_large_trajcond_fc --init-from runs/motion_large_trajcond/model_step4250.safetensors
+#       --out runs/motion_large_trajcond_fc --init-from models/motion.safetensors
 kind: motion
 model:
   text_encoder: all-MiniLM-L6-v2

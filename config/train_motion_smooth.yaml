@@ -2,7 +2,7 @@
 # low-pass, sigma 1 frame, that ends the x0 prediction in sampling and training alike) and MDM's
 # geometric losses, foot contact weighted up.
 #   python -m gmd_ros.train --config config/train_motion_smooth.yaml --data DATA --out runs/motion_smooth \
-#       --init-from models/motion.safetensors
+#       --init-from runs/motion_4m.safetensors
 # The model sections equal the shipped model's (its weights are loaded into the same network).
 kind: motion
 model:
@@ -38,7 +38,7 @@ train:
   ema_warmup: true
   warmup_steps: 0
   cond_drop: 0.1
-  init_from: models/motion.safetensors
+  init_from: runs/motion_4m.safetensors    # the 4.1 M model shipped until 2026-12-17: git show 312d4e9:models/motion.safetensors
 loss:
   # Min-SNR keeps the low-t steps (where the low-pass removes some of the data's own detail) from
   # dominating; foot_contact is 5x config/train_motion_finetune.yaml's (which left the feet as they were).

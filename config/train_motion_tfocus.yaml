@@ -40,7 +40,7 @@ train:
   ema_warmup: true
   warmup_steps: 0
   cond_drop: 0.1
-  init_from: models/motion.safetensors
+  init_from: runs/motion_4m.safetensors    # the 4.1 M model shipped until 2026-12-17: git show 312d4e9:models/motion.safetensors
 loss:
   # the shipped model's plain objective (no Min-SNR, no geometric terms) plus the t focus
   t_focus: [20, 300, 0.5]   # half of every batch at the noise levels where the feet are decided (bench/x0_jitter.py)

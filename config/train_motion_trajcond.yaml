@@ -2,12 +2,12 @@
 # ground path as clean input channels beside x_t.  With imputation alone the models trained here
 # pick their gait from the text and ignore the speed of the path they are given, so their feet
 # slide on any path whose speed differs from the text's usual one (docs/evaluation.md).
-# Starts from the shipped-size model's weights (models/motion.safetensors, widths [64, 128, 192];
+# Starts from the 4.1 M model's weights (runs/motion_4m.safetensors = git show 312d4e9:models/motion.safetensors, widths [64, 128, 192];
 # the condition's input weights start at zero, so the run starts as that model) and trains the
 # shipped objective with the smooth x0 head trained through and 80 % of the windows given their
 # own path.  config/train_motion_large_trajcond.yaml is the same on the 1.5x wider network.
 #   python -m gmd_ros.train --config config/train_motion_trajcond.yaml --data DATA \
-#       --out runs/motion_trajcond --init-from models/motion.safetensors
+#       --out runs/motion_trajcond --init-from runs/motion_4m.safetensors
 kind: motion
 model:
   text_encoder: all-MiniLM-L6-v2

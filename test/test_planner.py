@@ -211,7 +211,7 @@ def test_settings_yaml_and_from_default(tmp_path):
     with pytest.raises(ValueError, match="limits.long_goals"):
         s.updated({"limits.long_goals": "teleport"})
     assert s.stage1.line_below == (20, 22)  # the YAML list, as the default's tuple
-    assert s.updated({"stage2.spacing": "rquad"}).stage2.timesteps(1000)[-3:] == [950, 987, 999]
+    assert s.updated({"stage2.spacing": "rquad", "stage2.steps": 10}).stage2.timesteps(1000)[-3:] == [950, 987, 999]
     with pytest.raises(ValueError, match="stage2.spacing"):
         s.updated({"stage2.spacing": "log"})
     for bad in ([20, 20], [0, 20], "20", [20.5], [[20]]):

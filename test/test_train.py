@@ -71,7 +71,7 @@ def test_trajectory_training_and_resume(tmp_path):
 
 def test_shipped_configs_parse_and_fit_size_budget():
     total = 0
-    for name, kind in (("train_trajectory.yaml", "trajectory"), ("train_motion.yaml", "motion")):
+    for name, kind in (("train_trajectory.yaml", "trajectory"), ("train_motion_large_trajcond.yaml", "motion")):
         cfg = load_config(REPO / "config" / name)
         assert cfg.kind == kind and cfg.train.weight_decay == 0.01  # published AdamW weight decay
         assert cfg.train.cond_drop == 0.1 and cfg.train.grad_clip == 1.0

@@ -174,7 +174,7 @@ def _stage1() -> StageSettings:
 def _stage2() -> StageSettings:
     # w.r.t. x0: stage 1's root is imputed at every step, and the whole-body obstacle goal moves the
     # limbs in x0 directly (through the denoiser it cost twice the time for no better plans)
-    return StageSettings(steps=10, guidance=GuidanceSettings(dense=False))
+    return StageSettings(steps=8, guidance=GuidanceSettings(dense=False))
 
 
 def _check_line_below(name: str, steps) -> None:
