@@ -165,7 +165,7 @@ class TrainConfig:
         if tf is not None and not (len(tf) == 3 and 0 <= tf[0] < tf[1] and 0 < tf[2] <= 1):
             raise ValueError(f"loss.t_focus must be [lo, hi, share] with 0 <= lo < hi and 0 < share <= 1, got {tf}")
         gt = cfg.loss.geometric_t_max
-        if gt is not None and not (isinstance(gt, int) and gt > 0):
+        if gt is not None and not (isinstance(gt, int) and not isinstance(gt, bool) and gt > 0):
             raise ValueError(f"loss.geometric_t_max must be a positive integer step or null, got {gt!r}")
         if cfg.model.trajectory_condition and cfg.kind != "motion":
             raise ValueError("model.trajectory_condition is for the motion model (kind: motion)")

@@ -227,5 +227,6 @@ def test_geometric_t_max_counts_only_the_samples_below_it():
     assert a["velocity"] == pytest.approx(b["velocity"], rel=1e-6)          # samples 4..7 do not count
     assert a["foot_contact"] == pytest.approx(b["foot_contact"], rel=1e-6)
     assert terms_of(mixed, None)["velocity"] != pytest.approx(a["velocity"], rel=1e-3)  # without it they do
-    with pytest.raises(ValueError, match="geometric_t_max"):
-        TrainConfig.from_dict({"kind": "motion", "loss": {"geometric_t_max": 0}})
+    for bad in (0, True, 200.5):
+        with pytest.raises(ValueError, match="geometric_t_max"):
+            TrainConfig.from_dict({"kind": "motion", "loss": {"geometric_t_max": bad}})
