@@ -1,7 +1,8 @@
 """Does the motion model's gait follow the speed of the path it is given?
 
 Stage 2 gets straight paths along +z at fixed speeds instead of stage 1's path (everything else
-at the defaults: imputation at every step, guidance, 10 steps), for a walking and a running prompt.
+at the defaults: imputation at every step, guidance, the default stage-2 steps), for a walking and a
+running prompt.
 Printed per speed, mean over the seeds, from the model's own joints (before any clean-up):
 the root speed, the median speed of a toe below 5 cm (0 for a planted foot), the stride
 (`metrics.stride_amplitude`), the cadence (the main frequency of the toes' fore-aft offset) and
