@@ -19,9 +19,12 @@ planner:
     line_below: [20, 22]    # keyframes: below tau only 0 and these (imputed and guided: >= imputation.min_t, guidance.min_t); null = those of steps
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
-    steps: 8                # the 7.85 M motion model costs 1.4x per call of the 4.1 M one at 10 (docs/evaluation.md)
+    steps: 7                # with x0_average below: the cost of 8 plain steps (docs/evaluation.md, "Averaged x0")
     spacing: even           # rquad (dense at high noise) gives the model's own feet longer strides: docs/evaluation.md
     cfg: 2.5
+    x0_average:             # below t = below_t, x0 = the mean of `copies` predictions (x_t and the last x0 noised afresh), one batch
+      copies: 2             # 1 = the plain prediction (published); docs/evaluation.md, "Averaged x0"
+      below_t: 600
     guidance:
       scale: 100.0
       max_step: 0.1

@@ -55,6 +55,7 @@ def action_plan(h, req):
 
 @pytest.mark.parametrize("name, value, fragment", [
     ("planner.stage1.steps", -3, "out of range"),
+    ("planner.stage2.x0_average.copies", 0, "out of range"),
     ("planner.post.foot_cleanup_method", "bogus", "not one of plant, lock"),
     ("planner.limits.long_goals", "sometimes", "not one of extend, segments, reject"),
     ("unknown_policy", "maybe", "not one of obstacle, free"),
@@ -174,7 +175,7 @@ def test_planner_config_gives_the_planner_parameters_their_defaults(ros_context,
     node = build(good)
     try:
         assert (node.p("planner.stage1.steps"), node.p("planner.limits.long_goals")) == (3, "reject")
-        assert node.p("planner.stage2.steps") == 8  # a key the file leaves out keeps its default
+        assert node.p("planner.stage2.steps") == 7  # a key the file leaves out keeps its default
         assert node._planner.settings.stage1.steps == 3
     finally:
         node.destroy_node()

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from gmd_ros.diffusion.sampling import (Denoiser, GuidanceSettings, Imputation, Imputer, ModelSpace,
-                                        SampleImputer, X0Imputer, classifier_guidance,
+                                        SampleImputer, X0Averaging, X0Imputer, averaged_x0, classifier_guidance,
                                         dense_goal_gradient, guided_sample, impute_sample, impute_x0,
                                         impute_x0_projected, masked_guidance, masked_guidance_projected)
 from gmd_ros.goals import KeyframeGoal, ObstacleGoal
@@ -235,3 +235,81 @@ def test_projection_cannot_be_switched_off_for_projected_model(motion):
     with pytest.raises(ValueError, match="projection"):
         ModelSpace(motion, use_projection=False)
     assert ModelSpace(tiny_motion_model(projection=False), use_projection=False).projection is None
+
+
+# ---- X0Averaging: the x0 of the low-noise steps as the mean over fresh noisings of the last x0
+class RowsDenoiser(Denoiser):
+    """Records the (original t, rows) of every forward."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.calls = []
+
+    def __call__(self, x_t, t):
+        self.calls.append((int(t[0]), x_t.shape[0]))
+        return super().__call__(x_t, t)
+
+
+def test_one_copy_or_no_step_below_t_is_the_plain_sampler(traj):
+    space = ModelSpace(traj)
+    chain = traj.schedule.respace(8)
+    plain = _run(space, chain, (2, 4, T), 3)
+    assert torch.equal(_run(space, chain, (2, 4, T), 3, averaging=X0Averaging(copies=1)), plain)
+    assert torch.equal(_run(space, chain, (2, 4, T), 3, averaging=X0Averaging(copies=3, below_t=0)), plain)
+    assert not torch.equal(_run(space, chain, (2, 4, T), 3, averaging=X0Averaging(copies=2)), plain)
+
+
+def test_averaging_runs_one_batch_of_copies_at_each_step_below_t_after_the_first(traj):
+    space = ModelSpace(traj)
+    chain = traj.schedule.respace(8)  # original t 999, 856, 714, 571, 428, 285, 143, 0
+    den = RowsDenoiser(space, None, cfg=None)
+    g = torch.Generator().manual_seed(0)
+    guided_sample(den, torch.randn(2, 4, T, generator=g), chain, generator=g, averaging=X0Averaging(copies=3, below_t=450))
+    assert den.calls == [(999, 2), (856, 2), (714, 2), (571, 2), (428, 6), (285, 6), (143, 6), (0, 6)]
+    den.calls.clear()  # the first step has no previous x0: never averaged
+    guided_sample(den, torch.randn(2, 4, T, generator=g), chain, generator=g, averaging=X0Averaging(copies=2, below_t=1000))
+    assert den.calls[0] == (999, 2) and all(rows == 4 for _, rows in den.calls[1:])
+
+
+def test_averaged_x0_is_the_mean_over_x_t_and_fresh_noisings_of_the_last_x0(motion):
+    """Eq.: (f(x_t) + sum_k f(sqrt(abar) x0_prev + sqrt(1 - abar) eps_k)) / K; text and trajectory
+    conditions are tiled to the copies."""
+    space = ModelSpace(motion)
+    chain = motion.schedule.respace(8)
+    i, B, K = 2, 2, 3
+    t = torch.full((B,), int(chain.timestep_map[i]))
+    emb = torch.randn(B, motion.net.cfg.text_dim, generator=torch.Generator().manual_seed(1))
+    den = Denoiser(space, emb, cfg=2.5)
+    g = torch.Generator().manual_seed(2)
+    x_t, x0_prev = torch.randn(B, space.C, T, generator=g), torch.randn(B, space.C, T, generator=g)
+    got = averaged_x0(den, x_t, t, x0_prev, K, chain, i, torch.Generator().manual_seed(5))
+    eps = torch.randn(((K - 1) * B, space.C, T), generator=torch.Generator().manual_seed(5))
+    ab = float(chain.alphas_cumprod[i])
+    with torch.no_grad():
+        parts = [den(x_t, t)] + [den(ab ** 0.5 * x0_prev + (1 - ab) ** 0.5 * eps[k * B:(k + 1) * B], t) for k in range(K - 1)]
+    assert torch.allclose(got, torch.stack(parts).mean(0), atol=1e-5)
+    assert torch.equal(averaged_x0(den, x_t, t, x0_prev, 1, chain, i), den(x_t, t))
+
+
+def test_two_copies_halve_the_noise_a_linear_denoiser_carries_into_x0(traj):
+    """The analytic denoiser passes part of x_t's noise into x0; averaging with one fresh noising of
+    the true x0 halves that part's variance (independent noise), and keeps its mean."""
+    space = ModelSpace(GaussianDenoiser(traj))
+    chain = traj.schedule.respace(8)
+    i, n = 3, 2000
+    t = torch.full((n,), int(chain.timestep_map[i]))
+    ab = float(chain.alphas_cumprod[i])
+    g = torch.Generator().manual_seed(0)
+    x0 = torch.sin(torch.linspace(0, 6, T)).expand(n, 4, T).contiguous()
+    x_t = ab ** 0.5 * x0 + (1 - ab) ** 0.5 * torch.randn(x0.shape, generator=g)
+    den = Denoiser(space, None, cfg=None)
+    one, two = den(x_t, t), averaged_x0(den, x_t, t, x0, 2, chain, i, g)
+    ratio = (two.var(0).mean() / one.var(0).mean()).item()
+    assert ratio == pytest.approx(0.5, abs=0.05)
+    assert torch.allclose(two.mean(0), one.mean(0), atol=0.05)
+
+
+@pytest.mark.parametrize("bad", [{"copies": 0}, {"copies": True}, {"copies": 1.5}, {"below_t": -1}])
+def test_x0_averaging_rejects_bad_settings(bad):
+    with pytest.raises(ValueError, match="x0_average"):
+        X0Averaging(**bad)

@@ -15,6 +15,9 @@ Small named functions, one per equation, two imputation strategies and one loop
 * :class:`SampleImputer`           Eq. 3 on the sample after each step (stage 1, lines 4-10).
 * :class:`X0Imputer`               Eq. 5/6 on the prediction plus masked guidance Eq. 8 / 9-10
                                           (stage 2, lines 15-24).
+* :func:`averaged_x0`              not in the paper: at the low-noise steps, the mean of the
+                                          predictions from x_t and from fresh noisings of the
+                                          previous step's x0 (:class:`X0Averaging`).
   Both impute the point-to-point line while t >= tau (Sec. 5.2), then their target.
 
 Conventions: model space is ``(B, C, T)``; a projected model's ``x_proj = x_norm @ A`` over the
@@ -33,9 +36,9 @@ import torch
 from ..types import ModelError, PlanningError, Status
 
 __all__ = [
-    "GuidanceSettings", "ModelSpace", "Denoiser", "Imputation", "Canceled", "Imputer", "SampleImputer", "X0Imputer",
+    "GuidanceSettings", "X0Averaging", "ModelSpace", "Denoiser", "Imputation", "Canceled", "Imputer", "SampleImputer", "X0Imputer",
     "dense_goal_gradient", "classifier_guidance", "masked_guidance", "masked_guidance_projected",
-    "impute_sample", "impute_x0", "impute_x0_projected", "normalize_gradient", "guided_sample",
+    "impute_sample", "impute_x0", "impute_x0_projected", "normalize_gradient", "averaged_x0", "guided_sample",
 ]
 
 
@@ -62,6 +65,34 @@ class GuidanceSettings:
     max_step: Optional[float] = 0.1
     dense: bool = True
     min_t: int = 20
+
+
+@dataclass
+class X0Averaging:
+    """The x0 prediction of the low-noise steps as a mean (:func:`averaged_x0`; not in the paper).
+
+    At a step whose original t is below ``below_t`` (and after the first step), x0 is the mean of
+    ``copies`` predictions made in one batched forward: one from the chain's ``x_t``, the others
+    from the previous step's x0 (with this step's imputed values) noised afresh to level t.  A
+    single prediction carries part of its input's noise into x0 as a shake that the later steps
+    keep (docs/evaluation.md, "Averaged x0"); the copies' noise is independent, so for a linear
+    denoiser 2 copies halve that part's variance.  ``copies = 1``: the plain prediction (as
+    published).
+    """
+
+    copies: int = 1
+    below_t: int = 600
+
+    def __post_init__(self):
+        for key in ("copies", "below_t"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or isinstance(v, bool):
+                raise ValueError(f"x0_average.{key} must be an integer, got {v!r}")
+        if self.copies < 1 or self.below_t < 0:
+            raise ValueError(f"x0_average needs copies >= 1 and below_t >= 0, got {self.copies}, {self.below_t}")
+
+    def applies(self, t: int) -> bool:
+        return self.copies > 1 and t < self.below_t
 
 
 # ----------------------------------------------------------------------------------------------
@@ -143,10 +174,21 @@ class Denoiser:
         self.space, self.text_emb, self.cfg, self.traj_cond = space, text_emb, cfg, traj_cond
 
     def __call__(self, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """x0 of ``x_t`` (B', C, T); B' may be a multiple of the conditions' batch B, whose rows
+        are then tiled (copy k of row b is row k B + b)."""
+        text_emb, traj_cond = _tiled(self.text_emb, x_t.shape[0]), _tiled(self.traj_cond, x_t.shape[0])
         try:
-            return self.space.model.predict_x0(x_t, t, self.text_emb, self.cfg, self.traj_cond)
+            return self.space.model.predict_x0(x_t, t, text_emb, self.cfg, traj_cond)
         except RuntimeError as e:  # shape/dtype/device/memory faults of the network
             raise ModelError(f"the model's forward pass failed: {type(e).__name__}: {e}") from e
+
+
+def _tiled(cond: Optional[torch.Tensor], rows: int) -> Optional[torch.Tensor]:
+    if cond is None or cond.shape[0] == rows:
+        return cond
+    if rows % cond.shape[0]:
+        raise ModelError(f"a batch of {rows} rows does not tile conditions of {cond.shape[0]} rows")
+    return cond.repeat(rows // cond.shape[0], *([1] * (cond.ndim - 1)))
 
 
 @dataclass
@@ -261,6 +303,22 @@ def impute_x0_projected(x0_proj: torch.Tensor, y: torch.Tensor, mask: torch.Tens
     return projection.project(torch.where(mask, y, x0), channel_dim=1)
 
 
+def averaged_x0(denoiser: Callable, x_t: torch.Tensor, t: torch.Tensor, x0_prev: torch.Tensor, copies: int,
+                chain, i: int, generator: Optional[torch.Generator] = None) -> torch.Tensor:
+    """:class:`X0Averaging`: ``x0 = (f(x_t) + sum_k f(x_t^k)) / copies`` with
+    ``x_t^k = sqrt(abar_t) x0_prev + sqrt(1 - abar_t) eps_k``, ``eps_k ~ N(0, I)`` (k = 1 .. copies-1),
+    all ``copies`` inputs in one batched forward of ``denoiser(x, t)``.  ``x0_prev`` is the previous
+    step's x0 (detached: the result depends on ``x_t`` through its first term only); ``i`` the
+    respaced step of level t.  Differentiable in ``x_t``."""
+    if copies <= 1:
+        return denoiser(x_t, t)
+    B = x_t.shape[0]
+    noise = torch.randn(((copies - 1) * B,) + tuple(x_t.shape[1:]), generator=generator, dtype=x_t.dtype).to(x_t.device)
+    renoised = chain.q_sample(x0_prev.detach().repeat(copies - 1, *([1] * (x_t.ndim - 1))), i, noise=noise)
+    x0 = denoiser(torch.cat([x_t, renoised]), t.repeat(copies))
+    return x0.reshape(copies, *x_t.shape).mean(0)
+
+
 # ----------------------------------------------------------------------------------------------
 # imputation strategies
 # ----------------------------------------------------------------------------------------------
@@ -335,21 +393,25 @@ class X0Imputer(Imputer):
 def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optional[Callable] = None,
                   guidance: Optional[GuidanceSettings] = None, imputer: Optional[Imputer] = None,
                   callback: Optional[Callable[[int, int], None]] = None,
-                  generator: Optional[torch.Generator] = None) -> torch.Tensor:
+                  generator: Optional[torch.Generator] = None,
+                  averaging: Optional[X0Averaging] = None) -> torch.Tensor:
     """Run one stage of Algorithm 1 from ``x_T`` down a respaced chain; returns x_0 in model space.
 
     ``goal(xz (B,T,2), heading (B,T)) -> (B,)`` costs (canonical metres; a goal with
     ``needs_joints`` also gets ``joints`` (B,T,22,3) canonical), guided per ``guidance``
     while the original t >= ``guidance.min_t``; ``imputer`` the imputation strategy (None: none);
     ``callback(k, n)`` runs before step k of n and once after the last (k = n), e.g. to report
-    progress or to raise :class:`Canceled`; ``generator`` draws the step noise.
+    progress or to raise :class:`Canceled`; ``generator`` draws the step noise (and the noise of
+    ``averaging``'s copies: the x0 of a step below ``averaging.below_t`` is :func:`averaged_x0`).
     """
     guidance = guidance or GuidanceSettings()
+    averaging = averaging or X0Averaging()
     imputer = imputer or Imputer()
     space = denoiser.space
     x = x_T
     B = x.shape[0]
     n = len(chain)
+    x0_prev = None
 
     def goal_of_x0(x0):
         if getattr(goal, "needs_joints", False):  # e.g. obstacles on every joint: decode x0 to joints
@@ -363,15 +425,22 @@ def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optiona
         t = int(chain.timestep_map[i])
         t_b = torch.full((B,), t, dtype=torch.long, device=x.device)
         targets = imputer.targets(t, x)
+        if x0_prev is not None and averaging.applies(t):
+            # the copies start from the last x0 with this step's targets in it, as the sample has them
+            base = x0_prev if targets is None else impute_x0_projected(x0_prev, *targets, space.projection)
+            predict = lambda z: averaged_x0(denoiser, z, t_b, base, averaging.copies, chain, i, generator)  # noqa: E731
+        else:
+            predict = lambda z: denoiser(z, t_b)  # noqa: E731
         if goal is not None and t >= guidance.min_t and guidance.scale != 0:
-            x0, _, grad = dense_goal_gradient(lambda z: denoiser(z, t_b), x, goal_of_x0, guidance.dense)  # Eq. 7
+            x0, _, grad = dense_goal_gradient(predict, x, goal_of_x0, guidance.dense)  # Eq. 7
         else:
             with torch.no_grad():
-                x0 = denoiser(x, t_b)
+                x0 = predict(x)
             grad = None
         with torch.no_grad():
             if targets is not None:
                 x0 = imputer.impute_x0(x0, targets)
+            x0_prev = x0
             mu = chain.posterior_mean(x0, x, i)  # Eq. 1
             if grad is not None:
                 mu = imputer.guide(mu, grad, chain.variance(i, x), guidance, targets)

@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional
 
-from ..diffusion.sampling import GuidanceSettings
+from ..diffusion.sampling import GuidanceSettings, X0Averaging
 from ..diffusion.schedule import set_below, space_timesteps, thin_above
 from ..models.loading import ModelSettings, share_file
 
@@ -45,7 +45,9 @@ class StageSettings:
     :func:`~gmd_ros.diffusion.schedule.set_below`).  The last x0 comes from the lowest of them, so
     keep them at or above ``imputation.min_t`` and this stage's ``guidance.min_t``, where the
     keyframes are imputed and guided (a step below them doubles the keyframe error:
-    docs/evaluation.md); None = the steps of ``steps`` below tau."""
+    docs/evaluation.md); None = the steps of ``steps`` below tau.  ``x0_average``: the x0 of the
+    steps below ``x0_average.below_t`` as the mean of ``x0_average.copies`` predictions
+    (:class:`~gmd_ros.diffusion.sampling.X0Averaging`; 1 copy = the plain prediction)."""
 
     steps: int = 20
     spacing: str = "even"
@@ -55,6 +57,7 @@ class StageSettings:
     route_steps: Optional[int] = None
     line_steps: Optional[int] = None
     line_below: Optional[tuple] = None
+    x0_average: X0Averaging = field(default_factory=X0Averaging)
 
     def __post_init__(self):
         if isinstance(self.line_below, list):  # as YAML gives it
@@ -174,7 +177,9 @@ def _stage1() -> StageSettings:
 def _stage2() -> StageSettings:
     # w.r.t. x0: stage 1's root is imputed at every step, and the whole-body obstacle goal moves the
     # limbs in x0 directly (through the denoiser it cost twice the time for no better plans)
-    return StageSettings(steps=8, guidance=GuidanceSettings(dense=False))
+    # 7 steps with two predictions averaged below t = 600 cost what 8 plain steps did, and the model's
+    # own motion shakes and slides less (docs/evaluation.md, "Averaged x0")
+    return StageSettings(steps=7, guidance=GuidanceSettings(dense=False), x0_average=X0Averaging(copies=2))
 
 
 def _check_line_below(name: str, steps) -> None:

@@ -86,7 +86,7 @@ class _Stage:
         chain = self.chain(problem)
         return guided_sample(Denoiser(self.space, emb, self.stage.cfg, traj_cond), x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
-                             generator=problem.generator)
+                             generator=problem.generator, averaging=self.stage.x0_average)
 
     def keyframe_imputer(self, problem: PlanProblem, sdf, kind=SampleImputer) -> Imputer:
         """Keyframes (and the start) for t >= min_t, the p2p route for t >= tau (Sec. 5.2), imputed

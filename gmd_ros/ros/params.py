@@ -114,6 +114,12 @@ SPECS = {
     **{f"{PREFIX}.{stage}.spacing": Spec(f"how the {what}-stage steps lie over the model's: even, quad (dense at "
                                          "low noise), rquad (dense at high noise)", choices=("even", "quad", "rquad"))
        for stage, what in (("stage1", "trajectory"), ("stage2", "motion"))},
+    **{f"{PREFIX}.{stage}.x0_average.copies": Spec(f"predictions averaged into the x0 of the {what}-stage steps "
+                                                   "below x0_average.below_t (1 = the plain prediction)", 1, 64)
+       for stage, what in (("stage1", "trajectory"), ("stage2", "motion"))},
+    **{f"{PREFIX}.{stage}.x0_average.below_t": Spec(f"the {what} stage averages x0 at the steps below this "
+                                                    "timestep", 0, 1000)
+       for stage, what in (("stage1", "trajectory"), ("stage2", "motion"))},
     f"{PREFIX}.stage1.cfg": Spec("classifier-free guidance weight of the trajectory stage", 0.0, 100.0),
     f"{PREFIX}.stage2.cfg": Spec("classifier-free guidance weight of the motion stage", 0.0, 100.0),
     f"{PREFIX}.stage1.guidance.min_t": Spec("no trajectory-stage guidance below this timestep", 0, 1000),
