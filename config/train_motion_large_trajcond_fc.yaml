@@ -1,5 +1,5 @@
-# Fine-tune of the shipped motion model (models/motion.safetensors: config/train_motion_large_trajcond.yaml,
-# its EMA at step 4250) with MDM's foot-contact term weighted to matter: the x0 of the noise levels
+# Fine-tune of the motion model shipped from 1bedcd1 to 634461b (config/train_motion_large_trajcond.yaml,
+# its EMA at step 4250: git show 634461b:models/motion.safetensors) with MDM's foot-contact term weighted to matter: the x0 of the noise levels
 # where the data's feet are still determined (t < 400, loss.geometric_t_max) is asked to keep the
 # feet still in the frames the data's contact labels mark.  At t = 100 the one-step x0 of a noised
 # data window slid in 58 % of its frames (bench/x0_jitter.py), and the default stage 2 ends on such
@@ -7,7 +7,7 @@
 # Tried and stopped at step 1000: the x0 of noised data windows kept their feet, samples from noise
 # did not change (docs/evaluation.md, "Levers tried on the shipped model").
 #   python -m gmd_ros.train --config config/train_motion_large_trajcond_fc.yaml --data DATA \
-#       --out runs/motion_large_trajcond_fc --init-from models/motion.safetensors
+#       --out runs/motion_large_trajcond_fc --init-from runs/motion_trajcond4250.safetensors
 kind: motion
 model:
   text_encoder: all-MiniLM-L6-v2

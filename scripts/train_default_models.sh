@@ -10,10 +10,10 @@ DATA=${DATA:-data/synth}
 [ -f "$DATA/Mean.npy" ] || python -m gmd_ros.data.synth --out "$DATA" --num 20000 --seed 0
 python -m gmd_ros.train --config config/train_trajectory.yaml --data "$DATA" --out runs/trajectory
 # the shipped motion model: the larger network (stopped at step 7250 of its 12000), then its EMA
-# trained with the trajectory condition (stopped at step 4250 of 6000; models/README.md)
+# trained with the trajectory condition for its 6000 steps (models/README.md)
 python -m gmd_ros.train --config config/train_motion_large.yaml --data "$DATA" --out runs/motion_large --stop-at 7250
 python -m gmd_ros.train --config config/train_motion_large_trajcond.yaml --data "$DATA" \
-    --out runs/motion_large_trajcond --init-from runs/motion_large/model.safetensors --stop-at 4250
+    --out runs/motion_large_trajcond --init-from runs/motion_large/model.safetensors
 # the shipped trajectory model's second run: windows that start at the origin (models/README.md)
 python -m gmd_ros.train --config config/train_trajectory_canonical.yaml --data "$DATA" \
     --out runs/trajectory_canonical --init-from runs/trajectory/model.safetensors
