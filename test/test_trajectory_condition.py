@@ -76,8 +76,8 @@ def test_stage2_gives_the_model_stage1s_path_and_single_stage_gives_none():
     assert r.ok and len(seen) == 3
     want = trajectory_condition(motion, paths[0].xz, torch.ones(paths[0].xz.shape[:2], dtype=torch.bool))
     copies = [c.shape[0] // (2 * want.shape[0]) for c in seen]
-    k = PlannerSettings().stage2.x0_average.copies
-    assert copies == [1, k, k]  # t = 999; t = 500 and 0 lie below x0_average.below_t (600), averaged
+    averaged = PlannerSettings().stage2.x0_average.copies
+    assert copies == [1, averaged, averaged]  # t = 999; t = 500 and 0 lie below x0_average.below_t (600)
     for c, k in zip(seen, copies):  # both classifier-free halves and every copy get it: guidance drops the text only
         assert c is not None and c.shape[0] == 2 * k * want.shape[0]
         assert torch.allclose(c[:, :, :want.shape[-1]], torch.cat([want] * (2 * k)))
