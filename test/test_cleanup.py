@@ -5,7 +5,7 @@ import pytest
 from gmd_ros.motion import skeleton as sk
 from gmd_ros.motion.cleanup import (_intervals, _rolled_ankle, _toe_above_floor, clean_motion, detect_contacts, ground, leg_bone_lengths,
                                     lock_feet, plant_feet, two_bone_ik)
-from gmd_ros.motion.metrics import foot_contact_shares, foot_skating_ratio
+from gmd_ros.motion.metrics import foot_contact_shares, foot_skating_ratio, jitter
 
 FPS = 20
 FOOT = np.array([0.0, -0.07, 0.12])  # ankle -> toe base, ~0.139 m
@@ -196,6 +196,19 @@ def test_plant_steps_gliding_feet_that_lock_leaves():
     out = clean_motion(j)
     assert foot_skating_ratio(out) <= 0.05
     assert foot_contact_shares(out)["per_foot"] >= 0.4
+
+
+def test_plant_swings_last_a_human_step_when_the_body_drifts_slowly():
+    j = gait(speed=0.0, frames=120)
+    j[..., 2] += np.arange(len(j))[:, None] * 0.015  # stepping in place while the body drifts at 0.3 m/s
+    g = ground(j)
+    out, flags = plant_feet(g, return_contacts=True)
+    for k in range(2):
+        runs = _intervals(flags[:, k])
+        assert len(runs) >= 3
+        assert all(s1 - e0 - 1 >= 6 for (_, e0), (s1, _) in zip(runs[:-1], runs[1:]))  # >= 0.3 s swings
+    hurried = plant_feet(g, min_swing=2)  # the foot jumps to its next pin in 0.1 s
+    assert jitter(out) < 0.8 * jitter(hurried)
 
 
 def test_plant_leaves_airborne_motion_alone():

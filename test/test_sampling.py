@@ -271,6 +271,39 @@ def test_averaging_runs_one_batch_of_copies_at_each_step_below_t_after_the_first
     assert den.calls[0] == (999, 2) and all(rows == 4 for _, rows in den.calls[1:])
 
 
+class InputsDenoiser(Denoiser):
+    """Records the input of every forward."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.inputs = []
+
+    def __call__(self, x_t, t):
+        self.inputs.append((int(t[0]), x_t.detach().clone()))
+        return super().__call__(x_t, t)
+
+
+def test_the_copies_carry_the_values_imputed_into_the_sample(traj):
+    """Stage 1 imputes its keyframes into the sample down to t = min_t; at the steps below, the
+    copies start from the last x0 with those values in it, as the sample x_t has them."""
+    space = ModelSpace(traj)
+    chain = traj.schedule.respace(8)  # original t 999, 856, 714, 571, 428, 285, 143, 0
+    mask = torch.zeros(2, T, dtype=torch.bool)
+    mask[:, [0, 9, 20]] = True
+    xz = torch.full((2, T, 2), 1.5)
+    imputer = SampleImputer(space, Imputation(xz, mask), min_t=100)  # the step at t = 0 imputes nothing
+    y, m = space.imputation_values(imputer.target, T, "cpu", torch.float32)
+    den = InputsDenoiser(space, None, cfg=None)
+    g = torch.Generator().manual_seed(0)
+    guided_sample(den, torch.randn(2, 4, T, generator=g), chain, imputer=imputer, generator=g,
+                  averaging=X0Averaging(copies=2, below_t=1000))
+    t_last, rows = den.inputs[-1]
+    assert t_last == 0 and rows.shape[0] == 4
+    sample, copy = space.unproject(rows[:2]), space.unproject(rows[2:])
+    assert torch.allclose(sample[m], y[m], atol=0.05)  # after t = 143, impute_sample put in y noised to t = 0
+    assert torch.allclose(copy[m], y[m], atol=0.05)  # the copy: the last x0 with y in it, barely noised
+
+
 def test_averaged_x0_is_the_mean_over_x_t_and_fresh_noisings_of_the_last_x0(motion):
     """Eq.: (f(x_t) + sum_k f(sqrt(abar) x0_prev + sqrt(1 - abar) eps_k)) / K; text and trajectory
     conditions are tiled to the copies."""

@@ -73,7 +73,7 @@ class X0Averaging:
 
     At a step whose original t is below ``below_t`` (and after the first step), x0 is the mean of
     ``copies`` predictions made in one batched forward: one from the chain's ``x_t``, the others
-    from the previous step's x0 (with this step's imputed values) noised afresh to level t.  A
+    from the previous step's x0 (with the values imputed into x_t) noised afresh to level t.  A
     single prediction carries part of its input's noise into x0 as a shake that the later steps
     keep (docs/evaluation.md, "Averaged x0"); the copies' noise is independent, so for a linear
     denoiser 2 copies halve that part's variance.  ``copies = 1``: the plain prediction (as
@@ -412,6 +412,7 @@ def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optiona
     B = x.shape[0]
     n = len(chain)
     x0_prev = None
+    imputed = None  # the targets imputed into the current sample x (those of the previous step)
 
     def goal_of_x0(x0):
         if getattr(goal, "needs_joints", False):  # e.g. obstacles on every joint: decode x0 to joints
@@ -426,8 +427,8 @@ def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optiona
         t_b = torch.full((B,), t, dtype=torch.long, device=x.device)
         targets = imputer.targets(t, x)
         if x0_prev is not None and averaging.applies(t):
-            # the copies start from the last x0 with this step's targets in it, as the sample has them
-            base = x0_prev if targets is None else impute_x0_projected(x0_prev, *targets, space.projection)
+            # the copies start from the last x0 with the targets in it that the sample x has
+            base = x0_prev if imputed is None else impute_x0_projected(x0_prev, *imputed, space.projection)
             predict = lambda z: averaged_x0(denoiser, z, t_b, base, averaging.copies, chain, i, generator)  # noqa: E731
         else:
             predict = lambda z: denoiser(z, t_b)  # noqa: E731
@@ -448,6 +449,7 @@ def guided_sample(denoiser: Denoiser, x_T: torch.Tensor, chain, *, goal: Optiona
             x_prev = chain.reverse_step(mu, i, noise)
             x_prev = imputer.impute_sample(x_prev, targets, chain, i, generator)
         x = x_prev.detach()
+        imputed = targets
     if callback is not None:
         callback(n, n)
     return x

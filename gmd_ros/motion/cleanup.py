@@ -448,8 +448,8 @@ def _rolled_ankle(hip, ptoe, pank, l3, reach, max_pitch):
     return (best, True) if best is not None else (pank, False)
 
 
-def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0.25,
-                 max_extension: float = 0.9995, min_swing: int = 2, floor: float = 0.0,
+def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0.35,
+                 max_extension: float = 0.9995, min_swing: int = 6, floor: float = 0.0,
                  smooth: float = 1.0, max_pitch: float = math.radians(50.0), v_max: float = 1.5):
     """Stance intervals of each foot with one fixed toe pin each (see :func:`plant_feet`).
 
@@ -459,7 +459,10 @@ def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0
     toe stays low and slower than ``v_max`` (m/s, toe path smoothed over ``smooth`` frames), within
     ``drift`` metres of the pin, and the pinned ankle (rolled about the toe if need be) stays within reach of
     the hip (``max_extension`` of the clip's mean thigh + shin), and at least ``min_swing`` frames
-    away from the foot's other stances."""
+    away from the foot's other stances.  6 frames (0.3 s at 20 fps) is about the shortest swing
+    of a human step; a shorter one lets a foot that the body has left ``drift`` metres behind jump
+    to its next pin in a few frames, which shakes the legs (docs/evaluation.md, "Swings of at
+    least 0.3 s")."""
     j, _ = _as_joints(joints)
     _check(j)
     T = j.shape[0]
