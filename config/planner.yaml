@@ -25,6 +25,7 @@ planner:
     x0_average:             # below t = below_t, x0 = the mean of `copies` predictions (x_t and the last x0 noised afresh), one batch
       copies: 2             # 1 = the plain prediction (published); docs/evaluation.md, "Averaged x0"
       below_t: 600
+    footsteps: true         # a model with the contact condition gets footsteps planned on the stage-1 path
     guidance:
       scale: 100.0
       max_step: 0.1

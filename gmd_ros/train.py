@@ -41,7 +41,8 @@ import torch.nn.functional as F
 
 from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
 from gmd_ros.models.projection import EmphasisProjection
-from gmd_ros.models.trajectory_condition import COND_CHANNELS, trajectory_condition
+from gmd_ros.models.trajectory_condition import (COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, takes_contacts,
+                                                 trajectory_condition)
 from gmd_ros.models.unet import UNetConfig
 
 __all__ = ["DataConfig", "OptimConfig", "LossConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
@@ -74,6 +75,7 @@ class OptimConfig:
     cond_drop: float = 0.1         # classifier-free guidance text dropout
     trajectory_given: float = 0.8  # share of samples given their own ground path as the trajectory
                                    # condition (models with model.trajectory_condition; the rest get none)
+    contacts_given: float = 0.8    # share of those also given their toes' contact labels (model.contact_condition)
     init_from: str = ""            # model file whose weights start the run (net and EMA), e.g. a fine-tune
 
 
@@ -116,6 +118,7 @@ class ModelSection:
     x0_smoothing: float = 0.0                   # sigma (frames) of the x0 head's low-pass (ModelConfig)
     trajectory_condition: bool = False          # the ground path as clean input channels (motion model;
                                                 # gmd_ros.models.trajectory_condition)
+    contact_condition: bool = False             # with it, the toes' stance frames as two more channels
 
 
 @dataclass
@@ -169,15 +172,19 @@ class TrainConfig:
             raise ValueError(f"loss.geometric_t_max must be a positive integer step or null, got {gt!r}")
         if cfg.model.trajectory_condition and cfg.kind != "motion":
             raise ValueError("model.trajectory_condition is for the motion model (kind: motion)")
-        if not 0 <= cfg.train.trajectory_given <= 1:
-            raise ValueError(f"train.trajectory_given must be in [0, 1], got {cfg.train.trajectory_given}")
+        if cfg.model.contact_condition and not cfg.model.trajectory_condition:
+            raise ValueError("model.contact_condition needs model.trajectory_condition (its channels follow the path's)")
+        for key in ("trajectory_given", "contacts_given"):
+            if not 0 <= getattr(cfg.train, key) <= 1:
+                raise ValueError(f"train.{key} must be in [0, 1], got {getattr(cfg.train, key)}")
         return cfg
 
     def model_config(self) -> ModelConfig:
         from gmd_ros.models.text import text_dim
         u = dict(self.model.unet)
         u["in_channels"] = 4 if self.kind == "trajectory" else 263
-        u["cond_channels"] = COND_CHANNELS if self.model.trajectory_condition else 0
+        u["cond_channels"] = ((COND_CHANNELS + CONTACT_CHANNELS * self.model.contact_condition)
+                              if self.model.trajectory_condition else 0)
         u["text_dim"] = text_dim(self.model.text_encoder)
         unet = UNetConfig.from_dict(u)
         if self.kind == "trajectory":
@@ -308,12 +315,20 @@ def geometric_losses(model: GMDModel, x0_hat: torch.Tensor, x0: torch.Tensor, ma
     }
 
 
-def data_trajectory_condition(model: GMDModel, x0: torch.Tensor, mask: torch.Tensor, given: float) -> torch.Tensor:
-    """The trajectory condition (B, 5, T) of a batch: each sample's own ground path with
-    probability ``given``, else none (zeros), as stage 2 and text-only sampling give it."""
-    xz = model_to_features(model, x0)[..., 1:3]
+def data_trajectory_condition(model: GMDModel, x0: torch.Tensor, mask: torch.Tensor, given: float,
+                              contacts_given: float = 0.0) -> torch.Tensor:
+    """The trajectory condition (B, K, T) of a batch: each sample's own ground path with
+    probability ``given``, else none (zeros), as stage 2 and text-only sampling give it; for a
+    model with the contact condition, a share ``contacts_given`` of the paths also with the
+    sample's own toe contact labels."""
+    f = model_to_features(model, x0)
     keep = torch.rand(x0.shape[0], device=x0.device) < given
-    return trajectory_condition(model, xz, mask & keep[:, None])
+    stances = None
+    if takes_contacts(model):
+        labels = f[..., list(TOE_CONTACT_DIMS)] > 0.5
+        with_labels = torch.rand(x0.shape[0], device=x0.device) < contacts_given
+        stances = torch.where(with_labels[:, None, None], labels.to(f.dtype), torch.full_like(labels, 0.5, dtype=f.dtype))
+    return trajectory_condition(model, f[..., 1:3], mask & keep[:, None], stances)
 
 
 def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
@@ -583,7 +598,7 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False, stop_at: Optiona
                 for g in opt.param_groups:
                     g["lr"] = lr
                 terms: dict = {}
-                traj = (data_trajectory_condition(model, x0, mask, cfg.train.trajectory_given)
+                traj = (data_trajectory_condition(model, x0, mask, cfg.train.trajectory_given, cfg.train.contacts_given)
                         if model.takes_trajectory else None)
                 loss = diffusion_loss(model, train_net, x0, mask, embed(batch["text"]), cfg.train.cond_drop,
                                       loss=cfg.loss, terms=terms, traj_cond=traj)

@@ -211,6 +211,13 @@ def test_plant_swings_last_a_human_step_when_the_body_drifts_slowly():
     assert jitter(out) < 0.8 * jitter(hurried)
 
 
+def test_plant_lifts_a_foot_that_slides_on_after_its_last_stance():
+    j = gait(speed=0.0, frames=60)
+    j[-12:, :, 2] += np.arange(1, 13)[:, None] * 0.04  # body and feet glide at 0.8 m/s over the last 0.6 s
+    assert foot_skating_ratio(clean_motion(j)) == 0.0
+    assert foot_skating_ratio(clean_motion(j, edge_frames=3)) > 0.0  # a slow lift leaves it sliding low
+
+
 def test_plant_leaves_airborne_motion_alone():
     j = gait()
     j[..., 1] += 0.3

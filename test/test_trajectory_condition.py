@@ -7,10 +7,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_train_tinydata import write_tiny_hml3d  # noqa: E402
-from tiny_models import tiny_motion_model, tiny_trajectory_model  # noqa: E402
+from tiny_models import record_stage2, tiny_motion_model, tiny_trajectory_model  # noqa: E402
 
 from gmd_ros.models.checkpoint import ModelConfig, load_model, save_model  # noqa: E402
-from gmd_ros.models.trajectory_condition import COND_CHANNELS, trajectory_condition  # noqa: E402
+from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, trajectory_condition  # noqa: E402
 from gmd_ros.models.unet import UNetConfig  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
 from gmd_ros.planning.settings import PlannerSettings, fixed_steps  # noqa: E402
@@ -67,11 +67,7 @@ def test_the_condition_survives_save_and_load(tmp_path):
 def test_stage2_gives_the_model_stage1s_path_and_single_stage_gives_none():
     motion = tiny_motion_model(trajectory_condition=True)
     p = Planner(tiny_trajectory_model(), motion, PlannerSettings().updated(fixed_steps(3, 3)))
-    seen, paths = [], []
-    forward = motion.net.forward
-    motion.net.forward = lambda x, t, e=None, m=None, traj_cond=None: (seen.append(traj_cond), forward(x, t, e, m, traj_cond))[1]
-    run = p.motion_stage.run
-    p.motion_stage.run = lambda problem, trajectory, *a, **k: (paths.append(trajectory), run(problem, trajectory, *a, **k))[1]
+    seen, paths = record_stage2(p, motion)
     r = p.plan(MotionRequest(text="walk", start=Pose2D(), goal=Pose2D(1.5, 0.3, 0.0), duration=2.0, seed=0))
     assert r.ok and len(seen) == 3
     want = trajectory_condition(motion, paths[0].xz, torch.ones(paths[0].xz.shape[:2], dtype=torch.bool))
@@ -88,14 +84,14 @@ def test_stage2_gives_the_model_stage1s_path_and_single_stage_gives_none():
     assert seen and all(c is None for c in seen)
 
 
-def _cfg(root, out, steps, cond=True, **train):
+def _cfg(root, out, steps, cond=True, contacts=False, **train):
     t = {"steps": steps, "batch_size": 4, "lr": 1e-3, "ema_decay": 0.9}
     t.update(train)
     return TrainConfig.from_dict({
         "kind": "motion",
         "model": {"text_encoder": "hashing-16", "unet": {"widths": [16, 32], "emb_dim": 16, "time_mlp_dim": 32},
                   "projection": {"c": 10.0, "seed": 0, "basis": "orthogonal"}, "prediction": "v",
-                  "trajectory_condition": cond},
+                  "trajectory_condition": cond, "contact_condition": contacts},
         "data": {"root": str(root), "window": 32, "min_len": 16},
         "train": t, "out": str(out), "log_every": 2, "save_every": 0, "progress": False})
 
@@ -147,3 +143,55 @@ def test_config_checks():
         TrainConfig.from_dict({"kind": "trajectory", "model": {"trajectory_condition": True}})
     with pytest.raises(ValueError, match="trajectory_given"):
         TrainConfig.from_dict({"kind": "motion", "train": {"trajectory_given": 1.5}})
+
+
+# ---- the contact condition: the toes' stance frames as two more channels
+def test_contact_channels_carry_the_stances_where_the_path_is_given():
+    m = tiny_motion_model(trajectory_condition=True, contact_condition=True)
+    T = 24
+    xz = torch.stack([torch.zeros(2, T), torch.arange(T).float().expand(2, T) * 0.05], -1)
+    mask = torch.ones(2, T, dtype=torch.bool)
+    mask[1, 16:] = False
+    st = torch.zeros(2, T, 2, dtype=torch.bool)
+    st[:, :8, 0] = True
+    c = trajectory_condition(m, xz, mask, st)
+    assert c.shape == (2, COND_CHANNELS + CONTACT_CHANNELS, T)
+    assert torch.equal(c[0, 5, :8], torch.ones(8)) and torch.equal(c[0, 5, 8:], -torch.ones(T - 8))
+    assert torch.equal(c[0, 6], -torch.ones(T)) and torch.equal(c[1, 5:, 16:], torch.zeros(2, T - 16))
+    assert torch.equal(trajectory_condition(m, xz, mask)[:, 5:], torch.zeros(2, 2, T))  # none given
+    with pytest.raises(ValueError, match="contact condition"):
+        trajectory_condition(tiny_motion_model(trajectory_condition=True), xz, mask, st)
+
+
+def test_batches_give_their_own_toe_contacts_to_the_given_share():
+    m = tiny_motion_model(trajectory_condition=True, contact_condition=True)
+    T = 20
+    feats = torch.zeros(64, T, 263)
+    feats[..., 2] = torch.arange(T) * 0.05
+    feats[:, :10, 260] = 1.0  # the left toe stands for the first 10 frames
+    feats[..., 262] = 1.0  # the right toe always
+    x0 = m.projection.project(m.normalize(feats).transpose(1, 2), channel_dim=1)
+    torch.manual_seed(0)
+    c = data_trajectory_condition(m, x0, torch.ones(64, T, dtype=torch.bool), 1.0, 0.5)
+    labelled = c[:, 6].abs().amax(1) > 0
+    assert 0.3 < labelled.float().mean() < 0.7
+    want_left = torch.cat([torch.ones(10), -torch.ones(T - 10)])
+    assert torch.allclose(c[labelled, 5], want_left.expand(int(labelled.sum()), T), atol=1e-4)
+    assert torch.allclose(c[labelled, 6], torch.ones(int(labelled.sum()), T), atol=1e-4)
+    assert torch.equal(c[~labelled, 5:], torch.zeros(int((~labelled).sum()), 2, T))
+
+
+def test_a_contact_run_starts_from_a_model_with_the_path_condition_only(tmp_path):
+    root = write_tiny_hml3d(tmp_path / "data", n=4, frames=48)
+    path_only = load_model(train(_cfg(root, tmp_path / "a", 2)))
+    start = load_model(train(_cfg(root, tmp_path / "b", 1, contacts=True, lr=0.0,
+                                  init_from=str(tmp_path / "a" / "model.safetensors"))))
+    assert start.config.unet.cond_channels == COND_CHANNELS + CONTACT_CHANNELS
+    x, t = torch.randn(2, 263, 32), torch.tensor([200, 800])
+    c = torch.randn(2, COND_CHANNELS + CONTACT_CHANNELS, 32)
+    assert torch.allclose(start.predict_x0(x, t, None, None, c), path_only.predict_x0(x, t, None, None, c[:, :5]), atol=1e-5)
+
+
+def test_contact_condition_needs_the_path_condition():
+    with pytest.raises(ValueError, match="contact_condition needs"):
+        TrainConfig.from_dict({"kind": "motion", "model": {"contact_condition": True}})

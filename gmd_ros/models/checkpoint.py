@@ -26,7 +26,7 @@ import torch.nn.functional as F
 
 from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_combine, cfg_forward
 from gmd_ros.models.projection import EmphasisProjection
-from gmd_ros.models.trajectory_condition import COND_CHANNELS
+from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS
 from gmd_ros.models.unet import TemporalUNet, UNetConfig, autocast_denoiser
 
 __all__ = ["CheckpointError", "ModelConfig", "GMDModel", "temporal_lowpass", "build_model", "save_model", "load_model",
@@ -82,9 +82,11 @@ class ModelConfig:
             raise ValueError(f"x0_smoothing must be >= 0 frames, got {self.x0_smoothing}")
         if len(self.dims) != self.unet.in_channels:
             raise ValueError(f"{len(self.dims)} dims but the UNet has {self.unet.in_channels} channels")
-        if self.unet.cond_channels not in (0, COND_CHANNELS) or (self.unet.cond_channels and self.kind != "motion"):
-            raise ValueError(f"unet.cond_channels must be 0, or {COND_CHANNELS} (the trajectory condition) "
-                             f"for a motion model; got {self.unet.cond_channels} for a {self.kind} model")
+        if (self.unet.cond_channels not in (0, COND_CHANNELS, COND_CHANNELS + CONTACT_CHANNELS)
+                or (self.unet.cond_channels and self.kind != "motion")):
+            raise ValueError(f"unet.cond_channels must be 0, or {COND_CHANNELS} (the trajectory condition) or "
+                             f"{COND_CHANNELS + CONTACT_CHANNELS} (with the contact condition) for a motion "
+                             f"model; got {self.unet.cond_channels} for a {self.kind} model")
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -41,12 +41,14 @@ def tiny_trajectory_model(seed: int = 0):
     return _randomise(build_model(cfg, mean, std), seed)
 
 
-def tiny_motion_model(seed: int = 1, projection: bool = True, trajectory_condition: bool = False):
-    from .trajectory_condition import COND_CHANNELS
+def tiny_motion_model(seed: int = 1, projection: bool = True, trajectory_condition: bool = False,
+                      contact_condition: bool = False):
+    from .trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS
 
     torch.manual_seed(seed)
+    cond = (COND_CHANNELS + CONTACT_CHANNELS * contact_condition) if trajectory_condition else 0
     unet = UNetConfig(in_channels=263, widths=[16, 16], emb_dim=16, time_mlp_dim=32, text_dim=TEXT_DIM, groups=4,
-                      cond_channels=COND_CHANNELS if trajectory_condition else 0)
+                      cond_channels=cond)
     cfg = ModelConfig.motion(unet=unet, text_encoder=TEXT_ENCODER, seed=seed)
     if not projection:
         cfg.projection = None

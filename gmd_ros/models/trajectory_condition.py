@@ -17,20 +17,42 @@ Channels of :func:`trajectory_condition`, ``(B, 5, T)``, zero where the path is 
 
 A model with the channels and no path (text-only single-stage sampling) gets zeros, which it
 was trained on too (``train.trajectory_given``).
+
+A model trained with ``cond_channels`` = :data:`COND_CHANNELS` + :data:`CONTACT_CHANNELS` (the
+contact condition, ``model.contact_condition``) also takes the toes' stance frames:
+
+5. - 6. left / right toe: +1 on the floor, -1 in the air, 0 not given (or no path).
+
+In training they are the data's own contact labels (feature dims :data:`TOE_CONTACT_DIMS`), given
+with the path to a share ``train.contacts_given`` of its samples; in stage 2 they are footsteps
+planned on stage 1's path (:func:`gmd_ros.planning.footsteps.toe_stances`).
 """
 from __future__ import annotations
+
+from typing import Optional
 
 import torch
 
 from gmd_ros.types import FPS
 
 COND_CHANNELS = 5
+CONTACT_CHANNELS = 2
+TOE_CONTACT_DIMS = (260, 262)  # the contact labels of joints 10 and 11 (left, right toe)
 
 
-def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """``(B, 5, T)`` condition channels of the ground path ``xz`` (B, T, 2) canonical metres where
+def takes_contacts(model) -> bool:
+    """Whether ``model`` was trained with the contact condition (channels 5 and 6)."""
+    return int(model.config.unet.cond_channels) == COND_CHANNELS + CONTACT_CHANNELS
+
+
+def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor,
+                         stances: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """``(B, K, T)`` condition channels of the ground path ``xz`` (B, T, 2) canonical metres where
     ``mask`` (B, T) is True (the given frames of a sample are its first ``mask.sum()`` frames; the
-    rest, e.g. padding, is zero).  ``model`` supplies the normalisation of feature dims 1 and 2."""
+    rest, e.g. padding, is zero).  ``model`` supplies the normalisation of feature dims 1 and 2 and
+    K (5, or 7 with the contact condition).  ``stances`` (B, T, 2), left / right toe: 1 (True) on
+    the floor, 0 in the air, 0.5 not given; only for a model that :func:`takes_contacts` (None:
+    none given)."""
     if xz.ndim != 3 or xz.shape[-1] != 2 or mask.shape != xz.shape[:2]:
         raise ValueError(f"xz must be (B, T, 2) and mask (B, T), got {tuple(xz.shape)} and {tuple(mask.shape)}")
     m = mask.to(xz.dtype)
@@ -45,5 +67,13 @@ def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor) -> torch.T
     vel = torch.gradient(held, dim=1)[0] * FPS
     mean, std = model.mean[1:3].to(xz), model.std[1:3].to(xz)
     pos = (xz - mean) / std
-    out = torch.cat([m[..., None], pos, vel], -1) * m[..., None]
+    parts = [m[..., None], pos, vel]
+    if takes_contacts(model):
+        c = torch.zeros_like(xz) if stances is None else stances.to(xz.dtype) * 2.0 - 1.0
+        if c.shape != xz.shape:
+            raise ValueError(f"stances must be (B, T, 2) like xz, got {tuple(c.shape)}")
+        parts.append(c)
+    elif stances is not None:
+        raise ValueError("this model takes no contact condition (trained without model.contact_condition)")
+    out = torch.cat(parts, -1) * m[..., None]
     return out.transpose(1, 2).contiguous()

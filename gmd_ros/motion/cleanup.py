@@ -511,7 +511,7 @@ def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0
     return flags, pins
 
 
-def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: float = 0.0,
+def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 1, floor: float = 0.0,
                max_extension: float = 0.9995, max_pitch: float = math.radians(50.0),
                return_contacts: bool = False, **stance_kwargs):
     """Re-pose both legs as alternating stance and swing phases (two-bone IK from the hips).
@@ -524,7 +524,8 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 3, floor: flo
     ``sqrt(sin(pi s)) * max(clearance, own toe height)`` (``s`` the swing's phase: the toe leaves the
     floor before it moves much, so the first and last swing frames do not slide low); before the first / after the last stance of a
     foot it follows its own path, shifted to meet the pin, and is kept at least ``clearance`` up
-    (ramping down over ``edge_frames`` to the pin).  A swinging ankle keeps the frame's own
+    (ramping down over ``edge_frames`` to the pin: that foot moves at its own, sliding speed, so
+    a longer ramp leaves it low and sliding there).  A swinging ankle keeps the frame's own
     toe->ankle direction.  Both legs use the clip's mean bone lengths; the hips and the rest of the body are
     unchanged.  A foot with no reachable low frame keeps its own path.  With
     ``return_contacts=True`` returns ``(joints, stance flags (T, 2))``."""

@@ -47,7 +47,10 @@ class StageSettings:
     keyframes are imputed and guided (a step below them doubles the keyframe error:
     docs/evaluation.md); None = the steps of ``steps`` below tau.  ``x0_average``: the x0 of the
     steps below ``x0_average.below_t`` as the mean of ``x0_average.copies`` predictions
-    (:class:`~gmd_ros.diffusion.sampling.X0Averaging`; 1 copy = the plain prediction)."""
+    (:class:`~gmd_ros.diffusion.sampling.X0Averaging`; 1 copy = the plain prediction).
+    ``footsteps``: stage 2 gives a motion model with the contact condition the toes' stance frames
+    of footsteps planned on stage 1's path (:func:`~gmd_ros.planning.footsteps.toe_stances`);
+    False: none (the model picks its own gait)."""
 
     steps: int = 20
     spacing: str = "even"
@@ -58,6 +61,7 @@ class StageSettings:
     line_steps: Optional[int] = None
     line_below: Optional[tuple] = None
     x0_average: X0Averaging = field(default_factory=X0Averaging)
+    footsteps: bool = True
 
     def __post_init__(self):
         if isinstance(self.line_below, list):  # as YAML gives it

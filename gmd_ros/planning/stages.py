@@ -12,12 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Optional
 
+import numpy as np
 import torch
 
-from ..models.trajectory_condition import trajectory_condition
+from ..models.trajectory_condition import takes_contacts, trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
+from .footsteps import toe_stances
 from .problem import PlanProblem
 from .settings import PlannerSettings, StageSettings
 
@@ -165,8 +167,16 @@ class MotionStage(_Stage):
         target = self._trajectory_target(problem, trajectory)
         cond = None
         if self.model.takes_trajectory:  # the path also goes in clean (models/trajectory_condition.py)
-            cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device))
+            stances = self._footsteps(trajectory) if takes_contacts(self.model) and self.stage.footsteps else None
+            cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
+                                        None if stances is None else stances.to(self.device))
         return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback, cond)  # every step
+
+    @staticmethod
+    def _footsteps(trajectory: Trajectory) -> torch.Tensor:
+        """(B, T, 2) the toes' stance frames of footsteps planned on each stage-1 path."""
+        xz, heading = trajectory.xz.cpu().numpy(), trajectory.heading.cpu().numpy()
+        return torch.as_tensor(np.stack([toe_stances(p, h) for p, h in zip(xz, heading)]))
 
     def _trajectory_target(self, problem: PlanProblem, trajectory: Trajectory) -> Imputation:
         """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame; the start heading, and with

@@ -1,0 +1,52 @@
+"""Footsteps along a planned ground path: which frames each toe stands on the floor.
+
+The motion model with the contact condition (:mod:`gmd_ros.models.trajectory_condition`) takes
+the stance frames of both toes beside the path.  Sampled from noise without them, the model picks
+a gait phase at the high-noise steps and its feet glide (docs/evaluation.md, "Short strides").
+Given them, the phase is set before the first step.
+
+They come from the gait law of the procedural data (:func:`gmd_ros.data.synth.plan_steps`:
+cadence and duty factor from the ground speed, alternating feet while moving, a step when idle
+only where a foot is far from its spot), run on stage 1's path with a mean body.  Its cadence
+(1.19 + 0.47 v steps/s when walking) and duty factor (0.66 standing .. 0.29 running) are
+population fits of human gait.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..data import synth
+from ..motion.representation import heading_to_yaw
+from ..types import FPS
+
+__all__ = ["toe_stances"]
+
+# a mean body of the data's draws (gmd_ros.data.synth.body_params): only the foothold parameters matter
+_HALF_WIDTH = 0.064 * 0.85  # the rest skeleton's half hip width x the mean stance width share
+_MEAN_BODY = synth.BodyParams(clear=0.085, pitch_off=np.deg2rad(52.5), heel_rise=0.475, stance_w=0.85,
+                              step_jitter=0.0, bob=0.0085, bob_run=0.0525, sway=0.02, knee_soft=0.96,
+                              crouch_run=0.035, lean=1.5, twist=5.0, roll=3.25, arm_swing=25.0, elbow=17.5,
+                              abduct=8.5, head_pitch=0.0, smooth=5.5, wave_hz=1.6, shift_period=3.0,
+                              shift_phase=0.0)
+
+
+def toe_stances(xz: np.ndarray, heading: np.ndarray, seed: int = 0) -> np.ndarray:
+    """``(T, 2)`` bool, left / right toe on the floor, for a root path ``xz`` (T, 2) canonical metres
+    with the model's heading ``r`` (T,) (half angle, :func:`~gmd_ros.motion.representation.heading_to_yaw`).
+    ``seed`` picks the leading foot where the path does not."""
+    xz = np.asarray(xz, np.float64)
+    if xz.ndim != 2 or xz.shape[1] != 2 or len(heading) != len(xz):
+        raise ValueError(f"xz must be (T, 2) with a heading per frame, got {xz.shape} and {len(heading)}")
+    T = len(xz)
+    if T < 2:
+        return np.ones((T, 2), bool)
+    psi = np.unwrap(np.asarray(heading_to_yaw(np.asarray(heading, np.float64)), np.float64))
+    speed = np.linalg.norm(np.gradient(xz, axis=0), axis=-1) * FPS
+    yaw_rate = np.gradient(psi) * FPS
+    swings, _ = synth.plan_steps(xz, psi, speed, yaw_rate, _HALF_WIDTH, np.random.default_rng(seed), _MEAN_BODY)
+    times = np.arange(T) / FPS
+    stance = np.ones((T, 2), bool)
+    for k in range(2):
+        for lift, land, *_ in swings[k]:
+            stance[(times > lift) & (times < land), k] = False
+    return stance
