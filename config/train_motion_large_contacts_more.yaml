@@ -28,10 +28,10 @@ data:
   dataset_class: gmd_ros.data.humanml3d:HumanML3DDataset
   num_workers: 0
 train:
-  steps: 6000
+  steps: 4000
   batch_size: 32
   lr: 1.0e-4
-  decay: cosine                      # lr 1e-4 -> 1e-5 over steps 100..6000
+  decay: cosine                      # lr 1e-4 -> 1e-5 over steps 100..4000
   decay_start: 100
   min_lr: 1.0e-5
   weight_decay: 0.01

@@ -18,7 +18,9 @@ import sys
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
+
+os.environ.setdefault("ONEDNN_MAX_CPU_ISA", "AVX2")  # before torch: the kernels test/conftest.py pins
+import torch  # noqa: E402
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if TOP not in sys.path:

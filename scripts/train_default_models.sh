@@ -10,13 +10,18 @@ DATA=${DATA:-data/synth}
 [ -f "$DATA/Mean.npy" ] || python -m gmd_ros.data.synth --out "$DATA" --num 20000 --seed 0
 python -m gmd_ros.train --config config/train_trajectory.yaml --data "$DATA" --out runs/trajectory
 # the shipped motion model: the larger network (stopped at step 7250 of its 12000), then its EMA
-# trained with the trajectory condition for its 6000 steps (models/README.md)
+# trained with the trajectory condition for its 6000 steps, then with the contact condition for
+# 3000 and 4000 more (models/README.md)
 python -m gmd_ros.train --config config/train_motion_large.yaml --data "$DATA" --out runs/motion_large --stop-at 7250
 python -m gmd_ros.train --config config/train_motion_large_trajcond.yaml --data "$DATA" \
     --out runs/motion_large_trajcond --init-from runs/motion_large/model.safetensors
+python -m gmd_ros.train --config config/train_motion_large_contacts.yaml --data "$DATA" \
+    --out runs/motion_large_contacts --init-from runs/motion_large_trajcond/model.safetensors
+python -m gmd_ros.train --config config/train_motion_large_contacts_more.yaml --data "$DATA" \
+    --out runs/motion_large_contacts_more --init-from runs/motion_large_contacts/model.safetensors
 # the shipped trajectory model's second run: windows that start at the origin (models/README.md)
 python -m gmd_ros.train --config config/train_trajectory_canonical.yaml --data "$DATA" \
     --out runs/trajectory_canonical --init-from runs/trajectory/model.safetensors
 cp runs/trajectory_canonical/model.safetensors models/trajectory.safetensors
-cp runs/motion_large_trajcond/model.safetensors models/motion.safetensors  # its x0 head's low-pass is in its config
+cp runs/motion_large_contacts_more/model.safetensors models/motion.safetensors  # its x0 head's low-pass is in its config
 python -m gmd_ros.evaluate --models models --data "$DATA"

@@ -13,6 +13,10 @@ import pytest
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# Convolutions on the AVX2 kernels of oneDNN on every x86 CPU (set before torch loads them): its
+# AVX-512 kernels round differently, and the recorded outputs (test/data/golden_tiny.npz) are
+# compared to 1e-6 (scripts/golden.py sets the same when it records).
+os.environ.setdefault("ONEDNN_MAX_CPU_ISA", "AVX2")
 
 
 def _ros_import_error():

@@ -9,6 +9,7 @@ the outputs their code gave (see its README.md).  Imported, they must reproduce 
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -137,9 +138,14 @@ def test_posterior_step_reproduces_the_authors_step(imported, kind):
     with torch.no_grad():
         mean = chain.posterior_mean(x0, x, i)
         sample = chain.step(x0, x, i, noise=noise)
-    for name, got in (("step_x0", x0), ("step_mean", mean), ("step_sample", sample)):
+    # an epsilon model's x0 = (x_t - sqrt(1 - abar) eps) / sqrt(abar) multiplies the forward's float
+    # error by sqrt((1 - abar) / abar): 71 at this step's t = 990 (CPUs with other vector units
+    # differ there by 2.4e-4 while the forward agrees to 3e-6)
+    abar = float(chain.alphas_cumprod[i])
+    gain = math.sqrt((1.0 - abar) / abar) if model.config.prediction == "epsilon" else 1.0
+    for name, got, tol in (("step_x0", x0, TOL * max(gain, 1.0)), ("step_mean", mean, TOL), ("step_sample", sample, TOL)):
         err = _compare(kind, got, ref, name)
-        assert err <= TOL, f"{kind} {name}: max |diff| {err:.2e}"
+        assert err <= tol, f"{kind} {name}: max |diff| {err:.2e}"
     if kind == "trajectory":  # the +-6 clamp of the epsilon model acted in this step
         assert float(x0.abs().max()) == 6.0 == model.config.clip_x0
 
