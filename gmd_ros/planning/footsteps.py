@@ -7,9 +7,9 @@ Given them, the phase is set before the first step.
 
 They come from the gait law of the procedural data (:func:`gmd_ros.data.synth.plan_steps`:
 cadence and duty factor from the ground speed, alternating feet while moving, a step when idle
-only where a foot is far from its spot), run on stage 1's path with a mean body.  Its cadence
-(1.19 + 0.47 v steps/s when walking) and duty factor (0.66 standing .. 0.29 running) are
-population fits of human gait.
+only where a foot is far from its spot), run on stage 1's path with a mean body.  Its walking cadence (1.19 + 0.47 v steps/s: 1.8 at
+1.3 m/s) and duty factor (0.63 at 1 m/s, 0.29 at a 3.5 m/s run) lie near the figures measured on
+people; the procedural data were made with it, real motion only follows it roughly.
 """
 from __future__ import annotations
 
