@@ -41,8 +41,7 @@ import torch.nn.functional as F
 
 from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
 from gmd_ros.models.projection import EmphasisProjection
-from gmd_ros.models.trajectory_condition import (COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, takes_contacts,
-                                                 trajectory_condition)
+from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, trajectory_condition
 from gmd_ros.models.unet import UNetConfig
 
 __all__ = ["DataConfig", "OptimConfig", "LossConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
@@ -324,10 +323,10 @@ def data_trajectory_condition(model: GMDModel, x0: torch.Tensor, mask: torch.Ten
     f = model_to_features(model, x0)
     keep = torch.rand(x0.shape[0], device=x0.device) < given
     stances = None
-    if takes_contacts(model):
+    if model.takes_contacts:
         labels = f[..., list(TOE_CONTACT_DIMS)] > 0.5
         with_labels = torch.rand(x0.shape[0], device=x0.device) < contacts_given
-        stances = torch.where(with_labels[:, None, None], labels.to(f.dtype), torch.full_like(labels, 0.5, dtype=f.dtype))
+        stances = torch.where(with_labels[:, None, None], labels.to(f.dtype), 0.5)  # 0.5: not given
     return trajectory_condition(model, f[..., 1:3], mask & keep[:, None], stances)
 
 

@@ -188,6 +188,11 @@ class GMDModel(nn.Module):
         """Trained with the trajectory condition (:mod:`gmd_ros.models.trajectory_condition`)."""
         return self.config.unet.cond_channels > 0
 
+    @property
+    def takes_contacts(self) -> bool:
+        """Trained with the contact condition too (the toes' stance frames, channels 5-6)."""
+        return self.config.unet.cond_channels == COND_CHANNELS + CONTACT_CHANNELS
+
     def text_encoder(self):
         """The (cached) :class:`~gmd_ros.models.text.TextEncoder` this model was trained with."""
         from gmd_ros.models.text import get_text_encoder

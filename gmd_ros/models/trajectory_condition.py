@@ -40,18 +40,13 @@ CONTACT_CHANNELS = 2
 TOE_CONTACT_DIMS = (260, 262)  # the contact labels of joints 10 and 11 (left, right toe)
 
 
-def takes_contacts(model) -> bool:
-    """Whether ``model`` was trained with the contact condition (channels 5 and 6)."""
-    return int(model.config.unet.cond_channels) == COND_CHANNELS + CONTACT_CHANNELS
-
-
 def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor,
                          stances: Optional[torch.Tensor] = None) -> torch.Tensor:
     """``(B, K, T)`` condition channels of the ground path ``xz`` (B, T, 2) canonical metres where
     ``mask`` (B, T) is True (the given frames of a sample are its first ``mask.sum()`` frames; the
     rest, e.g. padding, is zero).  ``model`` supplies the normalisation of feature dims 1 and 2 and
     K (5, or 7 with the contact condition).  ``stances`` (B, T, 2), left / right toe: 1 (True) on
-    the floor, 0 in the air, 0.5 not given; only for a model that :func:`takes_contacts` (None:
+    the floor, 0 in the air, 0.5 not given; only for a model that ``takes_contacts`` (None:
     none given)."""
     if xz.ndim != 3 or xz.shape[-1] != 2 or mask.shape != xz.shape[:2]:
         raise ValueError(f"xz must be (B, T, 2) and mask (B, T), got {tuple(xz.shape)} and {tuple(mask.shape)}")
@@ -68,7 +63,7 @@ def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor,
     mean, std = model.mean[1:3].to(xz), model.std[1:3].to(xz)
     pos = (xz - mean) / std
     parts = [m[..., None], pos, vel]
-    if takes_contacts(model):
+    if model.takes_contacts:
         c = torch.zeros_like(xz) if stances is None else stances.to(xz.dtype) * 2.0 - 1.0
         if c.shape != xz.shape:
             raise ValueError(f"stances must be (B, T, 2) like xz, got {tuple(c.shape)}")

@@ -15,7 +15,7 @@ from typing import Callable, Optional
 import numpy as np
 import torch
 
-from ..models.trajectory_condition import takes_contacts, trajectory_condition
+from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
@@ -167,7 +167,7 @@ class MotionStage(_Stage):
         target = self._trajectory_target(problem, trajectory)
         cond = None
         if self.model.takes_trajectory:  # the path also goes in clean (models/trajectory_condition.py)
-            stances = self._footsteps(trajectory) if takes_contacts(self.model) and self.stage.footsteps else None
+            stances = self._footsteps(trajectory) if self.model.takes_contacts and self.stage.footsteps else None
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
         return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback, cond)  # every step
