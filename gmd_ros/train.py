@@ -41,7 +41,7 @@ import torch.nn.functional as F
 
 from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
 from gmd_ros.models.projection import EmphasisProjection
-from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, trajectory_condition
+from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, stances_given, trajectory_condition
 from gmd_ros.models.unet import UNetConfig
 
 __all__ = ["DataConfig", "OptimConfig", "LossConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]
@@ -93,6 +93,10 @@ class LossConfig:
     instead of from all T steps (e.g. the noise levels where the motion model decides the feet).
     ``geometric_t_max``: the geometric terms count only the samples whose t is below it (None: all),
     so that they shape the x0 of the noise levels where the data's feet are still determined.
+    ``foot_contact_given``: the foot-contact term counts only the samples given their toes'
+    stances by the contact condition (``model.contact_condition``).  Given the stance frames, a
+    foot that stands is still at every noise level; without them, the x0 of a high noise level is a
+    mean over gait phases, which no still foot fits.
     """
     min_snr_gamma: Optional[float] = None
     t_focus: Optional[list] = None
@@ -101,6 +105,7 @@ class LossConfig:
     accel: float = 0.0
     foot_contact: float = 0.0
     geometric_t_max: Optional[int] = None
+    foot_contact_given: bool = False
 
     def geometric(self) -> bool:
         return any(w > 0 for w in (self.joints, self.velocity, self.accel, self.foot_contact))
@@ -171,6 +176,8 @@ class TrainConfig:
             raise ValueError(f"loss.geometric_t_max must be a positive integer step or null, got {gt!r}")
         if cfg.model.trajectory_condition and cfg.kind != "motion":
             raise ValueError("model.trajectory_condition is for the motion model (kind: motion)")
+        if cfg.loss.foot_contact_given and not cfg.model.contact_condition:
+            raise ValueError("loss.foot_contact_given needs model.contact_condition (the stances it counts)")
         if cfg.model.contact_condition and not cfg.model.trajectory_condition:
             raise ValueError("model.contact_condition needs model.trajectory_condition (its channels follow the path's)")
         for key in ("trajectory_given", "contacts_given"):
@@ -292,8 +299,10 @@ def _masked_mean(err: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
     return (err * mm).sum() / (mm.sum() * err[0, 0].numel()).clamp(min=1.0)
 
 
-def geometric_losses(model: GMDModel, x0_hat: torch.Tensor, x0: torch.Tensor, mask: torch.Tensor) -> dict:
-    """MDM's geometric terms (see :class:`LossConfig`) between predicted and data x0 (model space)."""
+def geometric_losses(model: GMDModel, x0_hat: torch.Tensor, x0: torch.Tensor, mask: torch.Tensor,
+                     foot_mask: Optional[torch.Tensor] = None) -> dict:
+    """MDM's geometric terms (see :class:`LossConfig`) between predicted and data x0 (model space),
+    over the frames where ``mask`` (B, T) is true; the foot-contact term over ``foot_mask`` if given."""
     from gmd_ros.motion.representation import feature_slices, features_to_joints
     from gmd_ros.motion.skeleton import LEFT_FOOT_JOINTS, RIGHT_FOOT_JOINTS
 
@@ -304,7 +313,8 @@ def geometric_losses(model: GMDModel, x0_hat: torch.Tensor, x0: torch.Tensor, ma
     m1 = m[:, 1:] * m[:, :-1]
     v_hat, v = j_hat[:, 1:] - j_hat[:, :-1], j[:, 1:] - j[:, :-1]
     a_hat, a = v_hat[:, 1:] - v_hat[:, :-1], v[:, 1:] - v[:, :-1]
-    contact = (f[:, :-1, feature_slices()["contact"]] > 0.5).to(x0.dtype) * m1[..., None]
+    fm = m if foot_mask is None else foot_mask.to(x0.dtype)
+    contact = (f[:, :-1, feature_slices()["contact"]] > 0.5).to(x0.dtype) * (fm[:, 1:] * fm[:, :-1])[..., None]
     foot_v = v_hat[:, :, LEFT_FOOT_JOINTS + RIGHT_FOOT_JOINTS]  # the contact dims' joint order
     return {
         "joints": _masked_mean(((j_hat - j) ** 2).sum(-1), m),
@@ -362,7 +372,11 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
         terms["diffusion"] = float(total.detach())
     if loss.geometric():
         gm = mask if loss.geometric_t_max is None else mask & (t < loss.geometric_t_max)[:, None]
-        for name, value in geometric_losses(model, x0_hat, x0, gm).items():
+        fm = None
+        if loss.foot_contact_given:
+            given = torch.zeros(B, dtype=torch.bool, device=dev) if traj_cond is None else stances_given(traj_cond)
+            fm = gm & given[:, None]
+        for name, value in geometric_losses(model, x0_hat, x0, gm, fm).items():
             w = getattr(loss, name)
             if terms is not None:
                 terms[name] = float(value.detach())

@@ -16,6 +16,7 @@ from gmd_ros.models.checkpoint import load_model  # noqa: E402
 from gmd_ros.models.text import get_text_encoder  # noqa: E402
 from gmd_ros.motion.representation import features_to_joints, joints_to_features  # noqa: E402
 from gmd_ros.motion.skeleton import rest_pose  # noqa: E402
+from gmd_ros.models.trajectory_condition import stances_given, trajectory_condition  # noqa: E402
 from gmd_ros.train import (LossConfig, TrainConfig, diffusion_loss, geometric_losses,  # noqa: E402
                            min_snr_weight, model_to_features, train)
 
@@ -230,3 +231,32 @@ def test_geometric_t_max_counts_only_the_samples_below_it():
     for bad in (0, True, 200.5):
         with pytest.raises(ValueError, match="geometric_t_max"):
             TrainConfig.from_dict({"kind": "motion", "loss": {"geometric_t_max": bad}})
+
+
+def test_foot_contact_given_counts_only_the_samples_given_their_stances():
+    m = tiny_motion_model(trajectory_condition=True, contact_condition=True)
+    f = _standing_features(33)
+    sliding = f.copy()
+    sliding[:, 4 + 9 * 3] += 0.05 * np.arange(f.shape[0])    # the left toe slides 5 cm per frame
+    still = _model_space(m, f).repeat(8, 1, 1)
+    mixed = still.clone()
+    mixed[4:] = _model_space(m, sliding)                      # samples 4..7 slide
+    mask = torch.ones(8, 32, dtype=torch.bool)
+    xz = torch.zeros(8, 32, 2)
+    stances = torch.full((8, 32, 2), 0.5)
+    stances[:4] = 1.0                                         # only samples 0..3 get their stances
+    cond = trajectory_condition(m, xz, mask, stances)
+    assert stances_given(cond).tolist() == [True] * 4 + [False] * 4
+    assert not stances_given(trajectory_condition(m, xz, mask)).any()
+
+    def foot_term(x0, given):
+        terms = {}
+        torch.manual_seed(0)
+        diffusion_loss(m, m.net, x0, mask, None, 0.0, terms=terms, traj_cond=cond,
+                       loss=LossConfig(foot_contact=1.0, foot_contact_given=given))
+        return terms["foot_contact"]
+
+    assert foot_term(mixed, True) == pytest.approx(foot_term(still, True), rel=1e-6)   # 4..7 do not count
+    assert foot_term(mixed, False) != pytest.approx(foot_term(still, False), rel=1e-3)  # without it they do
+    with pytest.raises(ValueError, match="foot_contact_given needs model.contact_condition"):
+        TrainConfig.from_dict({"kind": "motion", "loss": {"foot_contact_given": True}})

@@ -72,3 +72,11 @@ def trajectory_condition(model, xz: torch.Tensor, mask: torch.Tensor,
         raise ValueError("this model takes no contact condition (trained without model.contact_condition)")
     out = torch.cat(parts, -1) * m[..., None]
     return out.transpose(1, 2).contiguous()
+
+
+def stances_given(cond: torch.Tensor) -> torch.Tensor:
+    """``(B,)`` bool: which samples of a condition ``cond`` (B, K, T) carry their toes' stances
+    (channels 5 - 6 non-zero somewhere); all False where K has no contact channels."""
+    if cond.shape[1] < COND_CHANNELS + CONTACT_CHANNELS:
+        return torch.zeros(cond.shape[0], dtype=torch.bool, device=cond.device)
+    return (cond[:, COND_CHANNELS:COND_CHANNELS + CONTACT_CHANNELS] != 0).flatten(1).any(1)
