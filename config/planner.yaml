@@ -40,6 +40,7 @@ planner:
     min_t: 20               # no keyframe imputation below t = 20 (published)
     start: true             # frame 0 at the start pose
     heading: false          # stage 2 takes the stage-1 heading too (else the motion model picks it)
+    after_keyframes: coast  # no goal: after the last keyframe walk on, slowing evenly to rest at the end (stand: the published line)
   goals:                    # goal weights (Eq. 11-13 + heading)
     keyframe_weight: 1.0
     obstacle_weight: 5.0

@@ -164,14 +164,15 @@ class Planner:
         """One plan; when every candidate collides, one repair: a new batch of twice the candidates
         whose trajectory follows the route's reference at every denoising step (imputed down to
         t = 0 instead of tau)."""
-        problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps)
+        coast = self._coast(piece, sdf)
+        problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps, coast)
         result = self._algorithm1(problem, sdf, progress, should_cancel, t0)
         if result.status == Status.NO_VALID_PLAN and problem.route is not None and sdf is not None \
                 and self.settings.ablation.p2p_imputation and self.settings.imputation.tau > 0:
             seed = None if piece.request.seed is None else piece.request.seed + 7919
             more = min(2 * int(piece.request.num_candidates), self.settings.limits.max_candidates)
             retry = PlanProblem.from_request(replace(piece.request, seed=seed, num_candidates=more),
-                                             piece.route, piece.ramps)
+                                             piece.route, piece.ramps, coast)
             retry.follow_route = True
             repaired = self._algorithm1(retry, sdf, progress, should_cancel, t0)
             repaired.timings["first_try"] = result.timings.get("total", 0.0)
@@ -179,6 +180,17 @@ class Planner:
                 repaired.message += " (repaired: the trajectory follows the route)"
             return repaired
         return result
+
+    def _coast(self, piece: PlanPiece, sdf) -> Optional[float]:
+        """Metres a walk may coast on past its last keyframe (``imputation.after_keyframes``): as
+        far as the map is free beyond ``goals.safe_distance`` along the route's last leg; None when
+        it stands there (a goal, no keyframe, or ``stand``)."""
+        req = piece.request
+        if self.settings.imputation.after_keyframes != "coast" or req.goal is not None or not req.keyframes \
+                or piece.route is None:
+            return None
+        longest = 0.5 * self.settings.limits.max_keyframe_speed * req.duration
+        return piece.route.run_out(sdf if hasattr(sdf, "is_free") else None, self.settings.goals.safe_distance, longest)
 
     def _algorithm1(self, problem: PlanProblem, sdf, progress: Progress, should_cancel: ShouldCancel,
                     t0: float) -> MotionResult:

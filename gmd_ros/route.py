@@ -22,7 +22,8 @@ import numpy as np
 from . import frames
 from .types import PlanningError, Status
 
-__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_profile", "retime", "RAMP_SECONDS"]
+__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_profile", "coast_steps", "retime", "free_run",
+           "RAMP_SECONDS"]
 
 # Walking and running paces (m/s) of the procedural data's speed categories (data/synth.py SPEEDS).
 PACES = (("run", 3.0), ("sprint", 3.0), ("jog", 2.4), ("hurr", 1.8), ("fast", 1.8), ("quick", 1.8),
@@ -173,6 +174,19 @@ class Route:
         pts = np.concatenate([self.at([a]), inner, self.at([b])])
         return Route(pts, (0, len(pts) - 1))
 
+    def end_direction(self, span: float = 0.5) -> np.ndarray:
+        """Unit direction (map frame) in which the route ends: the chord over its last ``span``
+        metres, which smooths out the grid search's last cell-to-point step (zero for no length)."""
+        d = self.points[-1] - self.at(self.length - span)
+        n = float(np.linalg.norm(d))
+        return d / n if n > 1e-9 else np.zeros(2)
+
+    def run_out(self, sdf, margin: float, max_len: float, step: float = 0.05) -> float:
+        """How far (metres, up to ``max_len``) the walk can go on straight past the route's end
+        (:meth:`end_direction`) with the inflated distance above ``margin`` (``sdf`` None:
+        ``max_len``)."""
+        return free_run(sdf, self.points[-1], self.end_direction(), margin, max_len, step)
+
     def cut_points(self, max_len: float, sdf=None, window: float = 0.3) -> list[float]:
         """Arc lengths at which to cut the route into pieces of at most ``max_len`` metres.
 
@@ -200,14 +214,14 @@ class Route:
         return cuts
 
 
-def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.ndarray:
-    """Fractions of a leg covered at ``n`` evenly spaced frames (0 at the first, 1 at the last).
+def ramp_speeds(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.ndarray:
+    """Speeds, as fractions of the leg's pace, of the ``n - 1`` steps of a leg of ``n`` frames.
 
     The speed is constant, except that it rises linearly from 0 over ``ramp_frames`` frames at the
     start (``ramp_in``) and falls linearly to 0 over as many at the end (``ramp_out``).
     """
     if n < 2:
-        return np.zeros(max(n, 0))
+        return np.zeros(0)
     r = min(ramp_frames, (n - 1) // 3)
     v = np.ones(n - 1)
     if r > 0:
@@ -216,25 +230,66 @@ def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.
             v[:r] = np.minimum(v[:r], ramp)
         if ramp_out:
             v[-r:] = np.minimum(v[-r:], ramp[::-1])
-    u = np.concatenate([[0.0], np.cumsum(v)])
+    return v
+
+
+def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.ndarray:
+    """Fractions of a leg covered at ``n`` evenly spaced frames (0 at the first, 1 at the last) at
+    the speeds of :func:`ramp_speeds`."""
+    if n < 2:
+        return np.zeros(max(n, 0))
+    u = np.concatenate([[0.0], np.cumsum(ramp_speeds(n, ramp_in, ramp_out, ramp_frames))])
     return u / u[-1]
 
 
-def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6):
+def coast_steps(n: int, stop: int, ramp_frames: int) -> np.ndarray:
+    """Distance covered, in steps at the pace it starts with, at each of ``n`` frames of a walk that
+    goes on at that pace, slows down over ``ramp_frames`` (as a walk does at its end) to rest
+    ``stop`` steps in, and stands."""
+    stop = int(min(max(stop, 1), n - 1))
+    v = np.concatenate([ramp_speeds(stop + 1, False, True, ramp_frames), np.zeros(n - 1 - stop)])
+    return np.concatenate([[0.0], np.cumsum(v)])
+
+
+def free_run(sdf, origin, direction, margin: float, max_len: float, step: float = 0.05) -> float:
+    """Metres (up to ``max_len``) from ``origin`` along ``direction`` (map frame) before the first
+    point at ``step`` spacing that is not free (:meth:`~gmd_ros.maps.SignedDistanceField.is_free`
+    with ``margin``), less one step; ``max_len`` without ``sdf``, 0 for a zero direction."""
+    d = np.asarray(direction, np.float64)
+    n = float(np.linalg.norm(d))
+    if n < 1e-9 or max_len <= 0:
+        return 0.0
+    if sdf is None:
+        return float(max_len)
+    s = np.arange(step, max_len + step, step)
+    free = np.asarray(sdf.is_free(np.asarray(origin, np.float64) + s[:, None] * (d / n), margin), bool)
+    if free.all():
+        return float(max_len)
+    return float(max(0.0, s[int(np.argmin(free))] - step))
+
+
+def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6, coast: Optional[int] = None):
     """Walk a sampled path ``(B, T, 2)`` (torch) at the pace of :func:`ramp_profile`, keeping its shape.
 
     Between consecutive ``anchors`` (frame indices, 0 and T - 1 included; e.g. the keyframes) each
     frame is moved along the path's own polyline to the arc length the profile gives it, so the
     anchors stay where and when they are, the speed is constant within a leg, and the whole walk
-    speeds up at its start (``ramps[0]``) and slows down at its end (``ramps[1]``).
+    speeds up at its start (``ramps[0]``) and slows down at its end (``ramps[1]``).  With ``coast``
+    the leg after the last anchor before ``T - 1`` walks on instead and is at rest ``coast`` frames
+    in (:func:`coast_steps`); the leg before it keeps its pace.
     """
     import torch
 
     p = path.detach().cpu().double().numpy()
     out = p.copy()
     a = sorted(set(int(f) for f in anchors) | {0, p.shape[1] - 1})
+    n_legs = len(a) - 1
     for k, (f0, f1) in enumerate(zip(a[:-1], a[1:])):
-        u = ramp_profile(f1 - f0 + 1, ramps[0] and k == 0, ramps[1] and k == len(a) - 2, ramp_frames)
+        if coast is not None and k == n_legs - 1 and n_legs > 1:
+            u = coast_steps(f1 - f0 + 1, coast, ramp_frames)
+            u = u / max(u[-1], 1e-12)
+        else:
+            u = ramp_profile(f1 - f0 + 1, ramps[0] and k == 0, ramps[1] and k == n_legs - 1, ramp_frames)
         for b in range(p.shape[0]):
             leg = p[b, f0:f1 + 1]
             arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(leg, axis=0), axis=1))])

@@ -9,7 +9,7 @@ from gmd_ros.maps import OccupancyGrid, SignedDistanceField
 from gmd_ros.planner import Planner, PlannerSettings
 from gmd_ros.planning.long_goals import split_request
 from gmd_ros.planning.settings import LimitSettings
-from gmd_ros.route import pace_for_text, plan_route, ramp_profile, retime
+from gmd_ros.route import coast_steps, free_run, pace_for_text, plan_route, ramp_profile, retime
 from gmd_ros.types import MotionRequest, PlanningError, Pose2D, Status
 from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
 
@@ -111,6 +111,38 @@ def test_retime_keeps_shape_and_anchors():
     assert float(step.max() - step.min()) < 0.02 * float(step.mean()) + 1e-3  # even pace
 
 
+def test_coast_steps_walk_on_then_come_to_rest():
+    s = coast_steps(31, 20, 6)                                  # 30 steps, at rest 20 in
+    v = np.diff(s)
+    assert s[0] == 0.0 and np.allclose(v[:14], 1.0)             # the pace it starts with
+    assert np.all(np.diff(v[14:20]) < 0) and v[19] < 0.1        # slows over the last 6 steps
+    assert np.allclose(v[20:], 0.0)                             # and stands
+    assert s[-1] == pytest.approx(20 - 3)                       # 14 + 6 x 0.5 steps
+    assert coast_steps(31, 99, 6)[-1] == pytest.approx(30 - 3)  # at most all of them
+
+
+def test_free_run_stops_before_a_wall(rack):
+    # from (6.5, 2.5) along -x the rack's end (x = 5.5, inflated 0.25 m) is 0.75 m away
+    run = free_run(rack, (6.5, 2.5), (-1.0, 0.0), 0.1, 5.0)
+    assert 0.5 <= run <= 0.65
+    assert float(rack.query_np(np.array([[6.5 - run, 2.5]]))[0]) > 0.1
+    assert free_run(rack, (6.5, 1.0), (0.0, 1.0), 0.1, 1.0) == pytest.approx(1.0)  # open: max_len
+    assert free_run(None, (0.0, 0.0), (1.0, 0.0), 0.1, 3.0) == 3.0
+    assert free_run(rack, (6.5, 1.0), (0.0, 0.0), 0.1, 3.0) == 0.0
+
+
+def test_retime_coasts_after_the_last_anchor():
+    import torch
+
+    path = torch.tensor(np.stack([np.linspace(0, 3.0, 60), np.zeros(60)], -1)[None], dtype=torch.float32)
+    out = retime(path, [30], ramps=(False, True), ramp_frames=6, coast=20)
+    step = torch.linalg.norm(torch.diff(out[0], dim=0), dim=-1).numpy()
+    assert torch.allclose(out[0, [0, 30, 59]], path[0, [0, 30, 59]])
+    assert np.allclose(step[:30], step[0], rtol=1e-4)           # the leg before keeps its pace
+    assert step[30] > 0.9 * step[0] and step[49] < 0.2 * step[0]  # walks on, then slows
+    assert np.allclose(step[50:], 0.0, atol=1e-6)               # at rest 20 frames after the anchor
+
+
 @pytest.fixture(scope="module")
 def planner():
     s = PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3})
@@ -158,3 +190,47 @@ def test_plan_checks_known_answers():
     xy[-1, 0] += 0.3                 # a 6 m/s jump in the last frame
     assert plan_checks.speed_burst(xy) > 5.0
     assert plan_checks.heading_error(3.1, -3.1) == pytest.approx(2 * math.pi - 6.2)
+
+
+def _keyframe_problem(planner, sdf=None, **kw):
+    from gmd_ros.planning.problem import PlanProblem
+    from gmd_ros.types import Keyframe
+
+    req = MotionRequest(start=Pose2D(6.5, 1.0, math.pi / 2), duration=4.0, seed=0,
+                        keyframes=(Keyframe(1.0, 6.5, 2.0), Keyframe(2.0, 6.5, 3.5)), **kw)
+    (piece,) = split_request(req, planner.settings.limits, sdf=sdf)
+    return PlanProblem.from_request(piece.request, piece.route, piece.ramps, planner._coast(piece, sdf))
+
+
+def test_after_the_last_keyframe_the_reference_coasts_to_rest(planner):
+    from gmd_ros import frames
+
+    p = _keyframe_problem(planner)
+    assert p.coast is not None and p.coast_frames() == 39           # room for all 39 frames after 2 s
+    ref = frames.canonical_to_map(p.reference().double().numpy(), p.start)
+    step = np.linalg.norm(np.diff(ref, axis=0), axis=1)
+    assert np.allclose(ref[40], (6.5, 3.5), atol=1e-5)              # the keyframe, on time
+    assert step[40] == pytest.approx(step[35], rel=1e-3)            # the last leg's pace carries on
+    assert np.allclose(ref[41:, 0], 6.5, atol=1e-5) and np.all(np.diff(ref[40:, 1]) > 0)  # along it
+    assert step[-1] < 0.2 * step[40]                                # at rest at the end
+    stand = _keyframe_problem(Planner(planner.traj_model, planner.motion_model,
+                                      planner.settings.updated({"imputation.after_keyframes": "stand"})))
+    assert stand.coast is None and torch_allclose_rows(stand.reference()[40:])  # the published line
+    goal = _keyframe_problem(planner, goal=Pose2D(6.5, 4.0, 0.0))
+    assert goal.coast is None                                       # a goal ends the walk itself
+
+
+def torch_allclose_rows(x):
+    return bool((x - x[:1]).abs().max() < 1e-6)
+
+
+def test_the_coast_stops_short_of_an_obstacle(planner, rack):
+    from gmd_ros import frames
+
+    # the last leg runs up the gap at x = 6.5 past the rack's end, straight at the hall's top wall
+    p = _keyframe_problem(planner, rack)
+    assert p.coast < 5.0 - 0.1 - 0.25 - 3.5                         # the wall (2 cells) inflated 0.25 m
+    ref = frames.canonical_to_map(p.reference().double().numpy(), p.start)
+    assert p.coast_frames() < 39                                     # it comes to rest early
+    assert float(rack.query_np(ref).min()) > planner.settings.goals.safe_distance - 1e-6
+    assert np.allclose(ref[-10:], ref[-1], atol=1e-6)               # and stands there

@@ -12,7 +12,7 @@ import torch
 from .. import frames
 from ..goals import BodyObstacleGoal, HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
 from ..motion.representation import yaw_to_heading
-from ..route import RAMP_SECONDS, Route, ramp_profile
+from ..route import RAMP_SECONDS, Route, coast_steps, ramp_profile
 from ..types import FPS, MotionRequest, PlanningError, Pose2D, Status
 from .settings import GoalSettings
 
@@ -39,10 +39,11 @@ class PlanProblem:
     route: Optional[Route] = None
     ramps: tuple = (True, True)
     follow_route: bool = False  # impute the reference at every step (the repair of a colliding batch)
+    coast: Optional[float] = None  # after the last keyframe: None stands there; else metres it may coast on
 
     @classmethod
     def from_request(cls, request: MotionRequest, route: Optional[Route] = None,
-                     ramps: tuple = (True, True)) -> "PlanProblem":
+                     ramps: tuple = (True, True), coast: Optional[float] = None) -> "PlanProblem":
         start, T = request.start, request.num_frames
         kf_frames, kf_xy, head_frames, head_yaw = [], [], [], []
         for kf in request.keyframes:
@@ -66,7 +67,7 @@ class PlanProblem:
         g = torch.Generator()
         g.manual_seed(int(request.seed) if request.seed is not None else int(torch.seed() % (2 ** 63)))
         return cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g,
-                   route, tuple(ramps))
+                   route, tuple(ramps), coast=coast)
 
     def goal(self, weights: GoalSettings, sdf=None, keyframes: bool = True,
              trajectory: Optional[torch.Tensor] = None, body: bool = False) -> Optional[WeightedSum]:
@@ -98,13 +99,54 @@ class PlanProblem:
         """Frames over which the walk speeds up at the start and slows down at the end."""
         return min(int(round(0.5 * RAMP_SECONDS * FPS)), self.T // 4)
 
+    @property
+    def last_keyframe(self) -> Optional[int]:
+        """The frame of the latest keyframe, when frames follow it (None: none does, or no keyframe)."""
+        f = max(self.kf_frames) if self.kf_frames else None
+        return f if f is not None and f < self.T - 1 else None
+
     def reference(self) -> torch.Tensor:
         """The point-to-point trajectory (Sec. 5.2) through the start and the keyframes, (T, 2) canonical.
 
         Without a route it is the straight line. With one (the global route, :mod:`gmd_ros.route`)
         each leg follows the route between its keyframe times; where the whole walk starts (ends)
         it speeds up (slows down) over :attr:`ramp_frames`, elsewhere it keeps a constant pace.
+        After the last keyframe it stands there (the published line) or, with :attr:`coast`, walks
+        on along its last leg at that leg's pace and comes to rest at the end
+        (:meth:`coast_frames`), as a walk to a goal beyond it would.
         """
+        stop = self.coast_frames()
+        line = self._legs(ramp_out=self.ramps[1] and stop is None)
+        if stop is not None:
+            f = self.last_keyframe
+            s = torch.as_tensor(coast_steps(self.T - f, stop, self.ramp_frames), dtype=line.dtype)
+            line[f:] = line[f] + self._coast_step(line) * s[:, None]
+        return line
+
+    def _coast_step(self, line: torch.Tensor) -> torch.Tensor:
+        """(2,) canonical metres per frame: the last leg's pace along the route's end direction."""
+        f = self.last_keyframe
+        end = self.route.points[-1]
+        d = frames.map_to_canonical(np.stack([end, end + self.route.end_direction()]), self.start)
+        return torch.as_tensor(d[1] - d[0], dtype=line.dtype) * (line[f] - line[f - 1]).norm()
+
+    def coast_frames(self) -> Optional[int]:
+        """Frames after the last keyframe until the coast is at rest: all of them, or fewer where
+        :attr:`coast` metres do not suffice at the last leg's pace; None without a coast (or
+        room for one step of it)."""
+        f = self.last_keyframe
+        if self.coast is None or f is None or self.route is None:
+            return None
+        speed = float(self._coast_step(self._legs(ramp_out=False)).norm())
+        rest = self.T - 1 - f
+        for stop in range(rest, 0, -1):
+            if speed * coast_steps(rest + 1, stop, self.ramp_frames)[-1] <= self.coast:
+                return stop if speed > 1e-6 else None
+        return None
+
+    def _legs(self, ramp_out: bool) -> torch.Tensor:
+        """The reference up to the last keyframe (constant after it); ``ramp_out``: the last leg
+        slows down into it."""
         line = point_to_point(self.kf_frames, self.kf_xz, self.T)
         route = self.route
         if route is None or len(route.anchors) != len(self.kf_frames) + 1:
@@ -113,7 +155,7 @@ class PlanProblem:
         prev, n = 0, len(self.kf_frames)
         for k, f in enumerate(self.kf_frames):
             if f > prev:
-                u = ramp_profile(f - prev + 1, self.ramps[0] and k == 0, self.ramps[1] and k == n - 1,
+                u = ramp_profile(f - prev + 1, self.ramps[0] and k == 0, ramp_out and k == n - 1,
                                  self.ramp_frames)
                 pts = frames.map_to_canonical(route.at(arc[k] + u * (arc[k + 1] - arc[k])), self.start)
                 if k == 0:  # a piece's route starts at the cut, the plan where the last one ended: fade out

@@ -104,12 +104,16 @@ class AblationSettings:
 class ImputationSettings:
     """Eq. 3 / Sec. 5.2: the p2p line while the original t >= ``tau``, keyframes while t >= ``min_t``;
     ``start``: frame 0 at the canonical origin facing +z; ``heading``: stage 2 also takes the
-    stage-1 heading (else the motion model's own)."""
+    stage-1 heading (else the motion model's own).  ``after_keyframes``: what the p2p line does
+    after the last keyframe when the plan goes on (no goal): ``stand`` there (the published line),
+    or ``coast``: walk on along the last leg, slowing evenly to rest at the end, as far as the map
+    is free (:meth:`~gmd_ros.planning.problem.PlanProblem.reference`)."""
 
     tau: int = 100
     min_t: int = 20
     start: bool = True
     heading: bool = False
+    after_keyframes: str = "coast"
 
 
 @dataclass
@@ -223,6 +227,8 @@ class PlannerSettings:
                 if v is not None and v < 1:
                     raise ValueError(f"{name}.{key} must be >= 1 or null, got {v}")
             _check_line_below(name, st.line_below)
+        if self.imputation.after_keyframes not in ("coast", "stand"):
+            raise ValueError(f"imputation.after_keyframes must be coast|stand, got {self.imputation.after_keyframes!r}")
         if lim.long_goals not in ("extend", "segments", "reject"):
             raise ValueError(f"limits.long_goals must be extend|segments|reject, got {lim.long_goals!r}")
         if lim.max_duration <= 0 or lim.max_candidates < 1:

@@ -134,7 +134,7 @@ class TrajectoryStage(_Stage):
         post = self.settings.post
         xz = smooth_path(xz.detach(), post.trajectory_smoothing, keep=problem.kf_frames)
         if post.retime and problem.route is not None:  # the path's shape, the route's pace
-            xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames)
+            xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames, problem.coast_frames())
         err = problem.keyframe_error(xz) if problem.kf_frames else None  # the sampler's own miss
         frames_, targets = [], []
         if self.settings.imputation.start:  # the plan starts exactly at the start pose

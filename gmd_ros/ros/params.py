@@ -126,6 +126,10 @@ SPECS = {
     f"{PREFIX}.stage2.guidance.min_t": Spec("no motion-stage guidance below this timestep", 0, 1000),
     f"{PREFIX}.imputation.tau": Spec("the point-to-point line is imputed while t >= tau", 0, 1000),
     f"{PREFIX}.imputation.min_t": Spec("no keyframe imputation below this timestep", 0, 1000),
+    f"{PREFIX}.imputation.after_keyframes": Spec("after the last keyframe of a plan without a goal: coast "
+                                                  "(walk on, slowing to rest at the end, where the map is "
+                                                  "free) or stand (the published p2p line)",
+                                                  choices=("coast", "stand")),
     f"{PREFIX}.goals.safe_distance": Spec("metres kept beyond the inflated obstacles (Eq. 13)", 0.0, 100.0),
     f"{PREFIX}.selection.goal_tolerance": Spec("metres a valid candidate may miss its goal/keyframes by",
                                                0.0, 1e6),
