@@ -40,7 +40,13 @@ planner:
     min_t: 20               # no keyframe imputation below t = 20 (published)
     start: true             # frame 0 at the start pose
     heading: false          # stage 2 takes the stage-1 heading too (else the motion model picks it)
-    after_keyframes: coast  # no goal: after the last keyframe walk on, slowing evenly to rest at the end (stand: the published line)
+    after_keyframes: coast  # no goal: after the last keyframe walk on at its pace and come to rest at the end (stand: the published line)
+    facing:                 # stage 2: the heading along the path, in the facing mode (forward/sideways/backwards) the model picks
+      enabled: true
+      decide_t: 700         # the mode is read off the model's x0 at the first step with t <= decide_t
+      min_speed: 0.5        # m/s: imputed where the path moves faster,
+      min_seconds: 1.0      # ... for at least this long on end
+      min_agreement: 0.5    # and where the model's own facing keeps one mode (mean resultant length of its offsets)
   goals:                    # goal weights (Eq. 11-13 + heading)
     keyframe_weight: 1.0
     obstacle_weight: 5.0

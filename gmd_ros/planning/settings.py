@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional
 
 from ..diffusion.sampling import GuidanceSettings, X0Averaging
+from .facing import FacingSettings
 from ..diffusion.schedule import set_below, space_timesteps, thin_above
 from ..models.loading import ModelSettings, share_file
 
@@ -106,14 +107,17 @@ class ImputationSettings:
     ``start``: frame 0 at the canonical origin facing +z; ``heading``: stage 2 also takes the
     stage-1 heading (else the motion model's own).  ``after_keyframes``: what the p2p line does
     after the last keyframe when the plan goes on (no goal): ``stand`` there (the published line),
-    or ``coast``: walk on along the last leg, slowing evenly to rest at the end, as far as the map
-    is free (:meth:`~gmd_ros.planning.problem.PlanProblem.reference`)."""
+    or ``coast``: walk on along the last leg at its pace and come to rest at the end, as far as the map
+    is free (:meth:`~gmd_ros.planning.problem.PlanProblem.reference`).  ``facing``: stage 2 imputes
+    the heading along the path in the facing mode the motion model picks
+    (:mod:`gmd_ros.planning.facing`), where ``heading`` leaves it to the model."""
 
     tau: int = 100
     min_t: int = 20
     start: bool = True
     heading: bool = False
     after_keyframes: str = "coast"
+    facing: FacingSettings = field(default_factory=FacingSettings)
 
 
 @dataclass

@@ -19,6 +19,7 @@ from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
+from .facing import FacingImputer
 from .footsteps import toe_stances
 from .problem import PlanProblem
 from .settings import PlannerSettings, StageSettings
@@ -170,7 +171,9 @@ class MotionStage(_Stage):
             stances = self._footsteps(trajectory) if self.model.takes_contacts and self.stage.footsteps else None
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
-        return self._sample(problem, goal, X0Imputer(self.space, target, min_t=0), callback, cond)  # every step
+        facing = self.settings.imputation.facing
+        imputer = FacingImputer(self.space, target, facing) if facing.enabled else X0Imputer(self.space, target, min_t=0)
+        return self._sample(problem, goal, imputer, callback, cond)  # the path at every step
 
     @staticmethod
     def _footsteps(trajectory: Trajectory) -> torch.Tensor:

@@ -130,6 +130,14 @@ SPECS = {
                                                   "(walk on, slowing to rest at the end, where the map is "
                                                   "free) or stand (the published p2p line)",
                                                   choices=("coast", "stand")),
+    f"{PREFIX}.imputation.facing.enabled": Spec("stage 2 imputes the heading along the path in the facing mode "
+                                           "(forward, sideways, backwards) the motion model picks"),
+    f"{PREFIX}.imputation.facing.decide_t": Spec("the facing mode is read off the motion model's x0 at the first "
+                                                 "step with t at or below this", 0, 1000),
+    f"{PREFIX}.imputation.facing.min_speed": Spec("m/s of the path above which the facing is imputed", 0.0, 100.0),
+    f"{PREFIX}.imputation.facing.min_seconds": Spec("seconds on end the path must move that fast", 0.0, 100.0),
+    f"{PREFIX}.imputation.facing.min_agreement": Spec("the facing is imputed only where the model's own facing "
+                                                      "keeps one mode this well (0..1)", 0.0, 1.0),
     f"{PREFIX}.goals.safe_distance": Spec("metres kept beyond the inflated obstacles (Eq. 13)", 0.0, 100.0),
     f"{PREFIX}.selection.goal_tolerance": Spec("metres a valid candidate may miss its goal/keyframes by",
                                                0.0, 1e6),
