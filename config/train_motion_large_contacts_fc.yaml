@@ -3,8 +3,9 @@
 # samples given their toes' stances (loss.foot_contact_given): with the stance frames known, a
 # standing foot is still at every noise level, and stage 2 gives every plan its footsteps.  In
 # planned stance frames the contact model's toe was low (91 % of the frames) but slid: 80 % of its
-# skating frames on keyframe requests fell in them (docs/evaluation.md, "Foot contact where the
-# stances are given").  Weights and EMA start from that model, with a fresh optimizer.
+# skating frames on keyframe requests fell in them.  Weights and EMA start from that model, with a
+# fresh optimizer.  Tried, not shipped: its samples did not keep their feet (docs/evaluation.md,
+# "After the last keyframe, and facing along the path").
 #   python -m gmd_ros.train --config config/train_motion_large_contacts_fc.yaml --data DATA \
 #       --out runs/motion_large_contacts_fc --init-from models/motion.safetensors
 kind: motion

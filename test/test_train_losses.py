@@ -201,15 +201,21 @@ def test_t_focus_draws_its_share_of_the_batch_from_its_range():
         TrainConfig.from_dict({"kind": "motion", "loss": {"t_focus": [300, 20, 0.5]}})
 
 
-def test_geometric_t_max_counts_only_the_samples_below_it():
-    m = tiny_motion_model()
+def _still_and_sliding(m):
+    """8 standing samples (model space), the same with samples 4..7 sliding the left toe 5 cm per
+    frame, and an all-true mask."""
     f = _standing_features(33)
     sliding = f.copy()
-    sliding[:, 4 + 9 * 3] += 0.05 * np.arange(f.shape[0])    # the left toe slides 5 cm per frame
+    sliding[:, 4 + 9 * 3] += 0.05 * np.arange(f.shape[0])
     still = _model_space(m, f).repeat(8, 1, 1)
     mixed = still.clone()
-    mixed[4:] = _model_space(m, sliding)                      # samples 4..7 differ
-    mask = torch.ones(8, 32, dtype=torch.bool)
+    mixed[4:] = _model_space(m, sliding)
+    return still, mixed, torch.ones(8, 32, dtype=torch.bool)
+
+
+def test_geometric_t_max_counts_only_the_samples_below_it():
+    m = tiny_motion_model()
+    still, mixed, mask = _still_and_sliding(m)                # samples 4..7 differ
     seen = []
 
     def net(x_t, t, text_emb, cond_mask):
@@ -235,13 +241,7 @@ def test_geometric_t_max_counts_only_the_samples_below_it():
 
 def test_foot_contact_given_counts_only_the_samples_given_their_stances():
     m = tiny_motion_model(trajectory_condition=True, contact_condition=True)
-    f = _standing_features(33)
-    sliding = f.copy()
-    sliding[:, 4 + 9 * 3] += 0.05 * np.arange(f.shape[0])    # the left toe slides 5 cm per frame
-    still = _model_space(m, f).repeat(8, 1, 1)
-    mixed = still.clone()
-    mixed[4:] = _model_space(m, sliding)                      # samples 4..7 slide
-    mask = torch.ones(8, 32, dtype=torch.bool)
+    still, mixed, mask = _still_and_sliding(m)                # samples 4..7 slide
     xz = torch.zeros(8, 32, 2)
     stances = torch.full((8, 32, 2), 0.5)
     stances[:4] = 1.0                                         # only samples 0..3 get their stances
