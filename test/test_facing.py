@@ -84,3 +84,19 @@ def test_facing_settings_are_checked():
     for bad in ({"decide_t": -1}, {"min_speed": float("nan")}, {"min_agreement": 1.5}):
         with pytest.raises(ValueError, match="facing"):
             PlannerSettings().updated({f"imputation.facing.{k}": v for k, v in bad.items()})
+
+
+def test_the_facing_leaves_requested_headings_to_guidance():
+    from gmd_ros.planning.facing import near_frames
+
+    assert near_frames([30], 60).nonzero().flatten().tolist() == list(range(20, 41))
+    m = tiny_motion_model()
+    space = ModelSpace(m)
+    path = torch.as_tensor(_walk(0.0), dtype=torch.float32)
+    target = Imputation(path, torch.ones(1, T, dtype=torch.bool), torch.zeros(1, T), torch.zeros(1, T, dtype=torch.bool))
+    imp = FacingImputer(space, target, FacingSettings(decide_t=999, min_agreement=0.0), free=near_frames([30], T))
+    imp.targets(999, torch.zeros(1, space.C, T))
+    imp.impute_x0(torch.randn(1, space.C, T, generator=torch.Generator().manual_seed(0)),
+                  imp.targets(999, torch.zeros(1, space.C, T)))
+    hm = imp.facing.heading_mask[0]
+    assert not hm[20:41].any() and hm[10:20].all() and hm[41:50].all()

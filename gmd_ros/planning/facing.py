@@ -24,7 +24,10 @@ from ..diffusion.sampling import Imputation, X0Imputer
 from ..motion.representation import heading_to_yaw, yaw_to_heading
 from ..types import FPS
 
-__all__ = ["FacingSettings", "FacingImputer", "travel_direction", "walking_frames", "facing_heading"]
+__all__ = ["FacingSettings", "FacingImputer", "travel_direction", "walking_frames", "facing_heading",
+           "near_frames"]
+
+HEADING_TARGET_SECONDS = 0.5  # the facing leaves the heading this long before and after a requested one
 
 
 @dataclass
@@ -61,6 +64,15 @@ def travel_direction(xz: np.ndarray, sigma: float = 2.0) -> tuple[np.ndarray, np
     v = np.gradient(gaussian_filter1d(np.asarray(xz, np.float64), sigma, axis=1, mode="nearest"), axis=1) * FPS
     yaw = np.unwrap(np.arctan2(v[..., 0], v[..., 1]), axis=1)  # canonical (x, z) -> local yaw: x_ros = z, y_ros = x
     return yaw, np.linalg.norm(v, axis=-1)
+
+
+def near_frames(frames, T: int, seconds: float = HEADING_TARGET_SECONDS) -> torch.Tensor:
+    """(T,) bool: the frames within ``seconds`` of any of ``frames``."""
+    out = torch.zeros(T, dtype=torch.bool)
+    w = int(round(seconds * FPS))
+    for f in frames:
+        out[max(0, int(f) - w):int(f) + w + 1] = True
+    return out
 
 
 def walking_frames(speed: np.ndarray, min_speed: float, min_frames: int) -> np.ndarray:
@@ -102,11 +114,15 @@ def facing_heading(model_r: np.ndarray, xz: np.ndarray, settings: FacingSettings
 class FacingImputer(X0Imputer):
     """:class:`~gmd_ros.diffusion.sampling.X0Imputer` of stage 1's path whose target gains the
     facing (:func:`facing_heading`) at the first step with t <= ``settings.decide_t``, read off that
-    step's x0 and imputed from that step on; frames whose heading the target sets keep it."""
+    step's x0 and imputed from that step on; frames whose heading the target sets keep it, and the
+    ``free`` frames (T,) bool (e.g. around a requested heading, which guidance steers) stay the
+    model's."""
 
-    def __init__(self, space, target: Imputation, settings: FacingSettings, min_t: int = 0):
+    def __init__(self, space, target: Imputation, settings: FacingSettings, min_t: int = 0,
+                 free: Optional[torch.Tensor] = None):
         super().__init__(space, target, min_t=min_t)
         self.settings = settings
+        self.free = free
         self.facing: Optional[Imputation] = None
         self.modes: Optional[np.ndarray] = None
         self._t: Optional[int] = None
@@ -126,6 +142,8 @@ class FacingImputer(X0Imputer):
             keep = tgt.heading_mask.cpu() if tgt.heading_mask is not None else torch.zeros_like(tgt.mask)
             given = tgt.heading.cpu() if tgt.heading is not None else torch.zeros(tgt.mask.shape)
             new = torch.as_tensor(mask) & ~keep
+            if self.free is not None:
+                new &= ~self.free.cpu()
             heading = torch.where(new, torch.as_tensor(r, dtype=given.dtype), given)
             self.facing = Imputation(tgt.xz, tgt.mask, heading, keep | new)
             targets = self._model_values("facing", self.facing, x0)

@@ -19,7 +19,7 @@ from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
-from .facing import FacingImputer
+from .facing import FacingImputer, near_frames
 from .footsteps import toe_stances
 from .problem import PlanProblem
 from .settings import PlannerSettings, StageSettings
@@ -172,7 +172,10 @@ class MotionStage(_Stage):
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
         facing = self.settings.imputation.facing
-        imputer = FacingImputer(self.space, target, facing) if facing.enabled else X0Imputer(self.space, target, min_t=0)
+        if facing.enabled:  # requested headings stay the guidance's (HeadingGoal)
+            imputer = FacingImputer(self.space, target, facing, free=near_frames(problem.head_frames, problem.T))
+        else:
+            imputer = X0Imputer(self.space, target, min_t=0)
         return self._sample(problem, goal, imputer, callback, cond)  # the path at every step
 
     @staticmethod
