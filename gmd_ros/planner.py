@@ -183,7 +183,7 @@ class Planner:
 
     def _coast(self, piece: PlanPiece, sdf) -> Optional[float]:
         """Metres a walk may coast on past its last keyframe (``imputation.after_keyframes``): as
-        far as the map is free beyond ``goals.safe_distance`` along the route's last leg; None when
+        far as the map is free beyond ``goals.safe_distance`` in the route's end direction; None when
         it stands there (a goal, no keyframe, or ``stand``)."""
         req = piece.request
         if self.settings.imputation.after_keyframes != "coast" or req.goal is not None or not req.keyframes \

@@ -22,8 +22,8 @@ import numpy as np
 from . import frames
 from .types import PlanningError, Status
 
-__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_profile", "coast_steps", "retime", "free_run",
-           "RAMP_SECONDS"]
+__all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_speeds", "ramp_profile",
+           "coast_steps", "retime", "free_run", "RAMP_SECONDS"]
 
 # Walking and running paces (m/s) of the procedural data's speed categories (data/synth.py SPEEDS).
 PACES = (("run", 3.0), ("sprint", 3.0), ("jog", 2.4), ("hurr", 1.8), ("fast", 1.8), ("quick", 1.8),
