@@ -41,7 +41,8 @@ import torch.nn.functional as F
 
 from gmd_ros.models.checkpoint import GMDModel, ModelConfig, save_model
 from gmd_ros.models.projection import EmphasisProjection
-from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, stances_given, trajectory_condition
+from gmd_ros.models.trajectory_condition import (COND_CHANNELS, CONTACT_CHANNELS, TOE_CONTACT_DIMS, stances_given,
+                                                 trajectory_condition)
 from gmd_ros.models.unet import UNetConfig
 
 __all__ = ["DataConfig", "OptimConfig", "LossConfig", "ModelSection", "TrainConfig", "load_config", "train", "main"]

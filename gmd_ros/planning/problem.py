@@ -138,10 +138,12 @@ class PlanProblem:
         if self.coast is None or f is None or self.route is None:
             return None
         speed = float(self._coast_step(self._legs(ramp_out=False)).norm())
+        if speed <= 1e-6:  # the last leg does not move: nothing to coast on
+            return None
         rest = self.T - 1 - f
-        for stop in range(rest, 0, -1):
+        for stop in range(rest, 0, -1):  # the longest coast that the free metres hold
             if speed * coast_steps(rest + 1, stop, self.ramp_frames)[-1] <= self.coast:
-                return stop if speed > 1e-6 else None
+                return stop
         return None
 
     def _legs(self, ramp_out: bool) -> torch.Tensor:
