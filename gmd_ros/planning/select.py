@@ -15,7 +15,9 @@ from ..diffusion.sampling import ModelSpace
 from ..maps import obstacle_distance
 from ..motion import skeleton
 from ..motion.metrics import foot_contact_shares, foot_skating_ratio
-from ..motion.representation import features_to_joints, heading_to_yaw
+from ..motion import plausibility
+from ..motion.body import rigid_body, rigid_projection
+from ..motion.representation import features_to_joints, heading_to_yaw, root_from_features
 from ..types import ModelError, MotionResult, Status
 from .problem import PlanProblem
 from .settings import PlannerSettings, PostSettings
@@ -99,18 +101,24 @@ def global_rotations(joints_map: np.ndarray) -> np.ndarray:
 
 
 def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings, timings: dict):
-    """Canonical features of one candidate -> (map-frame joints, rotations, foot costs)."""
+    """Canonical features of one candidate -> (map-frame joints, rotations, foot and body costs).
+
+    The delivered body is one rigid skeleton turning with the root (:func:`gmd_ros.motion.body.rigid_body`),
+    its feet cleaned up, its bone lengths restored after the clean-up."""
     joints_c = features_to_joints(features, absolute=True)
     T = problem.T
     skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
+    r, _, _ = root_from_features(features, absolute=True)
+    joints_c = rigid_body(joints_c, np.unwrap(np.asarray(heading_to_yaw(np.asarray(r, np.float64)))))
     if post.foot_cleanup:
         from ..motion.cleanup import clean_motion
         tf = time.perf_counter()
-        joints_c = clean_motion(joints_c, method=post.foot_cleanup_method)
+        joints_c = rigid_projection(clean_motion(joints_c, method=post.foot_cleanup_method))
         timings["cleanup"] = time.perf_counter() - tf
     costs = dict(foot_skating_raw=skate_raw,
                  foot_skating=float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0,
-                 foot_support=float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0)
+                 foot_support=float(foot_contact_shares(joints_c)["support"]) if T >= 2 else 1.0,
+                 **plausibility.figures(joints_c))
     joints = frames.canonical_points_to_map(np.asarray(joints_c, np.float64), problem.start).astype(np.float32)
     tr = time.perf_counter()
     rotations = global_rotations(joints).astype(np.float32) if len(joints) else np.zeros((0, 22, 4), np.float32)
