@@ -118,3 +118,10 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
 def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation by ``yaw`` about z."""
     return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
+
+
+def map_points_to_canonical(p, start):
+    """(..., 3) map-frame ROS points, z up -> HumanML3D canonical points of a plan starting at ``start``
+    (inverse of :func:`canonical_points_to_map`)."""
+    xy = map_to_local(p[..., :2], start.x, start.y, start.yaw)
+    return ros_to_hml(_stack([xy[..., 0], xy[..., 1], p[..., 2]], p))

@@ -13,9 +13,12 @@ import time
 from dataclasses import replace
 from typing import Callable, Optional
 
+import numpy as np
 import torch
 
+from . import frames
 from .diffusion.sampling import Canceled
+from .motion.body import lead_in_features
 from .models.loading import load_models
 from .planning.long_goals import PlanPiece, Reach, merge_segments, split_request
 from .planning.problem import PlanProblem, check_on_map
@@ -132,18 +135,22 @@ class Planner:
                                 text=getattr(request, "text", ""), timings={"total": time.perf_counter() - t0})
 
     def _plan_segments(self, pieces, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
+        """The pieces one after the other, each starting where the last one ends and continuing its
+        whole body there (its first frame imputed from the last one's delivered last frame)."""
         parts = []
-        start = pieces[0].request.start
+        start, lead_in = pieces[0].request.start, None
         for k, piece in enumerate(pieces):
             piece = replace(piece, request=replace(piece.request, start=start))
             sub_prog = None if progress is None else \
                 (lambda f, stage, k=k: progress((k + f) / len(pieces), stage))
-            r = self._plan_one(piece, sdf, sub_prog, should_cancel, time.perf_counter())
+            r = self._plan_one(piece, sdf, sub_prog, should_cancel, time.perf_counter(), lead_in)
             if not r.ok:
                 r.message = f"segment {k + 1}/{len(pieces)}: {r.message}"
                 return r
             parts.append(r)
             start = Pose2D(float(r.root[-1, 0]), float(r.root[-1, 1]), float(r.root[-1, 2]))
+            tail = frames.map_points_to_canonical(np.asarray(r.joints[-2:], np.float64), start)
+            lead_in = lead_in_features(tail)
         out = merge_segments(parts, pieces[0].request.text)
         out.timings["total"] = time.perf_counter() - t0
         return out
@@ -160,19 +167,19 @@ class Planner:
         return callback
 
     def _plan_one(self, piece: PlanPiece, sdf, progress: Progress, should_cancel: ShouldCancel,
-                  t0: float) -> MotionResult:
+                  t0: float, lead_in=None) -> MotionResult:
         """One plan; when every candidate collides, one repair: a new batch of twice the candidates
         whose trajectory follows the route's reference at every denoising step (imputed down to
         t = 0 instead of tau)."""
         coast = self._coast(piece, sdf)
-        problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps, coast)
+        problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps, coast, lead_in)
         result = self._algorithm1(problem, sdf, progress, should_cancel, t0)
         if result.status == Status.NO_VALID_PLAN and problem.route is not None and sdf is not None \
                 and self.settings.ablation.p2p_imputation and self.settings.imputation.tau > 0:
             seed = None if piece.request.seed is None else piece.request.seed + 7919
             more = min(2 * int(piece.request.num_candidates), self.settings.limits.max_candidates)
             retry = PlanProblem.from_request(replace(piece.request, seed=seed, num_candidates=more),
-                                             piece.route, piece.ramps, coast)
+                                             piece.route, piece.ramps, coast, lead_in)
             retry.follow_route = True
             repaired = self._algorithm1(retry, sdf, progress, should_cancel, t0)
             repaired.timings["first_try"] = result.timings.get("total", 0.0)

@@ -153,14 +153,22 @@ class ModelSpace:
         B = imp.xz.shape[0]
         y = torch.zeros(B, self.C, T, device=device, dtype=dtype)
         m = torch.zeros(B, self.C, T, device=device, dtype=torch.bool)
+        if imp.pose is not None and imp.pose_mask is not None:
+            pose = imp.pose[:, self.dims].to(device, dtype)
+            norm = ((pose - self.mean.to(device, dtype)) / self.std.to(device, dtype)).T  # (C, T)
+            keep = imp.pose_mask.to(device)
+            y[:, :, keep] = norm[:, keep]
+            m[:, :, keep] = True
         mask = imp.mask.to(device)
         for k, c in enumerate(self.ch_xz):
-            y[:, c] = (imp.xz[..., k].to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
-            m[:, c] = mask
+            v = (imp.xz[..., k].to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
+            y[:, c] = torch.where(mask, v, y[:, c])
+            m[:, c] |= mask
         if imp.heading is not None and imp.heading_mask is not None:
-            c = self.ch_heading
-            y[:, c] = (imp.heading.to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
-            m[:, c] = imp.heading_mask.to(device)
+            c, hm = self.ch_heading, imp.heading_mask.to(device)
+            v = (imp.heading.to(device, dtype) - self.mean[c].to(device, dtype)) / self.std[c].to(device, dtype)
+            y[:, c] = torch.where(hm, v, y[:, c])
+            m[:, c] |= hm
         return y, m
 
 
@@ -194,12 +202,16 @@ def _tiled(cond: Optional[torch.Tensor], rows: int) -> Optional[torch.Tensor]:
 @dataclass
 class Imputation:
     """What to impute: ground positions ``xz`` (B, T, 2) metres where ``mask`` (B, T) is True,
-    optionally the heading r (B, T) where ``heading_mask``."""
+    optionally the heading r (B, T) where ``heading_mask``, and whole frames: the features
+    ``pose`` (T, 263) at the frames where ``pose_mask`` (T,) is True (every dim the model covers;
+    ``xz`` and ``heading`` still win where they are imputed too)."""
 
     xz: torch.Tensor
     mask: torch.Tensor
     heading: Optional[torch.Tensor] = None
     heading_mask: Optional[torch.Tensor] = None
+    pose: Optional[torch.Tensor] = None
+    pose_mask: Optional[torch.Tensor] = None
 
 
 # ----------------------------------------------------------------------------------------------

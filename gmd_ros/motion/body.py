@@ -4,17 +4,17 @@ The motion model predicts every joint's position (the ``ric`` feature dims) on i
 bones change length from frame to frame, its spine jitters and its hips twist away from the root
 heading it predicts.  :func:`rigid_body` turns those positions into a motion of one fixed skeleton:
 
-1. the local joint rotations are read off the positions by the skeleton's IK
-   (:func:`~gmd_ros.motion.skeleton.rotations_from_positions`: each bone's direction, the pelvis
-   and the chest from their hip / shoulder lines);
-2. the pelvis's yaw is set to the root yaw plus its own twist about it, that twist low-pass
-   filtered and limited to :data:`MAX_TWIST` (the procedural data's hips stay within 8 degrees of
-   their root heading; the model's wander 20 and more), so the body turns with the published root;
-3. the rotations are low-pass filtered over time, the spine and head more than the limbs
-   (:data:`SIGMA_SPINE`, :data:`SIGMA_LIMBS` frames), with quaternion signs kept continuous;
-4. forward kinematics with the skeleton's rest offsets (:func:`~gmd_ros.motion.skeleton.rest_offsets`,
-   the bone lengths of the project skeleton that the training data is built with) from the
-   model's root position.
+1. the body is taken into its root's heading frame (the root yaw the plan publishes);
+2. the hips sit on the pelvis rigidly (the model's median hip placement), facing the root yaw
+   plus the model's own twist about it, that twist low-pass filtered (weighted by the hips' width:
+   the model's hips sometimes nearly meet) and limited to :data:`MAX_TWIST` (the procedural data's
+   hips stay within 8 degrees of their root heading; the model's wander 20 and more), so the body
+   turns with the published root;
+3. every other bone keeps the model's direction, low-pass filtered over time, the spine, neck and
+   collars more than the limbs (:data:`SIGMA_SPINE`, :data:`SIGMA_LIMBS` frames);
+4. the bones are laid end to end from the model's root position with the lengths of the project
+   skeleton (:data:`BONE_LENGTHS`, from :func:`~gmd_ros.motion.skeleton.rest_offsets`, the lengths
+   the procedural training data is built with: a 1.7 m adult).
 
 :func:`rigid_projection` keeps every bone's direction and sets its length, from the root outwards:
 after a position-level post-process (the foot clean-up) it restores the exact lengths.
@@ -37,7 +37,8 @@ MAX_TWIST = math.radians(8.0)
 SIGMA_TWIST = 3.0
 SIGMA_SPINE = 2.0
 SIGMA_LIMBS = 1.0
-SPINE_JOINTS = (3, 6, 9, 12, 13, 14)  # spine1-3, neck, collars: the joints that turn the torso and head
+SPINE_JOINTS = (3, 6, 9, 12, 13, 14)
+HIPS = (1, 2)  # spine1-3, neck, collars: the joints that turn the torso and head
 
 
 def _rot_y(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -67,14 +68,26 @@ def rigid_body(joints, root_yaw) -> np.ndarray:
     ground = j[:, :1].copy()
     ground[..., 1] = 0.0
     rel = _rot_y(j - ground, -root_yaw)  # the body in its root's heading frame
-    twist = np.angle(np.exp(1j * _hip_yaw(rel)))
-    rel = _rot_y(rel, np.clip(_smooth(twist, SIGMA_TWIST), -MAX_TWIST, MAX_TWIST) - twist)
-    out = rel.copy()
+    across = rel[:, 1] - rel[:, 2]
+    # the hips' own twist about the root heading, weighted by how wide the hips are (a frame whose
+    # hips nearly meet says little about their direction), smoothed and limited
+    z = np.sum(across[:, [0, 2]] ** 2, -1) * np.exp(1j * np.arctan2(-across[:, 2], across[:, 0]))
+    twist = np.clip(np.angle(_smooth(z.real, SIGMA_TWIST) + 1j * _smooth(z.imag, SIGMA_TWIST)), -MAX_TWIST, MAX_TWIST)
+    out = np.empty_like(rel)
+    out[:, 0] = rel[:, 0]
     for c in range(1, sk.NUM_JOINTS):
         p = sk.PARENTS[c]
         d = rel[:, c] - rel[:, p]
-        d = _smooth(d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12),
-                    SIGMA_SPINE if p in SPINE_JOINTS or p == 0 and c == 3 else SIGMA_LIMBS)
+        d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+        if c in HIPS:  # rigid on the pelvis: the model's median hip direction, turned by the twist
+            side = 1.0 if c == HIPS[0] else -1.0
+            m = np.median(rel[:, HIPS[0]] - rel[:, HIPS[1]], axis=0) * 0.5
+            m = np.array([np.hypot(m[0], m[2]), m[1], 0.0])  # square to the heading
+            below = np.median(0.5 * (rel[:, HIPS[0]] + rel[:, HIPS[1]]) - rel[:, 0], axis=0) * [0.0, 1.0, 1.0]
+            rest = below + side * m
+            d = _rot_y(np.broadcast_to(rest / max(np.linalg.norm(rest), 1e-12), (T, 1, 3)), twist)[:, 0]
+        else:
+            d = _smooth(d, SIGMA_SPINE if p in SPINE_JOINTS or c == 3 else SIGMA_LIMBS)
         out[:, c] = out[:, p] + BONE_LENGTHS[c] * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
     return _rot_y(out, root_yaw) + ground
 
@@ -90,3 +103,24 @@ def rigid_projection(joints, lengths: np.ndarray = BONE_LENGTHS) -> np.ndarray:
         d = j[:, c] - j[:, p]
         out[:, c] = out[:, p] + lengths[c] * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
     return out
+
+
+def lead_in_features(joints: np.ndarray) -> np.ndarray:
+    """(263,) the features of the last frame of ``joints`` (T >= 2, 22, 3), given in the canonical
+    frame of a plan that starts there (its root on the ground origin, facing +z): heading 0, root
+    at (0, y, 0), the pose relative to the root and the last frame's velocity.  A plan that continues
+    a motion imputes them into its first frame."""
+    from .representation import feature_slices, joints_to_features
+
+    j = np.asarray(joints, np.float64)
+    sk.check_array("joints", j, (None, sk.NUM_JOINTS, 3))
+    if len(j) < 2:
+        raise ValueError("a lead-in needs the last two frames of the motion")
+    three = np.concatenate([j[-2:], 2 * j[-1:] - j[-2:-1]])  # the last velocity kept one frame on
+    f = np.asarray(joints_to_features(three, absolute=True, canonicalize=False), np.float64)[1]
+    sl = feature_slices()
+    ground = np.array([j[-1, 0, 0], 0.0, j[-1, 0, 2]])
+    f[sl["heading"]], f[sl["root_xz"]] = 0.0, 0.0
+    f[sl["ric"]] = (j[-1, 1:] - ground).reshape(-1)
+    f[sl["vel"]] = (j[-1] - j[-2]).reshape(-1)
+    return f

@@ -68,12 +68,15 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from gmd_ros.motion.ik import two_bone_ik, unit as _unit
 from gmd_ros.motion.skeleton import NUM_JOINTS, check_array
 from gmd_ros.types import FPS
 
 FOOT_POINTS = (7, 8, 10, 11)
+KNEE_SIGMA = 2.0  # frames: the low-pass of the knee plane in plant_feet
+KNEE_BIAS = 0.10  # metres toward the front added to that plane's pole
 # (hip, knee, ankle, toe) per leg, left then right
 LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))
 
@@ -573,7 +576,11 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 1, floor: flo
         swing = ~flags[:, k]
         ank[swing] = toe[swing] + own_vec[swing] * mean_len[k, 2]
         ank[:, 1] = np.maximum(ank[:, 1], floor)
-        knee, ankle = two_bone_ik(j[:, hi], ank, j[:, kn], mean_len[k, 0], mean_len[k, 1], fwd, max_extension)
+        # the knee bends toward the body's front, in the plane of the model's knee low-pass filtered
+        # (a frame's own knee near the hip-ankle line would flip the plane and the knee with it)
+        knee_ref = j[:, hi] + gaussian_filter1d(j[:, kn] - j[:, hi], KNEE_SIGMA, axis=0, mode="nearest")
+        knee, ankle = two_bone_ik(j[:, hi], ank, knee_ref, mean_len[k, 0], mean_len[k, 1], fwd, max_extension,
+                                  bias=KNEE_BIAS)
         foot_dir = _toe_above_floor(ankle, _unit(toe - ankle), mean_len[k, 2], floor, fwd)  # IK-clamped legs
         tip = ankle + foot_dir * mean_len[k, 2]
         out[:, kn] = knee

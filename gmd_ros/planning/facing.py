@@ -6,14 +6,18 @@ the model's own heading lags the turns: its body faced 22-33 degrees off the dir
 zigzags, circles and goto walks (the data's: about 5), and its legs, stepping along the body, slid.
 
 So once the model has picked its facing *mode* (forward, sideways or backwards: the offset of its
-x0 heading from the direction of travel, a multiple of 90 degrees), stage 2 imputes the facing
-``direction of travel + mode`` wherever the path moves.  The legs and the rest of the body stay
-the model's own; where the path is slow (a start, a stop, a turn on the spot) the heading too.
+x0 heading from the direction of travel, a multiple of 90 degrees), stage 2 imputes a heading at
+every frame: ``direction of travel + mode`` where the path moves, the model's own heading where it
+is slow (a start, a stop, a turn on the spot), through the requested headings (the start, a
+keyframe's or the goal's yaw), and never turning faster than :data:`MAX_TURN_RATE`
+(:func:`limit_turn_rate`): a person who arrives at an angle to the goal heading turns over the
+last steps instead of spinning on the last frame.  The legs and the rest of the body stay the
+model's own.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
@@ -25,9 +29,9 @@ from ..motion.representation import heading_to_yaw, yaw_to_heading
 from ..types import FPS
 
 __all__ = ["FacingSettings", "FacingImputer", "travel_direction", "walking_frames", "facing_heading",
-           "near_frames"]
+           "limit_turn_rate", "MAX_TURN_RATE"]
 
-HEADING_TARGET_SECONDS = 0.5  # the facing leaves the heading this long before and after a requested one
+MAX_TURN_RATE = 2.5  # rad/s: the fastest imputed turn (the procedural data turns on the spot at up to 2)
 
 
 @dataclass
@@ -66,15 +70,6 @@ def travel_direction(xz: np.ndarray, sigma: float = 2.0) -> tuple[np.ndarray, np
     return yaw, np.linalg.norm(v, axis=-1)
 
 
-def near_frames(frames, T: int, seconds: float = HEADING_TARGET_SECONDS) -> torch.Tensor:
-    """(T,) bool: the frames within ``seconds`` of any of ``frames``."""
-    out = torch.zeros(T, dtype=torch.bool)
-    w = int(round(seconds * FPS))
-    for f in frames:
-        out[max(0, int(f) - w):int(f) + w + 1] = True
-    return out
-
-
 def walking_frames(speed: np.ndarray, min_speed: float, min_frames: int) -> np.ndarray:
     """(B, T) bool: the frames of runs of at least ``min_frames`` frames on end faster than ``min_speed``."""
     fast = np.asarray(speed) > min_speed
@@ -87,17 +82,48 @@ def walking_frames(speed: np.ndarray, min_speed: float, min_frames: int) -> np.n
     return out
 
 
-def facing_heading(model_r: np.ndarray, xz: np.ndarray, settings: FacingSettings):
-    """The heading r (B, T) to impute and its mask (B, T): where the path ``xz`` walks
-    (:func:`walking_frames`), its direction of travel turned by the facing mode of the model's
-    heading ``model_r`` (B, T) there (the circular mean offset, rounded to a multiple of 90 degrees),
-    on the branch of r (modulo pi) nearest the model's; a row whose offsets agree less than
-    ``settings.min_agreement`` gets none.  Also the modes (B,) in degrees (nan: none)."""
+def limit_turn_rate(yaw: np.ndarray, pins: dict, max_step: float, passes: int = 3) -> np.ndarray:
+    """(B, T) the yaw profile closest to ``yaw`` (B, T) (unwrapped, radians) that changes by at most
+    ``max_step`` per frame and takes the value of ``pins`` {frame: (B,) yaw} at those frames (each on
+    the branch modulo 2 pi nearest the profile there).  Where pins are farther apart than the limit
+    allows, the earlier pin wins (a later one is missed, and the miss is the plan's heading error)."""
+    y = np.array(yaw, dtype=np.float64)
+    T = y.shape[1]
+    frames_ = sorted(int(f) for f in pins)
+    want = {f: np.asarray(pins[f], np.float64) for f in frames_}
+    for f in frames_:  # the branch of each pin nearest the unconstrained profile
+        want[f] = want[f] + 2 * math.pi * np.round((y[:, f] - want[f]) / (2 * math.pi))
+
+    def pin():
+        for f in frames_:
+            y[:, f] = want[f]
+
+    for _ in range(passes):
+        pin()
+        for t in range(T - 2, -1, -1):  # backward: every pin reached in time from before it
+            y[:, t] = np.clip(y[:, t], y[:, t + 1] - max_step, y[:, t + 1] + max_step)
+        pin()
+        for t in range(1, T):  # forward: the rate limit from the first pin on
+            y[:, t] = np.clip(y[:, t], y[:, t - 1] - max_step, y[:, t - 1] + max_step)
+    return y
+
+
+def facing_heading(model_r: np.ndarray, xz: np.ndarray, settings: FacingSettings, pins: Optional[dict] = None):
+    """The heading r (B, T) to impute at every frame, the frames where it follows the path (B, T)
+    and the modes (B,) in degrees (nan: none).
+
+    Where the path ``xz`` walks (:func:`walking_frames`), its direction of travel turned by the facing
+    mode of the model's heading ``model_r`` (B, T) there (the circular mean offset, rounded to a
+    multiple of 90 degrees); elsewhere, and in a row whose offsets agree less than
+    ``settings.min_agreement``, the model's own heading; through ``pins`` {frame: (B,) local yaw}
+    and at most :data:`MAX_TURN_RATE` (:func:`limit_turn_rate`); on the branch of r (modulo pi)
+    nearest the model's."""
     yaw, speed = travel_direction(xz)
     walking = walking_frames(speed, settings.min_speed, int(round(settings.min_seconds * FPS)))
-    r = np.zeros_like(yaw)
+    model_r = np.asarray(model_r, np.float64)
+    model_yaw = np.unwrap(np.asarray(heading_to_yaw(model_r)), axis=1)
+    want = model_yaw.copy()
     modes = np.full(len(yaw), np.nan)
-    model_yaw = np.asarray(heading_to_yaw(np.asarray(model_r, np.float64)))
     for b in np.flatnonzero(walking.any(axis=1)):
         m = walking[b]
         mean = np.exp(1j * (model_yaw[b, m] - yaw[b, m])).mean()
@@ -105,24 +131,27 @@ def facing_heading(model_r: np.ndarray, xz: np.ndarray, settings: FacingSettings
             walking[b] = False
             continue
         mode = (math.pi / 2) * round(np.angle(mean) / (math.pi / 2))
-        rb = yaw_to_heading(yaw[b] + mode)
-        r[b] = rb + math.pi * np.round(np.median(model_r[b, m] - rb[m]) / math.pi)
+        facing = yaw[b] + mode
+        facing = facing + 2 * math.pi * np.round(np.median(model_yaw[b, m] - facing[m]) / (2 * math.pi))
+        want[b, m] = facing[m]
         modes[b] = math.degrees(mode)
+    limited = limit_turn_rate(want, pins or {}, MAX_TURN_RATE / FPS)
+    r = yaw_to_heading(limited)
+    r = r + math.pi * np.round(np.median(model_r - r, axis=1, keepdims=True) / math.pi)
     return r, walking, modes
 
 
 class FacingImputer(X0Imputer):
     """:class:`~gmd_ros.diffusion.sampling.X0Imputer` of stage 1's path whose target gains the
-    facing (:func:`facing_heading`) at the first step with t <= ``settings.decide_t``, read off that
-    step's x0 and imputed from that step on; frames whose heading the target sets keep it, and the
-    ``free`` frames (T,) bool (e.g. around a requested heading, which guidance steers) stay the
-    model's."""
+    heading of :func:`facing_heading` at every frame at the first step with t <= ``settings.decide_t``,
+    read off that step's x0 and imputed from that step on, through ``pins`` {frame: local yaw}
+    (the start, the requested headings)."""
 
     def __init__(self, space, target: Imputation, settings: FacingSettings, min_t: int = 0,
-                 free: Optional[torch.Tensor] = None):
+                 pins: Optional[dict] = None):
         super().__init__(space, target, min_t=min_t)
         self.settings = settings
-        self.free = free
+        self.pins = pins or {}
         self.facing: Optional[Imputation] = None
         self.modes: Optional[np.ndarray] = None
         self._t: Optional[int] = None
@@ -136,15 +165,12 @@ class FacingImputer(X0Imputer):
     def impute_x0(self, x0, targets):
         if self.facing is None and self._t is not None and self._t <= self.settings.decide_t:
             _, model_r = self.space.root(x0)
-            r, mask, self.modes = facing_heading(model_r.detach().cpu().double().numpy(),
-                                                 self.target.xz.detach().cpu().double().numpy(), self.settings)
+            B = model_r.shape[0]
+            pins = {f: np.broadcast_to(np.asarray(v, np.float64), (B,)) for f, v in self.pins.items()}
+            r, _, self.modes = facing_heading(model_r.detach().cpu().double().numpy(),
+                                              self.target.xz.detach().cpu().double().numpy(), self.settings, pins)
             tgt = self.target
-            keep = tgt.heading_mask.cpu() if tgt.heading_mask is not None else torch.zeros_like(tgt.mask)
-            given = tgt.heading.cpu() if tgt.heading is not None else torch.zeros(tgt.mask.shape)
-            new = torch.as_tensor(mask) & ~keep
-            if self.free is not None:
-                new &= ~self.free.cpu()
-            heading = torch.where(new, torch.as_tensor(r, dtype=given.dtype), given)
-            self.facing = Imputation(tgt.xz, tgt.mask, heading, keep | new)
+            self.facing = replace(tgt, heading=torch.as_tensor(r, dtype=torch.float32),
+                                  heading_mask=torch.ones_like(tgt.mask, dtype=torch.bool))
             targets = self._model_values("facing", self.facing, x0)
         return super().impute_x0(x0, targets)

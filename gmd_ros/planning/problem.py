@@ -40,10 +40,12 @@ class PlanProblem:
     ramps: tuple = (True, True)
     follow_route: bool = False  # impute the reference at every step (the repair of a colliding batch)
     coast: Optional[float] = None  # after the last keyframe: None stands there; else metres it may coast on
+    lead_in: Optional[np.ndarray] = None  # (263,) canonical features of the motion this plan continues, at frame 0
 
     @classmethod
     def from_request(cls, request: MotionRequest, route: Optional[Route] = None,
-                     ramps: tuple = (True, True), coast: Optional[float] = None) -> "PlanProblem":
+                     ramps: tuple = (True, True), coast: Optional[float] = None,
+                     lead_in: Optional[np.ndarray] = None) -> "PlanProblem":
         start, T = request.start, request.num_frames
         kf_frames, kf_xy, head_frames, head_yaw = [], [], [], []
         for kf in request.keyframes:
@@ -67,7 +69,7 @@ class PlanProblem:
         g = torch.Generator()
         g.manual_seed(int(request.seed) if request.seed is not None else int(torch.seed() % (2 ** 63)))
         return cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g,
-                   route, tuple(ramps), coast=coast)
+                   route, tuple(ramps), coast=coast, lead_in=lead_in)
 
     def goal(self, weights: GoalSettings, sdf=None, keyframes: bool = True,
              trajectory: Optional[torch.Tensor] = None, body: bool = False) -> Optional[WeightedSum]:

@@ -19,7 +19,7 @@ from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
-from .facing import FacingImputer, near_frames
+from .facing import FacingImputer
 from .footsteps import toe_stances
 from .problem import PlanProblem
 from .settings import PlannerSettings, StageSettings
@@ -172,8 +172,11 @@ class MotionStage(_Stage):
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
         facing = self.settings.imputation.facing
-        if facing.enabled:  # requested headings stay the guidance's (HeadingGoal)
-            imputer = FacingImputer(self.space, target, facing, free=near_frames(problem.head_frames, problem.T))
+        if facing.enabled:  # the heading at every frame, through the start and the requested headings
+            pins = dict(zip(problem.head_frames, problem.head_yaw))
+            if self.settings.imputation.start:
+                pins[0] = 0.0
+            imputer = FacingImputer(self.space, target, facing, pins=pins)
         else:
             imputer = X0Imputer(self.space, target, min_t=0)
         return self._sample(problem, goal, imputer, callback, cond)  # the path at every step
@@ -198,7 +201,14 @@ class MotionStage(_Stage):
         if imp.start:
             hmask[:, 0] = True
         goal_r = problem.goal_heading(trajectory.heading[:, -1])
-        if goal_r is not None and problem.route is not None:  # the walk ends facing the goal heading
+        if goal_r is not None and problem.route is not None and not imp.facing.enabled:
+            # the walk ends facing the goal heading (with the facing, its heading profile turns there)
             r = problem.ramp_frames
             hval[:, T - r:], hmask[:, T - r:] = goal_r[:, None], True
-        return Imputation(trajectory.xz, torch.ones(B, T, dtype=torch.bool), hval, hmask)
+        pose = pose_mask = None
+        if problem.lead_in is not None:  # the whole body of the motion this plan continues, at frame 0
+            pose = torch.zeros(T, len(problem.lead_in))
+            pose[0] = torch.as_tensor(problem.lead_in, dtype=torch.float32)
+            pose_mask = torch.zeros(T, dtype=torch.bool)
+            pose_mask[0] = True
+        return Imputation(trajectory.xz, torch.ones(B, T, dtype=torch.bool), hval, hmask, pose, pose_mask)
