@@ -7,7 +7,8 @@ import torch
 
 from gmd_ros.diffusion.sampling import Denoiser, Imputation, ModelSpace, guided_sample
 from gmd_ros.motion.representation import heading_to_yaw, yaw_to_heading
-from gmd_ros.planning.facing import FacingImputer, FacingSettings, facing_heading, travel_direction, walking_frames
+from gmd_ros.planning.facing import (MAX_TURN_RATE, FacingImputer, FacingSettings, facing_heading, limit_turn_rate,
+                                    travel_direction, walking_frames)
 from gmd_ros.planning.settings import PlannerSettings
 from tiny_models import tiny_motion_model
 
@@ -43,7 +44,9 @@ def test_facing_follows_the_travel_in_the_models_mode(mode):
     r, mask, modes = facing_heading(model_r, path, FacingSettings())
     assert modes[0] == pytest.approx(mode) or abs(modes[0]) == abs(mode) == 180.0
     assert mask[0, 5:-5].all()
-    got = np.asarray(heading_to_yaw(r[0, mask[0]]))
+    inner = np.zeros(T, bool)
+    inner[10:-10] = True  # the ends turn from the model's own noisy heading at the turn-rate limit
+    got = np.asarray(heading_to_yaw(r[0, inner]))
     assert np.allclose(_wrap_deg(got - math.radians(30.0 + mode)), 0.0, atol=1e-6)
     assert np.abs(r[0, mask[0]] - model_r[0, mask[0]]).max() < math.pi / 2  # the model's branch of r
 
@@ -73,7 +76,9 @@ def test_facing_imputer_imputes_the_facing_from_its_decision_step():
     xz, r = space.root(x)
     assert torch.allclose(xz, path, atol=1e-3)
     yaw = np.asarray(heading_to_yaw(r.detach().double().numpy()))
-    walk = imp.facing.heading_mask.numpy() & ~hmask.numpy()
+    assert imp.facing.heading_mask.all()                         # a heading at every frame
+    walk = imp.walking.copy()
+    walk[:, :10] = walk[:, -10:] = False                        # the ends turn from the start heading
     for b in range(2):
         assert np.allclose(_wrap_deg(yaw[b, walk[b]] - math.radians(imp.modes[b])), 0.0, atol=0.05)
     assert np.abs(r[:, 0].detach().numpy()).max() < 1e-3         # the start keeps its heading
@@ -86,17 +91,32 @@ def test_facing_settings_are_checked():
             PlannerSettings().updated({f"imputation.facing.{k}": v for k, v in bad.items()})
 
 
-def test_the_facing_leaves_requested_headings_to_guidance():
-    from gmd_ros.planning.facing import near_frames
+def test_turn_rate_limit_spreads_a_heading_step_and_meets_its_pins():
+    yaw = np.zeros((1, T))
+    yaw[0, 40:] = math.radians(170.0)                           # a 170 degree step while walking
+    step = MAX_TURN_RATE / 20
+    out = limit_turn_rate(yaw, {0: np.zeros(1), T - 1: np.array([math.radians(-150.0)])}, step)
+    assert np.abs(np.diff(out[0])).max() <= step + 1e-9
+    assert out[0, 0] == 0.0
+    assert _wrap_deg(out[0, -1] - math.radians(-150.0)) == pytest.approx(0.0, abs=1e-9)  # -150 = +210: reached
+    # pins too close for the limit: the earlier one holds, the later one is missed, still at the limit
+    out = limit_turn_rate(np.zeros((1, 10)), {0: np.zeros(1), 9: np.array([3.0])}, step)
+    assert out[0, 0] == 0.0 and np.abs(np.diff(out[0])).max() <= step + 1e-9 and out[0, -1] < 3.0
 
-    assert near_frames([30], 60).nonzero().flatten().tolist() == list(range(20, 41))
+
+def test_the_facing_turns_into_a_goal_heading_at_a_human_rate():
+    """A walk whose goal heading is 150 degrees from its travel: the imputed heading turns over
+    several frames, never faster than the limit, and ends at the goal heading (no end spin)."""
     m = tiny_motion_model()
     space = ModelSpace(m)
     path = torch.as_tensor(_walk(0.0), dtype=torch.float32)
     target = Imputation(path, torch.ones(1, T, dtype=torch.bool), torch.zeros(1, T), torch.zeros(1, T, dtype=torch.bool))
-    imp = FacingImputer(space, target, FacingSettings(decide_t=999, min_agreement=0.0), free=near_frames([30], T))
-    imp.targets(999, torch.zeros(1, space.C, T))
-    imp.impute_x0(torch.randn(1, space.C, T, generator=torch.Generator().manual_seed(0)),
-                  imp.targets(999, torch.zeros(1, space.C, T)))
-    hm = imp.facing.heading_mask[0]
-    assert not hm[20:41].any() and hm[10:20].all() and hm[41:50].all()
+    goal = math.radians(150.0)
+    imp = FacingImputer(space, target, FacingSettings(decide_t=999, min_agreement=0.0), pins={0: 0.0, T - 1: goal})
+    x0 = torch.zeros(1, space.C, T)
+    imp.impute_x0(x0, imp.targets(999, x0))
+    yaw = np.unwrap(np.asarray(heading_to_yaw(imp.facing.heading[0].double().numpy())))
+    assert np.abs(np.diff(yaw)).max() * 20 <= MAX_TURN_RATE + 1e-4
+    assert _wrap_deg(yaw[-1] - goal) == pytest.approx(0.0, abs=0.01) and abs(_wrap_deg(yaw[0])) < 0.01
+    turning = np.flatnonzero(np.abs(np.diff(yaw)) > 1e-3)
+    assert len(turning) >= int(goal / (MAX_TURN_RATE / 20)) - 1  # the turn takes the time the limit needs

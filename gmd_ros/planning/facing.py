@@ -154,6 +154,7 @@ class FacingImputer(X0Imputer):
         self.pins = pins or {}
         self.facing: Optional[Imputation] = None
         self.modes: Optional[np.ndarray] = None
+        self.walking: Optional[np.ndarray] = None  # (B, T) the frames whose heading follows the path
         self._t: Optional[int] = None
 
     def targets(self, t: int, like: torch.Tensor):
@@ -167,7 +168,7 @@ class FacingImputer(X0Imputer):
             _, model_r = self.space.root(x0)
             B = model_r.shape[0]
             pins = {f: np.broadcast_to(np.asarray(v, np.float64), (B,)) for f, v in self.pins.items()}
-            r, _, self.modes = facing_heading(model_r.detach().cpu().double().numpy(),
+            r, self.walking, self.modes = facing_heading(model_r.detach().cpu().double().numpy(),
                                               self.target.xz.detach().cpu().double().numpy(), self.settings, pins)
             tgt = self.target
             self.facing = replace(tgt, heading=torch.as_tensor(r, dtype=torch.float32),
