@@ -233,13 +233,18 @@ def ramp_speeds(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.n
     return v
 
 
-def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int) -> np.ndarray:
+def ramp_profile(n: int, ramp_in: bool, ramp_out: bool, ramp_frames: int, holds: tuple = (0, 0)) -> np.ndarray:
     """Fractions of a leg covered at ``n`` evenly spaced frames (0 at the first, 1 at the last) at
-    the speeds of :func:`ramp_speeds`."""
+    the speeds of :func:`ramp_speeds`, after standing still for ``holds[0]`` frames and before
+    standing still for ``holds[1]`` (e.g. to turn on the spot: :mod:`gmd_ros.planning.turns`)."""
+    h0, h1 = (int(h) for h in holds)
+    if n - h0 - h1 < 2:
+        h0 = h1 = 0
     if n < 2:
         return np.zeros(max(n, 0))
-    u = np.concatenate([[0.0], np.cumsum(ramp_speeds(n, ramp_in, ramp_out, ramp_frames))])
-    return u / u[-1]
+    m = n - h0 - h1
+    u = np.concatenate([[0.0], np.cumsum(ramp_speeds(m, ramp_in, ramp_out, ramp_frames))])
+    return np.concatenate([np.zeros(h0), u / u[-1], np.ones(h1)])
 
 
 def coast_steps(n: int, stop: int, ramp_frames: int) -> np.ndarray:
@@ -268,7 +273,8 @@ def free_run(sdf, origin, direction, margin: float, max_len: float, step: float 
     return float(max(0.0, s[int(np.argmin(free))] - step))
 
 
-def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6, coast: Optional[int] = None):
+def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6, coast: Optional[int] = None,
+           holds: tuple = (0, 0)):
     """Walk a sampled path ``(B, T, 2)`` (torch) at the pace of :func:`ramp_profile`, keeping its shape.
 
     Between consecutive ``anchors`` (frame indices, 0 and T - 1 included; e.g. the keyframes) each
@@ -276,7 +282,8 @@ def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6, coast: Optio
     anchors stay where and when they are, the speed is constant within a leg, and the whole walk
     speeds up at its start (``ramps[0]``) and slows down at its end (``ramps[1]``).  With ``coast``
     the leg after the last anchor before ``T - 1`` walks on instead and is at rest ``coast`` frames
-    in (:func:`coast_steps`); the leg before it keeps its pace.
+    in (:func:`coast_steps`); the leg before it keeps its pace.  ``holds``: frames the first leg
+    stands still before it walks off and the last leg after it arrives (:func:`ramp_profile`).
     """
     import torch
 
@@ -289,7 +296,8 @@ def retime(path, anchors, ramps=(True, True), ramp_frames: int = 6, coast: Optio
             u = coast_steps(f1 - f0 + 1, coast, ramp_frames)
             u = u / max(u[-1], 1e-12)
         else:
-            u = ramp_profile(f1 - f0 + 1, ramps[0] and k == 0, ramps[1] and k == n_legs - 1, ramp_frames)
+            u = ramp_profile(f1 - f0 + 1, ramps[0] and k == 0, ramps[1] and k == n_legs - 1, ramp_frames,
+                             (holds[0] if k == 0 else 0, holds[1] if k == n_legs - 1 else 0))
         for b in range(p.shape[0]):
             leg = p[b, f0:f1 + 1]
             arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(leg, axis=0), axis=1))])

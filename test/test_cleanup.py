@@ -266,7 +266,7 @@ def test_planner_records_raw_and_cleaned_skating():
     assert 0 <= on.costs["foot_skating"] <= 1 and 0 <= on.costs["foot_skating_raw"] <= 1
     off = Planner(traj, motion, PlannerSettings().updated(
         {"stage1.steps": 3, "stage2.steps": 2, "post.foot_cleanup": False})).plan(req)
-    assert off.costs["foot_skating"] == off.costs["foot_skating_raw"]
+    assert off.costs["foot_skating_raw"] == on.costs["foot_skating_raw"]  # the model's own feet, either way
     assert np.allclose(on.features, off.features)  # features stay raw
     assert np.allclose(on.root, off.root)
 

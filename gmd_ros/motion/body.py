@@ -11,7 +11,10 @@ heading it predicts.  :func:`rigid_body` turns those positions into a motion of 
    hips stay within 8 degrees of their root heading; the model's wander 20 and more), so the body
    turns with the published root;
 3. every other bone keeps the model's direction, low-pass filtered over time, the spine, neck and
-   collars more than the limbs (:data:`SIGMA_SPINE`, :data:`SIGMA_LIMBS` frames);
+   collars more than the limbs (:data:`SIGMA_SPINE`, :data:`SIGMA_LIMBS` frames); the trunk keeps
+   its posture (its changes slower than :data:`SIGMA_POSTURE` frames) and :data:`TRUNK_SWAY` of
+   its faster sway (the model's torso rocks with the gait by tens of degrees, the data's and the
+   CMU clips' spine stays nearly still);
 4. the bones are laid end to end from the model's root position with the lengths of the project
    skeleton (:data:`BONE_LENGTHS`, from :func:`~gmd_ros.motion.skeleton.rest_offsets`, the lengths
    the procedural training data is built with: a 1.7 m adult).
@@ -30,7 +33,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from . import skeleton as sk
 
-__all__ = ["BONE_LENGTHS", "MAX_TWIST", "SIGMA_SPINE", "SIGMA_LIMBS", "rigid_body", "rigid_projection"]
+__all__ = ["BONE_LENGTHS", "MAX_TWIST", "SIGMA_SPINE", "SIGMA_LIMBS", "rigid_body", "rigid_projection",
+           "lead_in_features", "blend_join"]
 
 BONE_LENGTHS = np.linalg.norm(np.asarray(sk.rest_offsets(), np.float64), axis=-1)  # (22,), 0 for the root
 MAX_TWIST = math.radians(8.0)
@@ -38,7 +42,11 @@ SIGMA_TWIST = 3.0
 SIGMA_SPINE = 2.0
 SIGMA_LIMBS = 1.0
 SPINE_JOINTS = (3, 6, 9, 12, 13, 14)
-HIPS = (1, 2)  # spine1-3, neck, collars: the joints that turn the torso and head
+HIPS = (1, 2)
+TRUNK_BONES = (3, 6, 9, 12)  # pelvis -> spine1 -> spine2 -> spine3 -> neck
+SIGMA_POSTURE = 10.0  # frames: the trunk's posture changes slower than this; faster sway is damped
+TRUNK_SWAY = 0.3  # the share of the model's faster trunk sway kept
+JOIN_FRAMES = 10  # frames over which a plan that continues another fades its first frame's offset out  # spine1-3, neck, collars: the joints that turn the torso and head
 
 
 def _rot_y(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -88,6 +96,9 @@ def rigid_body(joints, root_yaw) -> np.ndarray:
             d = _rot_y(np.broadcast_to(rest / max(np.linalg.norm(rest), 1e-12), (T, 1, 3)), twist)[:, 0]
         else:
             d = _smooth(d, SIGMA_SPINE if p in SPINE_JOINTS or c == 3 else SIGMA_LIMBS)
+            if c in TRUNK_BONES:  # the posture kept, the gait-rate sway damped
+                slow = _smooth(d, SIGMA_POSTURE)
+                d = slow + TRUNK_SWAY * (d - slow)
         out[:, c] = out[:, p] + BONE_LENGTHS[c] * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
     return _rot_y(out, root_yaw) + ground
 
@@ -124,3 +135,18 @@ def lead_in_features(joints: np.ndarray) -> np.ndarray:
     f[sl["ric"]] = (j[-1, 1:] - ground).reshape(-1)
     f[sl["vel"]] = (j[-1] - j[-2]).reshape(-1)
     return f
+
+
+def blend_join(before: np.ndarray, after: np.ndarray, frames: int = JOIN_FRAMES) -> np.ndarray:
+    """``after`` (T, 22, 3) moved onto the end of ``before`` (T', 22, 3): both hold the instant where
+    they meet (``after[0]`` and ``before[-1]``); ``after`` is shifted by their difference at its first
+    frame, fading out over ``frames`` (smoothstep), so the motion goes on from where it was instead of
+    jumping, then its bones are set back to the skeleton's lengths (:func:`rigid_projection`).
+    Either axis convention, as long as both motions are in the same frame."""
+    a = np.asarray(after, np.float64)
+    off = np.asarray(before, np.float64)[-1] - a[0]
+    n = min(int(frames), len(a))
+    u = np.clip(np.arange(len(a)) / max(n, 1), 0.0, 1.0)
+    w = 1.0 - u * u * (3.0 - 2.0 * u)
+    return rigid_projection(a + w[:, None, None] * off[None])
+

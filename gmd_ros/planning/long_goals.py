@@ -23,7 +23,11 @@ from .. import frames
 from ..diffusion.sampling import ModelSpace
 from ..route import RAMP_SECONDS, Route, pace_for_text, plan_route
 from ..types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
+from ..motion import plausibility
+from ..motion.body import blend_join
+from .select import global_rotations
 from .settings import LimitSettings
+from .turns import route_turns
 
 __all__ = ["Reach", "PlanPiece", "request_route", "split_request", "merge_segments"]
 
@@ -93,12 +97,14 @@ def _segments(request: MotionRequest, route: Route, sdf, pace: float, radius: fl
         raise PlanningError(Status.INVALID_REQUEST, f"the route to the goal is {route.length:.1f} m long and "
                                                     f"needs {n} segments (limit {limits.max_segments})")
     bounds = [0.0] + cuts + [route.length]
+    turns = route_turns(request, route)
     pieces = []
     for k in range(n):
         a, b = bounds[k], bounds[k + 1]
         last = k == n - 1
         ramps = (k == 0, last)
-        dur = min(limits.max_duration, math.ceil(((b - a) / pace + 0.5 * RAMP_SECONDS * sum(ramps)) * FPS) / FPS)
+        walk = (b - a) / pace + 0.5 * RAMP_SECONDS * sum(ramps) + turns[0] * ramps[0] + turns[1] * ramps[1]
+        dur = min(limits.max_duration, math.ceil(walk * FPS) / FPS)
         goal = request.goal if last else Pose2D(*map(float, route.at(b)), float(route.heading_at(b)))
         seg = replace(request, goal=goal, duration=float(dur),
                       use_goal_heading=request.use_goal_heading if last else True,
@@ -123,9 +129,9 @@ def split_request(request: MotionRequest, limits: LimitSettings, reach: Optional
     in_reach = reach is None or reach.contains(request.start, route.at(np.append(np.arange(0.0, dist, 0.25), dist)))
     if request.keyframes:  # timed keyframes are the caller's schedule, honoured up to running pace
         pace, need = limits.max_keyframe_speed, dist / limits.max_keyframe_speed
-    else:
+    else:  # the walk's length at its pace, its start and stop, and its turns on the spot
         pace = min(pace_for_text(request.text), limits.max_keyframe_speed)
-        need = dist / pace + RAMP_SECONDS
+        need = dist / pace + RAMP_SECONDS + sum(route_turns(request, route))
     if need <= request.duration + 1e-9 and in_reach:
         return [PlanPiece(request, route)]
     if limits.long_goals == "reject":
@@ -142,16 +148,25 @@ def split_request(request: MotionRequest, limits: LimitSettings, reach: Optional
 
 
 def merge_segments(parts: list, text: str) -> MotionResult:
-    """Concatenated segment results (the frame two pieces share appears once); timings add up, costs take the worst segment's value
-    (the least clearance), the goal error is the last segment's."""
+    """Concatenated segment results (the frame two pieces share appears once; each piece's joints
+    fade onto its predecessor's last frame, :func:`gmd_ros.motion.body.blend_join`); timings add up,
+    costs take the worst segment's value (the least clearance, the largest of the rest), the goal
+    error is the last segment's, and the body figures are those of the whole motion."""
     out = MotionResult(Status.OK, f"planned in {len(parts)} segments along the route", text=text)
-    for name in ("joints", "root", "rotations", "features"):  # each piece starts on its predecessor's last frame
+    joints = [np.asarray(parts[0].joints, np.float64)]
+    for p in parts[1:]:
+        joints.append(blend_join(joints[-1], p.joints))
+    rotations = [parts[0].rotations] + [global_rotations(j).astype(np.float32) for j in joints[1:]]
+    out.joints = np.concatenate([j[1 if k else 0:] for k, j in enumerate(joints)]).astype(np.float32)
+    out.rotations = np.concatenate([r[1 if k else 0:] for k, r in enumerate(rotations)])
+    for name in ("root", "features"):  # each piece starts on its predecessor's last frame
         setattr(out, name, np.concatenate([getattr(p, name)[1 if k else 0:] for k, p in enumerate(parts)]))
     for p in parts:
         for key, v in p.timings.items():
             out.timings[key] = out.timings.get(key, 0.0) + v
         for key, v in p.costs.items():
-            out.costs[key] = max(out.costs.get(key, -np.inf), v) if key != "min_clearance" else \
-                min(out.costs.get(key, np.inf), v)
+            out.costs[key] = min(out.costs.get(key, np.inf), v) if "clearance" in key else \
+                max(out.costs.get(key, -np.inf), v)
     out.costs["goal_error"] = parts[-1].costs.get("goal_error", 0.0)
+    out.costs.update(plausibility.figures(frames.ros_to_hml(np.asarray(out.joints, np.float64))))
     return out

@@ -15,6 +15,7 @@ from ..motion.representation import yaw_to_heading
 from ..route import RAMP_SECONDS, Route, coast_steps, ramp_profile
 from ..types import FPS, MotionRequest, PlanningError, Pose2D, Status
 from .settings import GoalSettings
+from .turns import hold_frames, route_turns
 
 __all__ = ["PlanProblem", "check_on_map"]
 
@@ -41,6 +42,7 @@ class PlanProblem:
     follow_route: bool = False  # impute the reference at every step (the repair of a colliding batch)
     coast: Optional[float] = None  # after the last keyframe: None stands there; else metres it may coast on
     lead_in: Optional[np.ndarray] = None  # (263,) canonical features of the motion this plan continues, at frame 0
+    holds: tuple = (0, 0)  # frames the reference stands to turn on the spot at its start and end (planning.turns)
 
     @classmethod
     def from_request(cls, request: MotionRequest, route: Optional[Route] = None,
@@ -68,8 +70,10 @@ class PlanProblem:
         xy = frames.canonical_to_map(xz.double().numpy(), start)  # the targets as the sampler sees them
         g = torch.Generator()
         g.manual_seed(int(request.seed) if request.seed is not None else int(torch.seed() % (2 ** 63)))
+        route_led = route is not None and request.goal is not None and not request.keyframes
+        holds = hold_frames(route_turns(request, route), ramps, T) if route_led else (0, 0)
         return cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g,
-                   route, tuple(ramps), coast=coast, lead_in=lead_in)
+                   route, tuple(ramps), coast=coast, lead_in=lead_in, holds=holds)
 
     def goal(self, weights: GoalSettings, sdf=None, keyframes: bool = True,
              trajectory: Optional[torch.Tensor] = None, body: bool = False) -> Optional[WeightedSum]:
@@ -115,7 +119,8 @@ class PlanProblem:
         it speeds up (slows down) over :attr:`ramp_frames`, elsewhere it keeps a constant pace.
         After the last keyframe it stands there (the published line) or, with :attr:`coast`, walks
         on along its last leg at that leg's pace and comes to rest at the end
-        (:meth:`coast_frames`), as a walk to a goal beyond it would.
+        (:meth:`coast_frames`), as a walk to a goal beyond it would.  A walk to a goal stands
+        :attr:`holds` frames at its start and end to turn on the spot (:mod:`gmd_ros.planning.turns`).
         """
         stop = self.coast_frames()
         line = self._legs(ramp_out=self.ramps[1] and stop is None)
@@ -160,7 +165,7 @@ class PlanProblem:
         for k, f in enumerate(self.kf_frames):
             if f > prev:
                 u = ramp_profile(f - prev + 1, self.ramps[0] and k == 0, ramp_out and k == n - 1,
-                                 self.ramp_frames)
+                                 self.ramp_frames, (self.holds[0] if k == 0 else 0, self.holds[1] if k == n - 1 else 0))
                 pts = frames.map_to_canonical(route.at(arc[k] + u * (arc[k + 1] - arc[k])), self.start)
                 if k == 0:  # a piece's route starts at the cut, the plan where the last one ended: fade out
                     pts = pts - pts[:1] * (1.0 - u)[:, None]

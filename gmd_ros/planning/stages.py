@@ -135,7 +135,7 @@ class TrajectoryStage(_Stage):
         post = self.settings.post
         xz = smooth_path(xz.detach(), post.trajectory_smoothing, keep=problem.kf_frames)
         if post.retime and problem.route is not None:  # the path's shape, the route's pace
-            xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames, problem.coast_frames())
+            xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames, problem.coast_frames(), problem.holds)
         err = problem.keyframe_error(xz) if problem.kf_frames else None  # the sampler's own miss
         frames_, targets = [], []
         if self.settings.imputation.start:  # the plan starts exactly at the start pose
@@ -172,7 +172,8 @@ class MotionStage(_Stage):
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
         facing = self.settings.imputation.facing
-        if facing.enabled:  # the heading at every frame, through the start and the requested headings
+        if facing.enabled and not self.settings.imputation.heading:
+            # the heading at every frame, through the start and the requested headings
             pins = dict(zip(problem.head_frames, problem.head_yaw))
             if self.settings.imputation.start:
                 pins[0] = 0.0
@@ -201,7 +202,7 @@ class MotionStage(_Stage):
         if imp.start:
             hmask[:, 0] = True
         goal_r = problem.goal_heading(trajectory.heading[:, -1])
-        if goal_r is not None and problem.route is not None and not imp.facing.enabled:
+        if goal_r is not None and problem.route is not None and (imp.heading or not imp.facing.enabled):
             # the walk ends facing the goal heading (with the facing, its heading profile turns there)
             r = problem.ramp_frames
             hval[:, T - r:], hmask[:, T - r:] = goal_r[:, None], True
