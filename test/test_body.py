@@ -38,7 +38,8 @@ def test_figures_see_a_spin_a_jump_and_a_stretch():
     jumped[30:, 7] += [1.0, 0.0, 0.0]  # an ankle 1 m off from frame 30 on
     assert P.figures(jumped)["fastest_joint"] > 15.0
     stretched = np.array(clean)
-    stretched[::2, 15] += [0.0, 0.05, 0.0]  # the head on a 5 cm longer neck every other frame
+    neck = stretched[::2, 15] - stretched[::2, 12]  # the head on a 5 cm longer neck every other frame
+    stretched[::2, 15] += 0.05 * neck / np.linalg.norm(neck, axis=-1, keepdims=True)
     assert P.figures(stretched)["bone_length_std"] > 0.02
 
 
