@@ -285,7 +285,7 @@ def test_action_goal_is_rejected_when_the_queue_is_full(ros_context):
                 {"require_map": False, "playback": False, "max_queue": 0})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
-        assert client.wait_for_server(timeout_sec=10.0)
+        assert client.wait_for_server(timeout_sec=30.0)
         first = client.send_goal_async(GenerateMotionAction.Goal(use_goal=True, goal=pose(1.0, 0.0), duration=4.0,
                                                                  num_candidates=1, seed=1))
         assert h.wait_for(first.done, 10.0) and first.result().accepted

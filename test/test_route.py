@@ -10,6 +10,7 @@ from gmd_ros.planner import Planner, PlannerSettings
 from gmd_ros.planning.long_goals import split_request
 from gmd_ros.planning.settings import LimitSettings
 from gmd_ros.route import coast_steps, free_run, pace_for_text, plan_route, ramp_profile, retime
+from gmd_ros.planning.turns import route_turns
 from gmd_ros.types import MotionRequest, PlanningError, Pose2D, Status
 from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
 
@@ -94,8 +95,10 @@ def test_walled_off_goal_is_no_route_naming_the_goal(walled_room):
 
 
 def test_goal_behind_a_rack_gets_the_route_duration(rack):
-    req = MotionRequest(start=Pose2D(1.5, 1.2, 0.0), goal=Pose2D(1.5, 3.8, 0.0), duration=6.0, seed=0)
+    # it leaves along +x and arrives along -x, facing the goal yaw: no turn on the spot at either end
+    req = MotionRequest(start=Pose2D(1.5, 1.2, 0.0), goal=Pose2D(1.5, 3.8, math.pi), duration=6.0, seed=0)
     (piece,) = split_request(req, LimitSettings(), sdf=rack)
+    assert sum(route_turns(req, piece.route)) == 0.0
     need = piece.route.length / 1.3 + 0.6
     assert need > 6.0 and piece.request.duration == pytest.approx(min(9.8, math.ceil(need * 2) / 2))
 
