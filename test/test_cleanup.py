@@ -155,6 +155,22 @@ def _max_toe_step(j):
     return np.linalg.norm(np.diff(j[:, [10, 11]], axis=0), axis=-1).max()
 
 
+def test_two_bone_ik_front_mirrors_a_knee_behind_the_leg():
+    """A reference knee that swings from the leg's front to behind it (the model's knee does): with
+    ``front`` the knee stays in front and moves smoothly; without it the knee jumps across the leg."""
+    T = 41
+    hip = np.zeros((T, 3))
+    tgt = np.tile([0.0, -0.6, 0.0], (T, 1))  # a bent leg, hip-ankle 0.6 m of 0.8
+    fwd = np.tile([0.0, 0.0, 1.0], (T, 1))
+    side = np.linspace(0.3, -0.3, T)  # the reference knee moves from 0.3 m in front to 0.3 m behind
+    ref = np.stack([np.full(T, 0.005), np.full(T, -0.3), side], -1)
+    knee, _ = two_bone_ik(hip, tgt, ref, 0.4, 0.4, fwd, bias=0.1, front=True)
+    assert knee[:, 2].min() > 0.2  # bends forward every frame
+    assert np.linalg.norm(np.diff(knee, axis=0), axis=-1).max() < 0.05
+    flipped, _ = two_bone_ik(hip, tgt, ref, 0.4, 0.4, fwd, bias=0.0)
+    assert flipped[-1, 2] < -0.2 and np.linalg.norm(np.diff(flipped, axis=0), axis=-1).max() > 0.3
+
+
 def test_plant_keeps_a_clean_gait():
     ref = ground(gait())
     out, flags = plant_feet(ref, return_contacts=True)

@@ -577,10 +577,11 @@ def plant_feet(joints, clearance: float = 0.10, edge_frames: int = 1, floor: flo
         ank[swing] = toe[swing] + own_vec[swing] * mean_len[k, 2]
         ank[:, 1] = np.maximum(ank[:, 1], floor)
         # the knee bends toward the body's front, in the plane of the model's knee low-pass filtered
-        # (a frame's own knee near the hip-ankle line would flip the plane and the knee with it)
+        # (a frame's own knee near the hip-ankle line would flip the plane and the knee with it),
+        # mirrored to the front where the model's knee points behind the leg
         knee_ref = j[:, hi] + gaussian_filter1d(j[:, kn] - j[:, hi], KNEE_SIGMA, axis=0, mode="nearest")
         knee, ankle = two_bone_ik(j[:, hi], ank, knee_ref, mean_len[k, 0], mean_len[k, 1], fwd, max_extension,
-                                  bias=KNEE_BIAS)
+                                  bias=KNEE_BIAS, front=True)
         foot_dir = _toe_above_floor(ankle, _unit(toe - ankle), mean_len[k, 2], floor, fwd)  # IK-clamped legs
         tip = ankle + foot_dir * mean_len[k, 2]
         out[:, kn] = knee

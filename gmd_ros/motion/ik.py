@@ -13,12 +13,14 @@ def unit(v: np.ndarray, eps: float = 1e-12) -> np.ndarray:
 
 
 def two_bone_ik(hip, target, knee_ref, l1, l2, forward=None, max_extension: float = 0.9995,
-                bias: float = 0.01, aim: bool = False):
+                bias: float = 0.01, aim: bool = False, front: bool = False):
     """Analytic two-bone IK: ``(knee, ankle)`` for hips ``(N, 3)`` reaching for ``target (N, 3)``.
 
     Bone lengths ``l1`` (hip-knee) and ``l2`` (knee-ankle), scalars or ``(N,)``, are kept exactly.
     The knee lies in the plane through hip, target and ``knee_ref`` on ``knee_ref``'s side; a
-    ``bias`` (metres) toward ``forward (N, 3)`` keeps a straight reference leg from flipping.  The
+    ``bias`` (metres) toward ``forward (N, 3)`` keeps a straight reference leg from flipping; with
+    ``front=True`` a reference knee behind the leg (against ``forward``) is mirrored to its front, so
+    the knee never bends backwards and does not jump across the leg when the reference does.  The
     hip-ankle distance is clamped to ``[|l1 - l2|, max_extension * (l1 + l2)]``.  An unreachable
     target: the ankle stops on the hip->target line, or with ``aim=True`` the shin points from the
     knee at the target (the same ankle wherever the target is reachable)."""
@@ -36,7 +38,11 @@ def two_bone_ik(hip, target, knee_ref, l1, l2, forward=None, max_extension: floa
     pole = knee_ref - hip
     if forward is not None:
         f = np.asarray(forward, np.float64)
-        pole = pole + bias * unit(f - (f * u).sum(-1, keepdims=True) * u)
+        f_perp = unit(f - (f * u).sum(-1, keepdims=True) * u)
+        if front:
+            c = (pole * f_perp).sum(-1, keepdims=True)
+            pole = pole + (np.abs(c) - c) * f_perp
+        pole = pole + bias * f_perp
     perp = pole - (pole * u).sum(-1, keepdims=True) * u
     # degenerate plane (reference knee on the hip-target line and no forward): any perpendicular
     alt = np.cross(u, np.array([1.0, 0.0, 0.0]))
