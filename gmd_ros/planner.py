@@ -9,6 +9,7 @@ Everything the caller sees is in the map frame (``gmd_ros.frames`` does every co
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import replace
 from typing import Callable, Optional
@@ -25,7 +26,7 @@ from .planning.problem import PlanProblem, check_on_map
 from .planning.select import select, to_result
 from .planning.settings import PlannerSettings, load_settings
 from .planning.stages import MotionStage, TrajectoryStage
-from .types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
+from .types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 __all__ = ["PlannerSettings", "Planner", "load_settings"]
 
@@ -51,6 +52,8 @@ class Planner:
         self.motion_stage = MotionStage(motion_model, s, self.device)
         placer = self.trajectory_stage or self.motion_stage
         self.reach = Reach(placer.model, placer.space)
+        self.frame_step = math.lcm(*(_frame_step(st.model) for st in (self.trajectory_stage, self.motion_stage)
+                                     if st is not None))
 
     @property
     def traj_model(self):
@@ -119,7 +122,7 @@ class Planner:
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
-            parts = split_request(request, self.settings.limits, self.reach, sdf)
+            parts = [self._whole_steps(p) for p in split_request(request, self.settings.limits, self.reach, sdf)]
             if len(parts) > 1:
                 return self._plan_segments(parts, sdf, progress, should_cancel, t0)
             return self._plan_one(parts[0], sdf, progress, should_cancel, t0)
@@ -133,6 +136,17 @@ class Planner:
             _log.exception("planning failed with an internal error")
             return MotionResult(Status.UNKNOWN, f"internal error: {type(e).__name__}: {e}",
                                 text=getattr(request, "text", ""), timings={"total": time.perf_counter() - t0})
+
+    def _whole_steps(self, piece: PlanPiece) -> PlanPiece:
+        """The piece with its frame count rounded up to a multiple of :attr:`frame_step` (down where
+        that would pass the duration limit)."""
+        T, m = piece.request.num_frames, self.frame_step
+        if T % m == 0:
+            return piece
+        up = -(-T // m) * m
+        if up / FPS > self.settings.limits.max_duration + 1e-9:
+            up = T // m * m
+        return replace(piece, request=replace(piece.request, duration=up / FPS))
 
     def _plan_segments(self, pieces, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
         """The pieces one after the other, each starting where the last one ends and continuing its
@@ -221,3 +235,11 @@ class Planner:
                       trajectory.keyframe_error if trajectory is not None else None)
         timings["select"] = time.perf_counter() - tc
         return to_result(problem, best, s, timings, t0, sdf)
+
+
+def _frame_step(model) -> int:
+    """The frame counts ``model`` runs on unpadded: a U-Net trained on whole windows (no fixed
+    ``pad_to``) has never seen padded frames, and its last frames before them blow up (a knee metres
+    from the pelvis); one padded to a fixed length is trained with the padding."""
+    cfg = model.net.cfg
+    return 1 if cfg.pad_to is not None else int(cfg.frame_multiple)

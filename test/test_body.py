@@ -79,6 +79,33 @@ def test_rigid_body_turns_the_hips_with_the_root():
     assert P.body_root_offset(out, yaw).max() <= MAX_TWIST + math.radians(1.0)
 
 
+def test_rigid_body_removes_the_trunks_gait_rate_rocking():
+    """A torso rocking 20 degrees at the gait's rate (the model's does) is delivered nearly still,
+    its slow lean kept."""
+    clean, _ = _walk(120)
+    yaw = P.body_yaw(clean)
+    rocked = np.array(clean)
+    t = np.arange(len(clean)) / 20.0
+    ang = np.radians(20.0) * np.sin(2 * np.pi * 1.8 * t) + np.radians(10.0) * t / t[-1]  # rock + slow lean
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    upper = [3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21]
+    rel = rocked[:, upper] - rocked[:, :1]  # rotated about the pelvis in the body's sagittal plane
+    rocked[:, upper] = rocked[:, :1] + np.stack([rel[..., 0], c * rel[..., 1] - s * rel[..., 2],
+                                                 s * rel[..., 1] + c * rel[..., 2]], -1)
+    def lean(j):  # degrees, the pelvis -> neck line's tilt toward the body's front
+        across = j[:, 1] - j[:, 2]
+        fwd = np.cross(across, [0.0, 1.0, 0.0])
+        fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
+        v = j[:, 12] - j[:, 0]
+        return np.degrees(np.arctan2((v * fwd).sum(-1), v[:, 1]))[15:-15]
+
+    out = rigid_body(rocked, yaw)
+    assert np.std(np.diff(lean(rocked))) > 3.0
+    assert np.std(np.diff(lean(out))) < 0.5  # the rocking is gone ...
+    slow = lean(out) - lean(clean)
+    assert abs(slow[-10:].mean() - slow[:10].mean()) > 5.0  # ... the slow lean is not
+
+
 def test_rigid_projection_keeps_directions():
     _, noisy = _walk()
     out = rigid_projection(noisy)

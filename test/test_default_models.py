@@ -102,3 +102,16 @@ def test_reach_is_per_axis_forward_runs_are_planned_backward_ones_rejected(plann
     assert res.status == Status.OK, res.message
     res = planner.plan(req(-13.0))
     assert res.status == Status.INVALID_REQUEST and "reach" in res.message
+
+
+@pytest.mark.parametrize("seconds", [6.05, 6.15])
+def test_a_duration_off_the_models_frame_step_is_planned_whole(planner, seconds):
+    """The shipped U-Nets were trained on whole windows: a frame count off their 4-frame step is
+    rounded up, not zero-padded (padded, the last frames put a knee metres from the pelvis)."""
+    from gmd_ros.motion.representation import features_to_joints
+
+    r = planner.plan(MotionRequest(text="a person walks", duration=seconds, num_candidates=2, seed=4))
+    assert r.ok, r.message
+    assert len(r.joints) % planner.frame_step == 0 and len(r.joints) >= round(seconds * 20)
+    j = np.asarray(features_to_joints(r.features, absolute=True))
+    assert np.linalg.norm(j - j[:, :1], axis=-1).max() < 1.3  # the model's own body stays a body

@@ -37,4 +37,4 @@ def test_golden_cases_cover_the_planner(golden):
     assert sum(s == 0 for s in statuses.values()) >= 12
     assert statuses["start_occupied"] == 6 and statuses["single_stage"] == 8
     # segments share their join frames; the map goal's duration comes from its route and its turn at the goal
-    assert len(before["long_goal_segments"]["root"]) == 153 and len(before["goal_map"]["root"]) == 110
+    assert len(before["long_goal_segments"]["root"]) == 154 and len(before["goal_map"]["root"]) == 110

@@ -127,10 +127,12 @@ def test_timed_keyframes_keep_their_times_up_to_running_pace(planner):
     r = planner.plan(MotionRequest(keyframes=kfs, duration=1.0, seed=0))
     assert r.status == Status.OK, r.message
     assert r.root.shape[0] == MotionRequest(duration=1.0).num_frames
-    # 3 m in 0.5 s = 6 m/s: beyond max_keyframe_speed -> retimed to 3 / 4 = 0.75 s
+    # 3 m in 0.5 s = 6 m/s: beyond max_keyframe_speed -> retimed to 3 / 4 = 0.75 s (15 frames), then
+    # rounded up to the models' frame step
     r = planner.plan(MotionRequest(keyframes=(Keyframe(t=0.5, x=3.0, y=0.0),), duration=0.5, seed=0))
     assert r.status == Status.OK, r.message
-    assert r.root.shape[0] == MotionRequest(duration=0.75).num_frames
+    step = planner.frame_step
+    assert r.root.shape[0] == -(-MotionRequest(duration=0.75).num_frames // step) * step
 
 
 def test_long_goal_segments(models):

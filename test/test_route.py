@@ -161,7 +161,8 @@ def test_long_goal_plans_in_continuous_segments(models_far):
     v = plan_checks.root_speeds(r.root)
     assert np.abs(np.diff(v)).max() <= 0.5                     # no change of speed above 0.5 m/s per frame
     assert np.linalg.norm(r.root[-1, :2] - [25.0, 0.0]) < 0.05
-    assert len(r.root) == sum(p.request.num_frames for p in pieces) - (len(pieces) - 1)
+    step = models_far.frame_step  # each piece rounded up to the models' frame step
+    assert len(r.root) == sum(-(-p.request.num_frames // step) * step for p in pieces) - (len(pieces) - 1)
 
 
 @pytest.fixture(scope="module")

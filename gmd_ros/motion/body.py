@@ -10,11 +10,11 @@ heading it predicts.  :func:`rigid_body` turns those positions into a motion of 
    the model's hips sometimes nearly meet) and limited to :data:`MAX_TWIST` (the procedural data's
    hips stay within 8 degrees of their root heading; the model's wander 20 and more), so the body
    turns with the published root;
-3. every other bone keeps the model's direction, low-pass filtered over time, the spine, neck and
-   collars more than the limbs (:data:`SIGMA_SPINE`, :data:`SIGMA_LIMBS` frames); the trunk keeps
-   its posture (its changes slower than :data:`SIGMA_POSTURE` frames) and :data:`TRUNK_SWAY` of
-   its faster sway (the model's torso rocks with the gait by tens of degrees, the data's and the
-   CMU clips' spine stays nearly still);
+3. every other bone keeps the model's direction, low-pass filtered over time: the trunk's bones
+   (pelvis to neck) over :data:`SIGMA_POSTURE` frames, so the trunk keeps its posture but not the
+   model's gait-rate rocking (tens of degrees; the data's and the CMU clips' spine stays nearly
+   still), the head, collars and shoulders over :data:`SIGMA_SPINE`, the limbs over
+   :data:`SIGMA_LIMBS`;
 4. the bones are laid end to end from the model's root position with the lengths of the project
    skeleton (:data:`BONE_LENGTHS`, from :func:`~gmd_ros.motion.skeleton.rest_offsets`, the lengths
    the procedural training data is built with: a 1.7 m adult).
@@ -41,12 +41,11 @@ MAX_TWIST = math.radians(8.0)
 SIGMA_TWIST = 3.0
 SIGMA_SPINE = 2.0
 SIGMA_LIMBS = 1.0
-SPINE_JOINTS = (3, 6, 9, 12, 13, 14)
+SPINE_JOINTS = (3, 6, 9, 12, 13, 14)  # spine1-3, neck, collars: the joints that turn the torso and head
 HIPS = (1, 2)
 TRUNK_BONES = (3, 6, 9, 12)  # pelvis -> spine1 -> spine2 -> spine3 -> neck
-SIGMA_POSTURE = 10.0  # frames: the trunk's posture changes slower than this; faster sway is damped
-TRUNK_SWAY = 0.3  # the share of the model's faster trunk sway kept
-JOIN_FRAMES = 10  # frames over which a plan that continues another fades its first frame's offset out  # spine1-3, neck, collars: the joints that turn the torso and head
+SIGMA_POSTURE = 10.0  # frames: the trunk's bones low-pass filtered; the model's gait-rate sway removed
+JOIN_FRAMES = 10  # frames over which a plan that continues another fades its first frame's offset out
 
 
 def _rot_y(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -95,10 +94,7 @@ def rigid_body(joints, root_yaw) -> np.ndarray:
             rest = below + side * m
             d = _rot_y(np.broadcast_to(rest / max(np.linalg.norm(rest), 1e-12), (T, 1, 3)), twist)[:, 0]
         else:
-            d = _smooth(d, SIGMA_SPINE if p in SPINE_JOINTS or c == 3 else SIGMA_LIMBS)
-            if c in TRUNK_BONES:  # the posture kept, the gait-rate sway damped
-                slow = _smooth(d, SIGMA_POSTURE)
-                d = slow + TRUNK_SWAY * (d - slow)
+            d = _smooth(d, SIGMA_POSTURE if c in TRUNK_BONES else SIGMA_SPINE if p in SPINE_JOINTS else SIGMA_LIMBS)
         out[:, c] = out[:, p] + BONE_LENGTHS[c] * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
     return _rot_y(out, root_yaw) + ground
 
