@@ -23,7 +23,8 @@ Figures per map and pair class (all on the raw grid, occupied and unknown cells 
 OK share; collisions of OK plans (any joint's horizontal position in an obstacle cell, or the root
 closer than the body radius to one); goal reached within 5 cm; heading error (median, p90); speed
 bursts (max root speed > 1.25x the plan's own p90 speed); NO_VALID_PLAN where a route exists
-(connectivity of the free space eroded by the body radius); latency (median, p90).
+(connectivity of the free space eroded by the body radius); latency (median, p90); the delivered
+body's peak yaw rate, fastest joint and bone-length spread (:mod:`gmd_ros.motion.plausibility`).
 """
 from __future__ import annotations
 
@@ -40,7 +41,8 @@ import numpy as np
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
-from gmd_ros import plan_checks  # noqa: E402
+from gmd_ros import frames, plan_checks  # noqa: E402
+from gmd_ros.motion import plausibility  # noqa: E402
 from gmd_ros.maps import OccupancyGrid, SignedDistanceField, load_map  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D, Status  # noqa: E402
 
@@ -248,6 +250,9 @@ class Row:
     heading_error_deg: float = float("nan")
     burst: float = float("nan")
     duration: float = float("nan")
+    peak_yaw_rate: float = float("nan")
+    fastest_joint: float = float("nan")
+    bone_length_std: float = float("nan")
 
 
 def measure(row: Row, result, grid, raw, goal: Pose2D, body_radius: float) -> Row:
@@ -259,6 +264,9 @@ def measure(row: Row, result, grid, raw, goal: Pose2D, body_radius: float) -> Ro
     row.heading_error_deg = math.degrees(plan_checks.heading_error(float(result.root[-1, 2]), goal.yaw))
     row.burst = plan_checks.speed_burst(result.root[:, :2])
     row.duration = result.root.shape[0] / 20.0
+    figs = plausibility.figures(frames.ros_to_hml(np.asarray(result.joints, np.float64)))
+    row.peak_yaw_rate, row.fastest_joint, row.bone_length_std = (figs[k] for k in
+                                                                 ("peak_yaw_rate", "fastest_joint", "bone_length_std"))
     return row
 
 
@@ -297,7 +305,16 @@ def summarize(rows, body_radius=0.25) -> dict:
         bursts=sum(r.burst > 1.25 for r in ok),
         no_plan_with_route=sum(r.status == "NO_VALID_PLAN" and r.route for r in rows),
         no_route=sum(not r.route for r in rows),
-        latency_median=pct([r.seconds for r in rows], 50), latency_p90=pct([r.seconds for r in rows], 90))
+        latency_median=pct([r.seconds for r in rows], 50), latency_p90=pct([r.seconds for r in rows], 90),
+        yaw_rate_max=max([r.peak_yaw_rate for r in ok], default=float("nan")),
+        yaw_rate_over_5=sum(r.peak_yaw_rate > 5.0 for r in ok),
+        fastest_joint_max=max([r.fastest_joint for r in ok], default=float("nan")),
+        bone_std_max=max([r.bone_length_std for r in ok], default=float("nan")))
+
+
+def _body(s: dict) -> str:
+    return (f"body: peak yaw rate max {s['yaw_rate_max']:.2f} rad/s ({s['yaw_rate_over_5']} > 5), fastest joint max "
+            f"{s['fastest_joint_max']:.1f} m/s, bone std max {100 * s['bone_std_max']:.2f} cm")
 
 
 def suite_maps(maps_dir: str, heldout: int, seed: int):
@@ -365,7 +382,7 @@ def main(argv=None) -> int:
                   f"reached<=5cm {100 * s['reached_5cm']:5.1f}%  heading med/p90 {s['heading_median_deg']:.1f}/"
                   f"{s['heading_p90_deg']:.1f} deg  bursts {s['bursts']}  NO_VALID_PLAN with route "
                   f"{s['no_plan_with_route']} (no route {s['no_route']})  latency {s['latency_median']:.2f}/"
-                  f"{s['latency_p90']:.2f} s", flush=True)
+                  f"{s['latency_p90']:.2f} s  {_body(s)}", flush=True)
     for cls in ("short", "long"):
         rows = [r for r in all_rows if r.cls == cls]
         if rows:
@@ -374,7 +391,7 @@ def main(argv=None) -> int:
             print(f"ALL {cls}: n={s['pairs']} OK {100 * s['ok_share']:.1f}%  OK-colliding {s['ok_colliding']}  "
                   f"reached<=5cm {100 * s['reached_5cm']:.1f}%  heading p90 {s['heading_p90_deg']:.1f} deg  "
                   f"bursts {s['bursts']}  NO_VALID_PLAN with route {s['no_plan_with_route']}  "
-                  f"latency median {s['latency_median']:.2f} s p90 {s['latency_p90']:.2f} s")
+                  f"latency median {s['latency_median']:.2f} s p90 {s['latency_p90']:.2f} s  {_body(s)}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(summary=report, rows=[asdict(r) for r in all_rows]), f, indent=1)

@@ -11,7 +11,8 @@ heading it predicts.  :func:`rigid_body` turns those positions into a motion of 
    hips stay within 8 degrees of their root heading; the model's wander 20 and more), so the body
    turns with the published root;
 3. every other bone keeps the model's direction, low-pass filtered over time: the trunk's bones
-   (pelvis to neck) over :data:`SIGMA_POSTURE` frames, so the trunk keeps its posture but not the
+   (pelvis to neck) over :data:`SIGMA_POSTURE` frames, wild frames down-weighted
+   (:data:`OUTLIER_ANGLE`), so the trunk keeps its posture but not the
    model's gait-rate rocking (tens of degrees; the data's and the CMU clips' spine stays nearly
    still), the head, collars and shoulders over :data:`SIGMA_SPINE`, the limbs over
    :data:`SIGMA_LIMBS`;
@@ -45,6 +46,7 @@ SPINE_JOINTS = (3, 6, 9, 12, 13, 14)  # spine1-3, neck, collars: the joints that
 HIPS = (1, 2)
 TRUNK_BONES = (3, 6, 9, 12)  # pelvis -> spine1 -> spine2 -> spine3 -> neck
 SIGMA_POSTURE = 10.0  # frames: the trunk's bones low-pass filtered; the model's gait-rate sway removed
+OUTLIER_ANGLE = math.radians(35.0)  # a trunk bone this far from its low-passed direction weighs 1/e
 JOIN_FRAMES = 10  # frames over which a plan that continues another fades its first frame's offset out
 
 
@@ -63,6 +65,17 @@ def _hip_yaw(j: np.ndarray) -> np.ndarray:
 
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     return gaussian_filter1d(x, sigma, axis=0, mode="nearest") if sigma > 0 and len(x) > 1 else x
+
+
+def _robust_smooth(d: np.ndarray, sigma: float) -> np.ndarray:
+    """(T, 3) directions low-pass filtered with frames far from their neighbourhood down-weighted
+    (weight ``exp(-(angle / OUTLIER_ANGLE)^2)`` to a first low-pass): a few wild frames (the
+    model's first frames sometimes fold the spine by 60-150 degrees) do not bend their neighbours."""
+    first = _smooth(d, sigma)
+    first /= np.maximum(np.linalg.norm(first, axis=-1, keepdims=True), 1e-12)
+    ang = np.arccos(np.clip((d * first).sum(-1), -1.0, 1.0))
+    w = np.exp(-(ang / OUTLIER_ANGLE) ** 2)[:, None]
+    return _smooth(w * d, sigma) / np.maximum(_smooth(w, sigma), 1e-12)
 
 
 def rigid_body(joints, root_yaw) -> np.ndarray:
@@ -94,7 +107,8 @@ def rigid_body(joints, root_yaw) -> np.ndarray:
             rest = below + side * m
             d = _rot_y(np.broadcast_to(rest / max(np.linalg.norm(rest), 1e-12), (T, 1, 3)), twist)[:, 0]
         else:
-            d = _smooth(d, SIGMA_POSTURE if c in TRUNK_BONES else SIGMA_SPINE if p in SPINE_JOINTS else SIGMA_LIMBS)
+            d = _robust_smooth(d, SIGMA_POSTURE) if c in TRUNK_BONES else \
+                _smooth(d, SIGMA_SPINE if p in SPINE_JOINTS else SIGMA_LIMBS)
         out[:, c] = out[:, p] + BONE_LENGTHS[c] * d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
     return _rot_y(out, root_yaw) + ground
 
