@@ -61,6 +61,10 @@ def action_plan(h, req):
     ("unknown_policy", "maybe", "not one of obstacle, free"),
     ("plan_timeout", -1.0, "must be > 0"),
     ("plan_timeout", 0.0, "must be > 0"),
+    ("plan_timeout", float("inf"), "not a finite number"),
+    ("planner.stage2.guidance.scale", float("nan"), "out of range"),  # rclpy checks the descriptor first
+    ("planner.stage2.guidance.scale", -5.0, "out of range"),
+    ("default_duration", float("inf"), "not a finite number"),
     ("static_frames", ["odom 1 2"], "must be 'frame_id x y yaw'"),
     ("map_frame", " ", "must not be empty"),
     ("device", "cuda", "read-only"),
@@ -244,3 +248,39 @@ def test_spacing_parameters_offer_the_settings_spacings():
     from gmd_ros.ros.params import PREFIX, SPECS
     for stage in ("stage1", "stage2"):
         assert SPECS[f"{PREFIX}.{stage}.spacing"].choices == SPACINGS
+
+
+def test_every_number_parameter_refuses_nan_and_inf_naming_itself():
+    """Walks every numeric parameter (the node's and the planner's): NaN, +inf and -inf are refused
+    with a reason naming the parameter; the defaults pass."""
+    from gmd_ros.planning.settings import default_config_path, load_settings
+    from gmd_ros.ros import params
+
+    template = load_settings(default_config_path())
+    defaults = {**params.NODE_PARAMETERS, **{n: v for n, _p, v in params.settings_leaves(template)}}
+    params.check(dict(defaults), template)
+    numeric = [n for n, v in defaults.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    assert len(numeric) >= 45
+    for name in numeric:
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            with pytest.raises(params.ParameterError) as err:
+                params.check({**defaults, name: bad}, template, [name])
+            assert name in str(err.value) and "finite" in str(err.value), (name, str(err.value))
+
+
+@pytest.mark.parametrize("name, value, fragment", [
+    ("planner.stage2.guidance.scale", -5.0, "out of range"),
+    ("planner.stage1.guidance.max_step", 0.0, "must be > 0"),
+    ("planner.goals.body_obstacle_weight", -1.0, "out of range"),
+    ("plan_timeout", 1e300, "out of range"),
+    ("default_duration", 1e9, "out of range"),
+])
+def test_out_of_range_numbers_are_refused_by_the_check(name, value, fragment):
+    from gmd_ros.planning.settings import default_config_path, load_settings
+    from gmd_ros.ros import params
+
+    template = load_settings(default_config_path())
+    defaults = {**params.NODE_PARAMETERS, **{n: v for n, _p, v in params.settings_leaves(template)}}
+    with pytest.raises(params.ParameterError, match=fragment) as err:
+        params.check({**defaults, name: value}, template, [name])
+    assert name in str(err.value)

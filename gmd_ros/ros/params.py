@@ -15,6 +15,7 @@ from the table gets a plain descriptor.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Iterator, Optional
 
@@ -90,13 +91,13 @@ SPECS = {
     "planner_config": Spec("planner settings YAML ('' = share/gmd_ros/config/planner.yaml), the defaults of "
                            f"the planner.* parameters; {_RELOAD}", read_only=True),
     "default_text": Spec("text of a request with an empty text, and of goal_pose plans"),
-    "default_duration": Spec("seconds of a request with duration 0, and of goal_pose plans", above=0.0),
+    "default_duration": Spec("seconds of a request with duration 0, and of goal_pose plans", hi=3600.0, above=0.0),
     "default_candidates": Spec("candidates of a request with num_candidates 0", 1, 1024),
     "start_x": Spec("x of the first plan's start (later: the last plan's end, or initialpose)", read_only=True),
     "start_y": Spec("y of the first plan's start", read_only=True),
     "start_yaw": Spec("yaw of the first plan's start", read_only=True),
     "max_queue": Spec(f"requests that may wait behind the running one; {_RELOAD}", 0, 1024, read_only=True),
-    "plan_timeout": Spec("seconds a request waits for its plan", above=0.0),
+    "plan_timeout": Spec("seconds a request waits for its plan (at most a day)", hi=86400.0, above=0.0),
     "max_map_cells": Spec("larger maps are refused", 1, 2 ** 40),
     "max_text_length": Spec("longer texts are refused", 0, _BIG),
     "max_keyframes": Spec("requests with more keyframes are refused", 0, _BIG),
@@ -139,6 +140,21 @@ SPECS = {
     f"{PREFIX}.imputation.facing.min_agreement": Spec("the facing is imputed only where the model's own facing "
                                                       "keeps one mode this well (0..1)", 0.0, 1.0),
     f"{PREFIX}.goals.safe_distance": Spec("metres kept beyond the inflated obstacles (Eq. 13)", 0.0, 100.0),
+    **{f"{PREFIX}.{stage}.guidance.scale": Spec(f"classifier-guidance scale of the {what} stage (0 = none)", 0.0, 1e9)
+       for stage, what in (("stage1", "trajectory"), ("stage2", "motion"))},
+    **{f"{PREFIX}.{stage}.guidance.max_step": Spec(f"largest guidance step of the {what} stage (model units)",
+                                                   hi=1e6, above=0.0)
+       for stage, what in (("stage1", "trajectory"), ("stage2", "motion"))},
+    **{f"{PREFIX}.goals.{key}_weight": Spec(f"weight of the {what} goal term", 0.0, 1e9)
+       for key, what in (("keyframe", "keyframe"), ("obstacle", "root obstacle"), ("heading", "heading"),
+                         ("trajectory", "trajectory"), ("body_obstacle", "whole-body obstacle"))},
+    f"{PREFIX}.goals.body_safe_distance": Spec("metres every joint keeps from occupied cells (Eq. 13 on the body)",
+                                               0.0, 100.0),
+    f"{PREFIX}.selection.collision_margin": Spec("metres a valid candidate's root clears the inflated obstacles by",
+                                                 0.0, 100.0),
+    f"{PREFIX}.selection.body_margin": Spec("metres a valid candidate's joints clear occupied cells by", 0.0, 100.0),
+    f"{PREFIX}.selection.heading_tolerance_deg": Spec("degrees the final heading may miss the goal heading by "
+                                                      "before the message says so", 0.0, 180.0),
     f"{PREFIX}.selection.goal_tolerance": Spec("metres a valid candidate may miss its goal/keyframes by",
                                                0.0, 1e6),
     f"{PREFIX}.limits.max_duration": Spec("longest motion, seconds", above=0.0),
@@ -224,11 +240,19 @@ def descriptor(name: str, default) -> ParameterDescriptor:
 
 # -- checks ----------------------------------------------------------------------------------------
 def _check_spec(name: str, value) -> None:
+    """Every number must be finite; then the parameter's range, bound and choices."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if number and not math.isfinite(value):
+        raise ParameterError([name], f"{value!r} is not a finite number")
     spec = SPECS.get(name)
     if spec is None:
         return
     if spec.choices and value not in spec.choices:
         raise ParameterError([name], f"{value!r} is not one of {', '.join(spec.choices)}")
+    if number and ((spec.lo is not None and value < spec.lo) or (spec.hi is not None and value > spec.hi)):
+        lo = "-inf" if spec.lo is None else f"{spec.lo:g}"
+        hi = "inf" if spec.hi is None else f"{spec.hi:g}"
+        raise ParameterError([name], f"{value!r} is out of range [{lo}, {hi}]")
     if spec.above is not None and not value > spec.above:
         raise ParameterError([name], f"{value!r} must be > {spec.above:g}")
 
