@@ -54,11 +54,11 @@ NUM_PLANS = 20
 
 def make_plans(out: str) -> None:
     from gmd_ros.evaluate import DEFAULT_MAP
-    from gmd_ros.maps import SignedDistanceField, load_map
+    from gmd_ros.maps import MapSettings, SignedDistanceField, load_map
     from gmd_ros.planner import Planner
 
     planner = Planner.from_default()
-    sdf = SignedDistanceField.from_grid(load_map(DEFAULT_MAP), inflation=planner.settings.body_radius)
+    sdf = SignedDistanceField.from_grid(load_map(DEFAULT_MAP), inflation=MapSettings().body_radius)
     data, texts, on_maps = {}, [], []
     for k, (text, start, goal, kfs, dur, on_map) in enumerate(REQUESTS):
         if len(texts) == NUM_PLANS:

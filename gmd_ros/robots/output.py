@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 
 from gmd_ros.motion import skeleton as sk
-from gmd_ros.robots import avatar
+from gmd_ros.robots import avatar, quality
 from gmd_ros.robots.retarget import Retargeter
 from gmd_ros.types import FPS
 
@@ -42,6 +42,7 @@ class JointSequence:
     velocity_limit: np.ndarray
     base_position: Optional[np.ndarray] = None  # (T, 3) robots only
     base_orientation: Optional[np.ndarray] = None  # (T, 4) w, x, y, z
+    figures: dict = field(default_factory=dict)  # per-plan checks (gmd_ros.robots.quality), name -> number
 
     @property
     def times(self) -> np.ndarray:
@@ -95,8 +96,9 @@ class RobotOutput:
             text = f.read()
         return add_floating_base(text, cfg.base_link, self.root_link, os.path.dirname(cfg.urdf))
 
-    def joint_sequence(self, joints: np.ndarray, yaw=None, fps: int = FPS) -> JointSequence:
-        """Joint states and trajectory of a plan's ``joints (T, 22, 3)`` (map frame)."""
+    def joint_sequence(self, joints: np.ndarray, yaw=None, fps: int = FPS, should_cancel=None) -> JointSequence:
+        """Joint states and trajectory of a plan's ``joints (T, 22, 3)`` (map frame); a robot's
+        retargeting stops with :class:`~gmd_ros.robots.retarget.Cancelled` once ``should_cancel()``."""
         if self.retargeter is None:
             q = avatar.joint_angles(joints)
             v = _velocities(q, fps)
@@ -104,13 +106,16 @@ class RobotOutput:
             limits = avatar.load_limits()
             lo = np.array([limits.get(n, (-np.inf, np.inf))[0] for n in names])
             hi = np.array([limits.get(n, (-np.inf, np.inf))[1] for n in names])
-            return JointSequence(fps, names, q, v, names, q, v, lo, hi, np.full(len(names), np.inf))
-        tr = self.retargeter.run(joints, fps, yaw)
+            vmax = np.full(len(names), np.inf)
+            return JointSequence(fps, names, q, v, names, q, v, lo, hi, vmax,
+                                 figures=quality.limit_figures(q, v, lo, hi, vmax))
+        tr = self.retargeter.run(joints, fps, yaw, should_cancel)
         base = base_joint_values(tr.base_position, tr.base_orientation)
         names = [f"{BASE_PREFIX}{a}" for a, _, _ in BASE_AXES] + tr.joint_names
         q = np.concatenate([base, tr.positions], axis=-1)
         return JointSequence(fps, names, q, _velocities(q, fps), tr.joint_names, tr.positions, tr.velocities,
-                             tr.lower, tr.upper, tr.velocity_limit, tr.base_position, tr.base_orientation)
+                             tr.lower, tr.upper, tr.velocity_limit, tr.base_position, tr.base_orientation,
+                             figures=quality.plan_figures(tr))
 
 
 def _velocities(q: np.ndarray, fps: int) -> np.ndarray:

@@ -25,18 +25,32 @@ def stance_slip(traj: JointTrajectory) -> float:
     return worst
 
 
+def limit_figures(q, v, lower, upper, velocity_limit) -> dict:
+    """Samples of ``q (T, n)`` outside ``[lower, upper]`` and of ``v`` above ``velocity_limit``."""
+    below = q < lower - LIMIT_TOL
+    above = q > upper + LIMIT_TOL
+    fast = np.abs(v) > velocity_limit + LIMIT_TOL
+    return {"limit_violations": int(below.sum() + above.sum()), "velocity_violations": int(fast.sum()),
+            "max_velocity_share": float((np.abs(v) / velocity_limit).max())}
+
+
+PLAN_FIGURES = ("limit_violations", "velocity_violations", "keypoint_err_median_mm", "stance_slip_m",
+                "lowest_sole_m", "relaxed_steps")
+
+
+def plan_figures(traj: JointTrajectory) -> dict:
+    """The figures published with each plan (:data:`PLAN_FIGURES` of :func:`evaluate`)."""
+    e = evaluate(traj)
+    return {k: e[k] for k in PLAN_FIGURES}
+
+
 def evaluate(traj: JointTrajectory) -> dict:
     """The figures of the done-criteria for one trajectory (lengths in m, errors in mm)."""
     q, v = traj.positions, traj.velocities
-    below = q < traj.lower - LIMIT_TOL
-    above = q > traj.upper + LIMIT_TOL
-    fast = np.abs(v) > traj.velocity_limit + LIMIT_TOL
     err = np.linalg.norm(traj.keypoint_positions - traj.keypoint_targets, axis=-1) * 1000.0
     return {
         "frames": int(q.shape[0]),
-        "limit_violations": int(below.sum() + above.sum()),
-        "velocity_violations": int(fast.sum()),
-        "max_velocity_share": float((np.abs(v) / traj.velocity_limit).max()),
+        **limit_figures(q, v, traj.lower, traj.upper, traj.velocity_limit),
         "keypoint_err_median_mm": float(np.median(err)),
         "keypoint_err_p90_mm": float(np.percentile(err, 90)),
         "stance_slip_m": stance_slip(traj),

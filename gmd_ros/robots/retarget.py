@@ -60,6 +60,10 @@ LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
 SOLVER_DAMPING = 1e-3  # QP damping of the joint velocities
 
 
+class Cancelled(RuntimeError):
+    """The retargeting was stopped by its ``should_cancel`` callback."""
+
+
 @dataclass
 class JointTrajectory:
     """A robot's joint trajectory and base path, one row per frame (``fps``)."""
@@ -301,7 +305,9 @@ class Retargeter:
             self.configuration.integrate_inplace(v, dt)
         return relaxed
 
-    def run(self, joints, fps: int = FPS, yaw=None) -> JointTrajectory:
+    def run(self, joints, fps: int = FPS, yaw=None, should_cancel=None) -> JointTrajectory:
+        """Retarget ``joints (T, 22, 3)``; ``should_cancel()`` is asked before every frame and a
+        true answer raises :class:`Cancelled`."""
         t0, c0 = time.perf_counter(), time.process_time()
         j = _checked_joints(joints)
         yaw = facing_yaw(j) if yaw is None else np.unwrap(_checked_yaw(yaw, len(j)))
@@ -317,6 +323,8 @@ class Retargeter:
         relaxed = 0
         self.stance_limit.anchors = [None] * len(FEET)
         for t in range(len(j)):
+            if should_cancel is not None and should_cancel():
+                raise Cancelled(f"retargeting canceled at frame {t} of {len(j)}")
             self._set_targets(t, scaled, frames, feet, stance)
             self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
             if t == 0:

@@ -13,8 +13,6 @@
 from __future__ import annotations
 
 import threading
-from typing import Optional
-
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -78,23 +76,34 @@ class JointOutput:
         self.pub_base = node.create_publisher(Path, "gmd/base_path", LATCHED)
         self.pub_description.publish(String(data=description))
 
-    def publish_plan(self, result, stamp=None) -> Optional[object]:
-        """Retarget (robots) or convert (avatar) the plan and publish its trajectory; the sequence."""
+    def publish_plan(self, result, stamp=None, should_cancel=None) -> str:
+        """Retarget (robots) or convert (avatar) the plan and publish its trajectory and base path.
+
+        Returns ``""`` when they were published (or there is no joint output), else why not: the
+        plan itself stands, so the caller puts the reason in its answer; it is logged here.  The
+        plan's per-robot figures (:func:`gmd_ros.robots.output.figures`) go into ``result.costs``
+        as ``robot.<name>``.  ``should_cancel()`` stops a running retargeting (shutdown)."""
         if self.output is None or not len(result.joints):
-            return None
+            return ""
         stamp = stamp if stamp is not None else self.node.get_clock().now().to_msg()
         yaw = result.root[:, 2] if len(result.root) == len(result.joints) else None
         try:
-            seq = self.output.joint_sequence(result.joints, yaw=yaw)
-        except (ValueError, RuntimeError) as e:  # the plan itself stands; say why no joints came
-            self.node.get_logger().error(f"joint output ({self.robot}) failed for this plan: {e}")
-            return None
+            seq = self.output.joint_sequence(result.joints, yaw=yaw, should_cancel=should_cancel)
+        except Exception as e:  # noqa: BLE001 -- any failure of the joint output is reported, never raised
+            reason = f"no joint output ({self.robot}): {type(e).__name__}: {e}"
+            self.node.get_logger().error(reason)
+            return reason
         with self._lock:
             self._seq = seq
         self.pub_trajectory.publish(trajectory_msg(seq, self.frame_id, stamp))
+        topics = ["gmd/joint_trajectory"]
         if seq.base_position is not None:
             self.pub_base.publish(base_path_msg(seq, self.frame_id, stamp))
-        return seq
+            topics.append("gmd/base_path")
+        result.costs.update({f"robot.{k}": float(v) for k, v in seq.figures.items()})
+        self.node.get_logger().info(f"joint output ({self.robot}): {len(seq.trajectory_positions)} frames on "
+                                    + ", ".join(topics) + " (gmd/joint_states replays it)")
+        return ""
 
     def on_playback_tick(self, frame: int) -> None:
         """Publish frame ``frame`` (modulo the plan length) of the last plan as a JointState."""

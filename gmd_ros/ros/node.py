@@ -329,7 +329,8 @@ class GmdPlannerNode(Node):
         t0 = time.perf_counter()
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
-        return result, (self._publish(result, req, frame) if result.ok else None)
+        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
+        return result, (self._publish(result, req, frame, stop) if result.ok else None)
 
     def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None):
         """Plan on the worker: ``(result, plan message or None)``; errors become a status."""
@@ -449,16 +450,22 @@ class GmdPlannerNode(Node):
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- output ------------------------------------------------------------------------------------
-    def _publish(self, result: MotionResult, req: MotionRequest, frame: str) -> MotionPlan:
-        """Publish a plan on every output topic; returns its MotionPlan (built once per plan)."""
+    def _publish(self, result: MotionResult, req: MotionRequest, frame: str, should_cancel=None) -> MotionPlan:
+        """Publish a plan on every output topic; returns its MotionPlan (built once per plan). The
+        joint output runs first, so its figures are in the plan's costs; where it fails (or is
+        cancelled by ``should_cancel``) the result's message says why."""
         stamp = self.get_clock().now().to_msg()
+        failed = self._joint_output.publish_plan(result, stamp, should_cancel)
+        if failed:
+            if self._shutting_down.is_set():
+                failed = f"{failed} ({SHUTDOWN_MESSAGE})"
+            result.message = f"{result.message}; {failed}"
         plan = MotionPlan()
         convert.fill_plan(plan, result, frame, stamp, req)
         self.pub_path.publish(plan.path)
         self.pub_joints.publish(plan.joints)
         self.pub_plan.publish(plan)
         self.pub_markers.publish(convert.ghost_markers(result, frame, stamp))
-        self._joint_output.publish_plan(result, stamp)
         end = result.root[-1]
         with self._lock:
             self._start = Pose2D(float(end[0]), float(end[1]), float(end[2]))
@@ -487,6 +494,10 @@ class GmdPlannerNode(Node):
             self._playback_timer.cancel()
         if self._worker is not None:
             self._worker.shutdown()
+
+    def shutting_down(self) -> bool:
+        """Whether :meth:`begin_shutdown` has been called."""
+        return self._shutting_down.is_set()
 
     def active_requests(self) -> int:
         """Service and action callbacks still running."""
