@@ -61,7 +61,9 @@ def run_robot(name: str, plans) -> list[dict]:
         print(f"{name} {k:2d} {p['text'][:34]:34s} lim {e['limit_violations']} vel {e['velocity_violations']} "
               f"(max {e['max_velocity_share']:.2f} of limit) kp {e['keypoint_err_median_mm']:5.0f}/"
               f"{e['keypoint_err_p90_mm']:4.0f} mm slip {100 * e['stance_slip_m']:4.2f} cm "
-              f"sole {100 * e['lowest_sole_m']:5.2f} cm {1000 * e['seconds']:5.0f} ms (cpu {1000 * e['cpu_seconds']:4.0f}) "
+              f"foot {100 * e['lowest_foot_geometry_m']:5.2f} cm knee- {100 * e['knee_hyperextension_share']:4.1f}% "
+              f"heel-up {100 * e['heel_up_share']:4.1f}% cross {100 * e['start_crossing_m']:4.1f} cm "
+              f"{1000 * e['seconds']:5.0f} ms (cpu {1000 * e['cpu_seconds']:4.0f}) "
               f"/ {e['frames']} fr", flush=True)
     return rows
 
@@ -77,7 +79,10 @@ def summary(name: str, rows: list[dict]) -> dict:
         "keypoint_err_median_mm (median over plans)": float(np.median([r["keypoint_err_median_mm"] for r in rows])),
         "keypoint_err_p90_mm (median over plans)": float(np.median([r["keypoint_err_p90_mm"] for r in rows])),
         "stance_slip_cm_max": 100 * max(r["stance_slip_m"] for r in rows),
-        "lowest_sole_cm": 100 * min(r["lowest_sole_m"] for r in rows),
+        "lowest_foot_geometry_cm": 100 * min(r["lowest_foot_geometry_m"] for r in rows),
+        "knee_hyperextension_share_max": max(r["knee_hyperextension_share"] for r in rows),
+        "heel_up_share_max": max(r["heel_up_share"] for r in rows),
+        "start_crossing_cm_max": 100 * max(r["start_crossing_m"] for r in rows),
         "ms_per_120_frames_median": 1000 * float(np.median(per120)),
         "ms_per_120_frames_max": 1000 * float(np.max(per120)),
         "cpu_ms_per_120_frames_median": 1000 * float(np.median(cpu120)),

@@ -239,3 +239,43 @@ def test_joint_csv_npz_and_robot_motion_csv_round_trip(tmp_path):
     assert np.allclose(rows[:, 6], seq.base_orientation[:, 0], atol=1e-6)  # qw last
     with pytest.raises(ValueError, match="joint names"):
         write_joint_csv(tmp_path / "x.csv", ["a"], np.zeros((3, 2)))
+
+
+# ----------------------------------------------------------------------------- contact geometry
+
+
+def test_foot_contact_geometry_comes_from_the_urdf():
+    """Every collision primitive of the foot and of the links fixed to it: G1's five 5 mm sole
+    spheres (toe, side and heel) and the foot mesh's hull, in the foot link's frame."""
+    from gmd_ros.robots.model import contact_geometry, floor_candidates
+
+    g = contact_geometry(traj_urdf("g1"), "left_ankle_roll_link")
+    spheres = g.points[g.radii > 0]
+    expected = [[0.12, 0.03, -0.03], [0.12, -0.03, -0.03], [0.14, 0, -0.03], [-0.05, 0.025, -0.03],
+                [-0.05, -0.025, -0.03]]
+    assert len(spheres) == 5 and np.allclose(g.radii[g.radii > 0], 0.005)
+    assert all(np.abs(spheres - e).sum(1).min() < 1e-9 for e in expected)
+    assert len(g.points) > 100 and not g.skipped  # the mesh hull was read
+    assert (g.points[:, 2] - g.radii).min() < -0.035  # the sphere bottoms and the mesh lie below their centres
+    idx = floor_candidates(g)
+    assert 3 <= len(idx) < 40  # the points that can be lowest for some foot orientation
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_no_foot_geometry_goes_below_the_floor(robot):
+    """The lowest point of each foot's collision geometry (sphere bottoms, mesh hull) stays at or
+    above -2 mm on every frame of a plan of the shipped models."""
+    from gmd_ros.robots.retarget import Retargeter
+
+    joints, root = plan_joints()
+    rt = Retargeter(robot)
+    traj = rt.run(joints, yaw=root[:, 2])
+    assert traj.foot_lowest.shape == (len(joints), 2)
+    assert traj.foot_lowest.min() >= -0.002, traj.foot_lowest.min()
+    # the same from the trajectory alone: FK of the published pose and every contact point
+    q = np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1)
+    for k, side in enumerate(("left", "right")):
+        pos, rot = rt.robot.body_poses(q, [rt.cfg.feet[side].link])
+        g = rt.contacts[side]
+        z = pos[:, 0, 2, None] + np.einsum("tij,kj->tki", rot[:, 0], g.points)[..., 2] - g.radii
+        assert np.allclose(z.min(1), traj.foot_lowest[:, k])

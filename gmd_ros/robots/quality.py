@@ -35,13 +35,44 @@ def limit_figures(q, v, lower, upper, velocity_limit) -> dict:
 
 
 PLAN_FIGURES = ("limit_violations", "velocity_violations", "keypoint_err_median_mm", "stance_slip_m",
-                "lowest_sole_m", "relaxed_steps")
+                "lowest_foot_geometry_m", "knee_hyperextension_share", "heel_up_share", "start_crossing_m", "relaxed_steps")
 
 
 def plan_figures(traj: JointTrajectory) -> dict:
     """The figures published with each plan (:data:`PLAN_FIGURES` of :func:`evaluate`)."""
     e = evaluate(traj)
     return {k: e[k] for k in PLAN_FIGURES}
+
+
+KNEE_HYPEREXTENSION = -0.05  # rad: a knee angle below this bends the knee backwards
+HEEL_UP = 0.05  # m: a heel this high above the floor ...
+TOE_DOWN = 0.02  # m: ... while the toe is this low ...
+STILL_SPEED = 0.1  # m/s: ... and moves slower than this stands on its toe
+
+
+def knee_hyperextension_share(traj: JointTrajectory) -> float:
+    """Share of the knee joints' samples below :data:`KNEE_HYPEREXTENSION` (joints named ``*knee*``)."""
+    cols = [i for i, n in enumerate(traj.joint_names) if "knee" in n]
+    return float((traj.positions[:, cols] < KNEE_HYPEREXTENSION).mean()) if cols else 0.0
+
+
+def heel_up_share(traj: JointTrajectory) -> float:
+    """Share of the still-foot frames (toe sole point below :data:`TOE_DOWN`, moving slower than
+    :data:`STILL_SPEED`) in which the heel sole point is higher than :data:`HEEL_UP`."""
+    toe, heel = traj.soles[:, :, 0], traj.soles[:, :, 1]
+    speed = np.linalg.norm(np.gradient(toe[..., :2], axis=0), axis=-1) * traj.fps if len(toe) > 1 else np.zeros(toe.shape[:2])
+    still = (toe[..., 2] < TOE_DOWN) & (speed < STILL_SPEED)
+    return float((still & (heel[..., 2] > HEEL_UP)).sum() / max(1, still.sum()))
+
+
+def start_crossing(traj: JointTrajectory, frames: int = 20) -> float:
+    """How far (m) the feet cross over in the first ``frames`` frames: the largest amount by which
+    the left foot's toe lies right of the right foot's toe, measured along the pelvis's left axis."""
+    q = traj.base_orientation[:frames]
+    w, x, y, z = q.T
+    left = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z)], -1)  # pelvis y axis, ground plane
+    sep = ((traj.soles[:frames, 0, 0, :2] - traj.soles[:frames, 1, 0, :2]) * left).sum(-1)
+    return float(max(0.0, -sep.min()))
 
 
 def evaluate(traj: JointTrajectory) -> dict:
@@ -56,6 +87,10 @@ def evaluate(traj: JointTrajectory) -> dict:
         "stance_slip_m": stance_slip(traj),
         "stance_share": float(traj.stance.mean()),
         "lowest_sole_m": float(traj.soles[..., 2].min()),
+        "lowest_foot_geometry_m": float(traj.foot_lowest.min()),
+        "knee_hyperextension_share": knee_hyperextension_share(traj),
+        "heel_up_share": heel_up_share(traj),
+        "start_crossing_m": start_crossing(traj),
         "seconds": float(traj.seconds),
         "cpu_seconds": float(traj.cpu_seconds),
         "relaxed_steps": int(traj.relaxed_steps),

@@ -41,7 +41,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from gmd_ros.motion.skeleton import JOINT_NAMES, NUM_JOINTS, check_array
 from gmd_ros.robots.config import RobotConfig, load_robot_config
-from gmd_ros.robots.model import RobotModel
+from gmd_ros.robots.model import ContactGeometry, RobotModel, contact_geometry, floor_candidates
 from gmd_ros.types import FPS
 
 J = {n: i for i, n in enumerate(JOINT_NAMES)}
@@ -83,6 +83,7 @@ class JointTrajectory:
     keypoint_positions: np.ndarray = None  # (T, K, 3) where the robot put them
     stance: np.ndarray = None  # (T, 2) bool: left, right toe stands in the plan
     soles: np.ndarray = None  # (T, 2, 2, 3): [left, right] x [toe, heel] robot sole points
+    foot_lowest: np.ndarray = None  # (T, 2): height of the lowest contact geometry of each foot (m)
     seconds: float = 0.0  # retargeting time (wall clock)
     cpu_seconds: float = 0.0  # retargeting time (this process's CPU time: less sensitive to load)
     relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance hold and ran without it
@@ -168,8 +169,10 @@ def foot_yaw(yaw: np.ndarray, stance: np.ndarray) -> np.ndarray:
     return np.interp(t, t[stance], held[stance])
 
 
-def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw: np.ndarray, cfg: RobotConfig):
-    """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc)."""
+def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw: np.ndarray, cfg: RobotConfig,
+                 contacts: dict):
+    """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc); ``contacts``:
+    ``{side: (points (K, 3), radii (K,))}`` in the foot link frame, held above the floor."""
     out = {}
     for k, side in enumerate(("left", "right")):
         ankle, toe = joints[:, J[FEET[side][0]]], joints[:, J[FEET[side][1]]]
@@ -185,8 +188,9 @@ def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw
         tgt_toe = np.concatenate([scaled[:, J[FEET[side][1]], :2],
                                   np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
         origin = tgt_toe - rot @ np.asarray(foot.toe)
-        heel_z = (origin + rot @ np.asarray(foot.heel))[:, 2]
-        origin[:, 2] += np.maximum(0.0, -heel_z)
+        pts, rad = contacts[side]
+        lowest = (np.einsum("tij,kj->tki", rot, pts)[..., 2] - rad).min(axis=1)
+        origin[:, 2] += np.maximum(0.0, -(origin[:, 2] + lowest))  # no contact point below the floor
         out[side] = (rot, origin)
     return out
 
@@ -195,22 +199,27 @@ def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw
 
 
 class FloorLimit(mink.Limit):
-    """Hard floor for the sole points: each step keeps ``z + gain * dz >= 0`` (z = the point's
-    height, dz from the site Jacobian), so a sole point never goes below z = 0 by more than the
-    linearisation error, and one already below is pushed up."""
+    """Hard floor for the feet's contact geometry: for each contact point ``p`` of radius ``r`` on
+    a foot link, each step keeps ``z - r + gain * dz >= 0`` (dz from the link's Jacobian at ``p``),
+    so no point goes below z = 0 by more than the linearisation error, and one already below is
+    pushed up.  ``contacts``: ``{link name: (points (K, 3) in the link frame, radii (K,))}``."""
 
-    def __init__(self, model, sites, gain: float = 0.9):
-        self.model, self.sites, self.gain = model, [model.site(n).id for n in sites], gain
-        self._jac = np.zeros((3, model.nv))
+    def __init__(self, model, contacts: dict, gain: float = 0.9):
+        self.model, self.gain = model, gain
+        self.feet = [(model.body(n).id, np.asarray(p, float), np.asarray(r, float)) for n, (p, r) in contacts.items()]
+        self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
 
     def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
         data = configuration.data
         rows, h = [], []
-        for sid in self.sites:
-            mujoco.mj_jacSite(self.model, data, self._jac, None, sid)
-            rows.append(-self._jac[2].copy())  # the QP variable is the step dq, not a velocity
-            h.append(self.gain * data.site_xpos[sid, 2])
-        return mink.Constraint(G=np.array(rows), h=np.array(h))  # -J_z dq <= gain z
+        for bid, pts, rad in self.feet:
+            mujoco.mj_jacBody(self.model, data, self._jacp, self._jacr, bid)
+            d = pts @ data.xmat[bid].reshape(3, 3).T  # world offsets from the link origin
+            # z row of the point Jacobian: J_p + J_r x d  ->  Jp_z + d_y Jr_x - d_x Jr_y
+            jz = self._jacp[2][None] + d[:, 1:2] * self._jacr[0][None] - d[:, 0:1] * self._jacr[1][None]
+            rows.append(-jz)  # the QP variable is the step dq, not a velocity
+            h.append(self.gain * (data.xpos[bid, 2] + d[:, 2] - rad))
+        return mink.Constraint(G=np.concatenate(rows), h=np.concatenate(h))  # -J_z dq <= gain (z - r)
 
 
 class StanceLimit(mink.Limit):
@@ -266,7 +275,14 @@ class Retargeter:
                for n, v in zip(self.robot.joint_names, self.robot.limits.velocity) if np.isfinite(v)}
         self.config_limit = mink.ConfigurationLimit(m)
         self.velocity_limit = mink.VelocityLimit(m, vel)
-        self.floor_limit = FloorLimit(m, [f"{side}_{p}_sole" for side in self.cfg.feet for p in ("toe", "heel")])
+        self.contacts, self.floor_points = {}, {}
+        for side, f in self.cfg.feet.items():  # the URDF's collision geometry and the config's sole points
+            g = contact_geometry(self.robot.urdf_path, f.link)
+            g = ContactGeometry(np.concatenate([g.points, [f.toe, f.heel]]), np.concatenate([g.radii, [0.0, 0.0]]),
+                                g.skipped)
+            idx = floor_candidates(g)
+            self.contacts[side], self.floor_points[side] = g, (g.points[idx], g.radii[idx])
+        self.floor_limit = FloorLimit(m, {self.cfg.feet[side].link: pr for side, pr in self.floor_points.items()})
         self.stance_limit = StanceLimit(m, [f"{side}_toe_sole" for side in self.cfg.feet])
         self.configuration = mink.Configuration(m)
 
@@ -315,7 +331,7 @@ class Retargeter:
         scaled = scale_motion(j, cfg)
         stance = stance_mask(j)
         frames = body_frames(scaled, yaw)
-        feet = foot_targets(j, scaled, stance, yaw, cfg)
+        feet = foot_targets(j, scaled, stance, yaw, cfg, self.floor_points)
         self.posture.set_target(self._initial_q(np.zeros(3), np.eye(3)))
         self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
         q = np.empty((len(j), self.robot.model.nq))
@@ -350,13 +366,16 @@ class Retargeter:
         sites = r.site_positions(q)
         nk = len(cfg.keypoints)
         vel = np.gradient(q[:, 7:], 1.0 / fps, axis=0) if len(q) > 1 else np.zeros_like(q[:, 7:])
+        pos, rot = r.body_poses(q, [cfg.feet[side].link for side in FEET])
+        lowest = np.stack([pos[:, k, 2] + (np.einsum("tij,kj->tki", rot[:, k], g.points)[..., 2] - g.radii).min(1)
+                           for k, g in enumerate(self.contacts[side] for side in FEET)], axis=1)
         return JointTrajectory(
             robot=cfg.name, joint_names=list(r.joint_names), fps=int(fps), positions=q[:, 7:].copy(),
             velocities=vel, base_position=q[:, :3].copy(), base_orientation=q[:, 3:7].copy(),
             lower=r.limits.lower, upper=r.limits.upper, velocity_limit=r.limits.velocity,
             keypoint_names=[k.human for k in cfg.keypoints],
             keypoint_targets=scaled[:, [J[k.human] for k in cfg.keypoints]], keypoint_positions=sites[:, :nk],
-            stance=stance, soles=sites[:, nk:].reshape(len(q), 2, 2, 3), seconds=seconds)
+            stance=stance, soles=sites[:, nk:].reshape(len(q), 2, 2, 3), foot_lowest=lowest, seconds=seconds)
 
 
 def _checked_joints(joints) -> np.ndarray:
