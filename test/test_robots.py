@@ -265,6 +265,7 @@ def test_foot_contact_geometry_comes_from_the_urdf():
 def test_no_foot_geometry_goes_below_the_floor(robot):
     """The lowest point of each foot's collision geometry (sphere bottoms, mesh hull) stays at or
     above -2 mm on every frame of a plan of the shipped models."""
+    from gmd_ros.robots.quality import evaluate
     from gmd_ros.robots.retarget import Retargeter
 
     joints, root = plan_joints()
@@ -272,6 +273,8 @@ def test_no_foot_geometry_goes_below_the_floor(robot):
     traj = rt.run(joints, yaw=root[:, 2])
     assert traj.foot_lowest.shape == (len(joints), 2)
     assert traj.foot_lowest.min() >= -0.002, traj.foot_lowest.min()
+    e = evaluate(traj)
+    assert e["heel_up_share"] <= 0.03 and e["stance_slip_m"] <= 0.02  # standing feet stay flat and put
     # the same from the trajectory alone: FK of the published pose and every contact point
     q = np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1)
     for k, side in enumerate(("left", "right")):
@@ -279,3 +282,21 @@ def test_no_foot_geometry_goes_below_the_floor(robot):
         g = rt.contacts[side]
         z = pos[:, 0, 2, None] + np.einsum("tij,kj->tki", rot[:, 0], g.points)[..., 2] - g.radii
         assert np.allclose(z.min(1), traj.foot_lowest[:, k])
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_joint_velocities_stay_within_the_ik_velocity_limit(robot):
+    """With velocity_scale 0.1 (a tenth of the URDF's joint speeds) a plan whose joints move faster
+    (unlimited, its walk reaches 0.26-0.85 of the URDF's) is followed at no more than that."""
+    import dataclasses
+
+    from gmd_ros.robots.config import load_robot_config
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import retarget
+
+    joints, root = plan_joints()
+    slow = dataclasses.replace(load_robot_config(robot), velocity_scale=0.1)
+    e = evaluate(retarget(joints, slow, yaw=root[:, 2]))
+    assert e["velocity_violations"] == 0 and e["limit_violations"] == 0
+    assert 0.05 < e["max_velocity_share"] <= 0.1 + 1e-6, e["max_velocity_share"]
+    assert e["knee_hyperextension_share"] == 0.0  # ik_limits: knees never bend backwards

@@ -10,6 +10,9 @@ path_scale: 1.0
 steps_per_frame: 2
 velocity_scale: 0.9
 foot_weights: {position: 100, orientation: [2, 20, 20]}  # H1 has no ankle roll: roll held loosely
+ik_limits:  # knees never bend backwards (the URDF allows a few degrees of hyperextension)
+  left_knee_joint: [0.0, null]
+  right_knee_joint: [0.0, null]
 keypoints:
   pelvis: {link: pelvis, position: [20, 20, 5], orientation: 10}
   left_hip: {link: left_hip_pitch_link, position: 1}

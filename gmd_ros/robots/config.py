@@ -18,6 +18,8 @@ A config is a YAML file (``config/robots/<name>.yaml`` for the shipped ones).  F
       left: {link: left_ankle_roll_link, toe: [0.13, 0, -0.03], heel: [-0.05, 0, -0.03]}
       right: {...}
     foot_weights: {position: 100, orientation: 50}  # orientation: one number or [roll, pitch, yaw]
+    ik_limits:                                  # joint -> [lower, upper] the IK keeps within, inside
+      left_knee_joint: [0.0, null]              # the URDF's (null: the URDF's own bound)
 
 Scaling: heights are multiplied by ``scale.legs`` (the floor stays at 0, so feet on the floor stay
 on it), ground positions by ``path_scale`` about the first pelvis position; the upper body is then
@@ -85,6 +87,7 @@ class RobotConfig:
     velocity_scale: float = 0.9
     foot_position_weight: float = 100.0
     foot_orientation_weight: tuple[float, float, float] = (50.0, 50.0, 50.0)  # about the foot's x, y, z
+    ik_limits: dict = field(default_factory=dict)  # joint -> (lower or None, upper or None)
     source: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -142,6 +145,20 @@ def _feet(raw: dict, path: str) -> dict[str, Foot]:
                        heel=_vec3(f["heel"], f"feet.{side}.heel")) for side, f in raw.items()}
 
 
+def _ik_limits(raw, path: str) -> dict:
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: 'ik_limits' must be a mapping joint -> [lower, upper]")
+    out = {}
+    for joint, v in raw.items():
+        if not (isinstance(v, (list, tuple)) and len(v) == 2):
+            raise ValueError(f"{path}: ik_limits.{joint} must be [lower, upper] (null: the URDF's)")
+        lo, hi = (None if x is None else float(x) for x in v)
+        if lo is not None and hi is not None and not lo < hi:
+            raise ValueError(f"{path}: ik_limits.{joint}: lower {lo} must be below upper {hi}")
+        out[str(joint)] = (lo, hi)
+    return out
+
+
 def load_robot_config(robot: str) -> RobotConfig:
     """Load ``g1`` / ``h1`` (shipped) or a path to a robot YAML; raises ``ValueError`` naming the problem."""
     if not isinstance(robot, str) or not robot:
@@ -168,7 +185,7 @@ def load_robot_config(robot: str) -> RobotConfig:
         steps_per_frame=int(raw.get("steps_per_frame", 3)), velocity_scale=float(raw.get("velocity_scale", 0.9)),
         foot_position_weight=float(fw.get("position", 100.0)),
         foot_orientation_weight=_vec3(fw.get("orientation", 50.0), "foot_weights.orientation"),
-        source=os.path.abspath(path))
+        ik_limits=_ik_limits(raw.get("ik_limits") or {}, path), source=os.path.abspath(path))
     _check_numbers(cfg, path)
     return cfg
 

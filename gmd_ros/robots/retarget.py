@@ -54,6 +54,7 @@ STANCE_HEIGHT = 0.05  # m: a toe below this ...
 STANCE_STEP = 0.01  # m per frame: ... that moves less than this stands on the floor
 PITCH_SMOOTHING = 1.5  # frames (Gaussian sigma) on the plan's foot pitch
 MAX_FOOT_PITCH = 0.6  # rad: the foot's roll against flat, at most
+STANCE_HEEL_LIFT = 0.03  # m: a standing foot's heel rises at most this far
 STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while the foot stands
 INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
 LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
@@ -181,10 +182,12 @@ def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw
         pitch = gaussian_filter1d(pitch, PITCH_SMOOTHING, mode="nearest") if len(pitch) > 1 else pitch
         ref = stance[:, k] if stance[:, k].any() else np.ones(len(stance), bool)
         pitch_rel = np.clip(pitch - np.median(pitch[ref]), -MAX_FOOT_PITCH, MAX_FOOT_PITCH)
-        pitch_rel[stance[:, k]] = np.maximum(pitch_rel[stance[:, k]], 0.0)  # stance: flat or heel-off
+        foot = cfg.feet[side]
+        length = float(np.linalg.norm(np.subtract(foot.toe, foot.heel)[[0, 2]]))
+        # stance: flat or heel-off, the heel at most STANCE_HEEL_LIFT above the floor
+        pitch_rel[stance[:, k]] = np.clip(pitch_rel[stance[:, k]], 0.0, np.arcsin(min(1.0, STANCE_HEEL_LIFT / length)))
         toe_z0 = np.median(toe[ref, 2])
         rot = _rot_zy(foot_yaw(yaw, stance[:, k]), pitch_rel)
-        foot = cfg.feet[side]
         tgt_toe = np.concatenate([scaled[:, J[FEET[side][1]], :2],
                                   np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
         origin = tgt_toe - rot @ np.asarray(foot.toe)
@@ -273,6 +276,7 @@ class Retargeter:
         self.posture = mink.PostureTask(m, cost=0.05)
         vel = {n: v * self.cfg.velocity_scale
                for n, v in zip(self.robot.joint_names, self.robot.limits.velocity) if np.isfinite(v)}
+        self._narrow_ranges(m)
         self.config_limit = mink.ConfigurationLimit(m)
         self.velocity_limit = mink.VelocityLimit(m, vel)
         self.contacts, self.floor_points = {}, {}
@@ -286,12 +290,28 @@ class Retargeter:
         self.stance_limit = StanceLimit(m, [f"{side}_toe_sole" for side in self.cfg.feet])
         self.configuration = mink.Configuration(m)
 
+    def _narrow_ranges(self, m) -> None:
+        """The config's ``ik_limits`` narrow the joint ranges the IK keeps (within the URDF's)."""
+        names = self.robot.joint_names
+        for joint, (lo, hi) in self.cfg.ik_limits.items():
+            if joint not in names:
+                raise ValueError(f"{self.cfg.source}: ik_limits names {joint!r}, not a joint of {self.cfg.urdf}")
+            k = names.index(joint)
+            jid = m.joint(joint).id
+            a, b = self.robot.limits.lower[k], self.robot.limits.upper[k]
+            lo, hi = max(a, lo) if lo is not None else a, min(b, hi) if hi is not None else b
+            if not lo < hi:
+                raise ValueError(f"{self.cfg.source}: ik_limits.{joint} leaves no range inside the URDF's [{a}, {b}]")
+            m.jnt_range[jid] = (lo, hi)
+            m.jnt_limited[jid] = 1
+
     def _initial_q(self, pelvis_pos: np.ndarray, pelvis_rot: np.ndarray) -> np.ndarray:
-        lim = self.robot.limits
-        q = np.zeros(self.robot.model.nq)
+        m = self.robot.model
+        q = np.zeros(m.nq)
         q[:3] = pelvis_pos
         q[3:7] = mink.SO3.from_matrix(pelvis_rot).wxyz
-        q[7:] = np.clip(0.0, np.where(np.isfinite(lim.lower), lim.lower, -1.0), np.where(np.isfinite(lim.upper), lim.upper, 1.0))
+        limited = m.jnt_limited[1:].astype(bool)  # the IK's ranges (the URDF's, narrowed by ik_limits)
+        q[7:] = np.clip(0.0, np.where(limited, m.jnt_range[1:, 0], -1.0), np.where(limited, m.jnt_range[1:, 1], 1.0))
         return q
 
     def _set_targets(self, t: int, scaled, frames, feet, stance) -> None:
