@@ -7,7 +7,8 @@
 Prints one row per plan and a summary per robot: joint-limit and velocity-limit violations,
 keypoint tracking error after scaling (median / p90, mm), stance-foot slip (max, cm), lowest sole
 point (cm, floor = 0), retargeting time per plan (ms) and per 120 frames, and the machine load.
-Also the avatar check: FK of the avatar's joint angles through yourdfpy against the planned joints.
+Also the avatar check: its angles against the limits its URDF declares, and FK of them through
+yourdfpy against the planned joints.
 """
 from __future__ import annotations
 
@@ -26,25 +27,33 @@ sys.path.insert(0, os.path.join(TOP, "bench"))
 from robot_plans import load_plans  # noqa: E402
 
 
-def avatar_fk_error(plans) -> float:
-    """Largest |FK(published angles) - planned joint| (m) over every frame of every plan (yourdfpy)."""
+def avatar_summary(plans) -> dict:
+    """The avatar's published angles on every plan: samples outside the limits its URDF declares
+    (position, velocity) and how far yourdfpy's FK of them lies from the planned joints (m)."""
     import yourdfpy
 
     from gmd_ros.motion.skeleton import JOINT_NAMES
     from gmd_ros.robots import avatar
+    from gmd_ros.robots.output import RobotOutput
 
     urdf = yourdfpy.URDF.load(io.StringIO(avatar.avatar_urdf()), load_meshes=False,
                               build_collision_scene_graph=False)
     if urdf.actuated_joint_names != avatar.joint_names():
         raise SystemExit("avatar joint order differs between yourdfpy and gmd_ros.robots.avatar")
-    worst = 0.0
+    out, err, lim, vel, n = RobotOutput("avatar"), [], 0, 0, 0
     for p in plans:
-        q = avatar.joint_angles(p["joints"])
-        for t in range(len(q)):
-            urdf.update_cfg(q[t])
-            pos = np.array([urdf.get_transform(n, "map")[:3, 3] for n in JOINT_NAMES])
-            worst = max(worst, float(np.abs(pos - p["joints"][t]).max()))
-    return worst
+        seq = out.joint_sequence(p["joints"])
+        lim += seq.figures["limit_violations"]
+        vel += seq.figures["velocity_violations"]
+        n += seq.trajectory_positions.size
+        for t in range(len(seq.trajectory_positions)):
+            urdf.update_cfg(seq.trajectory_positions[t])
+            pos = np.array([urdf.get_transform(j, "map")[:3, 3] for j in JOINT_NAMES])
+            err.append(np.linalg.norm(pos - p["joints"][t], axis=-1))
+    err = np.concatenate(err)
+    return {"robot": "avatar", "plans": len(plans), "samples": n, "limit_violations": lim, "velocity_violations": vel,
+            "fk_vs_plan_median_m": float(np.median(err)), "fk_vs_plan_p95_m": float(np.percentile(err, 95)),
+            "fk_vs_plan_max_m": float(err.max())}
 
 
 def run_robot(name: str, plans) -> list[dict]:
@@ -142,7 +151,7 @@ def main(argv=None) -> int:
     for name in a.robots:
         out.append(summary(name, run_robot(name, plans)))
     if not a.no_avatar:
-        out.append({"avatar_fk_max_err_m": avatar_fk_error(plans), "plans": len(plans)})
+        out.append(avatar_summary(plans))
     print(f"load after: {os.getloadavg()}")
     for s in out:
         print(json.dumps(s))

@@ -16,8 +16,8 @@ def _expected(robot):
     from gmd_ros.robots.model import RobotModel
 
     if robot == "avatar":
-        limits = avatar.load_limits()
-        return avatar.joint_names(), {n: limits.get(n, (-np.inf, np.inf)) for n in avatar.joint_names()}
+        lo, hi, _ = avatar.joint_limits()
+        return avatar.joint_names(), {n: (a, b) for n, a, b in zip(avatar.joint_names(), lo, hi)}
     cfg = load_robot_config(robot)
     model = RobotModel(cfg.urdf, cfg.base_link, {})
     return model.joint_names, {n: (lo, hi) for n, lo, hi in zip(model.joint_names, model.limits.lower,
@@ -60,10 +60,9 @@ def test_plan_publishes_joint_trajectory_states_and_latched_description(ros_cont
         q = np.array([p.positions for p in traj.points])
         v = np.array([p.velocities for p in traj.points])
         assert q.shape == v.shape == (40, len(names)) and np.all(np.isfinite(v))
-        if robot != "avatar":  # the retargeter's hard limits (the avatar's limits describe the data)
-            lo = np.array([limits[n][0] for n in names])
-            hi = np.array([limits[n][1] for n in names])
-            assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+        lo = np.array([limits[n][0] for n in names])  # the URDF's limits (the avatar's: its own)
+        hi = np.array([limits[n][1] for n in names])
+        assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
         state = got["states"][-1]
         assert set(names) <= set(state.name) and len(state.position) == len(state.name) == len(state.velocity)
         if robot == "avatar":

@@ -100,15 +100,13 @@ class RobotOutput:
         """Joint states and trajectory of a plan's ``joints (T, 22, 3)`` (map frame); a robot's
         retargeting stops with :class:`~gmd_ros.robots.retarget.Cancelled` once ``should_cancel()``."""
         if self.retargeter is None:
-            q = avatar.joint_angles(joints)
+            q = avatar.joint_angles(joints, fps)
             v = _velocities(q, fps)
             names = avatar.joint_names()
-            limits = avatar.load_limits()
-            lo = np.array([limits.get(n, (-np.inf, np.inf))[0] for n in names])
-            hi = np.array([limits.get(n, (-np.inf, np.inf))[1] for n in names])
-            vmax = np.full(len(names), np.inf)
-            return JointSequence(fps, names, q, v, names, q, v, lo, hi, vmax,
-                                 figures=quality.limit_figures(q, v, lo, hi, vmax))
+            lo, hi, vmax = avatar.joint_limits()
+            figures = quality.limit_figures(q, v, lo, hi, vmax)
+            figures["fk_error_max_m"] = float(np.linalg.norm(avatar.forward_kinematics(q) - joints, axis=-1).max())
+            return JointSequence(fps, names, q, v, names, q, v, lo, hi, vmax, figures=figures)
         tr = self.retargeter.run(joints, fps, yaw, should_cancel)
         base = base_joint_values(tr.base_position, tr.base_orientation)
         names = [f"{BASE_PREFIX}{a}" for a, _, _ in BASE_AXES] + tr.joint_names
