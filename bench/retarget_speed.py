@@ -6,7 +6,9 @@
 
 Prints one row per plan and a summary per robot: joint-limit and velocity-limit violations,
 keypoint tracking error after scaling (median / p90, mm), stance-foot slip (max, cm), lowest sole
-point (cm, floor = 0), retargeting time per plan (ms) and per 120 frames, and the machine load.
+point (cm, floor = 0), retargeting time per plan (ms) and per 120 frames, and the machine load;
+self-collisions and balance (gmd_ros.robots.balance): frames with a self-collision and the deepest,
+the share of support frames with the centre of mass / the ZMP outside the support polygon.
 Also the avatar check: its angles against the limits its URDF declares, and FK of them through
 yourdfpy against the planned joints.
 """
@@ -57,15 +59,18 @@ def avatar_summary(plans) -> dict:
 
 
 def run_robot(name: str, plans) -> list[dict]:
+    from gmd_ros.robots.balance import for_retargeter
     from gmd_ros.robots.quality import evaluate
     from gmd_ros.robots.retarget import Retargeter
 
     rt = Retargeter(name)
+    bal = for_retargeter(rt)
     rt.run(plans[0]["joints"][:5], yaw=plans[0]["root"][:5, 2])  # warm-up (imports, first QP)
     rows = []
     for k, p in enumerate(plans):
-        e = evaluate(rt.run(p["joints"], yaw=p["root"][:, 2]))
-        e.update(plan=k, text=p["text"])
+        traj = rt.run(p["joints"], yaw=p["root"][:, 2])
+        e = evaluate(traj)
+        e.update(bal.figures(traj), plan=k, text=p["text"])
         rows.append(e)
         print(f"{name} {k:2d} {p['text'][:34]:34s} lim {e['limit_violations']} vel {e['velocity_violations']} "
               f"(max {e['max_velocity_share']:.2f} of limit) kp {e['keypoint_err_median_mm']:5.0f}/"
@@ -73,7 +78,10 @@ def run_robot(name: str, plans) -> list[dict]:
               f"foot {100 * e['lowest_foot_geometry_m']:5.2f} cm knee- {100 * e['knee_hyperextension_share']:4.1f}% "
               f"heel-up {100 * e['heel_up_share']:4.1f}% cross {100 * e['start_crossing_m']:4.1f} cm "
               f"{1000 * e['seconds']:5.0f} ms (cpu {1000 * e['cpu_seconds']:4.0f}) "
-              f"/ {e['frames']} fr", flush=True)
+              f"/ {e['frames']} fr | self-coll {e['self_collision_frames']} fr "
+              f"({100 * e['self_collision_depth_max_m']:.1f} cm) CoM out {100 * e['com_outside_support_share']:3.0f}% "
+              f"ZMP out {100 * e['zmp_outside_support_share']:3.0f}% (p90 {100 * e['zmp_outside_support_p90_m']:.0f} cm)",
+              flush=True)
     return rows
 
 
@@ -97,6 +105,12 @@ def summary(name: str, rows: list[dict]) -> dict:
         "cpu_ms_per_120_frames_median": 1000 * float(np.median(cpu120)),
         "plans_with_slip_over_2cm": sum(r["stance_slip_m"] > 0.02 for r in rows),
         "relaxed_ik_steps": sum(r["relaxed_steps"] for r in rows),
+        "plans_with_self_collisions": sum(r["self_collision_frames"] > 0 for r in rows),
+        "self_collision_frames_share": sum(r["self_collision_frames"] for r in rows) / sum(r["frames"] for r in rows),
+        "self_collision_depth_max_cm": 100 * max(r["self_collision_depth_max_m"] for r in rows),
+        "com_outside_support_share_median": float(np.median([r["com_outside_support_share"] for r in rows])),
+        "zmp_outside_support_share_median": float(np.median([r["zmp_outside_support_share"] for r in rows])),
+        "zmp_outside_support_p90_cm_median": 100 * float(np.median([r["zmp_outside_support_p90_m"] for r in rows])),
     }
 
 

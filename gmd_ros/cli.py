@@ -47,11 +47,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def write_robot_outputs(out_dir: str, robot: str, result) -> None:
-    """The plan's joint trajectory for ``robot`` as CSV + npz (``gmd_ros.robots.output``)."""
+    """The plan's joint trajectory for ``robot`` as CSV + npz (``gmd_ros.robots.output``); its
+    per-plan figures (limits, tracking, self-collisions, balance) go into ``result.costs`` as
+    ``robot.<name>``, as the node publishes them."""
     from .motion.export import write_joint_csv, write_joint_npz, write_robot_motion_csv
     from .robots.output import RobotOutput
 
     seq = RobotOutput(robot).joint_sequence(result.joints, yaw=result.root[:, 2])
+    result.costs.update({f"robot.{k}": float(v) for k, v in seq.figures.items()})
     base = dict(base_position=seq.base_position, base_orientation=seq.base_orientation)
     write_joint_csv(os.path.join(out_dir, "joint_trajectory.csv"), seq.trajectory_names, seq.trajectory_positions,
                     seq.trajectory_velocities, seq.fps, **base)

@@ -49,6 +49,10 @@ def test_plan_publishes_joint_trajectory_states_and_latched_description(ros_cont
         assert "no joint output" not in res.error_msg
         costs = dict(zip(res.plan.cost_names, res.plan.cost_values))
         assert costs["robot.limit_violations"] >= 0 and "robot.velocity_violations" in costs
+        if robot != "avatar":  # a robot's plan also carries its self-collision and balance figures
+            from gmd_ros.robots.balance import FIGURES
+
+            assert {f"robot.{k}" for k in FIGURES} <= set(costs), sorted(costs)
         assert h.wait_for(lambda: "traj" in got, 30.0), "no gmd/joint_trajectory after a plan"
         assert h.wait_for(lambda: len(got["states"]) >= 3, 10.0), "no gmd/joint_states playback"
         names, limits = _expected(robot)

@@ -153,17 +153,20 @@ def floor_candidates(geom: ContactGeometry, max_pitch: float = 0.8, max_roll: fl
     return np.array(sorted(out), int)
 
 
-def _kinematic_xml(urdf_path: str) -> str:
+def _kinematic_xml(urdf_path: str, collisions: bool = False) -> str:
+    """The URDF as MuJoCo reads it: visuals dropped, collisions too unless ``collisions`` (their
+    meshes are then read from beside the URDF)."""
     root = ET.parse(urdf_path).getroot()
     for link in root.findall("link"):
-        for tag in ("visual", "collision"):
+        for tag in ("visual",) if collisions else ("visual", "collision"):
             for e in link.findall(tag):
                 link.remove(e)
     for m in root.findall("mujoco"):
         root.remove(m)
     mj = ET.SubElement(root, "mujoco")
+    extra = {"meshdir": os.path.dirname(os.path.abspath(urdf_path)), "strippath": "false"} if collisions else {}
     ET.SubElement(mj, "compiler", fusestatic="false", discardvisual="true", boundmass="1e-3",
-                  boundinertia="1e-6", angle="radian")
+                  boundinertia="1e-6", angle="radian", **extra)
     return ET.tostring(root, encoding="unicode")
 
 

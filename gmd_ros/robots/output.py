@@ -7,7 +7,9 @@
   it on the map without a separate TF.
 - ``joint_sequence(joints, robot, yaw)``: the joint states (floating base + joints, for
   robot_state_publisher) and the trajectory joints (for a JointTrajectoryController: a robot's own
-  joints; the floating base travels as ``base_position`` / ``base_orientation``).
+  joints; the floating base travels as ``base_position`` / ``base_orientation``), with the plan's
+  figures: limits and tracking (:mod:`gmd_ros.robots.quality`) and, for a robot, self-collisions
+  and balance (:mod:`gmd_ros.robots.balance`).
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from typing import Optional
 import numpy as np
 
 from gmd_ros.motion import skeleton as sk
-from gmd_ros.robots import avatar, quality
+from gmd_ros.robots import avatar, balance, quality
 from gmd_ros.robots.retarget import Retargeter
 from gmd_ros.types import FPS
 
@@ -42,7 +44,7 @@ class JointSequence:
     velocity_limit: np.ndarray
     base_position: Optional[np.ndarray] = None  # (T, 3) robots only
     base_orientation: Optional[np.ndarray] = None  # (T, 4) w, x, y, z
-    figures: dict = field(default_factory=dict)  # per-plan checks (gmd_ros.robots.quality), name -> number
+    figures: dict = field(default_factory=dict)  # per-plan checks (quality, balance), name -> number
 
     @property
     def times(self) -> np.ndarray:
@@ -87,6 +89,12 @@ class RobotOutput:
     def __init__(self, robot: str, root_link: str = "map"):
         self.robot, self.root_link = robot, root_link
         self.retargeter = None if robot == "avatar" else Retargeter(robot)
+        self.balance, self.balance_error = None, ""
+        if self.retargeter is not None:
+            try:  # a URDF whose collision meshes MuJoCo cannot read still retargets, without these figures
+                self.balance = balance.for_retargeter(self.retargeter)
+            except Exception as e:  # noqa: BLE001 -- reported by the caller (balance_error)
+                self.balance_error = f"no balance figures for {robot}: {type(e).__name__}: {e}"
 
     def describe(self) -> str:
         if self.retargeter is None:
@@ -108,12 +116,15 @@ class RobotOutput:
             figures["fk_error_max_m"] = float(np.linalg.norm(avatar.forward_kinematics(q) - joints, axis=-1).max())
             return JointSequence(fps, names, q, v, names, q, v, lo, hi, vmax, figures=figures)
         tr = self.retargeter.run(joints, fps, yaw, should_cancel)
+        figures = quality.plan_figures(tr)
+        if self.balance is not None:
+            figures.update(self.balance.figures(tr))
         base = base_joint_values(tr.base_position, tr.base_orientation)
         names = [f"{BASE_PREFIX}{a}" for a, _, _ in BASE_AXES] + tr.joint_names
         q = np.concatenate([base, tr.positions], axis=-1)
         return JointSequence(fps, names, q, _velocities(q, fps), tr.joint_names, tr.positions, tr.velocities,
                              tr.lower, tr.upper, tr.velocity_limit, tr.base_position, tr.base_orientation,
-                             figures=quality.plan_figures(tr))
+                             figures=figures)
 
 
 def _velocities(q: np.ndarray, fps: int) -> np.ndarray:

@@ -75,13 +75,15 @@ class JointOutput:
         self.pub_trajectory = node.create_publisher(JointTrajectory, "gmd/joint_trajectory", LATCHED)
         self.pub_base = node.create_publisher(Path, "gmd/base_path", LATCHED)
         self.pub_description.publish(String(data=description))
+        if getattr(self.output, "balance_error", ""):
+            node.get_logger().warning(self.output.balance_error)
 
     def publish_plan(self, result, stamp=None, should_cancel=None) -> str:
         """Retarget (robots) or convert (avatar) the plan and publish its trajectory and base path.
 
         Returns ``""`` when they were published (or there is no joint output), else why not: the
         plan itself stands, so the caller puts the reason in its answer; it is logged here.  The
-        plan's per-robot figures (:func:`gmd_ros.robots.output.figures`) go into ``result.costs``
+        plan's per-robot figures (``JointSequence.figures``: limits, tracking, balance) go into ``result.costs``
         as ``robot.<name>``.  ``should_cancel()`` stops a running retargeting (shutdown)."""
         if self.output is None or not len(result.joints):
             return ""
