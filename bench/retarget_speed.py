@@ -77,6 +77,7 @@ def run_robot(name: str, plans) -> list[dict]:
               f"{e['keypoint_err_p90_mm']:4.0f} mm slip {100 * e['stance_slip_m']:4.2f} cm "
               f"foot {100 * e['lowest_foot_geometry_m']:5.2f} cm knee- {100 * e['knee_hyperextension_share']:4.1f}% "
               f"heel-up {100 * e['heel_up_share']:4.1f}% cross {100 * e['start_crossing_m']:4.1f} cm "
+              f"tilt {e['pelvis_tilt_max_deg']:4.1f} deg jumps {e['input_jumps']} "
               f"{1000 * e['seconds']:5.0f} ms (cpu {1000 * e['cpu_seconds']:4.0f}) "
               f"/ {e['frames']} fr | self-coll {e['self_collision_frames']} fr "
               f"({100 * e['self_collision_depth_max_m']:.1f} cm) CoM out {100 * e['com_outside_support_share']:3.0f}% "
@@ -105,6 +106,8 @@ def summary(name: str, rows: list[dict]) -> dict:
         "cpu_ms_per_120_frames_median": 1000 * float(np.median(cpu120)),
         "plans_with_slip_over_2cm": sum(r["stance_slip_m"] > 0.02 for r in rows),
         "relaxed_ik_steps": sum(r["relaxed_steps"] for r in rows),
+        "pelvis_tilt_max_deg": max(r["pelvis_tilt_max_deg"] for r in rows),
+        "input_jumps": sum(r["input_jumps"] for r in rows),
         "plans_with_self_collisions": sum(r["self_collision_frames"] > 0 for r in rows),
         "self_collision_frames_share": sum(r["self_collision_frames"] for r in rows) / sum(r["frames"] for r in rows),
         "self_collision_depth_max_cm": 100 * max(r["self_collision_depth_max_m"] for r in rows),

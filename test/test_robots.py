@@ -333,3 +333,57 @@ def test_joint_velocities_stay_within_the_ik_velocity_limit(robot):
     assert e["velocity_violations"] == 0 and e["limit_violations"] == 0
     assert 0.05 < e["max_velocity_share"] <= 0.1 + 1e-6, e["max_velocity_share"]
     assert e["knee_hyperextension_share"] == 0.0  # ik_limits: knees never bend backwards
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_a_planner_jump_degrades_gracefully(robot):
+    """The left leg of a plan jumps 69 cm forward between two frames and stays there (a
+    discontinuous plan): the jump is counted, the robot's left toe gets there within a few frames
+    (at the speeds its joints allow) while the pelvis stays within its tilt limit, the limits hold
+    and the right foot keeps its stances."""
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import MAX_PELVIS_TILT, Retargeter
+
+    joints, root = plan_joints()
+    rt = Retargeter(robot)
+    clean = evaluate(rt.run(joints, yaw=root[:, 2]))
+    jumped = joints.copy()
+    for name, d in (("left_knee", 0.35), ("left_ankle", 0.69), ("left_foot", 0.69)):
+        jumped[20:, JOINT_NAMES.index(name), 0] += d
+    traj = rt.run(jumped, yaw=root[:, 2])
+    e = evaluate(traj)
+    assert clean["input_jumps"] == 0 and e["input_jumps"] == 1
+    assert e["pelvis_tilt_max_deg"] <= np.degrees(MAX_PELVIS_TILT) + 2.0, e["pelvis_tilt_max_deg"]
+    assert e["limit_violations"] == 0 and e["velocity_violations"] == 0 and e["relaxed_steps"] == 0
+    assert e["stance_slip_m"] <= 0.02 and e["lowest_foot_geometry_m"] >= -0.002
+    toe = jumped[:, JOINT_NAMES.index("left_foot"), :2]
+    miss = np.linalg.norm(traj.soles[:, 0, 0, :2] - toe, axis=-1)
+    assert miss[19] < 0.05 and miss[20] > 0.2  # tracked before the jump, then left behind
+    assert miss[25:].max() < 0.2 and miss[-3:].max() < 0.05, miss  # caught up within 5 frames, on it at the end
+
+
+def test_feet_never_cross_even_where_the_plan_crosses_them():
+    """A plan whose feet cross over (the right toe 15 cm left of the left toe for 10 frames): the
+    robot's feet stay apart, their contact geometry sideways at least FOOT_GAP apart less 1 cm."""
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import Retargeter
+
+    joints, root = plan_joints()
+    crossed = joints.copy()
+    yaw = root[:, 2]
+    left = np.stack([-np.sin(yaw), np.cos(yaw)], -1)
+    for name in ("right_ankle", "right_foot"):
+        k = JOINT_NAMES.index(name)
+        sep = ((joints[:, JOINT_NAMES.index(name.replace("right", "left")), :2] - joints[:, k, :2]) * left).sum(-1)
+        crossed[:10, k, :2] += (sep[:10] + 0.15)[:, None] * left[:10]  # 15 cm left of the left foot
+    rt = Retargeter("g1")
+    traj = rt.run(crossed, yaw=yaw)
+    assert evaluate(traj)["start_crossing_m"] == 0.0
+    q = np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1)
+    pos, rot = rt.robot.body_poses(q, [rt.cfg.feet[s].link for s in ("left", "right")])
+    lat = [np.einsum("td,tdk->tk", np.c_[left, np.zeros(len(q))] @ np.eye(3), rot[:, k] @ rt.floor_points[s][0].T)
+           + (pos[:, k, :2] * left).sum(-1)[:, None] for k, s in enumerate(("left", "right"))]
+    gap = lat[0].min(1) - lat[1].max(1)
+    assert gap[:10].min() > 0.01, gap[:10]

@@ -35,7 +35,8 @@ def limit_figures(q, v, lower, upper, velocity_limit) -> dict:
 
 
 PLAN_FIGURES = ("limit_violations", "velocity_violations", "keypoint_err_median_mm", "stance_slip_m",
-                "lowest_foot_geometry_m", "knee_hyperextension_share", "heel_up_share", "start_crossing_m", "relaxed_steps")
+                "lowest_foot_geometry_m", "knee_hyperextension_share", "heel_up_share", "start_crossing_m", "relaxed_steps",
+                "input_jumps", "pelvis_tilt_max_deg")
 
 
 def plan_figures(traj: JointTrajectory) -> dict:
@@ -75,6 +76,13 @@ def start_crossing(traj: JointTrajectory, frames: int = 20) -> float:
     return float(max(0.0, -sep.min()))
 
 
+def pelvis_tilt_max_deg(traj: JointTrajectory) -> float:
+    """The base link's largest tilt from the vertical (degrees: the angle of its z axis)."""
+    w, x, y, z = np.asarray(traj.base_orientation, float).T
+    zz = 1 - 2 * (x * x + y * y)  # R[2, 2] of a unit quaternion
+    return float(np.degrees(np.arccos(np.clip(zz, -1.0, 1.0))).max())
+
+
 def evaluate(traj: JointTrajectory) -> dict:
     """The figures of the done-criteria for one trajectory (lengths in m, errors in mm)."""
     q, v = traj.positions, traj.velocities
@@ -94,4 +102,6 @@ def evaluate(traj: JointTrajectory) -> dict:
         "seconds": float(traj.seconds),
         "cpu_seconds": float(traj.cpu_seconds),
         "relaxed_steps": int(traj.relaxed_steps),
+        "input_jumps": int(traj.input_jumps),
+        "pelvis_tilt_max_deg": pelvis_tilt_max_deg(traj),
     }

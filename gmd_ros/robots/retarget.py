@@ -17,16 +17,25 @@ Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
   plan's toe (its height measured from the toe's stance height), yaw held at the body's mean yaw
   over each stance and interpolated between stances (the plan's own foot directions are noisy),
   pitch from the plan's ankle->toe pitch against its stance median (the heel-off roll; never
-  toe-up while standing).  The foot is raised where its heel sole point would go below the floor.
+  toe-up while standing).  The foot is raised where its heel sole point would go below the floor,
+  and the feet are moved apart sideways where they would cross or touch (:func:`separate_feet`).
   A toe that stands still in the plan (< 1 cm per frame, < 5 cm high) is a stance: its target
   does not move and its weights are ``STANCE_WEIGHT`` times higher, so the robot foot stays put.
 - **Limits.**  Joint position limits (``mink.ConfigurationLimit``), velocity limits
   (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's), the floor under the sole
-  points (:class:`FloorLimit`) and, for a standing foot, its toe held within 4 mm of where the
-  stance began (:class:`StanceLimit`; dropped only for a step whose QP it makes infeasible,
-  counted in ``JointTrajectory.relaxed_steps``) are hard constraints of every QP; ``steps_per_frame`` IK steps of
-  ``1 / (fps * steps)`` seconds each keep the per-frame motion within the velocity limits.  A
-  small posture task (towards the zero pose) and damping keep the redundant joints calm.
+  points (:class:`FloorLimit`), for a standing foot, its toe held within 4 mm of where the
+  stance began (:class:`StanceLimit`) and the pelvis within ``MAX_PELVIS_TILT`` of upright
+  (:class:`TiltLimit`; these two dropped only for a step whose QP they make infeasible, counted
+  in ``JointTrajectory.relaxed_steps``) are hard constraints of every QP; ``steps_per_frame`` IK
+  steps of ``1 / (fps * steps)`` seconds each keep the per-frame motion within the velocity
+  limits.  A small posture task (towards the zero pose) and damping keep the redundant joints calm.
+- **Start.**  The first frame is solved from the zero pose (knees within ``ik_limits``) standing
+  at the plan's first pelvis position, facing ``yaw[0]``, without velocity limits.
+- **Implausible input.**  Where the plan jumps (a joint faster than ``JUMP_SPEED``, counted in
+  ``JointTrajectory.input_jumps``), the foot targets glide over the jump at ``MAX_FOOT_SPEED``,
+  the velocity limits keep the robot's joints at a possible speed and the pelvis stays upright.
+- **Tasks.**  The keypoints with an orientation target (pelvis, chest) are ``mink.FrameTask``s;
+  the position-only keypoints are one :class:`SitePositions` task.
 """
 from __future__ import annotations
 
@@ -37,7 +46,8 @@ from typing import Union
 import mink
 import mujoco
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+from scipy.spatial.transform import Rotation
 
 from gmd_ros.motion.skeleton import JOINT_NAMES, NUM_JOINTS, check_array
 from gmd_ros.robots.config import RobotConfig, load_robot_config
@@ -55,7 +65,13 @@ STANCE_STEP = 0.01  # m per frame: ... that moves less than this stands on the f
 PITCH_SMOOTHING = 1.5  # frames (Gaussian sigma) on the plan's foot pitch
 MAX_FOOT_PITCH = 0.6  # rad: the foot's roll against flat, at most
 STANCE_HEEL_LIFT = 0.03  # m: a standing foot's heel rises at most this far
+FOOT_GAP = 0.02  # m: the feet's collision geometries stay this far apart sideways (no crossed legs)
+SEPARATION_SMOOTHING = 3  # frames over which a sideways correction of the feet is spread
 STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while the foot stands
+MAX_FOOT_SPEED = 10.0  # m/s: a foot target moves at most this fast (a planner jump is glided over)
+JUMP_SPEED = 13.0  # m/s: a planned joint faster than this between two frames is a jump in the input (the
+# fastest joint of the 20 bench plans, jitter of the model's output included, moves 12.6 m/s)
+MAX_PELVIS_TILT = 0.3  # rad: the pelvis's z axis stays this close to the vertical
 INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
 LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
 SOLVER_DAMPING = 1e-3  # QP damping of the joint velocities
@@ -87,7 +103,8 @@ class JointTrajectory:
     foot_lowest: np.ndarray = None  # (T, 2): height of the lowest contact geometry of each foot (m)
     seconds: float = 0.0  # retargeting time (wall clock)
     cpu_seconds: float = 0.0  # retargeting time (this process's CPU time: less sensitive to load)
-    relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance hold and ran without it
+    relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance and tilt limits and ran without them
+    input_jumps: int = 0  # frames at which the plan's joints jump (:func:`input_jumps`)
 
     @property
     def times(self) -> np.ndarray:
@@ -171,9 +188,11 @@ def foot_yaw(yaw: np.ndarray, stance: np.ndarray) -> np.ndarray:
 
 
 def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw: np.ndarray, cfg: RobotConfig,
-                 contacts: dict):
+                 contacts: dict, fps: float = FPS):
     """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc); ``contacts``:
-    ``{side: (points (K, 3), radii (K,))}`` in the foot link frame, held above the floor."""
+    ``{side: (points (K, 3), radii (K,))}`` in the foot link frame, held above the floor.  A
+    target moves at most :data:`MAX_FOOT_SPEED` (a jump in the plan is followed over a few
+    frames)."""
     out = {}
     for k, side in enumerate(("left", "right")):
         ankle, toe = joints[:, J[FEET[side][0]]], joints[:, J[FEET[side][1]]]
@@ -192,13 +211,94 @@ def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw
                                   np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
         origin = tgt_toe - rot @ np.asarray(foot.toe)
         pts, rad = contacts[side]
-        lowest = (np.einsum("tij,kj->tki", rot, pts)[..., 2] - rad).min(axis=1)
+        lowest = (rot[:, 2] @ pts.T - rad).min(axis=1)  # z of each point: the rotation's z row
         origin[:, 2] += np.maximum(0.0, -(origin[:, 2] + lowest))  # no contact point below the floor
-        out[side] = (rot, origin)
+        out[side] = (rot, rate_limited(origin, MAX_FOOT_SPEED / fps))
+    return separate_feet(out, yaw, stance, contacts)
+
+
+def rate_limited(path: np.ndarray, step: float) -> np.ndarray:
+    """``path (T, 3)`` followed with at most ``step`` (m) per frame: each point moves from the last
+    one towards its own target by that much at most (unchanged where the path is slower)."""
+    out = path.copy()
+    for t in range(1, len(path)):
+        d = path[t] - out[t - 1]
+        n = float(np.linalg.norm(d))
+        if n > step:
+            out[t] = out[t - 1] + d * (step / n)
     return out
 
 
+def input_jumps(joints: np.ndarray, fps: float) -> int:
+    """Frames at which some planned joint moves faster than :data:`JUMP_SPEED` since the last
+    frame (a jump in the plan that no body follows)."""
+    if len(joints) < 2:
+        return 0
+    return int((np.linalg.norm(np.diff(joints, axis=0), axis=-1).max(axis=1) * fps > JUMP_SPEED).sum())
+
+
+def separate_feet(feet: dict, yaw: np.ndarray, stance: np.ndarray, contacts: dict, gap: float = FOOT_GAP) -> dict:
+    """The foot targets moved apart sideways where they would cross or touch: along the body's
+    left axis (``yaw``), the left foot's contact points stay at least ``gap`` left of the right
+    foot's.  A standing foot keeps the offset it landed with (its target does not move during the
+    stance); the shortfall goes to the swinging foot, or half to each where both are free to move
+    (both swinging, or the first frame)."""
+    T = len(yaw)
+    left = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], axis=-1)  # (T, 3)
+
+    def lateral(side, reduce):
+        rot, origin = feet[side]
+        pts = contacts[side][0]
+        return (origin * left).sum(-1) + reduce(np.einsum("ti,tij->tj", left, rot) @ pts.T, axis=1)
+
+    short = np.maximum(0.0, lateral("right", np.max) + gap - lateral("left", np.min))
+    if not short.any():
+        return feet
+    if T > 1:  # spread each correction over a few frames before and after it is needed
+        spread = maximum_filter1d(short, size=2 * SEPARATION_SMOOTHING + 1, mode="nearest")
+        short = np.maximum(short, gaussian_filter1d(spread, SEPARATION_SMOOTHING / 2, mode="nearest"))
+    shift = np.zeros((2, T, 3))  # left, right foot: offsets of their targets
+    for t in range(T):
+        held = [t > 0 and stance[t, k] and stance[t - 1, k] for k in range(2)]
+        for k in range(2):
+            if held[k]:
+                shift[k, t] = shift[k, t - 1]
+        if all(held):
+            continue
+        if held[0]:  # the right foot makes up what the standing left foot's offset leaves
+            shift[1, t] = -max(0.0, short[t] - shift[0, t] @ left[t]) * left[t]
+        elif held[1]:
+            shift[0, t] = max(0.0, short[t] + shift[1, t] @ left[t]) * left[t]
+        else:
+            shift[0, t], shift[1, t] = 0.5 * short[t] * left[t], -0.5 * short[t] * left[t]
+    return {side: (feet[side][0], feet[side][1] + shift[k]) for k, side in enumerate(("left", "right"))}
+
+
 # ----------------------------------------------------------------------------- IK
+
+
+class SitePositions(mink.Task):
+    """Position targets of several sites as one task: error ``site - target`` (world frame, 3 rows
+    per site), Jacobian from ``mj_jacSite``, ``cost`` per row.  The same least squares as one
+    position-only ``FrameTask`` per site with isotropic costs, without the orientation coupling of
+    the SE(3) error, in one Jacobian pass."""
+
+    def __init__(self, model, sites, costs, lm_damping: float = 0.0):
+        cost = np.concatenate([np.broadcast_to(np.asarray(c, float), (3,)) for c in costs]) if len(sites) else np.zeros(0)
+        super().__init__(cost=cost, gain=1.0, lm_damping=lm_damping)
+        self.model, self.ids = model, np.array([model.site(n).id for n in sites], int)
+        self.targets = np.zeros((len(sites), 3))
+        self._jac = np.zeros((3, model.nv))
+
+    def compute_error(self, configuration) -> np.ndarray:
+        return (configuration.data.site_xpos[self.ids] - self.targets).reshape(-1)
+
+    def compute_jacobian(self, configuration) -> np.ndarray:
+        out = np.empty((3 * len(self.ids), self.model.nv))
+        for k, sid in enumerate(self.ids):
+            mujoco.mj_jacSite(self.model, configuration.data, self._jac, None, int(sid))
+            out[3 * k:3 * k + 3] = self._jac
+        return out
 
 
 class FloorLimit(mink.Limit):
@@ -223,6 +323,25 @@ class FloorLimit(mink.Limit):
             rows.append(-jz)  # the QP variable is the step dq, not a velocity
             h.append(self.gain * (data.xpos[bid, 2] + d[:, 2] - rad))
         return mink.Constraint(G=np.concatenate(rows), h=np.concatenate(h))  # -J_z dq <= gain (z - r)
+
+
+class TiltLimit(mink.Limit):
+    """Keeps a body's z axis within ``max_tilt`` (rad) of the vertical: with ``z_b`` the body's z
+    axis in the world and ``w = J_r dq`` its rotation in a step, ``d(z_b . e_z) = w_x z_b,y -
+    w_y z_b,x``, and each step keeps ``z_b . e_z + gain * d(...) >= cos(max_tilt)``.  On the base
+    link it holds the pelvis upright where the other targets cannot all be reached."""
+
+    def __init__(self, model, body: str, max_tilt: float, gain: float = 0.9):
+        self.model, self.body, self.gain = model, model.body(body).id, gain
+        self.cos_max = float(np.cos(max_tilt))
+        self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        data = configuration.data
+        mujoco.mj_jacBody(self.model, data, self._jacp, self._jacr, self.body)
+        z = data.xmat[self.body].reshape(3, 3)[:, 2]
+        row = self._jacr[0] * z[1] - self._jacr[1] * z[0]
+        return mink.Constraint(G=-row[None], h=np.array([self.gain * (z[2] - self.cos_max)]))
 
 
 class StanceLimit(mink.Limit):
@@ -266,9 +385,14 @@ class Retargeter:
         self.cfg = robot if isinstance(robot, RobotConfig) else load_robot_config(robot)
         self.robot = RobotModel(self.cfg.urdf, self.cfg.base_link, _sites(self.cfg))
         m = self.robot.model
+        # keypoints with an orientation target: one FrameTask each; the others: one SitePositions
+        self.kp_framed = [k for k in self.cfg.keypoints if k.orientation]
+        self.kp_placed = [k for k in self.cfg.keypoints if not k.orientation]
         self.kp_tasks = [mink.FrameTask(f"kp_{k.human}", "site", position_cost=np.asarray(k.position),
                                         orientation_cost=k.orientation, lm_damping=LM_DAMPING)
-                         for k in self.cfg.keypoints]
+                         for k in self.kp_framed]
+        self.kp_points = SitePositions(m, [f"kp_{k.human}" for k in self.kp_placed],
+                                       [k.position for k in self.kp_placed], lm_damping=LM_DAMPING)
         self.foot_tasks = {side: mink.FrameTask(f.link, "body", position_cost=self.cfg.foot_position_weight,
                                                 orientation_cost=np.asarray(self.cfg.foot_orientation_weight),
                                                 lm_damping=LM_DAMPING)
@@ -288,6 +412,7 @@ class Retargeter:
             self.contacts[side], self.floor_points[side] = g, (g.points[idx], g.radii[idx])
         self.floor_limit = FloorLimit(m, {self.cfg.feet[side].link: pr for side, pr in self.floor_points.items()})
         self.stance_limit = StanceLimit(m, [f"{side}_toe_sole" for side in self.cfg.feet])
+        self.tilt_limit = TiltLimit(m, self.cfg.base_link, MAX_PELVIS_TILT)
         self.configuration = mink.Configuration(m)
 
     def _narrow_ranges(self, m) -> None:
@@ -314,20 +439,31 @@ class Retargeter:
         q[7:] = np.clip(0.0, np.where(limited, m.jnt_range[1:, 0], -1.0), np.where(limited, m.jnt_range[1:, 1], 1.0))
         return q
 
-    def _set_targets(self, t: int, scaled, frames, feet, stance) -> None:
-        for task, kp in zip(self.kp_tasks, self.cfg.keypoints):
-            rot = frames[kp.human][t] if kp.human in frames else np.eye(3)
-            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot), scaled[t, J[kp.human]]))
-        for k, (side, task) in enumerate(self.foot_tasks.items()):
+    def _targets(self, scaled, frames, feet) -> dict:
+        """Every frame's pose targets as ``(T, 7)`` wxyz_xyz arrays, by task."""
+        T = len(scaled)
+        out = {}
+        for task, kp in zip(self.kp_tasks, self.kp_framed):
+            rot = frames[kp.human] if kp.human in frames else np.broadcast_to(np.eye(3), (T, 3, 3))
+            out[id(task)] = np.concatenate([_wxyz(rot), scaled[:, J[kp.human]]], axis=1)
+        for side, task in self.foot_tasks.items():
             rot, pos = feet[side]
+            out[id(task)] = np.concatenate([_wxyz(rot), pos], axis=1)
+        return out
+
+    def _set_targets(self, t: int, scaled, targets, stance) -> None:
+        for task in self.kp_tasks:
+            task.set_target(mink.SE3(wxyz_xyz=targets[id(task)][t]))
+        self.kp_points.targets = scaled[t, [J[k.human] for k in self.kp_placed]]
+        for k, (side, task) in enumerate(self.foot_tasks.items()):
             gain = STANCE_WEIGHT if stance[t, k] else 1.0
-            task.set_position_cost(gain * self.cfg.foot_position_weight)
-            task.set_orientation_cost(gain * np.asarray(self.cfg.foot_orientation_weight))
-            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot[t]), pos[t]))
+            task.cost[:3] = gain * np.asarray(self.cfg.foot_position_weight)
+            task.cost[3:] = gain * np.asarray(self.cfg.foot_orientation_weight)
+            task.set_target(mink.SE3(wxyz_xyz=targets[id(task)][t]))
 
     def _solve(self, dt: float, steps: int, limits, relaxable=()) -> int:
         """``steps`` IK steps; returns how many had to drop the ``relaxable`` limits (infeasible QP)."""
-        tasks = [*self.kp_tasks, *self.foot_tasks.values(), self.posture]
+        tasks = [*self.kp_tasks, self.kp_points, *self.foot_tasks.values(), self.posture]
         relaxed = 0
         for _ in range(steps):
             try:
@@ -351,7 +487,8 @@ class Retargeter:
         scaled = scale_motion(j, cfg)
         stance = stance_mask(j)
         frames = body_frames(scaled, yaw)
-        feet = foot_targets(j, scaled, stance, yaw, cfg, self.floor_points)
+        feet = foot_targets(j, scaled, stance, yaw, cfg, self.floor_points, fps)
+        targets = self._targets(scaled, frames, feet)
         self.posture.set_target(self._initial_q(np.zeros(3), np.eye(3)))
         self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
         q = np.empty((len(j), self.robot.model.nq))
@@ -361,17 +498,18 @@ class Retargeter:
         for t in range(len(j)):
             if should_cancel is not None and should_cancel():
                 raise Cancelled(f"retargeting canceled at frame {t} of {len(j)}")
-            self._set_targets(t, scaled, frames, feet, stance)
+            self._set_targets(t, scaled, targets, stance)
             self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
             if t == 0:
-                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit])
+                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit, self.tilt_limit])
             else:
                 relaxed += self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit,
-                                                                 self.floor_limit], [self.stance_limit])
+                                                                 self.floor_limit], [self.stance_limit, self.tilt_limit])
             q[t] = self.configuration.q
             self._update_anchors(stance[t])
         traj = self._trajectory(q, fps, scaled, stance, time.perf_counter() - t0)
         traj.cpu_seconds, traj.relaxed_steps = time.process_time() - c0, relaxed
+        traj.input_jumps = input_jumps(j, fps)
         return traj
 
     def _update_anchors(self, standing) -> None:
@@ -387,7 +525,7 @@ class Retargeter:
         nk = len(cfg.keypoints)
         vel = np.gradient(q[:, 7:], 1.0 / fps, axis=0) if len(q) > 1 else np.zeros_like(q[:, 7:])
         pos, rot = r.body_poses(q, [cfg.feet[side].link for side in FEET])
-        lowest = np.stack([pos[:, k, 2] + (np.einsum("tij,kj->tki", rot[:, k], g.points)[..., 2] - g.radii).min(1)
+        lowest = np.stack([pos[:, k, 2] + (rot[:, k, 2] @ g.points.T - g.radii).min(1)
                            for k, g in enumerate(self.contacts[side] for side in FEET)], axis=1)
         return JointTrajectory(
             robot=cfg.name, joint_names=list(r.joint_names), fps=int(fps), positions=q[:, 7:].copy(),
@@ -396,6 +534,13 @@ class Retargeter:
             keypoint_names=[k.human for k in cfg.keypoints],
             keypoint_targets=scaled[:, [J[k.human] for k in cfg.keypoints]], keypoint_positions=sites[:, :nk],
             stance=stance, soles=sites[:, nk:].reshape(len(q), 2, 2, 3), foot_lowest=lowest, seconds=seconds)
+
+
+def _wxyz(rot: np.ndarray) -> np.ndarray:
+    """(T, 4) unit quaternions w, x, y, z (w >= 0) of rotation matrices ``(T, 3, 3)``."""
+    xyzw = Rotation.from_matrix(np.asarray(rot, float)).as_quat()
+    wxyz = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
+    return wxyz * np.where(wxyz[:, :1] < 0, -1.0, 1.0)
 
 
 def _checked_joints(joints) -> np.ndarray:
