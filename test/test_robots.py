@@ -175,8 +175,8 @@ def test_stance_hold_keeps_a_standing_toe_where_it_began():
         pose = task.transform_target_to_world
         task.set_target(mink_translate(pose, [0.0, 0.3, 0.0]))
     rt._solve(0.025, 10, [rt.config_limit, rt.velocity_limit, rt.floor_limit], [rt.stance_limit])
-    moved = np.linalg.norm(rt.configuration.data.site_xpos[site, :2] - anchor)
-    assert moved <= rt.stance_limit.tol + 1e-3
+    moved = np.abs(rt.configuration.data.site_xpos[site, :2] - anchor)  # the limit holds each ground axis
+    assert moved.max() <= rt.stance_limit.tol + 1e-3, moved
 
 
 def mink_translate(pose, d):

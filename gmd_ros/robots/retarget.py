@@ -20,7 +20,8 @@ Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
   toe-up while standing).  The foot is raised where its heel sole point would go below the floor,
   and the feet are moved apart sideways where they would cross or touch (:func:`separate_feet`).
   A toe that stands still in the plan (< 1 cm per frame, < 5 cm high) is a stance: its target
-  does not move and its weights are ``STANCE_WEIGHT`` times higher, so the robot foot stays put.
+  does not move and its weights are ``STANCE_WEIGHT`` times the config's, so the robot foot stays
+  put; a swinging foot's are ``SWING_WEIGHT`` times (it leads the leg, not the body).
 - **Limits.**  Joint position limits (``mink.ConfigurationLimit``), velocity limits
   (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's), the floor under the sole
   points (:class:`FloorLimit`), for a standing foot, its toe held within 4 mm of where the
@@ -67,6 +68,8 @@ MAX_FOOT_PITCH = 0.6  # rad: the foot's roll against flat, at most
 STANCE_HEEL_LIFT = 0.03  # m: a standing foot's heel rises at most this far
 FOOT_GAP = 0.02  # m: the feet's collision geometries stay this far apart sideways (no crossed legs)
 SEPARATION_SMOOTHING = 3  # frames over which a sideways correction of the feet is spread
+SWING_WEIGHT = 0.2  # ... and this many times the config's while it swings (a swing foot the legs cannot
+# reach would otherwise pull the pelvis after it and back at landing: jitter, ZMP far outside the feet)
 STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while the foot stands
 MAX_FOOT_SPEED = 10.0  # m/s: a foot target moves at most this fast (a planner jump is glided over)
 JUMP_SPEED = 13.0  # m/s: a planned joint faster than this between two frames is a jump in the input (the
@@ -456,7 +459,7 @@ class Retargeter:
             task.set_target(mink.SE3(wxyz_xyz=targets[id(task)][t]))
         self.kp_points.targets = scaled[t, [J[k.human] for k in self.kp_placed]]
         for k, (side, task) in enumerate(self.foot_tasks.items()):
-            gain = STANCE_WEIGHT if stance[t, k] else 1.0
+            gain = STANCE_WEIGHT if stance[t, k] else SWING_WEIGHT
             task.cost[:3] = gain * np.asarray(self.cfg.foot_position_weight)
             task.cost[3:] = gain * np.asarray(self.cfg.foot_orientation_weight)
             task.set_target(mink.SE3(wxyz_xyz=targets[id(task)][t]))
