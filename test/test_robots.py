@@ -387,3 +387,30 @@ def test_feet_never_cross_even_where_the_plan_crosses_them():
            + (pos[:, k, :2] * left).sum(-1)[:, None] for k, s in enumerate(("left", "right"))]
     gap = lat[0].min(1) - lat[1].max(1)
     assert gap[:10].min() > 0.01, gap[:10]
+
+
+def test_tilt_limit_holds_the_pelvis_upright():
+    """The pelvis's own target tilted 1 rad forward: with the TiltLimit the pelvis stops at its
+    limit, without it the same steps tilt it well past (the pull is real)."""
+    import mink
+
+    from gmd_ros.robots.retarget import MAX_PELVIS_TILT, Retargeter
+
+    rt = Retargeter("h1")
+    traj = rt.run(synth_joints(frames=5))
+    q0 = np.concatenate([traj.base_position[-1], traj.base_orientation[-1], traj.positions[-1]])
+    pelvis = rt.kp_tasks[0]
+    assert pelvis.frame_name == "kp_pelvis"
+    tilted = mink.SE3.from_rotation_and_translation(mink.SO3.from_y_radians(1.0) @ pelvis.transform_target_to_world.rotation(),
+                                                    pelvis.transform_target_to_world.translation())
+    pelvis.set_position_cost(0.0)
+    pelvis.set_orientation_cost(1000.0)
+    tilts = []
+    for limits in ([rt.config_limit, rt.velocity_limit, rt.tilt_limit], [rt.config_limit, rt.velocity_limit]):
+        rt.configuration.update(q0)
+        pelvis.set_target(tilted)
+        rt._solve(0.025, 40, limits)
+        z = rt.configuration.data.xmat[rt.robot.model.body(rt.cfg.base_link).id].reshape(3, 3)[:, 2]
+        tilts.append(float(np.arccos(np.clip(z[2], -1, 1))))
+    assert tilts[0] <= MAX_PELVIS_TILT + 0.01, tilts
+    assert tilts[1] > MAX_PELVIS_TILT + 0.2, tilts
