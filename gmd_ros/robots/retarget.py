@@ -26,8 +26,9 @@ Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
   (``mink.VelocityLimit``, ``velocity_scale`` times the URDF's), the floor under the sole
   points (:class:`FloorLimit`), for a standing foot, its toe held within 4 mm of where the
   stance began (:class:`StanceLimit`) and the pelvis within ``MAX_PELVIS_TILT`` of upright
-  (:class:`TiltLimit`; these two dropped only for a step whose QP they make infeasible, counted
-  in ``JointTrajectory.relaxed_steps``) are hard constraints of every QP; ``steps_per_frame`` IK
+  (:class:`TiltLimit`) and the feet apart sideways (:class:`FootGapLimit`; these three dropped,
+  the gap first, only for a step whose QP they make infeasible, counted in
+  ``JointTrajectory.relaxed_steps``) are hard constraints of every QP; ``steps_per_frame`` IK
   steps of ``1 / (fps * steps)`` seconds each keep the per-frame motion within the velocity
   limits.  A small posture task (towards the zero pose) and damping keep the redundant joints calm.
 - **Start.**  The first frame is solved from the zero pose (knees within ``ik_limits``) standing
@@ -106,7 +107,7 @@ class JointTrajectory:
     foot_lowest: np.ndarray = None  # (T, 2): height of the lowest contact geometry of each foot (m)
     seconds: float = 0.0  # retargeting time (wall clock)
     cpu_seconds: float = 0.0  # retargeting time (this process's CPU time: less sensitive to load)
-    relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance and tilt limits and ran without them
+    relaxed_steps: int = 0  # IK steps whose QP was infeasible with the stance, tilt and gap limits and ran without them
     input_jumps: int = 0  # frames at which the plan's joints jump (:func:`input_jumps`)
 
     @property
@@ -347,6 +348,32 @@ class TiltLimit(mink.Limit):
         return mink.Constraint(G=-row[None], h=np.array([self.gain * (z[2] - self.cos_max)]))
 
 
+class FootGapLimit(mink.Limit):
+    """Keeps the feet from crossing: along the left axis of ``body`` (the pelvis; its y axis on the
+    floor), the left foot's toe and heel sole points stay at least ``min_sep`` (m) left of the
+    right foot's: ``s + gain * ds >= 0`` with ``s = left . (p_left - p_right) - min_sep`` (the axis
+    held for the step)."""
+
+    def __init__(self, model, pairs, min_sep: float, body: str, gain: float = 0.9):
+        self.model, self.min_sep, self.gain = model, float(min_sep), gain
+        self.pairs = [(model.site(a).id, model.site(b).id) for a, b in pairs]
+        self.body = model.body(body).id
+        self._ja, self._jb = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        data = configuration.data
+        y = data.xmat[self.body].reshape(3, 3)[:, 1]
+        self.left = np.array([y[0], y[1], 0.0]) / max(1e-9, float(np.hypot(y[0], y[1])))
+        rows, h = [], []
+        for a, b in self.pairs:
+            mujoco.mj_jacSite(self.model, data, self._ja, None, a)
+            mujoco.mj_jacSite(self.model, data, self._jb, None, b)
+            sep = float(self.left @ (data.site_xpos[a] - data.site_xpos[b])) - self.min_sep
+            rows.append(-(self.left @ (self._ja - self._jb)))
+            h.append(self.gain * sep)
+        return mink.Constraint(G=np.array(rows), h=np.array(h))
+
+
 class StanceLimit(mink.Limit):
     """Holds each standing foot's toe sole point within ``tol`` (m, horizontally) of where it stood
     when the stance began: ``|p + J dq - anchor| <= tol`` per ground axis.  ``anchors[k]`` is set by
@@ -416,6 +443,10 @@ class Retargeter:
         self.floor_limit = FloorLimit(m, {self.cfg.feet[side].link: pr for side, pr in self.floor_points.items()})
         self.stance_limit = StanceLimit(m, [f"{side}_toe_sole" for side in self.cfg.feet])
         self.tilt_limit = TiltLimit(m, self.cfg.base_link, MAX_PELVIS_TILT)
+        # the sole points lie on the feet's centre lines: apart by the feet's half-widths and FOOT_GAP
+        half = [float(np.max(self.floor_points["left"][0][:, 1] * -1)), float(np.max(self.floor_points["right"][0][:, 1]))]
+        self.gap_limit = FootGapLimit(m, [("left_toe_sole", "right_toe_sole"), ("left_heel_sole", "right_heel_sole")],
+                                      sum(half) + FOOT_GAP, self.cfg.base_link)
         self.configuration = mink.Configuration(m)
 
     def _narrow_ranges(self, m) -> None:
@@ -465,18 +496,20 @@ class Retargeter:
             task.set_target(mink.SE3(wxyz_xyz=targets[id(task)][t]))
 
     def _solve(self, dt: float, steps: int, limits, relaxable=()) -> int:
-        """``steps`` IK steps; returns how many had to drop the ``relaxable`` limits (infeasible QP)."""
+        """``steps`` IK steps; returns how many had to drop some of the ``relaxable`` limits: where
+        the QP is infeasible with all of them, the last is dropped, then the one before, and so on."""
         tasks = [*self.kp_tasks, self.kp_points, *self.foot_tasks.values(), self.posture]
         relaxed = 0
         for _ in range(steps):
-            try:
-                v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING,
-                                  limits=[*limits, *relaxable])
-            except mink.NoSolutionFound:
-                if not relaxable:
-                    raise
-                relaxed += 1
-                v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING, limits=limits)
+            for keep in range(len(relaxable), -1, -1):
+                try:
+                    v = mink.solve_ik(self.configuration, tasks, dt, solver="daqp", damping=SOLVER_DAMPING,
+                                      limits=[*limits, *relaxable[:keep]])
+                    break
+                except mink.NoSolutionFound:
+                    if keep == 0:
+                        raise
+            relaxed += keep < len(relaxable)
             self.configuration.integrate_inplace(v, dt)
         return relaxed
 
@@ -504,10 +537,11 @@ class Retargeter:
             self._set_targets(t, scaled, targets, stance)
             self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
             if t == 0:
-                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit, self.tilt_limit])
+                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit, self.tilt_limit, self.gap_limit])
             else:
                 relaxed += self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit,
-                                                                 self.floor_limit], [self.stance_limit, self.tilt_limit])
+                                                                 self.floor_limit],
+                                       [self.stance_limit, self.tilt_limit, self.gap_limit])
             q[t] = self.configuration.q
             self._update_anchors(stance[t])
         traj = self._trajectory(q, fps, scaled, stance, time.perf_counter() - t0)
