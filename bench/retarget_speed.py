@@ -15,6 +15,7 @@ yourdfpy against the planned joints.
 from __future__ import annotations
 
 import argparse
+import collections
 import io
 import json
 import os
@@ -59,7 +60,7 @@ def avatar_summary(plans) -> dict:
 
 
 def run_robot(name: str, plans) -> list[dict]:
-    from gmd_ros.robots.balance import for_retargeter
+    from gmd_ros.robots.balance import for_retargeter, summarize
     from gmd_ros.robots.quality import evaluate
     from gmd_ros.robots.retarget import Retargeter
 
@@ -70,7 +71,10 @@ def run_robot(name: str, plans) -> list[dict]:
     for k, p in enumerate(plans):
         traj = rt.run(p["joints"], yaw=p["root"][:, 2])
         e = evaluate(traj)
-        e.update(bal.figures(traj), plan=k, text=p["text"])
+        frames = bal.frames(np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1),
+                            traj.fps)
+        e.update(summarize(frames), plan=k, text=p["text"],
+                 pairs=collections.Counter(pair for f in frames["collision_pairs"] for pair in f))
         rows.append(e)
         print(f"{name} {k:2d} {p['text'][:34]:34s} lim {e['limit_violations']} vel {e['velocity_violations']} "
               f"(max {e['max_velocity_share']:.2f} of limit) kp {e['keypoint_err_median_mm']:5.0f}/"
@@ -111,6 +115,7 @@ def summary(name: str, rows: list[dict]) -> dict:
         "plans_with_self_collisions": sum(r["self_collision_frames"] > 0 for r in rows),
         "self_collision_frames_share": sum(r["self_collision_frames"] for r in rows) / sum(r["frames"] for r in rows),
         "self_collision_depth_max_cm": 100 * max(r["self_collision_depth_max_m"] for r in rows),
+        "self_collision_pairs_top (frames)": sum((r["pairs"] for r in rows), collections.Counter()).most_common(4),
         "com_outside_support_share_median": float(np.median([r["com_outside_support_share"] for r in rows])),
         "zmp_outside_support_share_median": float(np.median([r["zmp_outside_support_share"] for r in rows])),
         "zmp_outside_support_p90_cm_median": 100 * float(np.median([r["zmp_outside_support_p90_m"] for r in rows])),

@@ -3,10 +3,11 @@
 :class:`BalanceModel` compiles the URDF with its collision geometry and inertias (the IK's model
 has neither) and checks a :class:`~gmd_ros.robots.retarget.JointTrajectory` frame by frame:
 
-- **Self-collisions**: MuJoCo's contacts between the robot's own collision geometries (meshes as
-  their convex hulls, as MuJoCo collides them) deeper than :data:`SELF_DEPTH`, leaving out
-  parent-child pairs (MuJoCo's default) and the pairs that already touch in the zero pose (links
-  whose geometries overlap by design at a joint).
+- **Self-collisions**: MuJoCo's contacts between the robot's own collision geometries deeper than
+  :data:`SELF_DEPTH`, leaving out parent-child pairs (MuJoCo's default) and the pairs that already
+  touch in the zero pose (links whose geometries overlap by design at a joint).  MuJoCo collides
+  a mesh as its convex hull, so links beside a concave mesh (the upper arm by the torso) can
+  count contacts their real meshes do not have: the figure errs on the side of a collision.
 - **Support polygon**: the convex hull, on the floor, of the feet's contact points (the URDF's
   collision geometry, :func:`gmd_ros.robots.model.contact_geometry`) lower than
   :data:`SUPPORT_HEIGHT`; a frame with such points is a support frame.
@@ -156,17 +157,19 @@ class BalanceModel:
 
     def frames(self, q: np.ndarray, fps: float) -> dict:
         """Per frame of configurations ``q (T, 7 + n)`` (base xyz, quaternion wxyz, joints) at
-        ``fps``: ``collision_depth (T,)`` (the deepest self-collision, 0 if none), ``com (T, 2)``,
+        ``fps``: ``collision_depth (T,)`` (the deepest self-collision, 0 if none), ``collision_pairs``
+        (T sets of colliding link pairs), ``com (T, 2)``,
         ``zmp (T, 2)`` (NaN where undefined), ``support`` (T polygons or None in flight),
         ``com_outside``, ``zmp_outside (T,)`` (m outside the polygon; NaN without polygon / ZMP)."""
         m, d = self.model, self.data
         q = np.atleast_2d(np.asarray(q, float))
         T = len(q)
-        depth, com, hulls = np.zeros(T), np.zeros((T, 2)), []
+        depth, com, hulls, colliding = np.zeros(T), np.zeros((T, 2)), [], []
         for t in range(T):
             pairs, dep = self._contacts(q[t])
-            deep = [x for (a, b), x in zip(pairs, dep) if x > SELF_DEPTH and (a, b) not in self.excluded]
-            depth[t] = max(deep, default=0.0)
+            deep = [(x, (int(a), int(b))) for (a, b), x in zip(pairs, dep) if x > SELF_DEPTH and (a, b) not in self.excluded]
+            depth[t] = max((x for x, _ in deep), default=0.0)
+            colliding.append({(m.body(a).name, m.body(b).name) for _, (a, b) in deep})
             com[t] = d.subtree_com[1, :2]
             hulls.append(self._support())
         v, acc = self._derivatives(q, fps)
@@ -184,7 +187,7 @@ class BalanceModel:
         finally:
             m.opt.disableflags = flags
         out = lambda p, h: np.nan if h is None or not np.all(np.isfinite(p)) else distance_outside(p, h)  # noqa: E731
-        return {"collision_depth": depth, "com": com, "zmp": zmp, "support": hulls,
+        return {"collision_depth": depth, "collision_pairs": colliding, "com": com, "zmp": zmp, "support": hulls,
                 "com_outside": np.array([out(c, h) for c, h in zip(com, hulls)]),
                 "zmp_outside": np.array([out(z, h) for z, h in zip(zmp, hulls)])}
 
