@@ -34,6 +34,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-trimesh</exec_depend>
   <!-- safetensors, sentence-transformers / transformers (optional: clip / open_clip text encoders) and
        the robot retargeting stack (mink, mujoco, holosoma-retargeting) have no rosdep keys:
        pip install -r requirements.txt -->

@@ -26,6 +26,8 @@ feet flat on the floor.
 """
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -96,7 +98,7 @@ class BalanceModel:
     ``feet``: ``{link name: (points (K, 3) in the link frame, radii (K,))}``, the contact geometry."""
 
     def __init__(self, urdf_path: str, base_link: str, joint_names, feet: dict):
-        self.model = collision_model(urdf_path, base_link)
+        self.model = copy.deepcopy(collision_model(urdf_path, base_link))  # its own: frames() toggles its flags
         self.data = mujoco.MjData(self.model)
         m = self.model
         names = [m.joint(i).name for i in range(1, m.njnt)]
