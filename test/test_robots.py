@@ -214,6 +214,9 @@ def test_robot_config_errors_name_the_problem(tmp_path):
     bad.write_text("urdf: nowhere.urdf\nbase_link: pelvis\nkeypoints: {pelvis: {link: pelvis}}\nfeet: {}\n")
     with pytest.raises(FileNotFoundError, match="nowhere.urdf"):
         load_robot_config(str(bad))
+    bad.write_text(open(g1.source).read().replace("urdf: holosoma://", "arm_collisions: yes please\nurdf: holosoma://"))
+    with pytest.raises(ValueError, match="'arm_collisions' must be true or false"):
+        load_robot_config(str(bad))
 
 
 def test_custom_robot_yaml_with_a_relative_urdf(tmp_path):
@@ -228,6 +231,15 @@ def test_custom_robot_yaml_with_a_relative_urdf(tmp_path):
     (tmp_path / "mine.yaml").write_text(text.replace("name: h1", "name: mine"))
     traj = retarget(synth_joints(frames=10), str(tmp_path / "mine.yaml"))
     assert traj.robot == "mine" and len(traj.joint_names) == 19
+    # its collision meshes stayed behind: the plan is still retargeted and published, without the
+    # balance figures, and the reason is there to log
+    from gmd_ros.robots.balance import FIGURES
+    from gmd_ros.robots.output import RobotOutput
+
+    out = RobotOutput(str(tmp_path / "mine.yaml"))
+    assert out.balance is None and "no balance figures for" in out.balance_error and ".obj" in out.balance_error
+    seq = out.joint_sequence(synth_joints(frames=10))
+    assert seq.figures["limit_violations"] == 0 and not set(FIGURES) & set(seq.figures)
 
 
 # ----------------------------------------------------------------------------- output + export

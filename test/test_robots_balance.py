@@ -122,3 +122,29 @@ def test_every_robot_plan_carries_balance_figures():
     assert seq.figures["support_frames"] > 0.8 * len(joints)  # a walk: some foot is on the floor
     traj = out.retargeter.run(joints, yaw=root[:, 2])
     assert {k: seq.figures[k] for k in FIGURES} == out.balance.figures(traj)
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_arm_collisions_option_keeps_the_arms_out_of_the_trunk(robot):
+    """``arm_collisions: true`` adds MuJoCo collision avoidance between the arms and the trunk and
+    thighs to the IK: on a plan whose arms the plain IK drives into the hips and torso, fewer frames
+    collide and the deepest collision is shallower, at the same limits and tracking."""
+    import dataclasses
+
+    from gmd_ros.robots.balance import for_retargeter
+    from gmd_ros.robots.config import load_robot_config
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import Retargeter
+
+    joints, root = plan_joints()
+    got = {}
+    for on in (False, True):
+        rt = Retargeter(dataclasses.replace(load_robot_config(robot), arm_collisions=on))
+        traj = rt.run(joints, yaw=root[:, 2])
+        got[on] = (evaluate(traj), for_retargeter(rt).figures(traj))
+    (e0, f0), (e1, f1) = got[False], got[True]
+    assert f0["self_collision_frames"] >= 10  # the plain IK collides: the check has something to remove
+    assert f1["self_collision_frames"] <= 0.5 * f0["self_collision_frames"], (f0, f1)
+    assert f1["self_collision_depth_max_m"] < 0.6 * f0["self_collision_depth_max_m"], (f0, f1)
+    assert e1["limit_violations"] == 0 and e1["velocity_violations"] == 0 and e1["relaxed_steps"] == 0
+    assert e1["keypoint_err_median_mm"] < e0["keypoint_err_median_mm"] + 10.0

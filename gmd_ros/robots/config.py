@@ -20,6 +20,8 @@ A config is a YAML file (``config/robots/<name>.yaml`` for the shipped ones).  F
     foot_weights: {position: 100, orientation: 50}  # orientation: one number or [roll, pitch, yaw]
     ik_limits:                                  # joint -> [lower, upper] the IK keeps within, inside
       left_knee_joint: [0.0, null]              # the URDF's (null: the URDF's own bound)
+    arm_collisions: false                       # true: the IK keeps the arms out of the trunk and thighs
+                                                # (the URDF's collision meshes; costs IK time)
 
 Scaling: heights are multiplied by ``scale.legs`` (the floor stays at 0, so feet on the floor stay
 on it), ground positions by ``path_scale`` about the first pelvis position; the upper body is then
@@ -88,6 +90,7 @@ class RobotConfig:
     foot_position_weight: float = 100.0
     foot_orientation_weight: tuple[float, float, float] = (50.0, 50.0, 50.0)  # about the foot's x, y, z
     ik_limits: dict = field(default_factory=dict)  # joint -> (lower or None, upper or None)
+    arm_collisions: bool = False  # the IK avoids arm / trunk collisions (Retargeter)
     source: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -159,6 +162,13 @@ def _ik_limits(raw, path: str) -> dict:
     return out
 
 
+def _flag(raw, key: str, path: str) -> bool:
+    value = raw.get(key, False)
+    if not isinstance(value, bool):
+        raise ValueError(f"{path}: {key!r} must be true or false, got {value!r}")
+    return value
+
+
 def load_robot_config(robot: str) -> RobotConfig:
     """Load ``g1`` / ``h1`` (shipped) or a path to a robot YAML; raises ``ValueError`` naming the problem."""
     if not isinstance(robot, str) or not robot:
@@ -185,7 +195,8 @@ def load_robot_config(robot: str) -> RobotConfig:
         steps_per_frame=int(raw.get("steps_per_frame", 3)), velocity_scale=float(raw.get("velocity_scale", 0.9)),
         foot_position_weight=float(fw.get("position", 100.0)),
         foot_orientation_weight=_vec3(fw.get("orientation", 50.0), "foot_weights.orientation"),
-        ik_limits=_ik_limits(raw.get("ik_limits") or {}, path), source=os.path.abspath(path))
+        ik_limits=_ik_limits(raw.get("ik_limits") or {}, path), arm_collisions=_flag(raw, "arm_collisions", path),
+        source=os.path.abspath(path))
     _check_numbers(cfg, path)
     return cfg
 

@@ -173,13 +173,15 @@ def _kinematic_xml(urdf_path: str, collisions: bool = False) -> str:
 class RobotModel:
     """MuJoCo model of a URDF with a free joint on ``base_link`` and named sites for keypoints.
 
-    ``sites``: ``{site name: (link, offset xyz)}``.  ``joint_names`` are the URDF's movable joints
+    ``sites``: ``{site name: (link, offset xyz)}``; ``collisions``: keep the collision geometry
+    (its meshes read from beside the URDF).  ``joint_names`` are the URDF's movable joints
     in MuJoCo's order (= ``q[7:]``); ``q`` layout: base xyz, base quaternion wxyz, joints.
     """
 
-    def __init__(self, urdf_path: str, base_link: str, sites: dict[str, tuple[str, Sequence[float]]]):
+    def __init__(self, urdf_path: str, base_link: str, sites: dict[str, tuple[str, Sequence[float]]],
+                 collisions: bool = False):
         self.urdf_path = urdf_path
-        spec = mujoco.MjSpec.from_string(_kinematic_xml(urdf_path))
+        spec = mujoco.MjSpec.from_string(_kinematic_xml(urdf_path, collisions=collisions))
         bodies = {b.name: b for b in spec.bodies}
         root = spec.worldbody.first_body()
         if root is None or root.name != base_link:

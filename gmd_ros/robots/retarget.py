@@ -374,6 +374,53 @@ class FootGapLimit(mink.Limit):
         return mink.Constraint(G=np.array(rows), h=np.array(h))
 
 
+class ActiveRows(mink.Limit):
+    """A limit with only its active rows (finite bounds) passed on to the QP."""
+
+    def __init__(self, limit: mink.Limit):
+        self.limit = limit
+
+    def compute_qp_inequalities(self, configuration, dt: float) -> mink.Constraint:
+        c = self.limit.compute_qp_inequalities(configuration, dt)
+        keep = np.isfinite(c.h)
+        return mink.Constraint(G=c.G[keep], h=c.h[keep]) if keep.any() else mink.Constraint()
+
+
+def _subtree(model, body: int) -> set:
+    out = {body}
+    for b in range(body + 1, model.nbody):  # MuJoCo numbers a body after its parent
+        if model.body_parentid[b] in out:
+            out.add(b)
+    return out
+
+
+def arm_collision_pairs(model, cfg: RobotConfig) -> list:
+    """Geom pairs for ``mink.CollisionAvoidanceLimit``: each arm (from the link its shoulder
+    keypoint hangs on) against the trunk and thighs (every body but the arms and the shank and
+    foot below each knee keypoint), leaving out parent-child pairs and the pairs that touch in
+    the zero pose (by design)."""
+    kp = {k.human: k.link for k in cfg.keypoints}
+    for name in ("left_shoulder", "right_shoulder", "left_knee", "right_knee"):
+        if name not in kp:
+            raise ValueError(f"{cfg.source}: arm_collisions needs a {name!r} keypoint")
+    arms = [_subtree(model, int(model.body_parentid[model.body(kp[f"{s}_shoulder"]).id])) for s in ("left", "right")]
+    shanks = set().union(*(_subtree(model, model.body(kp[f"{s}_knee"]).id) for s in ("left", "right")))
+    rest = set(range(1, model.nbody)) - arms[0] - arms[1] - shanks
+    data = mujoco.MjData(model)
+    data.qpos[3] = 1.0
+    mujoco.mj_fwdPosition(model, data)
+    touching = {tuple(sorted(model.geom_bodyid[data.contact.geom[i]])) for i in range(data.ncon)}
+    body, parent = model.geom_bodyid, model.body_parentid
+    pairs = []
+    for arm in arms:
+        for a in np.flatnonzero(np.isin(body, list(arm))):
+            for b in np.flatnonzero(np.isin(body, list(rest))):
+                ba, bb = int(body[a]), int(body[b])
+                if parent[ba] != bb and parent[bb] != ba and tuple(sorted((ba, bb))) not in touching:
+                    pairs.append(([int(a)], [int(b)]))
+    return pairs
+
+
 class StanceLimit(mink.Limit):
     """Holds each standing foot's toe sole point within ``tol`` (m, horizontally) of where it stood
     when the stance began: ``|p + J dq - anchor| <= tol`` per ground axis.  ``anchors[k]`` is set by
@@ -413,7 +460,7 @@ class Retargeter:
 
     def __init__(self, robot: Union[str, RobotConfig]):
         self.cfg = robot if isinstance(robot, RobotConfig) else load_robot_config(robot)
-        self.robot = RobotModel(self.cfg.urdf, self.cfg.base_link, _sites(self.cfg))
+        self.robot = RobotModel(self.cfg.urdf, self.cfg.base_link, _sites(self.cfg), collisions=self.cfg.arm_collisions)
         m = self.robot.model
         # keypoints with an orientation target: one FrameTask each; the others: one SitePositions
         self.kp_framed = [k for k in self.cfg.keypoints if k.orientation]
@@ -445,9 +492,16 @@ class Retargeter:
         self.tilt_limit = TiltLimit(m, self.cfg.base_link, MAX_PELVIS_TILT)
         # the sole points lie on the feet's centre lines: apart by the feet's half-widths and FOOT_GAP
         half = [float(np.max(self.floor_points["left"][0][:, 1] * -1)), float(np.max(self.floor_points["right"][0][:, 1]))]
+        self.arm_limit = ActiveRows(mink.CollisionAvoidanceLimit(
+            m, arm_collision_pairs(m, self.cfg), minimum_distance_from_collisions=0.005,
+            collision_detection_distance=0.03)) if self.cfg.arm_collisions else None
         self.gap_limit = FootGapLimit(m, [("left_toe_sole", "right_toe_sole"), ("left_heel_sole", "right_heel_sole")],
                                       sum(half) + FOOT_GAP, self.cfg.base_link)
         self.configuration = mink.Configuration(m)
+
+    def _relaxable(self) -> list:
+        """The limits a step may drop where its QP is infeasible, the last first."""
+        return [self.stance_limit, self.tilt_limit, *([self.arm_limit] if self.arm_limit else []), self.gap_limit]
 
     def _narrow_ranges(self, m) -> None:
         """The config's ``ik_limits`` narrow the joint ranges the IK keeps (within the URDF's)."""
@@ -537,11 +591,11 @@ class Retargeter:
             self._set_targets(t, scaled, targets, stance)
             self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
             if t == 0:
-                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit, self.tilt_limit, self.gap_limit])
+                self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit], self._relaxable()[1:])
             else:
                 relaxed += self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit,
                                                                  self.floor_limit],
-                                       [self.stance_limit, self.tilt_limit, self.gap_limit])
+                                       self._relaxable())
             q[t] = self.configuration.q
             self._update_anchors(stance[t])
         traj = self._trajectory(q, fps, scaled, stance, time.perf_counter() - t0)
