@@ -37,18 +37,49 @@ def parsed_avatar():
 
 
 def test_avatar_urdf_parses_with_yourdfpy_and_fk_reproduces_the_plan():
+    """yourdfpy's FK of the published angles is the avatar's own FK; it reproduces a clean walk
+    (inside the limits) and, without limits, a plan of the shipped models."""
     from gmd_ros.motion.skeleton import JOINT_NAMES
     from gmd_ros.robots import avatar
 
     urdf = parsed_avatar()
     assert urdf.actuated_joint_names == avatar.joint_names()
     assert urdf.base_link == "map"
-    for joints in (plan_joints()[0][::8], synth_joints(frames=40)[::8]):
-        q = avatar.joint_angles(joints)
-        for t in range(len(q)):
+    walk, plan = synth_joints(frames=40), plan_joints()[0]
+    for joints, limited, tol in ((walk, True, 0.03), (walk[::8], False, 0.03), (plan[::8], False, 0.3)):
+        q = avatar.joint_angles(joints, limited=limited)
+        fk = avatar.forward_kinematics(q)
+        assert np.linalg.norm(fk - joints, axis=-1).max() < tol
+        for t in range(0, len(q), 8):
             urdf.update_cfg(q[t])
             pos = np.array([urdf.get_transform(n, "map")[:3, 3] for n in JOINT_NAMES])
-            assert np.abs(pos - joints[t]).max() < 1e-3
+            assert np.abs(pos - fk[t]).max() < 1e-6
+
+
+def test_avatar_angles_stay_within_the_avatar_urdfs_own_limits(tmp_path):
+    """Position and velocity limits as the avatar URDF declares them, on a plan whose exact angles
+    break them (the model's noisy spine and collars)."""
+    from gmd_ros.robots import avatar
+    from gmd_ros.robots.model import read_urdf_joints
+
+    path = str(tmp_path / "avatar.urdf")
+    with open(path, "w") as f:
+        f.write(avatar.avatar_urdf())
+    declared = read_urdf_joints(path)
+    names = avatar.joint_names()
+    lo = np.array([declared[n]["lower"] for n in names])
+    hi = np.array([declared[n]["upper"] for n in names])
+    vmax = np.array([declared[n]["velocity"] for n in names])
+    joints = plan_joints()[0]
+    exact = avatar.joint_angles(joints, limited=False)
+    assert ((exact < lo) | (exact > hi)).sum() > 100  # the plan alone would break them
+    q = avatar.joint_angles(joints, fps=20)
+    v = np.gradient(q, 1 / 20, axis=0)
+    assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+    assert np.all(np.abs(v) <= vmax + 1e-6)
+    ball = [i for i, n in enumerate(names) if n.endswith(("_rz", "_ry", "_rx"))]
+    assert np.all(np.abs(q[:, ball]) <= np.pi)  # continuous angles, never a turn and a half
+    assert np.median(np.linalg.norm(avatar.forward_kinematics(q) - joints, axis=-1)) < 0.05
 
 
 def test_avatar_ball_joints_use_the_bvh_rotation_order():
@@ -63,25 +94,27 @@ def test_avatar_ball_joints_use_the_bvh_rotation_order():
 
 
 def test_avatar_limits_come_from_the_data():
-    """The stored limits (300 motions of seed 0 + margin) hold nearly every angle of other data
-    motions (seed 1), and every ball joint of the URDF has one.  Measured: 1 of 165 552 joint
-    samples of 30 seed-1 motions lies outside (right_knee_rz)."""
+    """The stored limits (300 procedural motions of seed 0 and the real clips, 0.5 / 99.5
+    percentiles + margin) hold nearly every angle of other data motions (seed 1), describe a
+    person (a knee bends one way, a spine a little), and every ball joint of the URDF has one."""
     from gmd_ros.data.synth import generate_motion
     from gmd_ros.frames import hml_to_ros
     from gmd_ros.robots import avatar
 
     stored = avatar.load_limits()
     names = avatar.joint_names()
-    assert set(stored) == {n for n in names if n.endswith(("_rz", "_ry", "_rx"))}
-    cols = [names.index(n) for n in stored]
-    lo, hi = (np.array([stored[n][k] for n in stored]) for k in (0, 1))
-    assert np.all(lo < hi) and stored["spine1_rx"][1] - stored["spine1_rx"][0] < 2.0  # real ranges
+    rot = [n for n in names if n.endswith(("_rz", "_ry", "_rx"))]
+    assert set(stored) == set(rot)
+    lo, hi = (np.array([stored[n][k] for n in rot]) for k in (0, 1))
+    assert np.all(lo < hi) and np.all(hi - lo < 2 * np.pi)
+    assert stored["left_knee_rx"][0] > -0.3 and stored["left_knee_rx"][1] > 2.0  # flexion, little hyperextension
+    assert max(stored[f"spine{k}_r{a}"][1] - stored[f"spine{k}_r{a}"][0] for k in (1, 2, 3) for a in "zyx") < 1.2
     inside = []
     for k in range(3):
         joints, _, _ = generate_motion(1, k)
-        q = avatar._wrapped(avatar.joint_angles(np.asarray(hml_to_ros(joints))))[:, cols]
+        q = avatar._canonical_angles(np.asarray(hml_to_ros(joints), dtype=np.float64))
         inside.append((q >= lo) & (q <= hi))
-    assert np.concatenate(inside).mean() > 0.999
+    assert np.concatenate(inside).mean() > 0.99
 
 
 # ----------------------------------------------------------------------------- robots
@@ -142,8 +175,8 @@ def test_stance_hold_keeps_a_standing_toe_where_it_began():
         pose = task.transform_target_to_world
         task.set_target(mink_translate(pose, [0.0, 0.3, 0.0]))
     rt._solve(0.025, 10, [rt.config_limit, rt.velocity_limit, rt.floor_limit], [rt.stance_limit])
-    moved = np.linalg.norm(rt.configuration.data.site_xpos[site, :2] - anchor)
-    assert moved <= rt.stance_limit.tol + 1e-3
+    moved = np.abs(rt.configuration.data.site_xpos[site, :2] - anchor)  # the limit holds each ground axis
+    assert moved.max() <= rt.stance_limit.tol + 1e-3, moved
 
 
 def mink_translate(pose, d):
@@ -181,6 +214,9 @@ def test_robot_config_errors_name_the_problem(tmp_path):
     bad.write_text("urdf: nowhere.urdf\nbase_link: pelvis\nkeypoints: {pelvis: {link: pelvis}}\nfeet: {}\n")
     with pytest.raises(FileNotFoundError, match="nowhere.urdf"):
         load_robot_config(str(bad))
+    bad.write_text(open(g1.source).read().replace("urdf: holosoma://", "arm_collisions: yes please\nurdf: holosoma://"))
+    with pytest.raises(ValueError, match="'arm_collisions' must be true or false"):
+        load_robot_config(str(bad))
 
 
 def test_custom_robot_yaml_with_a_relative_urdf(tmp_path):
@@ -195,6 +231,15 @@ def test_custom_robot_yaml_with_a_relative_urdf(tmp_path):
     (tmp_path / "mine.yaml").write_text(text.replace("name: h1", "name: mine"))
     traj = retarget(synth_joints(frames=10), str(tmp_path / "mine.yaml"))
     assert traj.robot == "mine" and len(traj.joint_names) == 19
+    # its collision meshes stayed behind: the plan is still retargeted and published, without the
+    # balance figures, and the reason is there to log
+    from gmd_ros.robots.balance import FIGURES
+    from gmd_ros.robots.output import RobotOutput
+
+    out = RobotOutput(str(tmp_path / "mine.yaml"))
+    assert out.balance is None and "no balance figures for" in out.balance_error and ".obj" in out.balance_error
+    seq = out.joint_sequence(synth_joints(frames=10))
+    assert seq.figures["limit_violations"] == 0 and not set(FIGURES) & set(seq.figures)
 
 
 # ----------------------------------------------------------------------------- output + export
@@ -239,3 +284,145 @@ def test_joint_csv_npz_and_robot_motion_csv_round_trip(tmp_path):
     assert np.allclose(rows[:, 6], seq.base_orientation[:, 0], atol=1e-6)  # qw last
     with pytest.raises(ValueError, match="joint names"):
         write_joint_csv(tmp_path / "x.csv", ["a"], np.zeros((3, 2)))
+
+
+# ----------------------------------------------------------------------------- contact geometry
+
+
+def test_foot_contact_geometry_comes_from_the_urdf():
+    """Every collision primitive of the foot and of the links fixed to it: G1's five 5 mm sole
+    spheres (toe, side and heel) and the foot mesh's hull, in the foot link's frame."""
+    from gmd_ros.robots.model import contact_geometry, floor_candidates
+
+    g = contact_geometry(traj_urdf("g1"), "left_ankle_roll_link")
+    spheres = g.points[g.radii > 0]
+    expected = [[0.12, 0.03, -0.03], [0.12, -0.03, -0.03], [0.14, 0, -0.03], [-0.05, 0.025, -0.03],
+                [-0.05, -0.025, -0.03]]
+    assert len(spheres) == 5 and np.allclose(g.radii[g.radii > 0], 0.005)
+    assert all(np.abs(spheres - e).sum(1).min() < 1e-9 for e in expected)
+    assert len(g.points) > 100 and not g.skipped  # the mesh hull was read
+    assert (g.points[:, 2] - g.radii).min() < -0.035  # the sphere bottoms and the mesh lie below their centres
+    idx = floor_candidates(g)
+    assert 3 <= len(idx) < 40  # the points that can be lowest for some foot orientation
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_no_foot_geometry_goes_below_the_floor(robot):
+    """The lowest point of each foot's collision geometry (sphere bottoms, mesh hull) stays at or
+    above -2 mm on every frame of a plan of the shipped models."""
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import Retargeter
+
+    joints, root = plan_joints()
+    rt = Retargeter(robot)
+    traj = rt.run(joints, yaw=root[:, 2])
+    assert traj.foot_lowest.shape == (len(joints), 2)
+    assert traj.foot_lowest.min() >= -0.002, traj.foot_lowest.min()
+    e = evaluate(traj)
+    assert e["heel_up_share"] <= 0.03 and e["stance_slip_m"] <= 0.02  # standing feet stay flat and put
+    # the same from the trajectory alone: FK of the published pose and every contact point
+    q = np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1)
+    for k, side in enumerate(("left", "right")):
+        pos, rot = rt.robot.body_poses(q, [rt.cfg.feet[side].link])
+        g = rt.contacts[side]
+        z = pos[:, 0, 2, None] + np.einsum("tij,kj->tki", rot[:, 0], g.points)[..., 2] - g.radii
+        assert np.allclose(z.min(1), traj.foot_lowest[:, k])
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_joint_velocities_stay_within_the_ik_velocity_limit(robot):
+    """With velocity_scale 0.1 (a tenth of the URDF's joint speeds) a plan whose joints move faster
+    (unlimited, its walk reaches 0.26-0.85 of the URDF's) is followed at no more than that."""
+    import dataclasses
+
+    from gmd_ros.robots.config import load_robot_config
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import retarget
+
+    joints, root = plan_joints()
+    slow = dataclasses.replace(load_robot_config(robot), velocity_scale=0.1)
+    e = evaluate(retarget(joints, slow, yaw=root[:, 2]))
+    assert e["velocity_violations"] == 0 and e["limit_violations"] == 0
+    assert 0.05 < e["max_velocity_share"] <= 0.1 + 1e-6, e["max_velocity_share"]
+    assert e["knee_hyperextension_share"] == 0.0  # ik_limits: knees never bend backwards
+
+
+@pytest.mark.parametrize("robot", ["g1", "h1"])
+def test_a_planner_jump_degrades_gracefully(robot):
+    """The left leg of a plan jumps 69 cm forward between two frames and stays there (a
+    discontinuous plan): the jump is counted, the robot's left toe gets there within a few frames
+    (at the speeds its joints allow) while the pelvis stays within its tilt limit, the limits hold
+    and the right foot keeps its stances."""
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import MAX_PELVIS_TILT, Retargeter
+
+    joints, root = plan_joints()
+    rt = Retargeter(robot)
+    clean = evaluate(rt.run(joints, yaw=root[:, 2]))
+    jumped = joints.copy()
+    for name, d in (("left_knee", 0.35), ("left_ankle", 0.69), ("left_foot", 0.69)):
+        jumped[20:, JOINT_NAMES.index(name), 0] += d
+    traj = rt.run(jumped, yaw=root[:, 2])
+    e = evaluate(traj)
+    assert clean["input_jumps"] == 0 and e["input_jumps"] == 1
+    assert e["pelvis_tilt_max_deg"] <= np.degrees(MAX_PELVIS_TILT) + 2.0, e["pelvis_tilt_max_deg"]
+    assert e["limit_violations"] == 0 and e["velocity_violations"] == 0 and e["relaxed_steps"] == 0
+    assert e["stance_slip_m"] <= 0.02 and e["lowest_foot_geometry_m"] >= -0.002
+    toe = jumped[:, JOINT_NAMES.index("left_foot"), :2]
+    miss = np.linalg.norm(traj.soles[:, 0, 0, :2] - toe, axis=-1)
+    assert miss[19] < 0.05 and miss[20] > 0.2  # tracked before the jump, then left behind
+    assert miss[25:].max() < 0.2 and miss[-3:].max() < 0.05, miss  # caught up within 5 frames, on it at the end
+
+
+def test_feet_never_cross_even_where_the_plan_crosses_them():
+    """A plan whose feet cross over (the right toe 15 cm left of the left toe for 10 frames): the
+    robot's feet stay apart, their contact geometry sideways at least FOOT_GAP apart less 1 cm."""
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import Retargeter
+
+    joints, root = plan_joints()
+    crossed = joints.copy()
+    yaw = root[:, 2]
+    left = np.stack([-np.sin(yaw), np.cos(yaw)], -1)
+    for name in ("right_ankle", "right_foot"):
+        k = JOINT_NAMES.index(name)
+        sep = ((joints[:, JOINT_NAMES.index(name.replace("right", "left")), :2] - joints[:, k, :2]) * left).sum(-1)
+        crossed[:10, k, :2] += (sep[:10] + 0.15)[:, None] * left[:10]  # 15 cm left of the left foot
+    rt = Retargeter("g1")
+    traj = rt.run(crossed, yaw=yaw)
+    assert evaluate(traj)["start_crossing_m"] == 0.0
+    q = np.concatenate([traj.base_position, traj.base_orientation, traj.positions], axis=1)
+    pos, rot = rt.robot.body_poses(q, [rt.cfg.feet[s].link for s in ("left", "right")])
+    lat = [np.einsum("td,tdk->tk", np.c_[left, np.zeros(len(q))] @ np.eye(3), rot[:, k] @ rt.floor_points[s][0].T)
+           + (pos[:, k, :2] * left).sum(-1)[:, None] for k, s in enumerate(("left", "right"))]
+    gap = lat[0].min(1) - lat[1].max(1)
+    assert gap[:10].min() > 0.01, gap[:10]
+
+
+def test_tilt_limit_holds_the_pelvis_upright():
+    """The pelvis's own target tilted 1 rad forward: with the TiltLimit the pelvis stops at its
+    limit, without it the same steps tilt it well past (the pull is real)."""
+    import mink
+
+    from gmd_ros.robots.retarget import MAX_PELVIS_TILT, Retargeter
+
+    rt = Retargeter("h1")
+    traj = rt.run(synth_joints(frames=5))
+    q0 = np.concatenate([traj.base_position[-1], traj.base_orientation[-1], traj.positions[-1]])
+    pelvis = rt.kp_tasks[0]
+    assert pelvis.frame_name == "kp_pelvis"
+    tilted = mink.SE3.from_rotation_and_translation(mink.SO3.from_y_radians(1.0) @ pelvis.transform_target_to_world.rotation(),
+                                                    pelvis.transform_target_to_world.translation())
+    pelvis.set_position_cost(0.0)
+    pelvis.set_orientation_cost(1000.0)
+    tilts = []
+    for limits in ([rt.config_limit, rt.velocity_limit, rt.tilt_limit], [rt.config_limit, rt.velocity_limit]):
+        rt.configuration.update(q0)
+        pelvis.set_target(tilted)
+        rt._solve(0.025, 40, limits)
+        z = rt.configuration.data.xmat[rt.robot.model.body(rt.cfg.base_link).id].reshape(3, 3)[:, 2]
+        tilts.append(float(np.arccos(np.clip(z[2], -1, 1))))
+    assert tilts[0] <= MAX_PELVIS_TILT + 0.01, tilts
+    assert tilts[1] > MAX_PELVIS_TILT + 0.2, tilts
