@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Make (or load) the 20 shipped-model plans that bench/retarget_speed.py and the robot checks use.
 
-    python bench/robot_plans.py --out /tmp/gmd_robot_plans.npz [--threads 1]
+    python bench/robot_plans.py --out /tmp/gmd_robot_plans.npz [--threads 1] [--seed 0]
 
 Each plan is one ``Planner.from_default().plan(request, sdf)`` on the shipped map (walks, a run,
 turns, backwards, waves; 120 frames unless a request says otherwise).  The file holds
@@ -52,7 +52,7 @@ REQUESTS = [
 NUM_PLANS = 20
 
 
-def make_plans(out: str) -> None:
+def make_plans(out: str, seed: int = 0) -> None:
     from gmd_ros.evaluate import DEFAULT_MAP
     from gmd_ros.maps import MapSettings, SignedDistanceField, load_map
     from gmd_ros.planner import Planner
@@ -65,7 +65,7 @@ def make_plans(out: str) -> None:
             break
         t0 = time.perf_counter()
         res = planner.plan(MotionRequest(text=text, start=start, goal=goal, keyframes=kfs, duration=dur,
-                                         num_candidates=4, seed=k), sdf=sdf if on_map else None)
+                                         num_candidates=4, seed=1000 * seed + k), sdf=sdf if on_map else None)
         print(f"{k:2d} {res.status.name} {time.perf_counter() - t0:5.1f}s {res.joints.shape} {text}", flush=True)
         if not res.ok:
             print(f"   skipped: {res.message}", flush=True)
@@ -89,10 +89,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="/tmp/gmd_robot_plans.npz")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0, help="request k is sampled with seed 1000 * seed + k")
     a = ap.parse_args(argv)
     import torch
     torch.set_num_threads(a.threads)
-    make_plans(a.out)
+    make_plans(a.out, a.seed)
     print("wrote", a.out)
     return 0
 
