@@ -137,7 +137,9 @@ def test_a_plan_past_plan_timeout_is_timeout_and_canceled(ros_context):
         assert time.monotonic() - t0 < 30.0
         assert held.canceled.wait(10.0), "the timed-out plan was never canceled"
         held.gate.set()
-        res = h.call(motion_request(seed=4))
+        from rclpy.parameter import Parameter
+        assert h.node.set_parameters([Parameter("plan_timeout", value=120.0)])[0].successful  # not load-bound
+        res = h.call(motion_request(seed=4), timeout=150.0)
         assert res.success, res.error_msg  # the worker is free again
     finally:
         held.gate.set()
