@@ -31,10 +31,12 @@ import numpy as np
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, TOP)
+sys.path.insert(0, os.path.join(TOP, "bench"))
 
 from gmd_ros import frames  # noqa: E402
 from gmd_ros.motion import plausibility as P  # noqa: E402
 from gmd_ros.types import Keyframe, MotionRequest, Pose2D  # noqa: E402
+from machine import describe  # noqa: E402
 
 TEXTS = ("a person walks forward", "a person jogs forward", "a person runs forward", "a person turns around",
          "a person walks in a circle", "a person sidesteps to the left", "a person walks backwards",
@@ -148,6 +150,7 @@ def main(argv=None) -> int:
     head = "yaw/s  joint m/s  bone cm  spine deg"
     ghead = "speed  cadence  stride  pelvis  arm_ph  ank_rise  knee_min"
     report = {"cmu": [], "data": [], "plans": []}
+    print(f"# {describe()}, load average {os.getloadavg()[0]:.2f} (plan seconds depend on both)")
     print(f"{'source':34s} {head}   | {ghead}")
     for name, j in cmu_rows():
         f, g = P.figures(j), P.gait_figures(j)

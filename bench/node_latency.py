@@ -36,7 +36,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import torch  # noqa: E402
 
 import map_suite  # noqa: E402
-from run import cpu_model  # noqa: E402
+from machine import describe  # noqa: E402
 from gmd_ros.maps import SignedDistanceField  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
 from gmd_ros.planning.long_goals import split_request  # noqa: E402
@@ -185,7 +185,7 @@ def main(argv=None) -> int:
         published = Planner(planner.traj_model, planner.motion_model, settings.updated(PUBLISHED))
         pub = published_rows(planner, published, reqs[:args.published], best)
     first = first_request(best)
-    machine = (f"{cpu_model() or 'unknown CPU'}, {os.cpu_count()} cores, torch {torch.__version__}, "
+    machine = (f"{describe()}, torch {torch.__version__}, "
                f"load average {load:.2f} before and {os.getloadavg()[0]:.2f} after")
     doc = markdown(machine, lat, pub, first, best)
     print(doc)

@@ -23,6 +23,8 @@ import sys
 import numpy as np
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(TOP, "bench"))
+from machine import describe  # noqa: E402
 
 WORKER = r"""
 import json, os, sys, time
@@ -45,20 +47,6 @@ print(json.dumps(out))
 """
 
 
-def cpu_info() -> tuple[str, bool]:
-    model, avx512 = "unknown", False
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name") and model == "unknown":
-                    model = line.split(":", 1)[1].strip()
-                if line.startswith("flags") and "avx512f" in line.split():
-                    avx512 = True
-    except OSError:
-        pass
-    return model, avx512
-
-
 def measure(code: str, plans: str, robot: str) -> np.ndarray:
     """(plans, 2) CPU and wall seconds per 120 frames from one worker process."""
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
@@ -75,8 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--robots", nargs="*", default=["g1", "h1"])
     ap.add_argument("--rounds", type=int, default=3)
     a = ap.parse_args(argv)
-    model, avx512 = cpu_info()
-    print(f"cpu: {model}, {os.cpu_count()} cores, avx512f: {'yes' if avx512 else 'no'}")
+    print(f"cpu: {describe()}")
     print(f"load before: {os.getloadavg()}", flush=True)
     trees = {"this": TOP, **({"base": os.path.abspath(a.base)} if a.base else {})}
     summary = {}

@@ -58,6 +58,7 @@ for _p in (ROOT, HERE):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+from machine import cpu_model  # noqa: E402
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
@@ -152,19 +153,6 @@ def write_csv(path, rows, cols=None):
 
 
 # ------------------------------------------------------------------------------------ machine
-def cpu_model() -> str:
-    """The CPU's model name (lscpu), else ``platform.processor()``."""
-    model = platform.processor() or ""
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        for ln in out.splitlines():
-            if ln.startswith("Model name:"):
-                model = ln.split(":", 1)[1].strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return model
-
-
 def machine_info(threads: int) -> dict:
     import psutil
 
