@@ -431,8 +431,10 @@ def _setup_device(cfg: TrainConfig):
 
 def _init_weights(net: torch.nn.Module, ema: torch.nn.Module, path: str, mean, std) -> None:
     """Start ``net`` and ``ema`` from the model file ``path`` (same shape and normalisation).
-    A source without the trajectory condition starts a model with it: the condition's input
-    weights start at zero, so the new model starts as the source's function."""
+    A source without the trajectory condition starts a model with it, and a source whose text
+    embedding is shorter (a text encoder with features appended, ``"<name>+sides"``) a model with
+    the longer one: the new inputs' weights start at zero, so the new model starts as the source's
+    function."""
     from gmd_ros.models.checkpoint import load_model
 
     src = load_model(path)
@@ -440,6 +442,10 @@ def _init_weights(net: torch.nn.Module, ema: torch.nn.Module, path: str, mean, s
         raise ValueError(f"train.init_from {path}: its mean/std differ from the data set's; "
                          "it was trained on other data (regenerate the same data set)")
     state = src.net.state_dict()
+    extra_text = net.cfg.text_dim - src.net.cfg.text_dim
+    if extra_text > 0:  # features appended to the source's text embedding (e.g. "+sides") start unused
+        w = state["embed_text.weight"]
+        state["embed_text.weight"] = torch.cat([w, w.new_zeros(w.shape[0], extra_text)], 1)
     extra = net.cfg.cond_channels - src.net.cfg.cond_channels
     if extra > 0 and src.net.cfg.in_channels == net.cfg.in_channels:
         target = net.state_dict()

@@ -4,6 +4,11 @@ A motion is described by a list of descriptors ``(kind, params)`` made by ``synt
 :func:`make_captions` turns them into three different sentences (as HumanML3D has about three per
 motion).  Words follow the motion: speed words from the actual speed category, "backwards" only for
 backward motion, left / right from the sign of the turn (+ = the person's left).
+
+Two phrasings: ``"v1"`` (the templates of the shipped models' data set, the default, pinned by
+the generator's golden test) and ``"v2"``, which half the time words a clause with one of
+:data:`EXTRA` instead (more ways to say each behaviour; a bare "stands still" for standing).
+:func:`mirror_caption` swaps the sides' words for a mirrored motion.
 """
 from __future__ import annotations
 
@@ -50,12 +55,65 @@ def _join(*parts):
     return " ".join(p for p in parts if p).strip()
 
 
-def clause(kind: str, p: dict, rng, first: bool) -> str:
+# v2 phrasings per descriptor kind; "{s}" is the side ("left" / "right"), "{hand}" the waving hand.
+# Each starts with a verb whose "-s" drops for "before they ..." (make_caption).
+EXTRA = {
+    "stand": ["stands still", "stands in one place", "holds still", "stays still"],
+    "stand_shift": ["stands still", "stands still in place", "stands in one place", "stands on the spot",
+                    "holds still", "stays still", "stands without walking", "stands quietly",
+                    "keeps standing still"],
+    "stop": ["stops moving", "stops and stands still", "stops and waits", "slows down to a stop",
+             "stops and stays still", "stands still after that"],
+    "walk_again": ["moves on again", "walks on after that", "walks off again"],
+    "sidestep": ["steps to the {s}", "walks sideways to the {s}", "takes side steps to the {s}",
+                 "side steps {s}", "moves {s} sideways", "steps over to the {s}", "sidesteps {s}"],
+    "turn": ["turns toward the {s}", "takes a {s} turn", "makes a {s} turn", "swings {s}"],
+    "turn_place": ["turns toward the {s}", "pivots to the {s}", "turns {s} on the spot"],
+    "turn_around": ["turns around", "turns around in place", "faces the other way",
+                    "turns back the way they came"],
+    "wave": ["waves the {hand} hand", "waves with their {hand} hand", "raises their {hand} hand to wave",
+             "gives a wave with the {hand} hand"],
+    "backward": ["walks backward slowly", "moves backward", "retreats backwards"],
+}
+
+
+def _extra(kind: str, p: dict, rng, phrasing: str):
+    """A v2 phrasing of the clause, or None (v1; or the coin says keep the v1 templates)."""
+    if phrasing == "v1":
+        return None
+    if phrasing != "v2":
+        raise ValueError(f"unknown caption phrasing {phrasing!r} (v1 or v2)")
+    key = kind
+    if kind in ("turn", "turn_place") and abs(float(p["angle"])) > np.deg2rad(150) and \
+            abs(float(p["angle"])) <= np.deg2rad(300):
+        key = "turn_around"
+    elif kind in ("turn", "turn_place") and abs(float(p["angle"])) < np.deg2rad(50):
+        return None  # slight turns keep their "slightly" words
+    elif kind == "style" and p.get("style") in ("wave_r", "wave_l"):
+        key = "wave"
+    if key not in EXTRA or rng.random() < 0.5:
+        return None
+    s = _side(p["side"]) if "side" in p else ""
+    hand = "right" if p.get("style") == "wave_r" else "left"
+    out = _pick(rng, EXTRA[key]).format(s=s, hand=hand)
+    if key == "turn_around" and "side" in p and rng.random() < 0.5:
+        out += f" to the {s}"
+    if key == "wave":
+        moving = p.get("speed", "normal") != "none"
+        out = _pick(rng, [f"{out} while {'walking' if moving else 'standing'}",
+                          f"{'walks forward' if moving else 'stands'} and {out}"])
+    return out
+
+
+def clause(kind: str, p: dict, rng, first: bool, phrasing: str = "v1") -> str:
     """A verb phrase (third person, no subject) for one descriptor."""
+    extra = _extra(kind, p, rng, phrasing)
+    if extra is not None:
+        return extra
     cat = p.get("speed", "normal")
     if kind == "walk":
         if cat in ("jog", "run"):
-            return clause(cat, p, rng, first)
+            return clause(cat, p, rng, first, phrasing)
         v = _pick(rng, ["walks", "walks forward", "walks straight ahead", "walks forward", "moves forward",
                         "strolls forward" if cat == "slow" else "walks ahead"])
         if cat == "fast" and rng.random() < 0.4:
@@ -145,9 +203,9 @@ def clause(kind: str, p: dict, rng, first: bool) -> str:
     raise ValueError(f"unknown caption descriptor {kind!r}")
 
 
-def make_caption(desc, rng) -> str:
+def make_caption(desc, rng, phrasing: str = "v1") -> str:
     subj = _pick(rng, SUBJECTS)
-    parts = [clause(k, p, rng, i == 0) for i, (k, p) in enumerate(desc)]
+    parts = [clause(k, p, rng, i == 0, phrasing) for i, (k, p) in enumerate(desc)]
     text = parts[0]
     for ph in parts[1:]:
         j = _pick(rng, JOINERS)
@@ -160,18 +218,33 @@ def make_caption(desc, rng) -> str:
     return s
 
 
-def make_captions(desc, rng, n: int = 3) -> list[str]:
+def make_captions(desc, rng, n: int = 3, phrasing: str = "v1") -> list[str]:
     """``n`` captions, different from each other where the templates allow."""
     out: list[str] = []
     tries = 0
     while len(out) < n and tries < 12 * n:
-        c = make_caption(desc, rng)
+        c = make_caption(desc, rng, phrasing)
         tries += 1
         if c not in out:
             out.append(c)
     while len(out) < n:
         out.append(out[-1])
     return out
+
+
+_SWAP = {"left": "right", "right": "left", "clockwise": "counterclockwise", "counterclockwise": "clockwise",
+         "anticlockwise": "clockwise", "leftward": "rightward", "rightward": "leftward",
+         "leftwards": "rightwards", "rightwards": "leftwards"}
+_SWAP_RE = re.compile(r"\b(" + "|".join(sorted(_SWAP, key=len, reverse=True)) + r")\b", re.IGNORECASE)
+
+
+def mirror_caption(text: str) -> str:
+    """The caption of the mirrored motion: left <-> right (and clockwise <-> counterclockwise)."""
+    def sub(m):
+        w = m.group(0)
+        r = _SWAP[w.lower()]
+        return r.capitalize() if w[0].isupper() else r
+    return _SWAP_RE.sub(sub, text)
 
 
 # ------------------------------------------------------------------------------ HumanML3D lines

@@ -982,8 +982,9 @@ def motion_seed(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
 
 
-def generate_motion(seed: int, index: int, offsets=None, action: str | None = None):
-    """Deterministic motion ``index`` of the set ``seed``: (joints (T,22,3), captions[3], meta)."""
+def generate_motion(seed: int, index: int, offsets=None, action: str | None = None, phrasing: str = "v1"):
+    """Deterministic motion ``index`` of the set ``seed``: (joints (T,22,3), captions[3], meta).
+    ``phrasing``: the caption templates (``captions.make_captions``); the joints do not depend on it."""
     from gmd_ros.data import captions as cap
     rng = motion_seed(seed, index)
     prog = make_program(rng, action)
@@ -1001,8 +1002,30 @@ def generate_motion(seed: int, index: int, offsets=None, action: str | None = No
         "end_x": round(float(root[-1, 0]), 3), "end_z": round(float(root[-1, 1]), 3),
         "speed_word": _speed_word(float(np.median(sp[sp > 0.2])) if np.any(sp > 0.2) else 0.0),
     }
-    texts = cap.make_captions(prog.desc, rng, n=3)
+    texts = cap.make_captions(prog.desc, rng, n=3, phrasing=phrasing)
     return joints, texts, meta
+
+
+# each joint's mirror image (left <-> right) in the HumanML3D 22-joint order
+MIRROR_JOINTS = np.array([0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20])
+
+
+def mirror_joints(joints) -> np.ndarray:
+    """The motion reflected in the plane x = 0 (the sagittal plane of the canonical start, facing
+    +z) with the left and right joints swapped: a left sidestep becomes a right one, a left turn a
+    right turn, a left-hand wave a right-hand one (as HumanML3D's mirrored copies)."""
+    j = np.array(joints, copy=True)[:, MIRROR_JOINTS]
+    j[..., 0] = -j[..., 0]
+    return j
+
+
+def mirror_meta(meta: dict) -> dict:
+    """The metadata of the mirrored motion (turn and lateral end negated; the style's hand swapped)."""
+    m = dict(meta)
+    m["turn_deg"] = -m["turn_deg"]
+    m["end_x"] = -m["end_x"]
+    m["style"] = {"wave_l": "wave_r", "wave_r": "wave_l"}.get(m["style"], m["style"])
+    return m
 
 
 # ------------------------------------------------------------------------------------- writer
@@ -1010,19 +1033,28 @@ def _features(joints):
     return np.asarray(rep.joints_to_features(joints, absolute=True), dtype=np.float32)
 
 
-def _work(args):
-    seed, index, out, names_only = args
+def _write_one(out, name, joints, texts):
     from gmd_ros.data import captions as cap
-    name = f"{index:06d}"
-    joints, texts, meta = generate_motion(seed, index)
     np.save(os.path.join(out, "new_joints", name + ".npy"), joints)
-    feats = _features(joints)
-    np.save(os.path.join(out, "new_joint_vecs", name + ".npy"), feats)
+    np.save(os.path.join(out, "new_joint_vecs", name + ".npy"), _features(joints))
     with open(os.path.join(out, "texts", name + ".txt"), "w") as fh:
         for t in texts:
             fh.write(cap.humanml3d_line(t) + "\n")
+
+
+def _work(args):
+    """Write motion ``index`` (and with ``mirror`` its mirror image ``M<name>``); their metadata."""
+    seed, index, out, mirror, phrasing = args
+    from gmd_ros.data import captions as cap
+    name = f"{index:06d}"
+    joints, texts, meta = generate_motion(seed, index, phrasing=phrasing)
+    _write_one(out, name, joints, texts)
     meta["name"] = name
-    return meta
+    metas = [meta]
+    if mirror:
+        _write_one(out, "M" + name, mirror_joints(joints), [cap.mirror_caption(t) for t in texts])
+        metas.append(dict(mirror_meta(meta), name="M" + name))
+    return metas
 
 
 def split_names(names, seed, frac=(0.85, 0.05, 0.10)):
@@ -1035,11 +1067,18 @@ def split_names(names, seed, frac=(0.85, 0.05, 0.10)):
 
 
 def write_dataset(out: str, num: int, seed: int = 0, workers: int = 2, progress: bool = True,
-                  stats_max: int = 4000) -> dict:
-    """Generate ``num`` motions into the HumanML3D layout at ``out``; returns summary stats."""
+                  stats_max: int = 4000, mirror: bool = False, phrasing: str = "v1",
+                  stats_from: str | None = None) -> dict:
+    """Generate ``num`` motions into the HumanML3D layout at ``out``; returns summary stats.
+
+    ``mirror``: also each motion's mirror image (``M<name>``, left/right joints swapped and the
+    captions' left/right words swapped, :func:`mirror_joints`), in its original's split.
+    ``phrasing``: the caption templates (``captions.make_captions``).  ``stats_from``: a model
+    file whose mean/std become the set's ``Mean.npy``/``Std.npy`` (a set to fine-tune that model
+    on), instead of the statistics of the training split."""
     for d in ("new_joints", "new_joint_vecs", "texts"):
         os.makedirs(os.path.join(out, d), exist_ok=True)
-    jobs = [(seed, i, out, False) for i in range(num)]
+    jobs = [(seed, i, out, mirror, phrasing) for i in range(num)]
     t0 = time.time()
     metas = []
     bar = None
@@ -1054,20 +1093,22 @@ def write_dataset(out: str, num: int, seed: int = 0, workers: int = 2, progress:
         ctx = mp.get_context("fork")
         with ctx.Pool(workers) as pool:
             for m in pool.imap(_work, jobs, chunksize=16):
-                metas.append(m)
+                metas.extend(m)
                 if bar is not None:
                     bar.update(1)
     else:
         for j in jobs:
-            metas.append(_work(j))
+            metas.extend(_work(j))
             if bar is not None:
                 bar.update(1)
     if bar is not None:
         bar.close()
     with open(os.path.join(out, "variant.txt"), "w") as fh:
         fh.write("absolute\n")
-    names = [m["name"] for m in metas]
+    names = [m["name"] for m in metas if not m["name"].startswith("M")]
     splits = split_names(names, seed)
+    if mirror:
+        splits = {k: sorted(v + ["M" + n for n in v]) for k, v in splits.items()}
     for k, v in splits.items():
         with open(os.path.join(out, f"{k}.txt"), "w") as fh:
             fh.write("\n".join(v) + "\n")
@@ -1079,8 +1120,13 @@ def write_dataset(out: str, num: int, seed: int = 0, workers: int = 2, progress:
         train_sel = [train[i] for i in sorted(sel)]
     else:
         train_sel = train
-    feats = [np.load(os.path.join(out, "new_joint_vecs", n + ".npy")) for n in train_sel]
-    mean, std = rep.compute_mean_std(feats)
+    if stats_from:
+        from gmd_ros.models.checkpoint import load_model
+        src = load_model(stats_from)
+        mean, std = src.mean.numpy(), src.std.numpy()
+    else:
+        feats = [np.load(os.path.join(out, "new_joint_vecs", n + ".npy")) for n in train_sel]
+        mean, std = rep.compute_mean_std(feats)
     np.save(os.path.join(out, "Mean.npy"), np.asarray(mean, np.float32))
     np.save(os.path.join(out, "Std.npy"), np.asarray(std, np.float32))
     keys = ["name", "split", "action", "style", "speed_word", "frames", "duration", "mean_speed",
@@ -1102,8 +1148,12 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--mirror", action="store_true", help="also write each motion's mirror image (M<name>)")
+    ap.add_argument("--phrasing", default="v1", choices=["v1", "v2"], help="caption templates (captions.py)")
+    ap.add_argument("--stats-from", help="model file whose mean/std the set takes (to fine-tune it)")
     a = ap.parse_args(argv)
-    res = write_dataset(a.out, a.num, a.seed, a.workers, progress=not a.no_progress)
+    res = write_dataset(a.out, a.num, a.seed, a.workers, progress=not a.no_progress, mirror=a.mirror,
+                        phrasing=a.phrasing, stats_from=a.stats_from)
     print(f"wrote {res['num']} motions to {a.out} in {res['seconds']:.1f} s ({res['rate']:.1f} motions/s); "
           f"splits {res['splits']}")
 

@@ -10,6 +10,10 @@ Names for :func:`get_text_encoder`:
   (:func:`clip_context_tokens`).
 * ``"hashing-<dim>"``: deterministic hashed bag of words (+ bigrams), L2-normalised; no model,
   for tests and tiny models.
+* ``"<name>+sides"``: encoder ``<name>``'s embedding followed by :data:`SIDE_DIM` side features
+  read off the words (:func:`side_features`: a left word, a right word, the side named first).
+  A sentence encoder puts mirrored captions ("... to the left" / "... to the right") at a cosine
+  of about 0.97; these features tell the model the side outright.
 
 Heavy imports (sentence-transformers, clip) happen on first use only.
 """
@@ -26,7 +30,7 @@ import torch
 
 __all__ = ["TextEncoder", "TextEncoderError", "HashingTextEncoder", "MiniLMTextEncoder",
            "ClipTextEncoder", "get_text_encoder", "clip_context_tokens", "DEFAULT_TEXT_ENCODER",
-           "CLIP_CONTEXT_LENGTH"]
+           "CLIP_CONTEXT_LENGTH", "SideWordsEncoder", "side_features", "SIDE_DIM"]
 
 DEFAULT_TEXT_ENCODER = "all-MiniLM-L6-v2"
 CLIP_CONTEXT_LENGTH = 22  # published GMD: start token + 20 text tokens + end token
@@ -149,6 +153,36 @@ class MiniLMTextEncoder(TextEncoder):
         return emb.float().cpu()
 
 
+LEFT_WORDS = frozenset({"left", "leftward", "leftwards", "counterclockwise", "anticlockwise"})
+RIGHT_WORDS = frozenset({"right", "rightward", "rightwards", "clockwise"})
+SIDE_DIM = 3
+_WORD_ONLY = re.compile(r"[a-z]+")
+
+
+def side_features(text: str) -> torch.Tensor:
+    """``(SIDE_DIM,)``: 1 if a word names the left (left, leftward(s), counterclockwise,
+    anticlockwise), 1 if a word names the right (right, rightward(s), clockwise), and +1 / -1 / 0
+    for the side the first such word names (the first side of "curves left and then right")."""
+    words = _WORD_ONLY.findall(text.lower())
+    sides = [1.0 if w in LEFT_WORDS else -1.0 for w in words if w in LEFT_WORDS or w in RIGHT_WORDS]
+    return torch.tensor([float(1.0 in sides), float(-1.0 in sides), sides[0] if sides else 0.0])
+
+
+class SideWordsEncoder(TextEncoder):
+    """``base``'s embedding with :func:`side_features` appended (``dim = base.dim + SIDE_DIM``)."""
+
+    def __init__(self, base: TextEncoder, **kw):
+        super().__init__(**kw)
+        self.base = base
+        self.name = f"{base.name}+sides"
+        self.dim = base.dim + SIDE_DIM
+
+    def _encode_uncached(self, texts: List[str]) -> torch.Tensor:
+        emb = self.base.encode(texts)
+        self.dim = emb.shape[1] + SIDE_DIM
+        return torch.cat([emb, torch.stack([side_features(t) for t in texts])], dim=1)
+
+
 def clip_context_tokens(tokens: torch.Tensor, context_length: int = CLIP_CONTEXT_LENGTH,
                         total: int = CLIP_FULL_CONTEXT) -> torch.Tensor:
     """CLIP token rows cut to ``context_length`` tokens, then zero-padded to ``total``.
@@ -224,6 +258,13 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
     ``context_length``: CLIP's token context (default 22, as published); other encoders take none.
     """
     low = name.lower()
+    if low.endswith("+sides"):
+        base = get_text_encoder(name[: -len("+sides")], device, context_length)
+        key = f"{name}@{device}@{context_length}"
+        with _LOCK:
+            if key not in _ENCODERS:
+                _ENCODERS[key] = SideWordsEncoder(base)
+            return _ENCODERS[key]
     is_clip = low in ("clip-vit-b/32", "clip", "clip-vit-b-32", "vit-b/32")
     if context_length is not None and not is_clip:
         raise TextEncoderError(f"a token context length is a CLIP setting; {name!r} takes none")
@@ -252,6 +293,8 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
 def text_dim(name: str) -> int:
     """Feature size of encoder ``name`` without loading any weights."""
     low = name.lower()
+    if low.endswith("+sides"):
+        return text_dim(name[: -len("+sides")]) + SIDE_DIM
     if low.startswith("hashing-"):
         return int(low.split("-", 1)[1])
     if "clip" in low:

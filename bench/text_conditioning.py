@@ -1,0 +1,180 @@
+"""Why a prompt is not followed: the text path from the words to the models' output.
+
+Printed, for the models given (default: the shipped ones):
+
+1. the text encoder's cosine between mirrored captions (left <-> right) and between different
+   actions, and between each held-out paraphrase of ``bench/text_following`` and its nearest
+   training caption (with that caption's behaviour: a paraphrase nearer to another behaviour's
+   caption than to its own asks the model for that other behaviour);
+2. how far each model's conditional output moves when only left/right changes, against how far it
+   moves between different actions: ``|f(x_t, left) - f(x_t, right)| / |f(x_t, a) - f(x_t, b)|``
+   on the same noisy input, averaged over noise levels and draws; and the same through the
+   text-embedding layer alone (``embed_text``), which the whole network sees;
+3. the caption mix of the training data (share of captions with "left"/"right", of the "stand"
+   and "stop" words, per behaviour).
+
+The classifier-free guidance weight's effect is measured by ``bench/text_following.py --cfg``.
+
+    python bench/text_conditioning.py [--threads 1] [--motion FILE] [--trajectory FILE] [--data-num 2000]
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import re
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from gmd_ros import text_checks as tc  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+PAIRS = [  # (left, right) captions
+    ("a person sidesteps to the left", "a person sidesteps to the right"),
+    ("a person walks forward and turns left", "a person walks forward and turns right"),
+    ("a person waves their left hand while standing", "a person waves their right hand while standing"),
+    ("a person walks in a curve to the left", "a person walks in a curve to the right"),
+]
+OTHERS = [  # different actions
+    ("a person sidesteps to the left", "a person walks forward"),
+    ("a person walks forward", "a person walks backwards"),
+    ("a person stands still, swaying slightly", "a person walks forward"),
+    ("a person walks forward and stops", "a person walks forward"),
+]
+
+
+def cos(a, b) -> float:
+    return float(torch.nn.functional.cosine_similarity(a[None], b[None])[0])
+
+
+def training_captions(num: int, seed: int = 0):
+    """``[(caption, behaviours)]`` of the first ``num`` procedural motions (captions only)."""
+    from gmd_ros.data import captions as cap
+    from gmd_ros.data import synth
+    out = []
+    for i in range(num):
+        rng = synth.motion_seed(seed, i)
+        prog = synth.make_program(rng)
+        bs = tc.behaviours_of_program(prog.action, prog.desc, prog.style)
+        # the captions are drawn after the body: replay generate_motion's draws
+        synth.synthesize(prog, rng)
+        for c in cap.make_captions(prog.desc, rng, n=3):
+            out.append((c, bs))
+    return out
+
+
+@torch.no_grad()
+def output_ratio(model, enc_pairs, enc_others, draws: int = 8, ts=(50, 200, 500, 800)) -> tuple[float, float]:
+    """(network, embed_text) ratio of the left/right output change to the different-action change."""
+    net = model.net
+    C = net.cfg.in_channels
+    T = model.config.frames if hasattr(model.config, "frames") else 120
+    T = net.pad_frames(T)
+    g = torch.Generator().manual_seed(0)
+    cond = None
+    if getattr(net.cfg, "cond_channels", 0):
+        cond = torch.zeros(1, net.cfg.cond_channels, T)
+
+    def diff(e1, e2):
+        vals = []
+        for t in ts:
+            for _ in range(draws):
+                x = torch.randn(1, C, T, generator=g)
+                tt = torch.tensor([t])
+                a = net(x, tt, e1[None], None, cond) if cond is not None else net(x, tt, e1[None])
+                b = net(x, tt, e2[None], None, cond) if cond is not None else net(x, tt, e2[None])
+                vals.append(float((a - b).norm()))
+        return float(np.mean(vals))
+
+    lr = np.mean([diff(a, b) for a, b in enc_pairs])
+    ot = np.mean([diff(a, b) for a, b in enc_others])
+    W = net.embed_text
+    lr_e = np.mean([float((W(a) - W(b)).norm()) for a, b in enc_pairs])
+    ot_e = np.mean([float((W(a) - W(b)).norm()) for a, b in enc_others])
+    return lr / ot, lr_e / ot_e
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--motion")
+    ap.add_argument("--trajectory")
+    ap.add_argument("--data-num", type=int, default=2000)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    from gmd_ros.models.checkpoint import load_model
+    from gmd_ros.models.loading import model_dir
+    folder = model_dir()
+    models = {"trajectory": load_model(a.trajectory or os.path.join(folder, "trajectory.safetensors")),
+              "motion": load_model(a.motion or os.path.join(folder, "motion.safetensors"))}
+
+    print("1. text encoder cosines")
+    for name, model in models.items():
+        enc = model.text_encoder()
+        print(f"  {name} model, encoder {enc.name} ({enc.dim}-d):")
+        for l, r in PAIRS:
+            e = enc.encode([l, r])
+            print(f"    {cos(e[0], e[1]):.3f}  {l!r} / ...right")
+        for x, y in OTHERS:
+            e = enc.encode([x, y])
+            print(f"    {cos(e[0], e[1]):.3f}  {x!r} / {y!r}")
+
+    caps = training_captions(a.data_num)
+    enc = models["motion"].text_encoder()
+    texts = list(dict.fromkeys(c for c, _ in caps))
+    beh = {}
+    for c, bs in caps:
+        beh.setdefault(c, set()).update(bs)
+    E = enc.encode(texts)
+    sys.path.insert(0, HERE)
+    from text_following import PARAPHRASES, read_prompts  # noqa: E402
+    para = read_prompts(PARAPHRASES)
+    P = enc.encode([p for _, p in para])
+    sims = P @ E.T
+    same, rows = 0, []
+    for k, (b, p) in enumerate(para):
+        i = int(sims[k].argmax())
+        nb = beh.get(texts[i], set())
+        ok = b in nb
+        same += ok
+        rows.append((b, p, texts[i], sorted(nb), float(sims[k, i])))
+    print(f"\n  held-out paraphrases whose nearest training caption ({len(texts)} captions of "
+          f"{a.data_num} motions) has the paraphrase's behaviour: {same}/{len(para)}")
+    for b, p, c, nb, s in rows:
+        if b not in nb:
+            print(f"    {b:14s} {p!r} -> {s:.2f} {c!r} {nb}")
+
+    print("\n2. output change, left/right against different actions (same noisy input; 1.0 = as"
+          " different as two actions)")
+    for name, model in models.items():
+        encm = model.text_encoder()
+        ep = [tuple(encm.encode([l, r])) for l, r in PAIRS]
+        eo = [tuple(encm.encode([x, y])) for x, y in OTHERS]
+        r_net, r_emb = output_ratio(model, ep, eo)
+        print(f"  {name}: network output {r_net:.3f}, text embedding layer {r_emb:.3f}; "
+              f"cfg weight {model.config.guidance}")
+
+    print("\n3. caption mix of the training data")
+    n = len(caps)
+    words = collections.Counter()
+    for c, bs in caps:
+        w = set(re.findall(r"[a-z]+", c.lower()))
+        for k in ("left", "right", "still", "stops", "stop", "stands", "around"):
+            words[k] += k in w
+    print(f"  {n} captions of {a.data_num} motions; share with: " +
+          ", ".join(f"{k!r} {100 * v / n:.1f} %" for k, v in words.items()))
+    stand_only = [c for c, bs in caps if re.fullmatch(r"(a person|someone|a man|a woman|the person|a figure) stands still", c)]
+    print(f"  captions that are exactly '<subject> stands still': {len(stand_only)}")
+    with_still = collections.Counter(b for c, bs in caps if "stands still" in c for b in (bs or ["(unchecked)"]))
+    print(f"  behaviours of the captions containing 'stands still': {dict(with_still)}")
+    per = collections.Counter(b for _, bs in caps for b in bs)
+    print("  captions per behaviour: " + ", ".join(f"{b} {per[b]}" for b in tc.BEHAVIOURS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
