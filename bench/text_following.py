@@ -17,7 +17,8 @@ the final speed of the "stop" plans.  Seeds: ``--seeds heldout`` (the default, 1
 reporting) or ``--seeds dev`` (1-2: for trying things); or a list.
 
     python bench/text_following.py [--quick] [--threads 1] [--motion FILE] [--trajectory FILE]
-                                   [--seeds heldout|dev|N ...] [--only data|model] [--json OUT]
+                                   [--seeds heldout|dev|N ...] [--only data|model] [--cfg W [W2]]
+                                   [--phrasing data|paraphrase|both] [--behaviours B ...] [--json OUT]
 """
 from __future__ import annotations
 
@@ -131,6 +132,10 @@ def main(argv=None) -> int:
     ap.add_argument("--behaviours", nargs="+", help="only these behaviours")
     ap.add_argument("--data-num", type=int, default=1000)
     ap.add_argument("--data-seed", type=int, default=0)
+    ap.add_argument("--cfg", type=float, nargs="+", help="classifier-free guidance weight of stage 1 and stage 2 "
+                    "(one value: both; default: the planner's, 2.5)")
+    ap.add_argument("--zero-side-features", action="store_true",
+                    help="ablation: a '+sides' model's side-feature weights set to zero (the sentence embedding alone)")
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument("--candidates", type=int, default=4)
     ap.add_argument("--json", help="write every plan's verdict and the summaries here")
@@ -165,11 +170,24 @@ def main(argv=None) -> int:
         print(f"data: {a.data_num} motions of set {a.data_seed} checked in {time.perf_counter() - t0:.0f} s", flush=True)
     rows = {"data": [], "paraphrase": []}
     if a.only != "data":
-        from gmd_ros.planner import Planner
+        from gmd_ros.planner import Planner, PlannerSettings
+        settings = PlannerSettings()
+        if a.cfg:
+            settings.stage1.cfg, settings.stage2.cfg = a.cfg[0], a.cfg[-1]
         if a.motion or a.trajectory:
-            planner = Planner.from_files(a.trajectory, a.motion)
+            planner = Planner.from_files(a.trajectory, a.motion, settings)
         else:
-            planner = Planner.from_default()
+            planner = Planner.from_default(settings)
+        if a.zero_side_features:
+            import torch as _t
+            from gmd_ros.models.text import SIDE_DIM
+            for model in (planner.traj_model, planner.motion_model):
+                if model is not None and model.text_encoder_name.endswith("+sides"):
+                    with _t.no_grad():
+                        model.net.embed_text.weight[:, -SIDE_DIM:] = 0.0
+                    print(f"  {model.kind} model: side-feature weights zeroed", flush=True)
+        print(f"models: trajectory {a.trajectory or 'shipped'}, motion {a.motion or 'shipped'}; cfg "
+              f"{settings.stage1.cfg} / {settings.stage2.cfg}", flush=True)
         planner.warmup()
         for key, path in (("data", DATA_PHRASING), ("paraphrase", PARAPHRASES)):
             if a.phrasing not in (key, "both"):

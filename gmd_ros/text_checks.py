@@ -15,7 +15,9 @@ Pure numpy.  Every check takes joints ``(T, 22, 3)`` in the HumanML3D frame (y u
   on the left direction (lateral, + = left), summed over time;
 * heading reversals: turns of the smoothed yaw of at least ``REVERSAL_DEG`` degrees against the
   previous turn (a zigzag has two or more, an s-curve one or more, a circle none);
-* arms: the share of frames in which each wrist is above its shoulder;
+* arms: the share of frames in which each wrist is above its shoulder (above the head for "arms
+  up"), the distance between the wrists and between the elbows (hands on the hips: wrists closer
+  together than hanging arms, elbows out);
 * jump: the highest frame in which both feet are off the floor (the lowest of the ankle / toe
   heights above the clip's floor, its 2nd percentile of foot heights).
 
@@ -37,7 +39,7 @@ REVERSAL_DEG = 20.0
 # HumanML3D joint indices
 PELVIS, L_HIP, R_HIP = 0, 1, 2
 L_ANKLE, R_ANKLE, L_FOOT, R_FOOT = 7, 8, 10, 11
-HEAD, L_SHOULDER, R_SHOULDER, L_WRIST, R_WRIST = 15, 16, 17, 20, 21
+HEAD, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST = 15, 16, 17, 18, 19, 20, 21
 
 __all__ = ["Verdict", "Measures", "measure", "CHECKS", "BEHAVIOURS", "LEFT_RIGHT", "check", "MIRROR_OF",
            "behaviours_of_program", "smooth"]
@@ -85,7 +87,7 @@ class Measures:
     wrist_up: Tuple[float, float]  # (left, right) share of frames with the wrist above its shoulder
     wrist_over_head: Tuple[float, float]  # (left, right) share of frames with the wrist above the head joint
     wrist_span: np.ndarray  # (T,) distance between the wrists (m)
-    wrist_hip: Tuple[float, float]  # (left, right) median distance wrist - same-side hip (m)
+    elbow_span: float  # median distance between the elbows (m)
     feet_air: float  # highest lift of the lower foot (m)
     extras: dict = field(default_factory=dict)
 
@@ -145,8 +147,7 @@ def measure(joints) -> Measures:
         wrist_up=(float(np.mean(up[:, 0])), float(np.mean(up[:, 1]))),
         wrist_over_head=(float(np.mean(over[:, 0])), float(np.mean(over[:, 1]))),
         wrist_span=np.linalg.norm(j[:, L_WRIST] - j[:, R_WRIST], axis=-1),
-        wrist_hip=(float(np.median(np.linalg.norm(j[:, L_WRIST] - j[:, L_HIP], axis=-1))),
-                   float(np.median(np.linalg.norm(j[:, R_WRIST] - j[:, R_HIP], axis=-1)))),
+        elbow_span=float(np.median(np.linalg.norm(j[:, L_ELBOW] - j[:, R_ELBOW], axis=-1))),
         feet_air=float(np.max(lower_foot)),
     )
 
@@ -281,8 +282,10 @@ def arms_up(m: Measures) -> Verdict:
 
 
 def hands_on_hips(m: Measures) -> Verdict:
-    lh, rh = m.wrist_hip
-    return _v(max(lh, rh) <= 0.2, f"median wrist-hip distance {lh:.2f} / {rh:.2f} m (<= 0.2 each)")
+    ws = float(np.median(m.wrist_span))
+    return _v(ws <= 0.42 and m.elbow_span >= 0.55,
+              f"median wrist span {ws:.2f} m (<= 0.42: hands at the hips), elbow span {m.elbow_span:.2f} m "
+              f"(>= 0.55: elbows out)")
 
 
 def arms_out(m: Measures) -> Verdict:

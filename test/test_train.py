@@ -115,3 +115,31 @@ def test_learning_rate_schedule_cosine_after_decay_start():
     assert learning_rate(OptimConfig(lr=1e-3, warmup_steps=10), 4) == pytest.approx(5e-4)
     with pytest.raises(ValueError):
         learning_rate(OptimConfig(decay="step"), 0)
+
+
+def test_init_from_a_shorter_text_embedding_starts_as_the_source(tmp_path):
+    """A "+sides" model started from a model without the side features: their weights start at
+    zero, so it computes the source's function; training then moves them."""
+    root = write_tiny_hml3d(tmp_path / "data", n=3, frames=40)
+    ds = _ds(root, "trajectory")
+    src = train(_cfg(root, tmp_path / "src", kind="trajectory", steps=10), dataset=ds)
+    cfg = _cfg(root, tmp_path / "new", kind="trajectory", steps=10, init_from=str(src))
+    cfg.model.text_encoder = "hashing-16+sides"
+    new_path = train(cfg, dataset=ds)
+    a = load_model(src)
+    b = load_model(new_path)
+    assert b.text_encoder_name == "hashing-16+sides" and b.net.cfg.text_dim == a.net.cfg.text_dim + 3
+    w = b.net.embed_text.weight
+    assert w.shape[1] == 19 and float(w[:, 16:].detach().abs().max()) > 0  # trained away from zero
+    # the step-0 network: the source's weights with zero side columns gives the source's output
+    cfg0 = _cfg(root, tmp_path / "zero", kind="trajectory", steps=0, init_from=str(src))
+    cfg0.model.text_encoder = "hashing-16+sides"
+    z = load_model(train(cfg0, dataset=ds))
+    assert float(z.net.embed_text.weight[:, 16:].detach().abs().max()) == 0.0
+    x, t = torch.randn(2, 4, 40), torch.tensor([5, 500])
+    texts = ["a person sidesteps to the left", "a person turns right"]
+    with torch.no_grad():
+        ya = a.net(x, t, a.encode_text(texts))
+        yz = z.net(x, t, z.encode_text(texts))
+    assert z.encode_text(texts).shape == (2, 19)
+    assert torch.allclose(ya, yz, atol=1e-6)
