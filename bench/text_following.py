@@ -6,11 +6,15 @@ Three columns per behaviour:
   first ``--data-num`` motions, each under the behaviour its caption descriptors name), and on
   their mirror images under the mirrored behaviour (``data mirrored``).  A check that the data
   fails is a wrong check.
-* ``model, data phrasing``: text-only planner requests (node defaults: 6 s, 4 candidates, the
-  delivered joints) for the prompts of ``bench/text_following/data_phrasing.txt`` (captions the
-  templates produce), every seed of ``--seeds``;
+* ``model, data phrasing``: text-only planner requests (node defaults: 6 s, 4 candidates) for
+  the prompts of ``bench/text_following/data_phrasing.txt`` (captions the templates produce),
+  every seed of ``--seeds``;
 * ``model, paraphrase``: the same for ``bench/text_following/paraphrases.txt``, prompts written
   for this benchmark and held out of training and tuning.
+
+Each model column has two figures: ``alone``, the check on the model's own joints (the chosen
+candidate's output features decoded), and ``delivered``, on the joints the planner delivers
+(after its foot clean-up).
 
 Then the totals, the left/right prompts on the correct side, the drift of the "stand" plans and
 the final speed of the "stop" plans.  Seeds: ``--seeds heldout`` (the default, 1001-1003: for
@@ -79,23 +83,37 @@ def delivered_joints_hml(result) -> np.ndarray:
     return np.asarray(frames.ros_to_hml(np.asarray(result.joints, dtype=np.float64)))
 
 
+def model_joints_hml(result) -> np.ndarray:
+    """The model's own joints of the plan: its output features decoded (canonical frame, before the
+    planner's foot clean-up)."""
+    from gmd_ros.motion.representation import features_to_joints
+    return np.asarray(features_to_joints(np.asarray(result.features, dtype=np.float32), absolute=True), np.float64)
+
+
+def _verdict(b: str, joints) -> dict:
+    m = tc.measure(joints)
+    v = tc.CHECKS[b](m)
+    return {"ok": v.ok, "side": v.side, "why": v.why, "drift": m.drift, "final_speed": m.final_speed,
+            "net_yaw_deg": m.net_yaw_deg}
+
+
 def run_model(planner, prompts, seeds, duration: float, candidates: int, log=print) -> list[dict]:
+    """One row per plan: the verdict on the delivered joints (``ok``, ``side``, ...) and on the
+    model's own joints (``model``: the same keys)."""
     from gmd_ros.types import MotionRequest
     rows = []
     for b, prompt in prompts:
         for seed in seeds:
             r = planner.plan(MotionRequest(text=prompt, duration=duration, num_candidates=candidates, seed=int(seed)))
             if not r.ok:
-                rows.append({"behaviour": b, "prompt": prompt, "seed": seed, "ok": False, "side": None,
-                             "why": f"plan failed: {r.message}"})
+                fail = {"ok": False, "side": None, "why": f"plan failed: {r.message}"}
+                rows.append({"behaviour": b, "prompt": prompt, "seed": seed, **fail, "model": dict(fail)})
                 continue
-            j = delivered_joints_hml(r)
-            m = tc.measure(j)
-            v = tc.CHECKS[b](m)
-            rows.append({"behaviour": b, "prompt": prompt, "seed": seed, "ok": v.ok, "side": v.side, "why": v.why,
-                         "drift": m.drift, "final_speed": m.final_speed, "net_yaw_deg": m.net_yaw_deg})
+            rows.append({"behaviour": b, "prompt": prompt, "seed": seed, **_verdict(b, delivered_joints_hml(r)),
+                         "model": _verdict(b, model_joints_hml(r))})
         done = [x for x in rows if x["prompt"] == prompt]
-        log(f"  {b:15s} {sum(x['ok'] for x in done)}/{len(done)}  {prompt!r}  [{done[-1]['why']}]")
+        log(f"  {b:15s} delivered {sum(x['ok'] for x in done)}/{len(done)}, model {sum(x['model']['ok'] for x in done)}"
+            f"/{len(done)}  {prompt!r}  [{done[-1]['why']}]")
     return rows
 
 
@@ -197,19 +215,28 @@ def main(argv=None) -> int:
             rows[key] = run_model(planner, pick(path), seeds, a.duration, a.candidates)
             print(f"  {len(rows[key])} plans in {time.perf_counter() - t1:.0f} s", flush=True)
 
+    alone = {k: [dict(r["model"], behaviour=r["behaviour"]) for r in v] for k, v in rows.items()}
     print()
-    print(f"{'behaviour':16s} {'data':>14s} {'data mirrored':>14s} {'model, data phr.':>17s} {'model, paraphr.':>16s}")
+    print(f"{'':16s} {'':14s} {'':14s} {'model, data phrasing':^33s} {'model, paraphrase':^33s}")
+    print(f"{'behaviour':16s} {'data':>14s} {'data mirrored':>14s} {'alone':>16s} {'delivered':>16s} "
+          f"{'alone':>16s} {'delivered':>16s}")
     for b in behaviours:
         by = {k: [r["ok"] for r in v if r["behaviour"] == b] for k, v in rows.items()}
+        al = {k: [r["ok"] for r in v if r["behaviour"] == b] for k, v in alone.items()}
         print(f"{b:16s} {_rate(data.get((b, False), [])):>14s} {_rate(data.get((b, True), [])):>14s} "
-              f"{_rate(by['data']):>17s} {_rate(by['paraphrase']):>16s}")
+              f"{_rate(al['data']):>16s} {_rate(by['data']):>16s} {_rate(al['paraphrase']):>16s} {_rate(by['paraphrase']):>16s}")
     all_data = [x for k, v in data.items() if not k[1] for x in v]
     all_mir = [x for k, v in data.items() if k[1] for x in v]
     print(f"{'all':16s} {_rate(all_data):>14s} {_rate(all_mir):>14s} "
-          f"{_rate([r['ok'] for r in rows['data']]):>17s} {_rate([r['ok'] for r in rows['paraphrase']]):>16s}")
-    summ = {k: summary(v) for k, v in rows.items() if v}
+          f"{_rate([r['ok'] for r in alone['data']]):>16s} {_rate([r['ok'] for r in rows['data']]):>16s} "
+          f"{_rate([r['ok'] for r in alone['paraphrase']]):>16s} {_rate([r['ok'] for r in rows['paraphrase']]):>16s}")
+    summ = {}
+    for k in rows:
+        for which, rs in (("delivered", rows[k]), ("alone", alone[k])):
+            if rs:
+                summ[f"{k} {which}"] = summary(rs)
     for k, s in summ.items():
-        print(f"{k} phrasing: left/right on the correct side {100 * s['left_right_correct_side']:.1f} % "
+        print(f"{k}: left/right on the correct side {100 * s['left_right_correct_side']:.1f} % "
               f"(wrong side {100 * s['left_right_wrong_side']:.1f} %, of {s['n_left_right']}); "
               f"'stand' drift median {s['stand_drift_median']:.2f} m, max {s['stand_drift_max']:.2f} m "
               f"({100 * s['stand_within_0.3']:.0f} % <= 0.3 m); 'stop' final speed max "

@@ -9,6 +9,7 @@ Everything the caller sees is in the map frame (``gmd_ros.frames`` does every co
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import replace
 from typing import Callable, Optional
@@ -24,12 +25,30 @@ from .planning.settings import PlannerSettings, load_settings
 from .planning.stages import MotionStage, TrajectoryStage
 from .types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
-__all__ = ["PlannerSettings", "Planner", "load_settings"]
+__all__ = ["PlannerSettings", "Planner", "load_settings", "text_overruled_note"]
 
 _log = logging.getLogger(__name__)
 
 Progress = Optional[Callable[[float, str], None]]  # (fraction, stage)
 ShouldCancel = Optional[Callable[[], bool]]
+
+
+def text_overruled_note(request: MotionRequest) -> str:
+    """The result message's note when the request's text asks the body to stay in place
+    (:func:`gmd_ros.text_checks.asks_to_stand`) but its goal or a keyframe lies farther from the
+    start than a standing body drifts (``text_checks.STAND_DRIFT``): the geometry wins (the plan
+    goes there) and the note says so; "" otherwise."""
+    from .text_checks import STAND_DRIFT, asks_to_stand
+    targets = ([("the goal", request.goal)] if request.goal is not None else []) + \
+        [(f"keyframe {k}", kf) for k, kf in enumerate(request.keyframes)]
+    if not targets or not asks_to_stand(request.text):
+        return ""
+    far = max(((name, math.hypot(p.x - request.start.x, p.y - request.start.y)) for name, p in targets),
+              key=lambda x: x[1])
+    if far[1] <= STAND_DRIFT:
+        return ""
+    return (f"; the text asks to stay in place, overruled by {far[0]} {far[1]:.2f} m away "
+            f"(the plan goes there)")
 
 
 class Planner:
@@ -118,8 +137,12 @@ class Planner:
             self.validate(request, sdf)
             parts = split_request(request, self.settings.limits, self.reach, sdf)
             if len(parts) > 1:
-                return self._plan_segments(parts, sdf, progress, should_cancel, t0)
-            return self._plan_one(parts[0], sdf, progress, should_cancel, t0)
+                result = self._plan_segments(parts, sdf, progress, should_cancel, t0)
+            else:
+                result = self._plan_one(parts[0], sdf, progress, should_cancel, t0)
+            if result.ok:
+                result.message += text_overruled_note(request)
+            return result
         except Canceled as e:
             return MotionResult(Status.CANCELED, e.message, text=request.text,
                                 timings={"total": time.perf_counter() - t0})

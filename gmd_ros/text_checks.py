@@ -26,6 +26,7 @@ Left/right checks also report the side the motion took (``Verdict.side``: +1 lef
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -35,6 +36,7 @@ FPS = 20
 SPEED_SIGMA = 4.0
 YAW_SIGMA = 8.0
 REVERSAL_DEG = 20.0
+STAND_DRIFT = 0.3  # m: the farthest a "stand" motion's root goes from where it started
 
 # HumanML3D joint indices
 PELVIS, L_HIP, R_HIP = 0, 1, 2
@@ -42,7 +44,7 @@ L_ANKLE, R_ANKLE, L_FOOT, R_FOOT = 7, 8, 10, 11
 HEAD, L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST = 15, 16, 17, 18, 19, 20, 21
 
 __all__ = ["Verdict", "Measures", "measure", "CHECKS", "BEHAVIOURS", "LEFT_RIGHT", "check", "MIRROR_OF",
-           "behaviours_of_program", "smooth"]
+           "behaviours_of_program", "smooth", "asks_to_stand", "STAND_DRIFT"]
 
 
 @dataclass
@@ -170,7 +172,7 @@ def _pace(lo: float, hi: float) -> Callable[[Measures], Verdict]:
 
 
 def stand(m: Measures) -> Verdict:
-    return _v(m.drift <= 0.3 and abs(m.net_yaw_deg) <= 30,
+    return _v(m.drift <= STAND_DRIFT and abs(m.net_yaw_deg) <= 30,
               f"drift {m.drift:.2f} m (<= 0.3), net yaw {m.net_yaw_deg:+.0f} deg (|.| <= 30)")
 
 
@@ -376,3 +378,27 @@ def behaviours_of_program(action: str, desc: Sequence, style: str = "none") -> L
         return {"wave_l": ["wave_left"], "wave_r": ["wave_right"], "arms_up": ["arms_up"],
                 "hands_hips": ["hands_on_hips"], "arms_out": ["arms_out"]}.get(style, [])
     return []
+
+
+# ------------------------------------------------------------------- what a request's text asks
+_STAND_WORDS = re.compile(r"\b(stands?|standing|still|stays?|staying|remains?|in place|in one spot|on the spot|"
+                          r"motionless|stationary|idle|idles|waits?|waiting|not moving|without moving|"
+                          r"does not move|doesn't move|not going anywhere)\b")
+_NEGATED_MOTION = re.compile(r"\b(not moving|without moving|does not move|doesn't move|not going anywhere|"
+                             r"without walking|not walking)\b")
+_MOTION_WORDS = re.compile(r"\b(walk\w*|run\w*|ran|jog\w*|jump\w*|hop\w*|step\w*|mov\w*|go|goes|going|went|"
+                           r"head\w*|turn\w*|spin\w*|rotat\w*|pivot\w*|circl\w*|curv\w*|zigzag\w*|sidestep\w*|"
+                           r"pirouett\w*|twirl\w*|shuffl\w*|stroll\w*|march\w*|sprint\w*|dash\w*|travel\w*|continu\w*|then|forward|"
+                           r"backward\w*|ahead|across|toward\w*|away|approach\w*|leav\w*|starts?|begins?|sets? off)\b")
+
+
+def asks_to_stand(text: str) -> bool:
+    """True when ``text`` asks the body to stay where it is: a stand word ("stands still", "in
+    place", "motionless", "waits", "without moving", ...) and no word of travel or turning
+    ("walks", "then", "turns", "starts", ...; "without moving" and the like are not travel).  "a
+    person stands still" and "a person waves their left hand while standing" ask it; "a person
+    stands still and then walks forward" and "someone turns around where they stand" do not."""
+    t = " ".join(re.findall(r"[a-z']+", text.lower()))
+    if not _STAND_WORDS.search(t):
+        return False
+    return not _MOTION_WORDS.search(_NEGATED_MOTION.sub(" ", t))

@@ -166,6 +166,15 @@ def test_generate_motion_with_keyframes_succeeds(harness):
     assert np.all(np.isfinite(xy)) and np.allclose(xy[0], [0.0, 0.0], atol=1e-3)
 
 
+def test_response_says_a_far_goal_overruled_a_stand_text(harness):
+    res = harness.call(motion_request(goal=(5.0, 0.0), text="a person stands still"))
+    assert res.success, res.error_msg
+    assert "the text asks to stay in place, overruled by the goal 5.00 m away" in res.error_msg
+    assert len(res.plan.path.poses) > 0  # the plan itself is delivered as for any goal request
+    res = harness.call(motion_request(goal=(5.0, 0.0), text="a person walks"))
+    assert res.success and "overruled" not in res.error_msg
+
+
 def test_malformed_requests_get_codes_and_node_keeps_serving(harness):
     from gmd_ros.types import Status
 
