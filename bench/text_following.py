@@ -200,7 +200,7 @@ def main(argv=None) -> int:
             import torch as _t
             from gmd_ros.models.text import SIDE_DIM
             for model in (planner.traj_model, planner.motion_model):
-                if model is not None and model.text_encoder_name.endswith("+sides"):
+                if model is not None and "+sides" in model.text_encoder_name:
                     with _t.no_grad():
                         model.net.embed_text.weight[:, -SIDE_DIM:] = 0.0
                     print(f"  {model.kind} model: side-feature weights zeroed", flush=True)

@@ -215,3 +215,16 @@ def test_held_out_paraphrases_are_no_caption_of_either_template_set():
         for phrasing in ("v1", "v2"):
             caps = cap.make_captions(prog.desc, rng, 3, phrasing)
             assert not (para & set(caps)) and not (para & {cap.mirror_caption(c) for c in caps})
+
+
+def test_side_features_name_the_sides_and_scale_with_the_encoder_name():
+    from gmd_ros.models.text import SIDE_DIM, get_text_encoder, side_features, text_dim
+    assert side_features("a person sidesteps to the left").tolist() == [1.0, 0.0, 1.0]
+    assert side_features("someone walks in a curve to the right").tolist() == [0.0, 1.0, -1.0]
+    assert side_features("a person curves right and then left").tolist() == [1.0, 1.0, -1.0]
+    assert side_features("a person walks forward").tolist() == [0.0, 0.0, 0.0]
+    one, ten = get_text_encoder("hashing-16+sides"), get_text_encoder("hashing-16+sides10")
+    assert one.dim == ten.dim == text_dim("hashing-16+sides10") == 16 + SIDE_DIM
+    a, b = one.encode(["a person turns right"]), ten.encode(["a person turns right"])
+    assert a[0, :16].tolist() == b[0, :16].tolist()  # the sentence part is the base encoder's
+    assert b[0, 16:].tolist() == [0.0, 10.0, -10.0] and a[0, 16:].tolist() == [0.0, 1.0, -1.0]

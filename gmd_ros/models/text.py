@@ -10,8 +10,11 @@ Names for :func:`get_text_encoder`:
   (:func:`clip_context_tokens`).
 * ``"hashing-<dim>"``: deterministic hashed bag of words (+ bigrams), L2-normalised; no model,
   for tests and tiny models.
-* ``"<name>+sides"``: encoder ``<name>``'s embedding followed by :data:`SIDE_DIM` side features
-  read off the words (:func:`side_features`: a left word, a right word, the side named first).
+* ``"<name>+sides"`` / ``"<name>+sides<k>"``: encoder ``<name>``'s embedding followed by
+  :data:`SIDE_DIM` side features read off the words (:func:`side_features`: a left word, a right
+  word, the side named first), times ``k`` (default 1).  Under Adam a zero-started input weight
+  moves about the learning rate per step whatever the input's size, so ``k`` sets how fast the
+  features' share of the embedding layer's output grows in a fine-tune.
   A sentence encoder puts mirrored captions ("... to the left" / "... to the right") at a cosine
   of about 0.97; these features tell the model the side outright.
 
@@ -169,18 +172,31 @@ def side_features(text: str) -> torch.Tensor:
 
 
 class SideWordsEncoder(TextEncoder):
-    """``base``'s embedding with :func:`side_features` appended (``dim = base.dim + SIDE_DIM``)."""
+    """``base``'s embedding with ``scale`` x :func:`side_features` appended (``dim = base.dim +
+    SIDE_DIM``)."""
 
-    def __init__(self, base: TextEncoder, **kw):
+    def __init__(self, base: TextEncoder, scale: float = 1.0, **kw):
         super().__init__(**kw)
         self.base = base
-        self.name = f"{base.name}+sides"
+        self.scale = float(scale)
+        self.name = f"{base.name}+sides" + ("" if self.scale == 1.0 else f"{self.scale:g}")
         self.dim = base.dim + SIDE_DIM
 
     def _encode_uncached(self, texts: List[str]) -> torch.Tensor:
         emb = self.base.encode(texts)
         self.dim = emb.shape[1] + SIDE_DIM
-        return torch.cat([emb, torch.stack([side_features(t) for t in texts])], dim=1)
+        return torch.cat([emb, self.scale * torch.stack([side_features(t) for t in texts])], dim=1)
+
+
+_SIDES = re.compile(r"^(.*)\+sides(\d+(?:\.\d+)?)?$", re.IGNORECASE)
+
+
+def _split_sides(name: str):
+    """``(base name, scale)`` of a ``"<name>+sides[<k>]"`` encoder name, or None."""
+    m = _SIDES.match(name)
+    if m is None:
+        return None
+    return m.group(1), float(m.group(2)) if m.group(2) else 1.0
 
 
 def clip_context_tokens(tokens: torch.Tensor, context_length: int = CLIP_CONTEXT_LENGTH,
@@ -258,12 +274,13 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
     ``context_length``: CLIP's token context (default 22, as published); other encoders take none.
     """
     low = name.lower()
-    if low.endswith("+sides"):
-        base = get_text_encoder(name[: -len("+sides")], device, context_length)
+    sides = _split_sides(name)
+    if sides is not None:
+        base = get_text_encoder(sides[0], device, context_length)
         key = f"{name}@{device}@{context_length}"
         with _LOCK:
             if key not in _ENCODERS:
-                _ENCODERS[key] = SideWordsEncoder(base)
+                _ENCODERS[key] = SideWordsEncoder(base, sides[1])
             return _ENCODERS[key]
     is_clip = low in ("clip-vit-b/32", "clip", "clip-vit-b-32", "vit-b/32")
     if context_length is not None and not is_clip:
@@ -293,8 +310,9 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
 def text_dim(name: str) -> int:
     """Feature size of encoder ``name`` without loading any weights."""
     low = name.lower()
-    if low.endswith("+sides"):
-        return text_dim(name[: -len("+sides")]) + SIDE_DIM
+    sides = _split_sides(name)
+    if sides is not None:
+        return text_dim(sides[0]) + SIDE_DIM
     if low.startswith("hashing-"):
         return int(low.split("-", 1)[1])
     if "clip" in low:
