@@ -11,11 +11,18 @@ Printed, for the models given (default: the shipped ones):
    on the same noisy input, averaged over noise levels and draws; and the same through the
    text-embedding layer alone (``embed_text``), which the whole network sees;
 3. the caption mix of the training data (share of captions with "left"/"right", of the "stand"
-   and "stop" words, per behaviour).
+   and "stop" words, per behaviour);
+4. stage 1 alone (the trajectory model through the planner's trajectory stage, text-only 6 s
+   requests, ``--side-samples`` candidates): the share of candidates whose path goes to the side
+   the words name (a sidestep's and a curve's lateral end, a turn's final heading), for each
+   mirrored pair; about 50 % for both captions of a pair means the side follows the noise.
 
 The classifier-free guidance weight's effect is measured by ``bench/text_following.py --cfg``.
 
     python bench/text_conditioning.py [--threads 1] [--motion FILE] [--trajectory FILE] [--data-num 2000]
+                                      [--side-samples 16] [--only-sides]
+
+(FILE: a model file or a training state ``last.pt``, its EMA.)
 """
 from __future__ import annotations
 
@@ -104,13 +111,21 @@ def main(argv=None) -> int:
     ap.add_argument("--motion")
     ap.add_argument("--trajectory")
     ap.add_argument("--data-num", type=int, default=2000)
+    ap.add_argument("--side-samples", type=int, default=16, help="stage-1 candidates per caption in part 4")
+    ap.add_argument("--only-sides", action="store_true", help="part 4 only")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    from gmd_ros.models.checkpoint import load_model
+    from gmd_ros.evaluate import load_model_file
     from gmd_ros.models.loading import model_dir
     folder = model_dir()
+
+    def load_model(path):  # a model file or a training state last.pt (its EMA)
+        return load_model_file(path)[0]
     models = {"trajectory": load_model(a.trajectory or os.path.join(folder, "trajectory.safetensors")),
               "motion": load_model(a.motion or os.path.join(folder, "motion.safetensors"))}
+    if a.only_sides:
+        stage1_sides(models, a.side_samples)
+        return 0
 
     print("1. text encoder cosines")
     for name, model in models.items():
@@ -173,7 +188,37 @@ def main(argv=None) -> int:
     print(f"  behaviours of the captions containing 'stands still': {dict(with_still)}")
     per = collections.Counter(b for _, bs in caps for b in bs)
     print("  captions per behaviour: " + ", ".join(f"{b} {per[b]}" for b in tc.BEHAVIOURS))
+    stage1_sides(models, a.side_samples)
     return 0
+
+
+SIDE_PROMPTS = [  # (caption, side it names: +1 left, what is read)
+    ("a person sidesteps to the left", 1, "lateral"), ("a person sidesteps to the right", -1, "lateral"),
+    ("a person walks forward and turns left", 1, "heading"), ("a person walks forward and turns right", -1, "heading"),
+    ("a person walks in a curve to the left", 1, "heading"), ("a person walks in a curve to the right", -1, "heading"),
+]
+
+
+@torch.no_grad()
+def stage1_sides(models, n: int) -> None:
+    """Part 4: the share of stage-1 candidates on the named side, per caption."""
+    from gmd_ros.planner import Planner
+    from gmd_ros.planning.problem import PlanProblem
+    from gmd_ros.types import MotionRequest
+    planner = Planner(models["trajectory"], models["motion"])
+    print(f"\n4. stage 1 alone, {n} candidates per caption (seed 0): share on the named side "
+          f"(canonical frame: +x = left of the start heading)")
+    for text, want, what in SIDE_PROMPTS:
+        req = MotionRequest(text=text, duration=6.0, num_candidates=n, seed=0)
+        tr = planner.trajectory_stage.run(PlanProblem.from_request(req, None, (True, True), None), None, None)
+        if what == "lateral":
+            val = tr.xz[:, -1, 0] - tr.xz[:, 0, 0]
+        else:  # final travel direction's yaw from the start heading (+z), + = left
+            d = tr.xz[:, -1] - tr.xz[:, -10]
+            val = torch.atan2(d[:, 0], d[:, 1])
+        side = torch.sign(val) * (val.abs() > (0.5 if what == "lateral" else 0.3))
+        print(f"  {float((side == want).float().mean()):5.0%} named side, {float((side == -want).float().mean()):5.0%} "
+              f"other  {text!r}")
 
 
 if __name__ == "__main__":
