@@ -426,3 +426,46 @@ def test_tilt_limit_holds_the_pelvis_upright():
         tilts.append(float(np.arccos(np.clip(z[2], -1, 1))))
     assert tilts[0] <= MAX_PELVIS_TILT + 0.01, tilts
     assert tilts[1] > MAX_PELVIS_TILT + 0.2, tilts
+
+
+def test_a_foot_standing_while_the_body_turns_on_it_pivots_with_the_body():
+    """The body turns 90 degrees in place over the right foot, which stands still in the plan (the
+    left foot held 10 cm up): H1's hips twist its feet at most 0.43 rad against the pelvis, so the
+    standing foot pivots about its toe with the body; the pelvis follows the turn, the toe stays
+    put and the heel down.  (A foot yaw held for the whole stance would leave the pelvis ~20 degrees off
+    the turn.)"""
+    from gmd_ros.motion.skeleton import JOINT_NAMES
+    from gmd_ros.robots.quality import evaluate
+    from gmd_ros.robots.retarget import Retargeter, stance_mask
+
+    joints, root = plan_joints()
+    t0 = int(np.flatnonzero(stance_mask(joints).all(1))[0])  # a frame with both feet down
+    pose = joints[t0].copy()
+    for name in ("left_ankle", "left_foot"):
+        pose[JOINT_NAMES.index(name), 2] += 0.1
+    T = 60
+    turn = np.radians(90.0) * np.clip((np.arange(T) - 10) / 40, 0, 1)
+    planted = [JOINT_NAMES.index(n) for n in ("right_ankle", "right_foot")]
+    body = [i for i in range(len(JOINT_NAMES)) if i not in planted]
+    c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
+    rel = pose[:, :2] - pose[0, :2]
+    plan = np.repeat(pose[None], T, 0)
+    plan[:, body, 0] = pose[0, 0] + c * rel[body, 0] - s * rel[body, 1]
+    plan[:, body, 1] = pose[0, 1] + s * rel[body, 0] + c * rel[body, 1]
+    yaw = root[t0, 2] + turn
+    assert stance_mask(plan)[:, 1].all() and not stance_mask(plan)[:, 0].any()
+
+    rt = Retargeter("h1")
+    traj = rt.run(plan, yaw=yaw)
+    e = evaluate(traj)
+    w, x, y, z = traj.base_orientation.T
+    pelvis_yaw = np.unwrap(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    assert np.degrees(np.abs(pelvis_yaw - yaw)).max() < 8.0, np.degrees(np.abs(pelvis_yaw - yaw)).max()
+    assert e["stance_slip_m"] <= 0.02 and e["heel_up_share"] <= 0.03 and traj.soles[:, 1, 1, 2].max() < 0.03
+    assert e["limit_violations"] == 0 and e["velocity_violations"] == 0 and e["relaxed_steps"] == 0
+    assert e["lowest_foot_geometry_m"] >= -0.002
+    # the reach is the hip yaw joint's range less the margin; the held yaw is clipped to it
+    from gmd_ros.robots.retarget import FOOT_YAW_MARGIN, foot_yaw
+
+    assert np.allclose(rt.yaw_reach["right"], (-0.43 + FOOT_YAW_MARGIN, 0.43 - FOOT_YAW_MARGIN))
+    assert np.isclose(foot_yaw(yaw, np.ones(T, bool), rt.yaw_reach["right"])[-1], yaw[-1] - 0.43 + FOOT_YAW_MARGIN)

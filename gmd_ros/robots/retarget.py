@@ -16,6 +16,8 @@ Method (one QP per IK step, mink + daqp, warm-started from the previous frame):
 - **Feet.**  Each foot is a full pose task on the foot link: the robot's toe sole point on the
   plan's toe (its height measured from the toe's stance height), yaw held at the body's mean yaw
   over each stance and interpolated between stances (the plan's own foot directions are noisy),
+  and kept within the yaw the hips can twist the foot against the pelvis (:func:`foot_yaw_reach`):
+  where the body turns further on a standing foot, the foot pivots about its toe with the body;
   pitch from the plan's ankle->toe pitch against its stance median (the heel-off roll; never
   toe-up while standing).  The foot is raised where its heel sole point would go below the floor,
   and the feet are moved apart sideways where they would cross or touch (:func:`separate_feet`).
@@ -75,6 +77,7 @@ STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while
 MAX_FOOT_SPEED = 10.0  # m/s: a foot target moves at most this fast (a planner jump is glided over)
 JUMP_SPEED = 13.0  # m/s: a planned joint faster than this between two frames is a jump in the input (the
 # fastest joint of the 20 bench plans, jitter of the model's output included, moves 12.6 m/s)
+FOOT_YAW_MARGIN = 0.05  # rad: a foot's yaw target stays this far inside the range its hip can twist it
 MAX_PELVIS_TILT = 0.3  # rad: the pelvis's z axis stays this close to the vertical
 INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
 LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
@@ -176,9 +179,12 @@ def _rot_zy(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     return rz @ ry
 
 
-def foot_yaw(yaw: np.ndarray, stance: np.ndarray) -> np.ndarray:
+def foot_yaw(yaw: np.ndarray, stance: np.ndarray, reach=None) -> np.ndarray:
     """A foot's yaw: during each stance run the circular mean of the body's ``yaw`` over the run
-    (a standing foot does not turn), in between linear from one stance's value to the next."""
+    (a standing foot does not turn), in between linear from one stance's value to the next.
+    ``reach = (lo, hi)`` (rad): the foot's yaw stays within ``[yaw + lo, yaw + hi]``, the range the
+    legs can twist the foot against the pelvis; where the body turns further during a stance the
+    foot pivots with it (about its toe, which the stance holds)."""
     d = np.diff(np.concatenate([[0], stance.astype(int), [0]]))
     runs = list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
     if not runs:
@@ -188,15 +194,42 @@ def foot_yaw(yaw: np.ndarray, stance: np.ndarray) -> np.ndarray:
         mean = np.arctan2(np.sin(yaw[a:b]).mean(), np.cos(yaw[a:b]).mean())
         held[a:b] = yaw[a] + np.angle(np.exp(1j * (mean - yaw[a])))  # on yaw's unwrapped branch
     t = np.arange(len(yaw))
-    return np.interp(t, t[stance], held[stance])
+    out = np.interp(t, t[stance], held[stance])
+    return out if reach is None else np.clip(out, yaw + reach[0], yaw + reach[1])
+
+
+def foot_yaw_reach(model, base: str, link: str, margin: float = FOOT_YAW_MARGIN) -> tuple[float, float]:
+    """``(lo, hi)`` (rad): how far the joints between ``base`` and the foot ``link`` can yaw the foot
+    against the base: the sum of the ranges of the hinges whose axis is vertical (within 25 degrees)
+    in the zero pose, each narrowed by ``margin`` at both ends; unbounded where such a hinge is not
+    limited."""
+    data = mujoco.MjData(model)
+    data.qpos[3] = 1.0
+    mujoco.mj_kinematics(model, data)
+    lo = hi = 0.0
+    b, root = model.body(link).id, model.body(base).id
+    while b not in (root, 0):
+        for jid in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
+            if model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
+                continue
+            az = float(data.xaxis[jid, 2])
+            if abs(az) < np.cos(np.radians(25.0)):
+                continue
+            if not model.jnt_limited[jid]:
+                return -np.inf, np.inf
+            r = np.sort(np.asarray(model.jnt_range[jid]) * np.sign(az))
+            lo, hi = lo + r[0] + margin, hi + r[1] - margin
+        b = int(model.body_parentid[b])
+    return float(min(lo, 0.0)), float(max(hi, 0.0))
 
 
 def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw: np.ndarray, cfg: RobotConfig,
-                 contacts: dict, fps: float = FPS):
+                 contacts: dict, fps: float = FPS, yaw_reach: dict = None):
     """Per foot: (rotation (T, 3, 3), link origin (T, 3)) targets (module doc); ``contacts``:
     ``{side: (points (K, 3), radii (K,))}`` in the foot link frame, held above the floor.  A
     target moves at most :data:`MAX_FOOT_SPEED` (a jump in the plan is followed over a few
-    frames)."""
+    frames).  ``yaw_reach``: ``{side: (lo, hi)}``, the foot's yaw range against the body's
+    (:func:`foot_yaw`; default unbounded)."""
     out = {}
     for k, side in enumerate(("left", "right")):
         ankle, toe = joints[:, J[FEET[side][0]]], joints[:, J[FEET[side][1]]]
@@ -210,7 +243,7 @@ def foot_targets(joints: np.ndarray, scaled: np.ndarray, stance: np.ndarray, yaw
         # stance: flat or heel-off, the heel at most STANCE_HEEL_LIFT above the floor
         pitch_rel[stance[:, k]] = np.clip(pitch_rel[stance[:, k]], 0.0, np.arcsin(min(1.0, STANCE_HEEL_LIFT / length)))
         toe_z0 = np.median(toe[ref, 2])
-        rot = _rot_zy(foot_yaw(yaw, stance[:, k]), pitch_rel)
+        rot = _rot_zy(foot_yaw(yaw, stance[:, k], (yaw_reach or {}).get(side)), pitch_rel)
         tgt_toe = np.concatenate([scaled[:, J[FEET[side][1]], :2],
                                   np.maximum(0.0, cfg.scale_legs * (toe[:, 2] - toe_z0))[:, None]], axis=-1)
         origin = tgt_toe - rot @ np.asarray(foot.toe)
@@ -497,6 +530,7 @@ class Retargeter:
             collision_detection_distance=0.03)) if self.cfg.arm_collisions else None
         self.gap_limit = FootGapLimit(m, [("left_toe_sole", "right_toe_sole"), ("left_heel_sole", "right_heel_sole")],
                                       sum(half) + FOOT_GAP, self.cfg.base_link)
+        self.yaw_reach = {side: foot_yaw_reach(m, self.cfg.base_link, f.link) for side, f in self.cfg.feet.items()}
         self.configuration = mink.Configuration(m)
 
     def _relaxable(self) -> list:
@@ -577,7 +611,7 @@ class Retargeter:
         scaled = scale_motion(j, cfg)
         stance = stance_mask(j)
         frames = body_frames(scaled, yaw)
-        feet = foot_targets(j, scaled, stance, yaw, cfg, self.floor_points, fps)
+        feet = foot_targets(j, scaled, stance, yaw, cfg, self.floor_points, fps, self.yaw_reach)
         targets = self._targets(scaled, frames, feet)
         self.posture.set_target(self._initial_q(np.zeros(3), np.eye(3)))
         self.configuration.update(self._initial_q(scaled[0, J["pelvis"]], frames["pelvis"][0]))
