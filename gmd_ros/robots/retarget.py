@@ -77,7 +77,7 @@ STANCE_WEIGHT = 10.0  # the foot tasks' weights are this many times higher while
 MAX_FOOT_SPEED = 10.0  # m/s: a foot target moves at most this fast (a planner jump is glided over)
 JUMP_SPEED = 13.0  # m/s: a planned joint faster than this between two frames is a jump in the input (the
 # fastest joint of the 20 bench plans, jitter of the model's output included, moves 12.6 m/s)
-FOOT_YAW_MARGIN = 0.05  # rad: a foot's yaw target stays this far inside the range its hip can twist it
+FOOT_YAW_MARGIN = 0.15  # rad: a foot's yaw target stays this far inside the range its hip can twist it
 MAX_PELVIS_TILT = 0.3  # rad: the pelvis's z axis stays this close to the vertical
 INIT_STEPS = 60  # IK steps for the first frame (no velocity limit: the robot starts there)
 LM_DAMPING = 1.0  # mink task damping (Levenberg-Marquardt)
