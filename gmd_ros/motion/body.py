@@ -57,12 +57,6 @@ def _rot_y(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     return np.stack([c * x + s * z, v[..., 1], -s * x + c * z], -1)
 
 
-def _hip_yaw(j: np.ndarray) -> np.ndarray:
-    """(T,) the local yaw of the hip line of joints (T, 22, 3)."""
-    across = j[:, 1] - j[:, 2]
-    return np.arctan2(-across[:, 2], across[:, 0])
-
-
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     return gaussian_filter1d(x, sigma, axis=0, mode="nearest") if sigma > 0 and len(x) > 1 else x
 
@@ -93,18 +87,18 @@ def rigid_body(joints, root_yaw) -> np.ndarray:
     # hips nearly meet says little about their direction), smoothed and limited
     z = np.sum(across[:, [0, 2]] ** 2, -1) * np.exp(1j * np.arctan2(-across[:, 2], across[:, 0]))
     twist = np.clip(np.angle(_smooth(z.real, SIGMA_TWIST) + 1j * _smooth(z.imag, SIGMA_TWIST)), -MAX_TWIST, MAX_TWIST)
+    # the hips rigid on the pelvis: the model's median hip placement, square to the heading
+    half = np.median(rel[:, HIPS[0]] - rel[:, HIPS[1]], axis=0) * 0.5
+    half = np.array([np.hypot(half[0], half[2]), half[1], 0.0])
+    below = np.median(0.5 * (rel[:, HIPS[0]] + rel[:, HIPS[1]]) - rel[:, 0], axis=0) * [0.0, 1.0, 1.0]
     out = np.empty_like(rel)
     out[:, 0] = rel[:, 0]
     for c in range(1, sk.NUM_JOINTS):
         p = sk.PARENTS[c]
         d = rel[:, c] - rel[:, p]
         d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
-        if c in HIPS:  # rigid on the pelvis: the model's median hip direction, turned by the twist
-            side = 1.0 if c == HIPS[0] else -1.0
-            m = np.median(rel[:, HIPS[0]] - rel[:, HIPS[1]], axis=0) * 0.5
-            m = np.array([np.hypot(m[0], m[2]), m[1], 0.0])  # square to the heading
-            below = np.median(0.5 * (rel[:, HIPS[0]] + rel[:, HIPS[1]]) - rel[:, 0], axis=0) * [0.0, 1.0, 1.0]
-            rest = below + side * m
+        if c in HIPS:  # that placement turned by the twist
+            rest = below + (half if c == HIPS[0] else -half)
             d = _rot_y(np.broadcast_to(rest / max(np.linalg.norm(rest), 1e-12), (T, 1, 3)), twist)[:, 0]
         else:
             d = _robust_smooth(d, SIGMA_POSTURE) if c in TRUNK_BONES else \

@@ -70,10 +70,17 @@ class PlanProblem:
         xy = frames.canonical_to_map(xz.double().numpy(), start)  # the targets as the sampler sees them
         g = torch.Generator()
         g.manual_seed(int(request.seed) if request.seed is not None else int(torch.seed() % (2 ** 63)))
-        route_led = route is not None and request.goal is not None and not request.keyframes
-        holds = hold_frames(route_turns(request, route), ramps, T) if route_led else (0, 0)
-        return cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g,
-                   route, tuple(ramps), coast=coast, lead_in=lead_in, holds=holds)
+        prob = cls(request, start, T, int(request.num_candidates), kf_frames, xy, xz, head_frames, head_yaw, g,
+                   route, tuple(ramps), coast=coast, lead_in=lead_in)
+        if prob.route_led:
+            prob.holds = hold_frames(route_turns(request, route), prob.ramps, T)
+        return prob
+
+    @property
+    def route_led(self) -> bool:
+        """Whether a route leads the plan: a goal without keyframes of its own (its route on the map,
+        else the straight line)."""
+        return self.route is not None and not self.request.keyframes
 
     def goal(self, weights: GoalSettings, sdf=None, keyframes: bool = True,
              trajectory: Optional[torch.Tensor] = None, body: bool = False) -> Optional[WeightedSum]:

@@ -59,8 +59,7 @@ class _Stage:
     def route_led(self, problem: PlanProblem) -> bool:
         """Whether the problem's route leads its path: a goal without keyframes of its own, its route
         (on the map, else the straight line) imputed as the p2p reference (Sec. 5.2)."""
-        return (problem.route is not None and not problem.request.keyframes
-                and self.settings.ablation.p2p_imputation)
+        return problem.route_led and self.settings.ablation.p2p_imputation
 
     def line_tau(self, problem: PlanProblem) -> Optional[int]:
         """The original t down to which this stage imputes the problem's p2p line (the route, or the
