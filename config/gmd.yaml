@@ -28,3 +28,4 @@ gmd_planner:
     max_keyframes: 32
     publish_sdf: true
     playback: true
+    replan_rate: 0.0          # Hz; 0: replan only on a new goal or a map that blocks the motion being played

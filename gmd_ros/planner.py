@@ -19,7 +19,7 @@ import torch
 
 from . import frames
 from .diffusion.sampling import Canceled
-from .motion.body import lead_in_features
+from .motion.body import continued_features, in_motion
 from .models.loading import load_models
 from .planning.long_goals import PlanPiece, Reach, merge_segments, split_request
 from .planning.problem import PlanProblem, check_on_map
@@ -141,10 +141,15 @@ class Planner:
         try:
             self.validate(request, sdf)
             parts = [self._whole_steps(p) for p in split_request(request, self.settings.limits, self.reach, sdf)]
+            lead_in = None
+            if request.lead_in is not None:
+                lead_in = continued_features(request.lead_in, request.start)
+                if in_motion(request.lead_in):  # a walk taken over keeps its pace: no start ramp
+                    parts[0] = replace(parts[0], ramps=(False, parts[0].ramps[1]))
             if len(parts) > 1:
-                result = self._plan_segments(parts, sdf, progress, should_cancel, t0)
+                result = self._plan_segments(parts, sdf, progress, should_cancel, t0, lead_in)
             else:
-                result = self._plan_one(parts[0], sdf, progress, should_cancel, t0)
+                result = self._plan_one(parts[0], sdf, progress, should_cancel, t0, lead_in)
             if result.ok:
                 result.message += text_overruled_note(request)
             return result
@@ -170,11 +175,13 @@ class Planner:
             up = T // m * m
         return replace(piece, request=replace(piece.request, duration=up / FPS))
 
-    def _plan_segments(self, pieces, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
+    def _plan_segments(self, pieces, sdf, progress: Progress, should_cancel: ShouldCancel, t0,
+                       lead_in=None) -> MotionResult:
         """The pieces one after the other, each starting where the last one ends and continuing its
-        whole body there (its first frame imputed from the last one's delivered last frame)."""
+        whole body there (its first frame imputed from the last one's delivered last frame; the
+        first piece's from ``lead_in``, the features of the motion the request continues)."""
         parts = []
-        start, lead_in = pieces[0].request.start, None
+        start = pieces[0].request.start
         for k, piece in enumerate(pieces):
             piece = replace(piece, request=replace(piece.request, start=start))
             sub_prog = None if progress is None else \
@@ -185,8 +192,7 @@ class Planner:
                 return r
             parts.append(r)
             start = Pose2D(float(r.root[-1, 0]), float(r.root[-1, 1]), float(r.root[-1, 2]))
-            tail = frames.map_points_to_canonical(np.asarray(r.joints[-2:], np.float64), start)
-            lead_in = lead_in_features(tail)
+            lead_in = continued_features(r.joints[-2:], start)
         out = merge_segments(parts, pieces[0].request.text)
         out.timings["total"] = time.perf_counter() - t0
         return out

@@ -97,6 +97,10 @@ class MotionRequest:
     num_candidates: int = 1
     seed: Optional[int] = None
     use_goal_heading: bool = True
+    # The motion this plan continues (a plan taking over a motion being played, or the next segment
+    # of a long goal): the joints (2, 22, 3), map frame, of its last two frames, the second one at
+    # ``start``.  The plan's first frame takes that whole body and its velocity; None starts at rest.
+    lead_in: Optional[np.ndarray] = field(default=None, compare=False, repr=False)
 
     @property
     def num_frames(self) -> int:
@@ -124,6 +128,10 @@ class MotionRequest:
             if kf.t > self.duration + 1e-9:
                 raise bad(f"keyframe {k} at t={kf.t} s is past the duration {self.duration} s")
             prev = kf.t
+        if self.lead_in is not None:
+            j = np.asarray(self.lead_in)
+            if j.shape != (2, 22, 3) or not np.isfinite(j).all():
+                raise bad(f"lead_in must be two finite frames of 22 joints (2, 22, 3), got shape {j.shape}")
 
 
 @dataclass

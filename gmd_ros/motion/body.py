@@ -32,10 +32,12 @@ import math
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from .. import frames
+from ..types import FPS
 from . import skeleton as sk
 
 __all__ = ["BONE_LENGTHS", "MAX_TWIST", "SIGMA_SPINE", "SIGMA_LIMBS", "rigid_body", "rigid_projection",
-           "lead_in_features", "blend_join"]
+           "lead_in_features", "continued_features", "in_motion", "MOVING_SPEED", "blend_join", "fade_weights"]
 
 BONE_LENGTHS = np.linalg.norm(np.asarray(sk.rest_offsets(), np.float64), axis=-1)  # (22,), 0 for the root
 MAX_TWIST = math.radians(8.0)
@@ -47,6 +49,7 @@ HIPS = (1, 2)
 TRUNK_BONES = (3, 6, 9, 12)  # pelvis -> spine1 -> spine2 -> spine3 -> neck
 SIGMA_POSTURE = 10.0  # frames: the trunk's bones low-pass filtered; the model's gait-rate sway removed
 OUTLIER_ANGLE = math.radians(35.0)  # a trunk bone this far from its low-passed direction weighs 1/e
+MOVING_SPEED = 0.3  # m/s of the pelvis over the ground: a body above it is walking, not standing
 JOIN_FRAMES = 10  # frames over which a plan that continues another fades its first frame's offset out
 
 
@@ -141,6 +144,19 @@ def lead_in_features(joints: np.ndarray) -> np.ndarray:
     return f
 
 
+def continued_features(joints_map, start) -> np.ndarray:
+    """:func:`lead_in_features` of the last two frames of ``joints_map`` (map frame, ROS axes), for
+    a plan that starts at ``start`` (a Pose2D) on the last of them."""
+    return lead_in_features(frames.map_points_to_canonical(np.asarray(joints_map, np.float64)[-2:], start))
+
+
+def in_motion(joints, fps: float = FPS) -> bool:
+    """Whether the pelvis moves over the ground faster than :data:`MOVING_SPEED` between the last
+    two frames of ``joints`` (T >= 2, 22, 3), map frame (z up)."""
+    j = np.asarray(joints, np.float64)
+    return float(np.linalg.norm(j[-1, 0, :2] - j[-2, 0, :2])) * fps > MOVING_SPEED
+
+
 def blend_join(before: np.ndarray, after: np.ndarray, frames: int = JOIN_FRAMES) -> np.ndarray:
     """``after`` (T, 22, 3) moved onto the end of ``before`` (T', 22, 3): both hold the instant where
     they meet (``after[0]`` and ``before[-1]``); ``after`` is shifted by their difference at its first
@@ -149,8 +165,11 @@ def blend_join(before: np.ndarray, after: np.ndarray, frames: int = JOIN_FRAMES)
     Either axis convention, as long as both motions are in the same frame."""
     a = np.asarray(after, np.float64)
     off = np.asarray(before, np.float64)[-1] - a[0]
-    n = min(int(frames), len(a))
-    u = np.clip(np.arange(len(a)) / max(n, 1), 0.0, 1.0)
-    w = 1.0 - u * u * (3.0 - 2.0 * u)
-    return rigid_projection(a + w[:, None, None] * off[None])
+    return rigid_projection(a + fade_weights(len(a), frames)[:, None, None] * off[None])
+
+
+def fade_weights(n: int, frames: int = JOIN_FRAMES) -> np.ndarray:
+    """(n,) a join's offset weights: 1 at the first frame, falling to 0 over ``frames`` (smoothstep)."""
+    u = np.clip(np.arange(n) / max(min(int(frames), n), 1), 0.0, 1.0)
+    return 1.0 - u * u * (3.0 - 2.0 * u)
 

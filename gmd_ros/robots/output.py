@@ -50,6 +50,14 @@ class JointSequence:
     def times(self) -> np.ndarray:
         return np.arange(self.trajectory_positions.shape[0]) / float(self.fps)
 
+    def configuration(self, frame: int) -> Optional[np.ndarray]:
+        """A robot's configuration at ``frame``: base position, base orientation (wxyz) and joint
+        positions, as the retargeting's IK holds it; None for the avatar (no IK state)."""
+        if self.base_position is None:
+            return None
+        return np.concatenate([self.base_position[frame], self.base_orientation[frame],
+                               self.trajectory_positions[frame]])
+
 
 def add_floating_base(urdf_xml: str, base_link: str, root_link: str = "map", urdf_dir: str = "") -> str:
     """The URDF with the six ``gmd_base_*`` joints from ``root_link`` to ``base_link`` (module doc)."""
@@ -104,9 +112,12 @@ class RobotOutput:
             text = f.read()
         return add_floating_base(text, cfg.base_link, self.root_link, os.path.dirname(cfg.urdf))
 
-    def joint_sequence(self, joints: np.ndarray, yaw=None, fps: int = FPS, should_cancel=None) -> JointSequence:
+    def joint_sequence(self, joints: np.ndarray, yaw=None, fps: int = FPS, should_cancel=None,
+                       start: Optional[np.ndarray] = None) -> JointSequence:
         """Joint states and trajectory of a plan's ``joints (T, 22, 3)`` (map frame); a robot's
-        retargeting stops with :class:`~gmd_ros.robots.retarget.Cancelled` once ``should_cancel()``."""
+        retargeting stops with :class:`~gmd_ros.robots.retarget.Cancelled` once ``should_cancel()``.
+        ``start``: a robot's configuration at the first frame (:meth:`JointSequence.configuration`
+        of the motion this one continues); the avatar has none."""
         if self.retargeter is None:
             q = avatar.joint_angles(joints, fps)
             v = _velocities(q, fps)
@@ -115,7 +126,7 @@ class RobotOutput:
             figures = quality.limit_figures(q, v, lo, hi, vmax)
             figures["fk_error_max_m"] = float(np.linalg.norm(avatar.forward_kinematics(q) - joints, axis=-1).max())
             return JointSequence(fps, names, q, v, names, q, v, lo, hi, vmax, figures=figures)
-        tr = self.retargeter.run(joints, fps, yaw, should_cancel)
+        tr = self.retargeter.run(joints, fps, yaw, should_cancel, start=start)
         figures = quality.plan_figures(tr)
         if self.balance is not None:
             figures.update(self.balance.figures(tr))

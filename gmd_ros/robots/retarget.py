@@ -601,9 +601,10 @@ class Retargeter:
             self.configuration.integrate_inplace(v, dt)
         return relaxed
 
-    def run(self, joints, fps: int = FPS, yaw=None, should_cancel=None) -> JointTrajectory:
+    def run(self, joints, fps: int = FPS, yaw=None, should_cancel=None, start=None) -> JointTrajectory:
         """Retarget ``joints (T, 22, 3)``; ``should_cancel()`` is asked before every frame and a
-        true answer raises :class:`Cancelled`."""
+        true answer raises :class:`Cancelled`.  ``start`` (nq,): the configuration at the first
+        frame, as is (a motion that continues another); else it is solved for."""
         t0, c0 = time.perf_counter(), time.process_time()
         j = _checked_joints(joints)
         yaw = facing_yaw(j) if yaw is None else np.unwrap(_checked_yaw(yaw, len(j)))
@@ -624,7 +625,9 @@ class Retargeter:
                 raise Cancelled(f"retargeting canceled at frame {t} of {len(j)}")
             self._set_targets(t, scaled, targets, stance)
             self.stance_limit.anchors = [a if stance[t, k] else None for k, a in enumerate(self.stance_limit.anchors)]
-            if t == 0:
+            if t == 0 and start is not None:
+                self.configuration.update(np.asarray(start, np.float64))
+            elif t == 0:
                 self._solve(1.0 / fps, INIT_STEPS, [self.config_limit, self.floor_limit], self._relaxable()[1:])
             else:
                 relaxed += self._solve(dt, cfg.steps_per_frame, [self.config_limit, self.velocity_limit,

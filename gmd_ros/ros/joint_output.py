@@ -4,15 +4,14 @@
 
 - ``robot_description`` (std_msgs/String, transient local): the avatar URDF or the robot's URDF
   with a floating base from the map frame (:mod:`gmd_ros.robots.output`), published once;
-- ``gmd/joint_states`` (sensor_msgs/JointState): the last plan replayed in real time, one frame per
-  playback tick (20 Hz), base joints included, for robot_state_publisher;
+- ``gmd/joint_states`` (sensor_msgs/JointState): the motion being played, one frame per playback
+  tick (20 Hz), base joints included, for robot_state_publisher;
 - ``gmd/joint_trajectory`` (trajectory_msgs/JointTrajectory, transient local): the whole plan with
   positions and velocities (a robot's own joints; the avatar's joints);
 - ``gmd/base_path`` (nav_msgs/Path, transient local, robots only): the retargeted floating base.
 """
 from __future__ import annotations
 
-import threading
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -52,14 +51,12 @@ def base_path_msg(seq, frame_id: str, stamp) -> Path:
 
 
 class JointOutput:
-    """Owned by the node: ``publish_plan(result, stamp)`` after each plan, ``on_playback_tick(i)``
+    """Owned by the node: ``publish_plan(result, stamp)`` after each plan, ``publish_state(seq, i)``
     on the playback timer.  ``robot`` none/empty: does nothing.  A bad robot raises ValueError."""
 
     def __init__(self, node, robot: str, frame_id: str = "map"):
         self.node, self.frame_id = node, frame_id
         self.robot = (robot or "none").strip()
-        self._seq = None
-        self._lock = threading.Lock()
         if self.robot.lower() == "none":
             self.output = None
             return
@@ -78,25 +75,26 @@ class JointOutput:
         if getattr(self.output, "balance_error", ""):
             node.get_logger().warning(self.output.balance_error)
 
-    def publish_plan(self, result, stamp=None, should_cancel=None) -> str:
+    def publish_plan(self, result, stamp=None, should_cancel=None, prior=None) -> tuple:
         """Retarget (robots) or convert (avatar) the plan and publish its trajectory and base path.
 
-        Returns ``""`` when they were published (or there is no joint output), else why not: the
-        plan itself stands, so the caller puts the reason in its answer; it is logged here.  The
-        plan's per-robot figures (``JointSequence.figures``: limits, tracking, balance) go into ``result.costs``
-        as ``robot.<name>``.  ``should_cancel()`` stops a running retargeting (shutdown)."""
+        Returns ``(sequence, "")`` when they were published (``(None, "")`` without joint output),
+        else ``(None, why not)``: the plan itself stands, so the caller puts the reason in its
+        answer; it is logged here.  ``prior``: ``(sequence, frame)`` when the plan takes over that
+        sequence at that frame (a robot's retargeting then starts from its configuration there).
+        The plan's per-robot figures (``JointSequence.figures``: limits, tracking, balance) go into
+        ``result.costs`` as ``robot.<name>``.  ``should_cancel()`` stops a running retargeting."""
         if self.output is None or not len(result.joints):
-            return ""
+            return None, ""
         stamp = stamp if stamp is not None else self.node.get_clock().now().to_msg()
         yaw = result.root[:, 2] if len(result.root) == len(result.joints) else None
+        start = prior[0].configuration(prior[1]) if prior is not None and prior[0] is not None else None
         try:
-            seq = self.output.joint_sequence(result.joints, yaw=yaw, should_cancel=should_cancel)
+            seq = self.output.joint_sequence(result.joints, yaw=yaw, should_cancel=should_cancel, start=start)
         except Exception as e:  # noqa: BLE001 -- any failure of the joint output is reported, never raised
             reason = f"no joint output ({self.robot}): {type(e).__name__}: {e}"
             self.node.get_logger().error(reason)
-            return reason
-        with self._lock:
-            self._seq = seq
+            return None, reason
         self.pub_trajectory.publish(trajectory_msg(seq, self.frame_id, stamp))
         topics = ["gmd/joint_trajectory"]
         if seq.base_position is not None:
@@ -104,18 +102,16 @@ class JointOutput:
             topics.append("gmd/base_path")
         result.costs.update({f"robot.{k}": float(v) for k, v in seq.figures.items()})
         self.node.get_logger().info(f"joint output ({self.robot}): {len(seq.trajectory_positions)} frames on "
-                                    + ", ".join(topics) + " (gmd/joint_states replays it)")
-        return ""
+                                    + ", ".join(topics) + " (gmd/joint_states plays it)")
+        return seq, ""
 
-    def on_playback_tick(self, frame: int) -> None:
-        """Publish frame ``frame`` (modulo the plan length) of the last plan as a JointState."""
-        with self._lock:
-            seq = self._seq
+    def publish_state(self, seq, frame: int, stamp) -> None:
+        """Publish frame ``frame`` of ``seq`` (a sequence :meth:`publish_plan` returned) as a JointState."""
         if self.output is None or seq is None:
             return
-        i = frame % len(seq.state_positions)
+        i = min(int(frame), len(seq.state_positions) - 1)
         msg = JointState()
-        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.stamp = stamp
         msg.name = list(seq.state_names)
         msg.position = [float(x) for x in seq.state_positions[i]]
         msg.velocity = [float(x) for x in seq.state_velocities[i]]

@@ -7,9 +7,19 @@ Topics (defaults; all relative names, so a namespace moves them):
   pub  gmd/path (nav_msgs/Path), gmd/joints (trajectory_msgs/MultiDOFJointTrajectory),
        gmd/plan (gmd_ros/MotionPlan), gmd/markers (ghost strip + path), gmd/sdf (OccupancyGrid):
        transient local, so a late rviz still sees the last result
-  pub  gmd/playback (visualization_msgs/MarkerArray): the skeleton replayed in real time at 20 Hz
+  pub  gmd/playback (visualization_msgs/MarkerArray): the motion being played, at 20 Hz, each frame
+       stamped with the time it plays; after its last frame the body stays there
+  pub  gmd/replan_status (std_msgs/String): why the node replanned by itself, and how that went
   srv  generate_motion (gmd_ros/srv/GenerateMotion)
   act  plan_motion (gmd_ros/action/GenerateMotion): progress + stage feedback, cancellable
+
+Live replanning (:mod:`gmd_ros.planning.continuation`): a plan that continues the motion being
+played (``continue_motion`` in a request; a goal_pose while the body moves) starts at the frame the
+playback will have reached when the plan is ready, from that frame's whole body, and every output
+switches there (the plan's stamp is the time of that frame).  The node replans by itself toward the
+goal being walked to when a new map puts an obstacle in the way of the part not yet played, and
+every 1 / ``replan_rate`` s when that is set; a replan that fails keeps the motion if it is still
+clear, else stops the body before the obstacle.
 
 Planning runs on one worker thread; at most ``max_queue`` requests wait behind the running one,
 and any beyond that are answered BUSY at once (an action goal is rejected). Parameters
@@ -23,6 +33,7 @@ import dataclasses
 import signal
 import threading
 import time
+from dataclasses import replace
 from typing import Optional
 
 import rclpy
@@ -36,18 +47,21 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from gmd_ros.action import GenerateMotion as GenerateMotionAction
 from gmd_ros.maps import MapSettings, SignedDistanceField, sdf_from_grid
 from gmd_ros.msg import MotionPlan
+from gmd_ros.planning import continuation as cont
 from gmd_ros.ros import convert, params
 from gmd_ros.ros.params import NODE_PARAMETERS, PREFIX, ParameterError
 from gmd_ros.ros.joint_output import JointOutput
 from gmd_ros.ros.worker import Busy, Job, PlanWorker
 from gmd_ros.srv import GenerateMotion
-from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
+from gmd_ros.types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
@@ -104,8 +118,8 @@ class GmdPlannerNode(Node):
         self._sdf: Optional[SignedDistanceField] = None
         self._map_error = "no map received yet"
         self._start = Pose2D(self.p("start_x"), self.p("start_y"), self.p("start_yaw"))
-        self._last_result: Optional[MotionResult] = None
-        self._playback_frame = 0
+        self._schedule = cont.Schedule()  # the motions played, each from its start time
+        self._plan_times = cont.PlanTimes()
         self._shutting_down = threading.Event()
         self._active = 0  # service/action callbacks running (answered before a shutdown ends)
         self._worker = PlanWorker(max_queue=int(self.p("max_queue")))
@@ -150,9 +164,12 @@ class GmdPlannerNode(Node):
                                     goal_callback=self._on_goal_request,
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
                                     callback_group=self._serve_group)
+        self.pub_replan = self.create_publisher(String, "gmd/replan_status", 10)
         self._playback_timer = None
         if self.p("playback"):
-            self._playback_timer = self.create_timer(0.05, self._on_playback, callback_group=self._topic_group)
+            self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback, callback_group=self._topic_group)
+        self._replan_timer = None
+        self._set_replan_rate(float(self.p("replan_rate")))
 
     # -- parameters ------------------------------------------------------------------------------
     def p(self, name: str):
@@ -223,7 +240,17 @@ class GmdPlannerNode(Node):
             self._worker.run_between(lambda _job: self._apply(applied))
         except Busy:  # shutting down: nothing left to apply to
             pass
+        for prm in changes:
+            if prm.name == "replan_rate":
+                self._set_replan_rate(float(prm.value))
         self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value!r}" for p in changes))
+
+    def _set_replan_rate(self, rate: float) -> None:
+        if self._replan_timer is not None:
+            self.destroy_timer(self._replan_timer)
+            self._replan_timer = None
+        if rate > 0:
+            self._replan_timer = self.create_timer(1.0 / rate, self._on_replan_timer, callback_group=self._topic_group)
 
     def _apply(self, applied: Applied) -> None:
         """On the worker thread, between plans."""
@@ -276,6 +303,9 @@ class GmdPlannerNode(Node):
                 self._grid, self._sdf, self._map_error = grid, sdf, ""
         self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution:.4g} m -> SDF in "
                                f"{dt * 1e3:.0f} ms")
+        blocked = self._blocked_frame(sdf)
+        if blocked is not None:
+            self._replan(f"the new map blocks the motion being played at its frame {blocked}")
         if self.p("publish_sdf"):
             self.pub_sdf.publish(convert.grid_to_msg(sdf.to_grid(), self.get_clock().now().to_msg()))
 
@@ -312,31 +342,71 @@ class GmdPlannerNode(Node):
                                                         f"max_keyframes={self.p('max_keyframes')}")
 
     def _to_request(self, msg) -> MotionRequest:
+        if msg.use_start and msg.continue_motion:
+            raise PlanningError(Status.INVALID_REQUEST, "use_start and continue_motion exclude each other: a plan "
+                                                        "that continues the motion being played starts on it")
         with self._lock:
             start = self._start
         req = convert.request_from_msg(msg, self._resolver, start, self._defaults_for_requests())
         self._check_limits(req)
         return req
 
-    def _run_plan(self, req: MotionRequest, job: Job, progress=None):
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _run_plan(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
+                  route_duration: bool = False):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
-        the ones current when the plan starts."""
+        the ones current when the plan starts.  ``continue_motion``: start on the motion being
+        played where it will be when the plan is expected to be ready, and switch to the plan there;
+        ``route_duration``: then last as long as the route needs, not ``req.duration``."""
         with self._lock:
             sdf, map_error = self._sdf, self._map_error
+            playing = self._schedule.newest() if continue_motion else None
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
+        k = None
+        if playing is not None:
+            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        if k is not None:
+            req = cont.continued_request(req, playing, k)
+            if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
+                req = replace(req, duration=self._shortest_duration())
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
+        start_time = self._now()
+        if result.ok:
+            self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
+        if result.ok and k is not None:
+            at = max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
+            try:
+                spliced = cont.splice(playing, k, result, at)
+            except ValueError:
+                return MotionResult(Status.TIMEOUT, f"the plan was ready too late to take over the motion being "
+                                                    f"played (made for its frame {k}, which has played)",
+                                    timings=result.timings), None
+            late = f", {at - k} frames later than planned" if at > k else ""
+            spliced.message += f"; takes over the motion being played at its frame {at}{late}"
+            result, start_time = spliced, playing.time_of(at)
         stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
-        return result, (self._publish(result, req, frame, stop) if result.ok else None)
+        if not result.ok:
+            return result, None
+        prior = (playing, at) if k is not None else None
+        return result, self._publish(result, req, frame, stop, start_time, prior)
 
-    def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None):
+    def _shortest_duration(self) -> float:
+        limits = getattr(getattr(self._planner, "settings", None), "limits", None)
+        return limits.min_frames / FPS if limits is not None and limits.long_goals != "reject" \
+            else float(self.p("default_duration"))
+
+    def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None,
+                         continue_motion: bool = False, route_duration: bool = False):
         """Plan on the worker: ``(result, plan message or None)``; errors become a status."""
         t0 = time.perf_counter()
         try:
-            job = self._worker.submit(lambda j: self._run_plan(req, j, progress))
+            job = self._worker.submit(lambda j: self._run_plan(req, j, progress, continue_motion, route_duration))
             if job_box is not None:
                 job_box.append(job)
             try:
@@ -364,7 +434,7 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             return MotionResult(exc.status, exc.message, timings={"total": time.perf_counter() - t0}), None
         else:
-            result, plan = self._submit_and_wait(req, on_progress, job_box)
+            result, plan = self._submit_and_wait(req, on_progress, job_box, bool(msg.continue_motion))
             if self._shutting_down.is_set() and not result.ok:
                 result.message = f"{SHUTDOWN_MESSAGE}: {result.message}"
             return result, plan
@@ -433,8 +503,9 @@ class GmdPlannerNode(Node):
         return result_msg
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
-        """rviz's 2D Goal Pose: plan from the current start to the clicked pose and heading with the
-        default text; the result is published."""
+        """rviz's 2D Goal Pose: plan to the clicked pose and heading with the default text, from
+        the motion being played while the body moves (as long as the route needs), else from the
+        current start; the result is published."""
         try:
             goal = self._resolver.to_map(msg.header.frame_id, convert.pose_to_2d(msg.pose, "goal_pose"), "goal_pose")
             with self._lock:
@@ -445,17 +516,100 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
-        result, _plan = self._submit_and_wait(req)
+        result, _plan = self._submit_and_wait(req, continue_motion=True, route_duration=True)
         if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
+    # -- replanning --------------------------------------------------------------------------------
+    def _blocked_frame(self, sdf) -> Optional[int]:
+        """The first frame of the motion being played, from the one playing now, that ``sdf``
+        blocks by the plan's own collision rule; None when clear (or nothing moves)."""
+        with self._lock:
+            now = self._schedule.at(self._now())
+        settings = getattr(self._planner, "settings", None)
+        if now is None or settings is None or not now[0].moving(self._now()):
+            return None
+        playing, frame = now
+        sel = settings.selection
+        return cont.first_blocked_frame(playing.result, sdf, sel.collision_margin,
+                                        sel.body_margin if sel.whole_body else -float("inf"), frame)
+
+    def _on_replan_timer(self) -> None:
+        if self._worker.idle():
+            self._replan("periodic replan (replan_rate)", quiet=True)
+
+    def _replan(self, reason: str, quiet: bool = False) -> None:
+        """Queue a replan toward the goal of the motion being played (nothing without one)."""
+        with self._lock:
+            playing = self._schedule.newest()
+        if playing is None or playing.request.goal is None or not playing.moving(self._now()) \
+                or self._shutting_down.is_set():
+            return
+        req = replace(playing.request, keyframes=(), lead_in=None, seed=None)
+        try:
+            self._worker.submit(lambda job: self._run_replan(req, job, reason, quiet))
+        except Busy as exc:
+            self._replan_status(f"{reason}: not replanned ({exc})", error=True)
+
+    def _run_replan(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
+        """On the worker: the replan, else keep the motion if it is still clear, else stop before
+        the obstacle, else hold the body at the last clear frame."""
+        try:
+            result, _ = self._run_plan(req, job, continue_motion=True, route_duration=True)
+        except PlanningError as exc:
+            result = MotionResult(exc.status, exc.message)
+        if result.ok:
+            if not quiet:
+                self._replan_status(f"{reason}: replanned ({result.message})")
+            return
+        with self._lock:
+            sdf = self._sdf
+        blocked = self._blocked_frame(sdf)
+        if blocked is None:
+            self._replan_status(f"{reason}: replan failed ({result.status.name}: {result.message}); "
+                                f"the motion being played is clear and goes on", error=not quiet)
+            return
+        with self._lock:
+            playing = self._schedule.newest()
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        stop = cont.stop_goal(playing, blocked, first) if first is not None else None
+        if stop is not None:
+            try:
+                stopped, _ = self._run_plan(replace(req, goal=stop, use_goal_heading=True), job,
+                                            continue_motion=True, route_duration=True)
+            except PlanningError as exc:
+                stopped = MotionResult(exc.status, exc.message)
+            if stopped.ok:
+                self._replan_status(f"{reason}: no way on ({result.message}); the body stops "
+                                    f"{cont.STOP_DISTANCE:g} m before the obstacle", error=True)
+                return
+        at = playing.frame_at(self._now()) + cont.SWITCH_SLACK
+        last = max(blocked - 1, at + 1)
+        r = playing.result
+        cut = MotionResult(Status.OK, f"the motion being played, cut at its frame {last}",
+                           joints=r.joints[at:last + 1], root=r.root[at:last + 1], rotations=r.rotations[at:last + 1],
+                           features=r.features[at:last + 1], costs=dict(r.costs), text=r.text)
+        self._publish(cut, playing.request, self._resolver.map_frame, None, playing.time_of(at), (playing, at))
+        self._replan_status(f"{reason}: no way on ({result.message}) and no room to stop; the body "
+                            f"halts at frame {last}, before the obstacle", error=True)
+
+    def _replan_status(self, text: str, error: bool = False) -> None:
+        (self.get_logger().error if error else self.get_logger().info)(text)
+        if not self._shutting_down.is_set():
+            self.pub_replan.publish(String(data=text))
+
     # -- output ------------------------------------------------------------------------------------
-    def _publish(self, result: MotionResult, req: MotionRequest, frame: str, should_cancel=None) -> MotionPlan:
-        """Publish a plan on every output topic; returns its MotionPlan (built once per plan). The
+    def _publish(self, result: MotionResult, req: MotionRequest, frame: str, should_cancel=None,
+                 start_time: Optional[float] = None, prior=None) -> MotionPlan:
+        """Publish a plan on every output topic, stamped with ``start_time`` (when its first frame
+        plays; default now), and play it from then on; returns its MotionPlan (built once per
+        plan).  ``prior``: ``(playing, frame)`` when it takes over ``playing`` at that frame.  The
         joint output runs first, so its figures are in the plan's costs; where it fails (or is
         cancelled by ``should_cancel``) the result's message says why."""
-        stamp = self.get_clock().now().to_msg()
-        failed = self._joint_output.publish_plan(result, stamp, should_cancel)
+        start_time = self._now() if start_time is None else start_time
+        stamp = _time_msg(start_time)
+        prior_seq = (prior[0].joint_sequence, prior[1]) if prior is not None else None
+        seq, failed = self._joint_output.publish_plan(result, stamp, should_cancel, prior_seq)
         if failed:
             if self._shutting_down.is_set():
                 failed = f"{failed} ({SHUTDOWN_MESSAGE})"
@@ -469,21 +623,23 @@ class GmdPlannerNode(Node):
         end = result.root[-1]
         with self._lock:
             self._start = Pose2D(float(end[0]), float(end[1]), float(end[2]))
-            self._last_result, self._playback_frame = result, 0
+            self._schedule.add(cont.Playing(result, start_time, req, seq), self._now())
         return plan
 
     def _on_playback(self) -> None:
+        """The frame playing now, stamped with the time it plays (now, once the motion is over)."""
+        now = self._now()
         with self._lock:
-            result = self._last_result
-            if result is None or not len(result.joints):
-                return
-            i = self._playback_frame % len(result.joints)
-            self._playback_frame += 1
+            current = self._schedule.at(now)
+        if current is None:
+            return
+        playing, i = current
+        stamp = _time_msg(min(playing.time_of(i), now) if playing.moving(now) else now)
         arr = MarkerArray()
-        arr.markers.append(convert.skeleton_marker(result.joints[i], self._resolver.map_frame,
-                                                   self.get_clock().now().to_msg(), "gmd_playback", 0))
+        arr.markers.append(convert.skeleton_marker(playing.result.joints[i], self._resolver.map_frame,
+                                                   stamp, "gmd_playback", 0))
         self.pub_playback.publish(arr)
-        self._joint_output.on_playback_tick(i)
+        self._joint_output.publish_state(playing.joint_sequence, i, stamp)
 
     # -- shutdown ----------------------------------------------------------------------------------
     def begin_shutdown(self) -> None:
@@ -508,6 +664,10 @@ class GmdPlannerNode(Node):
         if getattr(self, "_worker", None) is not None:
             self._worker.shutdown()
         return super().destroy_node()
+
+
+def _time_msg(seconds: float):
+    return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
 
 
 def _spin_until_signal(node: GmdPlannerNode, executor) -> None:

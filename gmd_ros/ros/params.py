@@ -49,6 +49,7 @@ NODE_PARAMETERS = {
     "max_keyframes": 32,
     "publish_sdf": True,
     "playback": True,
+    "replan_rate": 0.0,
     "robot": "none",
 }
 
@@ -102,7 +103,9 @@ SPECS = {
     "max_text_length": Spec("longer texts are refused", 0, _BIG),
     "max_keyframes": Spec("requests with more keyframes are refused", 0, _BIG),
     "publish_sdf": Spec("publish the SDF of each map on gmd/sdf"),
-    "playback": Spec(f"replay the last plan on gmd/playback; {_RELOAD}", read_only=True),
+    "playback": Spec(f"play the motion on gmd/playback (and gmd/joint_states); {_RELOAD}", read_only=True),
+    "replan_rate": Spec("Hz at which the node replans toward the goal being walked to, from the motion being "
+                        "played (0: only on a new goal or a map that blocks the motion)", 0.0, 10.0),
     # planner settings ("planner.<group>.<key>", gmd_ros.planning.settings; config/planner.yaml documents each)
     f"{PREFIX}.stage1.steps": Spec("respaced denoising steps of the trajectory stage", 1, 10000),
     f"{PREFIX}.stage2.steps": Spec("respaced denoising steps of the motion stage", 1, 10000),

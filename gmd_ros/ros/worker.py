@@ -85,6 +85,10 @@ class PlanWorker:
             self._slots.release()
             return True
 
+    def idle(self) -> bool:
+        """Whether no job runs or waits now."""
+        return self._current is None and self._queue.empty()
+
     def run_between(self, fn: Callable[[Job], Any]) -> Job:
         """Run ``fn`` on the worker thread after the jobs already queued, before any later one
         (never during a plan); it does not count against ``max_queue``."""

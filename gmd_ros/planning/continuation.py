@@ -1,0 +1,240 @@
+"""Taking over a motion while it plays: where a new plan starts, and the motion after the switch.
+
+A :class:`Playing` motion is a planned result and the time its first frame plays.  A plan that
+continues it starts at a frame the playback has not reached yet (:func:`switch_frame`: now plus
+the expected planning time), from that frame's root pose and whole body
+(:func:`continued_request`: ``MotionRequest.lead_in``, imputed into the new plan's first frame).
+When the plan is ready, :func:`splice` joins it on at that frame, or at a later one when the plan
+came late (the new motion is then taken from the same instant on), fading the offset between the
+two bodies out over :data:`~gmd_ros.motion.body.JOIN_FRAMES` frames; :func:`switch_figures`
+measures the switch.  :func:`first_blocked_frame` finds where a motion meets an obstacle of a
+newer map, and :func:`stop_goal` a pose to stop at before it.
+
+Times are seconds on the caller's clock (the node's); frames are at :data:`~gmd_ros.types.FPS`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Optional
+
+import numpy as np
+import torch
+
+from .. import frames
+from ..maps import obstacle_distance
+from ..motion import plausibility
+from ..motion.body import blend_join, fade_weights
+from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
+from .select import global_rotations
+
+__all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
+           "stop_goal", "SWITCH_SLACK", "STOP_DISTANCE", "CONTACT_HEIGHT", "CONTACT_SPEED"]
+
+SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
+STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
+CONTACT_HEIGHT = 0.05  # m: a foot lower than this ...
+CONTACT_SPEED = 0.5  # m/s: ... and slower than this stands on the floor (metrics.foot_contact_shares)
+WINDOW = 20  # frames on each side of a switch that switch_figures looks at
+
+
+@dataclass(frozen=True)
+class Playing:
+    """``result`` being played: frame ``k`` plays at ``t0 + k / FPS``; after the last frame the body
+    stays on it.  ``request`` is what it was planned for (its goal and text, for a replan);
+    ``joint_sequence`` the caller's joint-space form of it (a robot's), if any."""
+
+    result: MotionResult
+    t0: float
+    request: MotionRequest
+    joint_sequence: object = None
+
+    @property
+    def frames(self) -> int:
+        return len(self.result.joints)
+
+    def frame_at(self, t: float) -> int:
+        """The frame playing at time ``t`` (the first before ``t0``, the last after the end)."""
+        return int(min(max(math.floor((t - self.t0) * FPS + 1e-9), 0), self.frames - 1))
+
+    def time_of(self, k: int) -> float:
+        return self.t0 + k / FPS
+
+    def moving(self, t: float) -> bool:
+        """Whether frames remain to be played after the one playing at ``t``."""
+        return self.frame_at(t) < self.frames - 1
+
+    def pose(self, k: int) -> Pose2D:
+        r = self.result.root[k]
+        return Pose2D(float(r[0]), float(r[1]), float(r[2]))
+
+
+def switch_frame(playing: Playing, ready: float) -> Optional[int]:
+    """The frame a plan ready at time ``ready`` switches at: :data:`SWITCH_SLACK` frames after the
+    one playing then; None when the motion ends before (the next plan starts at its last frame)."""
+    k = playing.frame_at(ready) + SWITCH_SLACK
+    return k if k < playing.frames - 1 else None
+
+
+def continued_request(request: MotionRequest, playing: Playing, k: int) -> MotionRequest:
+    """``request`` starting at frame ``k`` of ``playing``: its root pose, and its whole body and
+    velocity there (``lead_in``: frames k-1 and k)."""
+    j = np.asarray(playing.result.joints, np.float64)
+    return replace(request, start=playing.pose(k), lead_in=j[max(k - 1, 0):k + 1] if k > 0 else j[[0, 0]])
+
+
+def _unwrap_onto(yaw: np.ndarray, ref: float) -> np.ndarray:
+    y = np.unwrap(np.asarray(yaw, np.float64))
+    return y + 2 * math.pi * round((ref - y[0]) / (2 * math.pi))
+
+
+def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None) -> MotionResult:
+    """The motion from the switch on: ``new`` was planned to start at frame ``k`` of ``playing``;
+    it takes over at frame ``at`` (>= k; default k), from its own frame ``at - k``, the offset of
+    its body and root to the played frame ``at`` faded out (:func:`~gmd_ros.motion.body.blend_join`).
+    Frame 0 of the result is played frame ``at``.  Its costs are ``new``'s, the body figures of
+    the result, and :func:`switch_figures` as ``switch.<name>``."""
+    at = k if at is None else int(at)
+    skip = at - k
+    if not new.ok or skip < 0 or skip >= len(new.joints) - 1 or at >= playing.frames:
+        raise ValueError(f"cannot switch at frame {at} to a plan of {len(new.joints)} frames made for frame {k}")
+    old = playing.result
+    before = np.asarray(old.joints[:at + 1], np.float64)
+    joints = blend_join(before, np.asarray(new.joints[skip:], np.float64))
+    root = np.asarray(new.root[skip:], np.float64).copy()
+    w = fade_weights(len(root))
+    root[:, :2] += w[:, None] * (np.asarray(old.root[at, :2], np.float64) - root[0, :2])
+    yaw = _unwrap_onto(root[:, 2], float(old.root[at, 2]))
+    yaw += w * (float(old.root[at, 2]) - yaw[0])
+    root[:, 2] = frames.wrap_angle(yaw)
+    out = MotionResult(Status.OK, new.message, joints=joints.astype(np.float32), root=root.astype(np.float32),
+                       rotations=global_rotations(joints).astype(np.float32),
+                       features=np.asarray(new.features[skip:]), timings=dict(new.timings),
+                       costs=dict(new.costs), text=new.text)
+    out.costs.update(plausibility.figures(frames.ros_to_hml(joints)))
+    out.costs.update({f"switch.{n}": v for n, v in switch_figures(before, joints).items()})
+    return out
+
+
+def switch_figures(before, after, fps: float = FPS) -> dict:
+    """How a switch looks to the body: ``before`` (T1, 22, 3) the played frames up to the switch,
+    ``after`` (T2, 22, 3) the frames from it (``after[0]`` is ``before[-1]``), map frame.  Over
+    :data:`WINDOW` frames each side: ``fastest_joint`` (m/s), ``peak_yaw_rate`` (rad/s, the hip
+    line's, :mod:`gmd_ros.motion.plausibility`), ``foot_slide`` (m: how far the foot standing at
+    the switch moves while it stays on the floor) and ``root_jump`` (m: the largest pelvis ground
+    step less the median one, a step in the path)."""
+    b, a = np.asarray(before, np.float64), np.asarray(after, np.float64)
+    j = np.concatenate([b[-WINDOW - 1:], a[1:WINDOW + 1]])
+    s = min(WINDOW, len(b) - 1)  # the switch frame's index in j
+    hml = frames.ros_to_hml(j)
+    steps = np.linalg.norm(np.diff(j[:, 0, :2], axis=0), axis=-1)
+    return {"fastest_joint": float(plausibility.joint_speed(hml, fps).max()) if len(j) > 1 else 0.0,
+            "peak_yaw_rate": float(np.abs(plausibility.yaw_rate(hml, fps)).max()) if len(j) > 1 else 0.0,
+            "foot_slide": _stance_slide(j, s, fps),
+            "root_jump": float(steps.max() - np.median(steps)) if len(steps) else 0.0}
+
+
+FEET = (10, 11)  # left and right foot joints
+
+
+def _stance_slide(j: np.ndarray, s: int, fps: float) -> float:
+    """The largest ground distance a foot on the floor at frame ``s`` moves from where it stands
+    there, over the frames around ``s`` it stays on the floor (0 when no foot is on the floor)."""
+    slide = 0.0
+    speed = np.zeros((len(j), len(FEET)))
+    speed[1:] = np.linalg.norm(np.diff(j[:, FEET], axis=0), axis=-1) * fps
+    speed[0] = speed[1] if len(j) > 1 else 0.0
+    floor = j[:, :, 2].min()  # the motion's own floor (the clean-up puts the soles on it)
+    for f, joint in enumerate(FEET):
+        on = (j[:, joint, 2] - floor < CONTACT_HEIGHT) & (speed[:, f] < CONTACT_SPEED)
+        if not on[s]:
+            continue
+        lo, hi = s, s
+        while lo > 0 and on[lo - 1]:
+            lo -= 1
+        while hi < len(j) - 1 and on[hi + 1]:
+            hi += 1
+        d = np.linalg.norm(j[lo:hi + 1, joint, :2] - j[s, joint, :2], axis=-1)
+        slide = max(slide, float(d.max()))
+    return slide
+
+
+def first_blocked_frame(result: MotionResult, sdf, collision_margin: float, body_margin: float,
+                        start: int = 0) -> Optional[int]:
+    """The first frame at or after ``start`` where ``result`` collides on ``sdf`` by the plan's
+    own rule (:func:`gmd_ros.planning.select.to_result`): the root within ``collision_margin`` of
+    the inflated obstacles, or a joint within ``body_margin`` of an occupied cell; None if clear."""
+    if sdf is None or start >= len(result.joints):
+        return None
+    with torch.no_grad():
+        root = torch.as_tensor(np.asarray(result.root[start:, :2], np.float64), dtype=torch.float32)
+        joints = torch.as_tensor(np.asarray(result.joints[start:, :, :2], np.float64), dtype=torch.float32)
+        bad = (sdf(root) <= collision_margin) | (obstacle_distance(sdf, joints).min(-1).values <= body_margin)
+    hit = np.flatnonzero(bad.numpy())
+    return int(start + hit[0]) if len(hit) else None
+
+
+def stop_goal(playing: Playing, blocked: int, first: int) -> Optional[Pose2D]:
+    """Where to stop before the obstacle met at frame ``blocked``: the played root pose
+    :data:`STOP_DISTANCE` of path before it, or None when that lies before frame ``first`` (the
+    earliest a new plan can take over: too close to stop in front of it)."""
+    xy = np.asarray(playing.result.root[:blocked + 1, :2], np.float64)
+    if blocked <= first:
+        return None
+    back = np.cumsum(np.linalg.norm(np.diff(xy[::-1], axis=0), axis=-1))  # path length back from blocked
+    far = np.flatnonzero(back >= STOP_DISTANCE)
+    if not len(far):
+        return None
+    k = blocked - 1 - int(far[0])
+    return playing.pose(k) if k > first else None
+
+
+class Schedule:
+    """The motions to play, each from its ``t0`` until the next one's: what plays at a time
+    (:meth:`at`) and the newest motion, the one a new plan continues (:meth:`newest`)."""
+
+    def __init__(self):
+        self._items: list = []
+
+    def add(self, playing: Playing, now: float) -> None:
+        """Play ``playing`` from its ``t0`` on; motions that would start after it are dropped, and
+        those over by ``now`` forgotten."""
+        items = [p for p in self._items if p.t0 < playing.t0] + [playing]
+        while len(items) > 1 and items[1].t0 <= now:
+            items.pop(0)
+        self._items = items
+
+    def at(self, t: float) -> Optional[tuple]:
+        """``(playing, frame)`` playing at time ``t`` (the first motion before its start), or None."""
+        if not self._items:
+            return None
+        cur = self._items[0]
+        for p in self._items[1:]:
+            if p.t0 <= t:
+                cur = p
+        return cur, cur.frame_at(t)
+
+    def newest(self) -> Optional[Playing]:
+        return self._items[-1] if self._items else None
+
+    def clear(self) -> None:
+        self._items = []
+
+
+class PlanTimes:
+    """How long plans take here: the expected time of the next plan with ``n`` candidates is the
+    longest of the last :attr:`KEEP` with as many (``first`` before there is any)."""
+
+    KEEP = 5
+
+    def __init__(self, first: float = 1.5):
+        self.first = float(first)
+        self._times: dict = {}
+
+    def record(self, n: int, seconds: float) -> None:
+        self._times.setdefault(int(n), []).append(float(seconds))
+        del self._times[int(n)][:-self.KEEP]
+
+    def expect(self, n: int) -> float:
+        t = self._times.get(int(n))
+        return max(t) if t else self.first
