@@ -83,11 +83,15 @@ def test_plan_markers_and_playback_carry_the_served_plan(ros_context):
         assert len(ghosts) == len(range(0, 80, 10))
         assert all(m.header.frame_id == "map" for m in markers[1:])
 
-        assert h.wait_for(lambda: len(got["playback"]) >= 3), "no playback"
-        frames = [frame_of(np.array([[p.x, p.y, p.z] for p in arr.markers[0].points]), joints)
-                  for arr in list(got["playback"])[:3]]
+        assert h.wait_for(lambda: len(got["playback"]) >= 5), "no playback"
+        played = list(got["playback"])[:5]
+        frames = [frame_of(np.array([[p.x, p.y, p.z] for p in arr.markers[0].points]), joints) for arr in played]
         assert None not in frames, "a playback message that is no frame of the plan"
-        assert frames == sorted(frames) and len(set(frames)) == 3  # replayed in order
+        assert frames == sorted(frames) and frames[-1] > frames[0]  # played in order, in time
+        t0 = plan.header.stamp.sec + plan.header.stamp.nanosec * 1e-9
+        for arr, k in zip(played, frames):  # each frame stamped with the time it plays
+            st = arr.markers[0].header.stamp
+            assert st.sec + st.nanosec * 1e-9 == pytest.approx(t0 + k / 20.0, abs=2e-3)
     finally:
         h.close()
 
