@@ -1,0 +1,162 @@
+"""Taking over a motion while it plays (gmd_ros.planning.continuation): where a plan starts, the
+switch, the figures that measure it, and the obstacle checks of a newer map."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gmd_ros import frames
+from gmd_ros.maps import OccupancyGrid, sdf_from_grid
+from gmd_ros.motion import skeleton as sk
+from gmd_ros.motion.body import JOIN_FRAMES, in_motion, rigid_projection
+from gmd_ros.planning import continuation as cont
+from gmd_ros.types import FPS, MotionRequest, MotionResult, Pose2D, Status
+
+
+def walking(T=80, speed=1.2, y=0.0, x0=0.0):
+    """A rigid skeleton gliding along +x at ``speed`` (map frame, z up), its root path and yaw 0."""
+    rest = frames.hml_to_ros(np.asarray(sk.rest_pose(), np.float64))
+    rest = rest - rest[0] + np.array([0.0, 0.0, 0.95])
+    rest[:, 2] -= rest[:, 2].min()  # soles on the floor
+    t = np.arange(T) / FPS
+    joints = rest[None] + np.stack([x0 + speed * t, np.full(T, y), np.zeros(T)], -1)[:, None]
+    root = np.stack([x0 + speed * t, np.full(T, y), np.zeros(T)], -1)
+    return MotionResult(Status.OK, "walking", joints=joints.astype(np.float32), root=root.astype(np.float32),
+                        rotations=np.zeros((T, 22, 4), np.float32), features=np.zeros((T, 263), np.float32))
+
+
+def test_playing_maps_time_to_frames_and_holds_the_last():
+    p = cont.Playing(walking(40), t0=10.0, request=MotionRequest())
+    assert p.frame_at(9.0) == 0 and p.frame_at(10.0) == 0 and p.frame_at(10.0 + 5 / FPS) == 5
+    assert p.frame_at(100.0) == 39 and not p.moving(100.0) and p.moving(10.5)
+    assert p.time_of(20) == pytest.approx(11.0)
+
+
+def test_switch_frame_is_ahead_of_the_playback_or_none_past_the_end():
+    p = cont.Playing(walking(40), t0=0.0, request=MotionRequest())
+    assert cont.switch_frame(p, 0.5) == 10 + cont.SWITCH_SLACK
+    assert cont.switch_frame(p, 1.95) is None  # frame 39 is the last: nothing left to take over
+
+
+def test_schedule_plays_each_motion_from_its_start_and_a_newer_one_replaces_later_ones():
+    s = cont.Schedule()
+    a = cont.Playing(walking(40), 0.0, MotionRequest())
+    b = cont.Playing(walking(40), 1.0, MotionRequest())
+    c = cont.Playing(walking(40), 0.5, MotionRequest())
+    s.add(a, now=0.0)
+    s.add(b, now=0.2)
+    assert s.at(0.9)[0] is a and s.at(1.2)[0] is b and s.at(1.2)[1] == 4
+    s.add(c, now=0.3)  # switches earlier than b: b is never played
+    assert s.newest() is c and s.at(1.2)[0] is c and s.at(0.4)[0] is a
+
+
+def test_continued_request_starts_on_the_played_frame_with_its_body():
+    r = walking(40)
+    p = cont.Playing(r, 0.0, MotionRequest())
+    req = cont.continued_request(MotionRequest(goal=Pose2D(5, 0, 0)), p, 12)
+    assert req.start == p.pose(12)
+    assert np.array_equal(req.lead_in, r.joints[11:13]) and in_motion(req.lead_in)
+    req.validate(type("L", (), {"max_duration": 10, "min_frames": 8, "max_candidates": 4})())
+    assert not in_motion(np.repeat(r.joints[:1], 2, 0))
+
+
+def test_splice_starts_on_the_played_frame_and_fades_the_offset_out():
+    old = walking(80)
+    p = cont.Playing(old, 0.0, MotionRequest())
+    k = 30
+    new = walking(60, x0=float(old.root[k, 0]))
+    new.joints = new.joints + np.float32([0.04, 0.03, 0.0])  # the new plan's body sits 5 cm off
+    new.root[:, :2] += np.float32([0.04, 0.03])
+    out = cont.splice(p, k, new)
+    assert np.allclose(out.joints[0], old.joints[k], atol=1e-5)  # no jump at the switch
+    assert np.allclose(out.root[0], old.root[k], atol=1e-5)
+    assert np.allclose(out.joints[JOIN_FRAMES:], new.joints[JOIN_FRAMES:], atol=1e-5)  # then the new plan
+    assert np.allclose(out.joints, rigid_projection(out.joints), atol=1e-5)  # bones kept
+    f = {n: v for n, v in out.costs.items() if n.startswith("switch.")}
+    assert f["switch.root_jump"] < 0.01 and f["switch.fastest_joint"] < 1.2 + 0.05 * FPS / JOIN_FRAMES * 2
+
+
+def test_a_late_switch_takes_the_new_plan_from_the_same_instant():
+    old = walking(80)
+    p = cont.Playing(old, 0.0, MotionRequest())
+    new = walking(60, x0=float(old.root[30, 0]))
+    out = cont.splice(p, 30, new, at=34)
+    assert np.allclose(out.joints[0], old.joints[34], atol=1e-5) and len(out.joints) == 56
+    assert np.allclose(out.joints[-1], new.joints[-1], atol=1e-5)
+    with pytest.raises(ValueError):
+        cont.splice(p, 30, new, at=29)  # before the frame it was made for
+
+
+def test_switch_figures_see_a_sliding_stance_foot_and_a_step_in_the_root():
+    old = walking(40, speed=0.0)  # standing: both feet on the floor
+    after = old.joints[20:].astype(np.float64).copy()
+    after[1:11, 10, 0] += np.linspace(0.003, 0.03, 10)  # the left foot slides 3 cm over the switch
+    after[11:, 10, 0] += 0.03
+    f = cont.switch_figures(old.joints[:21], after)
+    assert f["foot_slide"] == pytest.approx(0.03, abs=1e-3)
+    after = old.joints[20:].astype(np.float64).copy()
+    after[1:] += np.array([0.1, 0.0, 0.0])  # the whole body jumps 10 cm
+    f = cont.switch_figures(old.joints[:21], after)
+    assert f["root_jump"] == pytest.approx(0.1, abs=1e-3) and f["fastest_joint"] == pytest.approx(2.0, abs=1e-3)
+    f = cont.switch_figures(old.joints[:21], old.joints[20:])
+    assert f["foot_slide"] == 0.0 and f["root_jump"] == 0.0 and f["fastest_joint"] == 0.0
+
+
+def _box_map(x0, x1, y0=-0.5, y1=0.5):
+    a = np.zeros((80, 160), np.int8)  # 16 x 8 m at 0.1 m, origin (-2, -4)
+    res = 0.1
+    a[int((y0 + 4) / res):int((y1 + 4) / res), int((x0 + 2) / res):int((x1 + 2) / res)] = 100
+    return sdf_from_grid(OccupancyGrid.from_array(a, res, Pose2D(-2.0, -4.0, 0.0)))
+
+
+def test_first_blocked_frame_uses_the_plans_collision_rule_and_stop_goal_keeps_its_distance():
+    r = walking(120)  # 0 .. 7.1 m along x
+    sdf = _box_map(5.0, 5.5)
+    blocked = cont.first_blocked_frame(r, sdf, 0.0, 0.03)
+    x = float(r.root[blocked, 0])
+    assert 5.0 - 0.25 - 0.2 < x < 5.0  # the inflated root (0.25 m) or a hand reaches the box first
+    assert cont.first_blocked_frame(r, sdf, 0.0, 0.03, start=blocked + 20) is None  # past the box: clear
+    assert cont.first_blocked_frame(r, _box_map(5.0, 5.5, 2.0, 3.0), 0.0, 0.03) is None
+    p = cont.Playing(r, 0.0, MotionRequest())
+    stop = cont.stop_goal(p, blocked, first=10)
+    assert x - stop.x == pytest.approx(cont.STOP_DISTANCE, abs=1.2 / FPS)
+    assert cont.stop_goal(p, blocked, first=blocked - 2) is None  # no room left to stop before it
+
+
+def test_plan_times_expect_the_slowest_recent_plan():
+    t = cont.PlanTimes(first=1.5)
+    assert t.expect(4) == 1.5
+    for s in (0.5, 0.7, 0.6):
+        t.record(4, s)
+    assert t.expect(4) == 0.7 and t.expect(1) == 1.5
+    for s in (0.4,) * cont.PlanTimes.KEEP:
+        t.record(4, s)
+    assert t.expect(4) == 0.4
+
+
+def test_a_plan_that_continues_a_motion_takes_its_body_and_keeps_its_pace():
+    from test_node import tiny_planner
+
+    from gmd_ros.motion.body import continued_features
+
+    planner = tiny_planner()
+    first = planner.plan(MotionRequest(goal=Pose2D(2.0, 0.0, 0.0), duration=4.0, seed=1))
+    p = cont.Playing(first, 0.0, MotionRequest())
+    req = cont.continued_request(MotionRequest(goal=Pose2D(2.0, 1.0, 0.0), duration=3.0, seed=2), p, 30)
+    pieces = []
+    real = planner._plan_one
+    planner._plan_one = lambda piece, *a, **kw: pieces.append(piece) or real(piece, *a, **kw)
+    out = planner.plan(req)
+    assert out.ok, out.message
+    assert np.allclose(out.features[0], continued_features(req.lead_in, req.start), atol=1e-4)  # imputed
+    assert np.allclose(out.root[0], first.root[30], atol=1e-5)
+    moving = cont.continued_request(MotionRequest(goal=Pose2D(3.0, 0.5, 0.0), duration=3.0, seed=2),
+                                    cont.Playing(walking(40), 0.0, MotionRequest()), 20)
+    pieces.clear()
+    assert planner.plan(moving).ok and pieces[0].ramps == (False, True)  # a walk goes on at its pace
+    standing = cont.continued_request(MotionRequest(goal=Pose2D(2.0, 1.0, 0.0), duration=3.0, seed=2),
+                                      cont.Playing(walking(40, speed=0.0), 0.0, MotionRequest()), 20)
+    pieces.clear()
+    assert planner.plan(standing).ok and pieces[0].ramps == (True, True)  # a body at rest speeds up
