@@ -1,0 +1,233 @@
+"""Live replanning over real rclpy (tiny models: plumbing, not motion quality): a plan that
+continues the motion being played switches at a frame still to come and starts on its body; a
+goal_pose while the body moves does so by default; a map that blocks the motion being played makes
+the node replan, or stop before the obstacle; replan_rate replans periodically; a motion that ends
+stays on its last frame."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from test_node import Harness, motion_request, open_grid_msg, tiny_planner
+from test_node_topics import frame_of, path_xy
+
+pytestmark = pytest.mark.ros
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _joints(plan) -> np.ndarray:
+    return np.array([[[t.translation.x, t.translation.y, t.translation.z] for t in pt.transforms]
+                     for pt in plan.joints.points])
+
+
+def _free_grid_msg():
+    msg = open_grid_msg(size_m=12.0)
+    msg.data = [0] * len(msg.data)
+    return msg
+
+
+def _grid_with(msg, x0, x1, y0, y1):
+    """``msg`` with the cells between x0..x1, y0..y1 (map frame) occupied."""
+    res, n = msg.info.resolution, msg.info.width
+    ox, oy = msg.info.origin.position.x, msg.info.origin.position.y
+    a = np.array(msg.data, np.int8).reshape(n, n)
+    a[int((y0 - oy) / res):int((y1 - oy) / res), int((x0 - ox) / res):int((x1 - ox) / res)] = 100
+    out = type(msg)()
+    out.header, out.info = msg.header, msg.info
+    out.data = a.reshape(-1).tolist()
+    return out
+
+
+class Plans:
+    """Every gmd/plan message the client receives."""
+
+    def __init__(self, h):
+        from gmd_ros.msg import MotionPlan
+        from gmd_ros.ros.node import LATCHED
+
+        self.msgs = []
+        h.client.create_subscription(MotionPlan, "gmd/plan", self.msgs.append, LATCHED)
+
+
+def _check_switch(old, new):
+    """``new`` (a MotionPlan) takes over ``old`` at a frame of it: its stamp is that frame's time and
+    its first frame that frame's body and root."""
+    k = (_seconds(new.header.stamp) - _seconds(old.header.stamp)) * 20.0
+    assert abs(k - round(k)) < 1e-3, "the switch is not at a frame of the motion being played"
+    k = int(round(k))
+    assert 0 < k < len(old.path.poses)
+    assert np.allclose(_joints(new)[0], _joints(old)[k], atol=1e-4)
+    assert np.allclose(path_xy(new.path)[0], path_xy(old.path)[k], atol=1e-4)
+    return k
+
+
+def test_a_request_that_continues_the_motion_switches_at_a_frame_still_to_come(ros_context):
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    try:
+        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        assert first.success, first.error_msg
+        time.sleep(0.3)
+        req = motion_request(goal=(2.5, 1.0), duration=3.0)
+        req.use_start, req.continue_motion = False, True
+        sent = h.node.get_clock().now().nanoseconds * 1e-9
+        res = h.call(req)
+        assert res.success, res.error_msg
+        assert "takes over the motion being played" in res.error_msg
+        k = _check_switch(first.plan, res.plan)
+        assert _seconds(res.plan.header.stamp) > sent  # a frame not played when the request came
+        assert k >= 0.3 * 20
+        # the playback goes on with the old motion until the switch, then plays the new one
+        assert h.wait_for(lambda: h.node.get_clock().now().nanoseconds * 1e-9 > _seconds(res.plan.header.stamp) + 0.2)
+        playing, frame = h.node._schedule.at(h.node.get_clock().now().nanoseconds * 1e-9)
+        assert np.allclose(playing.result.joints[0], _joints(res.plan)[0], atol=1e-5) and frame >= 4
+    finally:
+        h.close()
+
+
+def test_continue_motion_with_nothing_playing_plans_from_the_start_and_excludes_use_start(ros_context):
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True,
+                                              "start_x": -1.0, "start_y": 0.5})
+    try:
+        req = motion_request(goal=(1.0, 0.0))
+        req.use_start, req.continue_motion = False, True
+        res = h.call(req)
+        assert res.success and "takes over" not in res.error_msg
+        assert np.allclose(path_xy(res.plan.path)[0], [-1.0, 0.5], atol=1e-4)
+        both = motion_request(goal=(1.0, 0.0))
+        both.continue_motion = True  # use_start stays true
+        res = h.call(both)
+        assert not res.success and res.error_code == 2 and "use_start and continue_motion" in res.error_msg
+    finally:
+        h.close()
+
+
+def test_a_goal_pose_while_the_body_moves_continues_its_motion(ros_context):
+    from geometry_msgs.msg import PoseStamped
+    from reliability_util import pose
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    try:
+        plans = Plans(h)
+        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        assert first.success
+        assert h.wait_for(lambda: len(plans.msgs) == 1)
+        goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
+        assert h.wait_for(lambda: goal_pub.get_subscription_count() > 0)
+        goal_pub.publish(pose(2.0, 1.5, 1.0))
+        assert h.wait_for(lambda: len(plans.msgs) == 2), "no plan for the goal_pose"
+        _check_switch(first.plan, plans.msgs[1])
+        end = path_xy(plans.msgs[1].path)[-1]
+        assert np.linalg.norm(end - [2.0, 1.5]) < 0.5  # goes to the new goal
+    finally:
+        h.close()
+
+
+def test_a_map_that_blocks_the_motion_makes_the_node_replan_around_it(ros_context):
+    from nav_msgs.msg import OccupancyGrid
+    from std_msgs.msg import String
+
+    from gmd_ros.maps import sdf_from_grid
+    from gmd_ros.ros import convert
+    from gmd_ros.ros.node import LATCHED
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
+                                              "start_x": -3.0})
+    try:
+        plans, status = Plans(h), []
+        h.client.create_subscription(String, "gmd/replan_status", lambda m: status.append(m.data), 10)
+        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
+        free = _free_grid_msg()
+        map_pub.publish(free)
+        assert h.wait_for(lambda: h.node._sdf is not None)
+        first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
+        assert first.success, first.error_msg
+        blocked = _grid_with(free, 0.5, 1.0, -0.6, 0.6)  # a box on the path, 3.5 m ahead
+        map_pub.publish(blocked)
+        assert h.wait_for(lambda: any("blocks the motion being played" in s for s in status), 30.0), status
+        assert h.wait_for(lambda: len(plans.msgs) >= 2, 30.0), status
+        new = plans.msgs[-1]
+        assert any("replanned" in s for s in status), status
+        _check_switch(first.plan, new)
+        sdf = sdf_from_grid(convert.grid_from_msg(blocked))
+        assert (sdf.query_np(path_xy(new.path)) > 0).all(), f"the new motion collides: {status}"
+    finally:
+        h.close()
+
+
+def test_with_no_way_round_the_body_stops_before_the_obstacle(ros_context):
+    from nav_msgs.msg import OccupancyGrid
+    from std_msgs.msg import String
+
+    from gmd_ros.maps import sdf_from_grid
+    from gmd_ros.ros import convert
+    from gmd_ros.ros.node import LATCHED
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
+                                              "start_x": -3.0})
+    try:
+        plans, status = Plans(h), []
+        h.client.create_subscription(String, "gmd/replan_status", lambda m: status.append(m.data), 10)
+        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
+        free = _free_grid_msg()
+        map_pub.publish(free)
+        assert h.wait_for(lambda: h.node._sdf is not None)
+        first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
+        assert first.success, first.error_msg
+        wall = _grid_with(free, 1.0, 1.3, -6.0, 6.0)  # a wall across the whole map
+        map_pub.publish(wall)
+        assert h.wait_for(lambda: any("no way on" in s for s in status), 30.0), status
+        assert h.wait_for(lambda: len(plans.msgs) >= 2, 30.0)
+        new = plans.msgs[-1]
+        assert any("the body stops" in s for s in status), status
+        _check_switch(first.plan, new)
+        xy = path_xy(new.path)
+        sdf = sdf_from_grid(convert.grid_from_msg(wall))
+        assert (sdf.query_np(xy) > 0).all() and xy[:, 0].max() < 1.0  # stops before the wall
+    finally:
+        h.close()
+
+
+def test_replan_rate_replans_toward_the_goal_while_the_body_moves(ros_context):
+    from rclpy.parameter import Parameter
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "replan_rate": 4.0})
+    try:
+        plans = Plans(h)
+        first = h.call(motion_request(goal=(4.0, 0.0), duration=6.0))
+        assert first.success
+        assert h.wait_for(lambda: len(plans.msgs) >= 3, 10.0), "no periodic replans"
+        for old, new in zip(plans.msgs[:2], plans.msgs[1:3]):
+            _check_switch(old, new)
+            assert np.linalg.norm(path_xy(new.path)[-1] - [4.0, 0.0]) < 0.5  # the same goal
+        h.node.set_parameters([Parameter("replan_rate", value=0.0)])
+        time.sleep(0.3)
+        n = len(plans.msgs)
+        time.sleep(1.0)
+        assert len(plans.msgs) == n  # off
+        assert not h.node.set_parameters([Parameter("replan_rate", value=float("nan"))])[0].successful
+    finally:
+        h.close()
+
+
+def test_a_motion_that_ends_stays_on_its_last_frame(ros_context):
+    from visualization_msgs.msg import MarkerArray
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    try:
+        played = []
+        h.client.create_subscription(MarkerArray, "gmd/playback", played.append, 10)
+        res = h.call(motion_request(goal=(0.5, 0.0), duration=1.0))
+        assert res.success
+        joints = _joints(res.plan)
+        end = _seconds(res.plan.header.stamp) + len(joints) / 20.0
+        assert h.wait_for(lambda: h.node.get_clock().now().nanoseconds * 1e-9 > end + 0.5, 10.0)
+        n = len(played)
+        assert h.wait_for(lambda: len(played) >= n + 4, 5.0)
+        tail = [frame_of(np.array([[p.x, p.y, p.z] for p in m.markers[0].points]), joints) for m in played[n:n + 4]]
+        assert tail == [len(joints) - 1] * 4
+    finally:
+        h.close()
