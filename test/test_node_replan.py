@@ -231,3 +231,28 @@ def test_a_motion_that_ends_stays_on_its_last_frame(ros_context):
         assert tail == [len(joints) - 1] * 4
     finally:
         h.close()
+
+
+def test_a_robot_continues_from_its_configuration_at_the_switch(ros_context):
+    from trajectory_msgs.msg import JointTrajectory
+
+    from gmd_ros.ros.node import LATCHED
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "robot": "g1"})
+    try:
+        trajs = []
+        h.client.create_subscription(JointTrajectory, "gmd/joint_trajectory", trajs.append, LATCHED)
+        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        assert first.success, first.error_msg
+        assert h.wait_for(lambda: len(trajs) == 1, 30.0)
+        req = motion_request(goal=(2.5, 1.0), duration=3.0)
+        req.use_start, req.continue_motion = False, True
+        res = h.call(req)
+        assert res.success, res.error_msg
+        k = _check_switch(first.plan, res.plan)
+        assert h.wait_for(lambda: len(trajs) == 2, 30.0)
+        old, new = trajs
+        assert _seconds(new.header.stamp) == pytest.approx(_seconds(res.plan.header.stamp), abs=1e-6)
+        assert np.allclose(new.points[0].positions, old.points[k].positions, atol=1e-9)
+    finally:
+        h.close()
