@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import weakref
 from dataclasses import dataclass, field
 from typing import Optional, Union
 
@@ -253,43 +254,61 @@ class SignedDistanceField:
         self._tensor = torch.from_numpy(self.values)  # shares memory
         self._cache: dict = {}
         self.unknown_cells: Optional[np.ndarray] = None  # (height, width) bool: unknown cells counted as obstacles
+        self.obstacles: Optional[np.ndarray] = None  # (height, width) bool: the obstacle cells (from a grid)
+        self._rule: Optional[tuple] = None  # (occupied_threshold, unknown) it was made with
+        self.changed_cells: Optional[int] = None  # cells changed since the field it was updated from
+        self.previous = None  # weakref to that field (None: converted whole)
+        self.changed_window: Optional[tuple] = None  # (r0, r1, c0, c1) the cells whose values it recomputed
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def from_grid(cls, grid: OccupancyGrid, occupied_threshold: int = 65, unknown: str = "obstacle",
                   inflation: float = 0.0, outside: str = "obstacle") -> "SignedDistanceField":
-        """Two-sided Euclidean distance transform of ``grid`` (cells >= threshold are obstacles).
+        """Two-sided Euclidean distance transform of ``grid`` (cells >= threshold are obstacles),
+        limited to +-:data:`SDF_RANGE`.
 
         ``unknown``: 'obstacle' (default, safe) or 'free' for cells with value -1.
         """
-        from scipy import ndimage
+        occ = _obstacles(grid, occupied_threshold, unknown)
+        sdf = _signed_distance(occ, grid.resolution) - np.float32(inflation)
+        field = cls(sdf, grid.resolution, grid.origin, inflation=inflation, outside=outside, frame_id=grid.frame_id)
+        field._set_cells(grid, occ, occupied_threshold, unknown)
+        return field
 
-        if unknown not in ("obstacle", "free"):
-            raise MapError(f"unknown policy must be 'obstacle' or 'free', got {unknown!r}")
-        if not 0 <= occupied_threshold <= 100:
-            raise MapError(f"occupied_threshold must be in 0..100, got {occupied_threshold!r}")
+    def _set_cells(self, grid: OccupancyGrid, occ: np.ndarray, occupied_threshold: int, unknown: str) -> None:
+        self.obstacles, self._rule = occ, (occupied_threshold, unknown)
         a = grid.as_array()
-        occ = a >= occupied_threshold
-        if unknown == "obstacle":
-            occ |= a < 0
-        res = grid.resolution
-        n_occ = int(occ.sum())
-        big = float(math.hypot(grid.width, grid.height) * res + 1.0)
-        if n_occ == 0:
-            sdf = np.full(a.shape, big, np.float32)
-        elif n_occ == occ.size:
-            sdf = np.full(a.shape, -big, np.float32)
-        else:
-            # distance_transform_edt: distance of each non-zero cell to the nearest zero cell
-            # (cell centre to cell centre); subtract half a cell so the zero level is the cell edge.
-            outside_d = ndimage.distance_transform_edt(~occ).astype(np.float32)
-            inside_d = ndimage.distance_transform_edt(occ).astype(np.float32)
-            sdf = np.where(occ, -(inside_d - 0.5), outside_d - 0.5)
-            sdf *= np.float32(res)
-        sdf -= np.float32(inflation)
-        field = cls(sdf, res, grid.origin, inflation=inflation, outside=outside, frame_id=grid.frame_id)
-        if unknown == "obstacle" and bool((a < 0).any()):
-            field.unknown_cells = a < 0
+        self.unknown_cells = a < 0 if unknown == "obstacle" and bool((a < 0).any()) else None
+
+    def updated(self, grid: OccupancyGrid) -> "SignedDistanceField":
+        """The field of ``grid``, a newer version of the grid this one was made from (same size,
+        resolution and origin; same rules): the distances are computed again only within
+        :data:`SDF_RANGE` of the cells whose obstacle state changed (exactly what :meth:`from_grid`
+        gives, since no distance reaches farther), so a small change on a large map costs little.
+        A grid of another shape or place is converted whole."""
+        same = (grid.width, grid.height, grid.resolution, grid.origin, grid.frame_id) == \
+            (self.width, self.height, self.resolution, self.origin, self.frame_id)
+        if not same:
+            return SignedDistanceField.from_grid(grid, *self._rule, inflation=self.inflation, outside=self.outside)
+        occ = _obstacles(grid, *self._rule)
+        changed = np.argwhere(occ != self.obstacles)
+        values = self.values.copy()
+        window = (0, 0, 0, 0)
+        if len(changed):
+            m = int(math.ceil(SDF_RANGE / self.resolution)) + 2  # cells a distance can reach, and a margin
+            (r0, c0), (r1, c1) = changed.min(0), changed.max(0) + 1
+            w = (slice(max(r0 - m, 0), min(r1 + m, self.height)), slice(max(c0 - m, 0), min(c1 + m, self.width)))
+            crop = (slice(max(r0 - 2 * m, 0), min(r1 + 2 * m, self.height)),
+                    slice(max(c0 - 2 * m, 0), min(c1 + 2 * m, self.width)))
+            local = _signed_distance(occ[crop], self.resolution) - np.float32(self.inflation)
+            inner = tuple(slice(a.start - b.start, a.stop - b.start) for a, b in zip(w, crop))
+            values[w] = local[inner]
+            window = (w[0].start, w[0].stop, w[1].start, w[1].stop)
+        field = SignedDistanceField(values, self.resolution, self.origin, inflation=self.inflation,
+                                    outside=self.outside, frame_id=self.frame_id)
+        field._set_cells(grid, occ, *self._rule)
+        field.changed_cells = int(len(changed))
+        field.previous, field.changed_window = weakref.ref(self), window
         return field
 
     # -- geometry ------------------------------------------------------------------------------
@@ -373,6 +392,39 @@ class SignedDistanceField:
         return OccupancyGrid.from_array(vis, self.resolution, self.origin, self.frame_id)
 
 
+SDF_RANGE = 5.0  # metres: distances are exact up to this and clipped beyond (nothing reads farther)
+
+
+def _obstacles(grid: OccupancyGrid, occupied_threshold: int, unknown: str) -> np.ndarray:
+    """(height, width) bool: the cells counted as obstacles."""
+    if unknown not in ("obstacle", "free"):
+        raise MapError(f"unknown policy must be 'obstacle' or 'free', got {unknown!r}")
+    if not 0 <= occupied_threshold <= 100:
+        raise MapError(f"occupied_threshold must be in 0..100, got {occupied_threshold!r}")
+    a = grid.as_array()
+    occ = a >= occupied_threshold
+    if unknown == "obstacle":
+        occ |= a < 0
+    return occ
+
+
+def _signed_distance(occ: np.ndarray, resolution: float) -> np.ndarray:
+    """(h, w) float32 signed distance (m) of the cell centres to the obstacle cells' edges, positive
+    outside, within +-SDF_RANGE."""
+    from scipy import ndimage
+
+    if not occ.any():
+        return np.full(occ.shape, SDF_RANGE, np.float32)
+    if occ.all():
+        return np.full(occ.shape, -SDF_RANGE, np.float32)
+    # distance_transform_edt: distance of each non-zero cell to the nearest zero cell (cell centre to
+    # cell centre); half a cell less puts the zero level on the cell edge
+    outside_d = ndimage.distance_transform_edt(~occ).astype(np.float32)
+    inside_d = ndimage.distance_transform_edt(occ).astype(np.float32)
+    sdf = np.where(occ, -(inside_d - 0.5), outside_d - 0.5) * np.float32(resolution)
+    return np.clip(sdf, -SDF_RANGE, SDF_RANGE)
+
+
 @dataclass
 class MapSettings:
     """How an occupancy grid becomes the planner's SDF: cells >= ``occupied_threshold`` are
@@ -390,14 +442,19 @@ def obstacle_distance(sdf, xy_map):
     return sdf(xy_map) + float(getattr(sdf, "inflation", 0.0))
 
 
-def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None) -> SignedDistanceField:
-    """The SDF every caller of the planner uses (:class:`MapSettings` defaults unless given)."""
+def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None,
+                  previous: Optional[SignedDistanceField] = None) -> SignedDistanceField:
+    """The SDF every caller of the planner uses (:class:`MapSettings` defaults unless given).
+    ``previous``: the SDF of an earlier version of the map with the same settings; only the
+    region around what changed is computed again (:meth:`SignedDistanceField.updated`)."""
     s = settings or MapSettings()
+    if previous is not None and previous._rule == (s.occupied_threshold, s.unknown) \
+            and previous.inflation == float(s.body_radius):
+        return previous.updated(grid)
     return SignedDistanceField.from_grid(grid, occupied_threshold=s.occupied_threshold, unknown=s.unknown,
                                          inflation=s.body_radius)
 
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
 __all__ = ["OccupancyGrid", "SignedDistanceField", "MapError", "MapSettings", "load_map", "image_to_occupancy",
-           "obstacle_distance",
-           "sdf_from_grid", "UNKNOWN"]
+           "obstacle_distance", "sdf_from_grid", "SDF_RANGE", "UNKNOWN"]

@@ -11,6 +11,7 @@ straight and open.
 """
 from __future__ import annotations
 
+import copy
 import math
 import re
 import weakref
@@ -43,6 +44,7 @@ def pace_for_text(text: str) -> float:
     return WALK_PACE
 
 
+_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))  # (row, col) steps, in column order
 SEARCH_BOUND = 4.0  # a route's first search is bounded by this many times the straight-line length
 MAX_GRAPH_CELLS = 2_000_000  # larger maps are searched on every k-th cell (k the smallest that fits)
 
@@ -51,40 +53,81 @@ class RouteGraph:
     """The whole map's free cells as a weighted 8-connected graph (built once per SDF).
 
     A map of more than ``MAX_GRAPH_CELLS`` cells is searched on every ``step``-th cell in each
-    direction (the selection still checks the plan on the full-resolution SDF)."""
+    direction (the selection still checks the plan on the full-resolution SDF).  Every cell keeps
+    its 8 neighbour slots (the grid padded by a ring of blocked cells), a step into or out of a
+    cell that is not free weighing infinity, so a newer map changes weights only
+    (:meth:`updated`)."""
 
     def __init__(self, sdf, cost_weight: float = 10.0, cost_decay: float = 0.15):
-        from scipy.sparse import coo_matrix
+        from scipy.sparse import csr_matrix
 
         self.step = max(1, int(math.ceil(math.sqrt(sdf.values.size / MAX_GRAPH_CELLS))))
-        v = sdf.values[::self.step, ::self.step]
-        self.sdf = sdf
+        self.sdf, self.cost_weight, self.cost_decay = sdf, cost_weight, cost_decay
         self.cell_size = sdf.resolution * self.step
+        v = sdf.values[::self.step, ::self.step]
         self.h, self.w = v.shape
         self.free = v > 0.0
-        pen = 1.0 + cost_weight * np.exp(-np.maximum(v, 0.0) / cost_decay)
-        idx = np.arange(self.h * self.w).reshape(self.h, self.w)
-        rows, cols, wts = [], [], []
-        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            r0, r1 = max(0, -dr), self.h - max(0, dr)
-            c0, c1 = max(0, -dc), self.w - max(0, dc)
-            a, b = (slice(r0, r1), slice(c0, c1)), (slice(r0 + dr, r1 + dr), slice(c0 + dc, c1 + dc))
-            ok = self.free[a] & self.free[b]
-            rows.append(idx[a][ok])
-            cols.append(idx[b][ok])
-            wts.append((0.5 * (pen[a] + pen[b]) * self.cell_size * math.hypot(dr, dc))[ok])
-        n = self.h * self.w
-        rows, cols, wts = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
-        # both directions stored: the search runs on the graph as it is (no per-query conversion)
-        self.graph = coo_matrix((np.concatenate([wts, wts]), (np.concatenate([rows, cols]), np.concatenate([cols, rows]))),
-                                shape=(n, n)).tocsr()
+        self._pen = np.full((self.h + 2, self.w + 2), np.inf)  # the step cost factor; inf: not free
+        self._set_pen(v, 0, self.h, 0, self.w)
+        n, W = (self.h + 2) * (self.w + 2), self.w + 2
+        offsets = np.array([dr * W + dc for dr, dc in _NEIGHBOURS])
+        nodes = np.arange(n)
+        self._weights = np.full((n, len(_NEIGHBOURS)), np.inf)
+        self._set_weights(0, self.h + 2, 0, self.w + 2)
+        cols = np.clip(nodes[:, None] + offsets[None], 0, n - 1).astype(np.int32)  # the ring's slots point inward
+        self.graph = csr_matrix((self._weights.reshape(-1), cols.reshape(-1),
+                                 np.arange(0, n * len(_NEIGHBOURS) + 1, len(_NEIGHBOURS))), shape=(n, n))
+        self._weights = self.graph.data.reshape(n, len(_NEIGHBOURS))  # the matrix's own storage
         self._labels = None
+
+    def _set_pen(self, v: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> None:
+        """The cost factors of the (subsampled) cells r0:r1, c0:c1 from their values ``v``."""
+        pen = 1.0 + self.cost_weight * np.exp(-np.maximum(v, 0.0) / self.cost_decay)
+        self._pen[r0 + 1:r1 + 1, c0 + 1:c1 + 1] = np.where(v > 0.0, pen, np.inf)
+
+    def _set_weights(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """The weights of the steps out of the padded cells r0:r1, c0:c1 (the ring stays blocked)."""
+        r0, c0 = max(r0, 1), max(c0, 1)
+        r1, c1 = min(r1, self.h + 1), min(c1, self.w + 1)
+        if r0 >= r1 or c0 >= c1:
+            return
+        W = self.w + 2
+        here = self._pen[r0:r1, c0:c1]
+        rows = (np.arange(r0, r1)[:, None] * W + np.arange(c0, c1)[None]).reshape(-1)
+        for k, (dr, dc) in enumerate(_NEIGHBOURS):
+            there = self._pen[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+            self._weights[rows, k] = (0.5 * (here + there) * self.cell_size * math.hypot(dr, dc)).reshape(-1)
+
+    def updated(self, sdf, window: tuple) -> "RouteGraph":
+        """The graph of ``sdf``, a newer field of the same map whose values changed only within
+        ``window`` (r0, r1, c0, c1 full-resolution cells): a copy with those cells' weights set again."""
+        g = copy.copy(self)
+        g.sdf, g.graph, g._pen, g._labels = sdf, self.graph.copy(), self._pen.copy(), None
+        g._weights = g.graph.data.reshape(self._weights.shape)
+        r0, r1, c0, c1 = (int(x) for x in window)
+        s = self.step
+        r0, c0 = r0 // s, c0 // s
+        r1, c1 = min(-(-r1 // s), self.h), min(-(-c1 // s), self.w)
+        v = sdf.values[r0 * s:r1 * s:s, c0 * s:c1 * s:s]
+        g.free = self.free.copy()
+        g.free[r0:r1, c0:c1] = v > 0.0
+        g._set_pen(v, r0, r1, c0, c1)
+        g._set_weights(r0, r1 + 2, c0, c1 + 2)  # the changed cells (padded +1) and the steps into them
+        return g
 
     def cell(self, xy) -> tuple[int, int]:
         o = self.sdf.origin
         local = frames.map_to_local(np.asarray(xy, np.float64)[None], o.x, o.y, o.yaw)[0]
         i, j = np.floor(local / self.cell_size).astype(int)
         return int(np.clip(j, 0, self.h - 1)), int(np.clip(i, 0, self.w - 1))
+
+    def node(self, cell: tuple) -> int:
+        """The graph node of a (row, col) cell (nodes are the cells of the padded grid)."""
+        return (cell[0] + 1) * (self.w + 2) + cell[1] + 1
+
+    def cells(self, nodes: np.ndarray) -> tuple:
+        """(rows, cols) of graph nodes."""
+        return nodes // (self.w + 2) - 1, nodes % (self.w + 2) - 1
 
     def labels(self) -> np.ndarray:
         """Connected regions of the free cells (0 = not free)."""
@@ -105,7 +148,7 @@ class RouteGraph:
         if not self.connected(a_xy, b_xy):
             return None
         sa, sb = self.cell(a_xy), self.cell(b_xy)
-        ia, ib = sa[0] * self.w + sa[1], sb[0] * self.w + sb[1]
+        ia, ib = self.node(sa), self.node(sb)
         # the search stops at a cost bound first (SEARCH_BOUND x the straight line; the same path if
         # the goal lies within it), and searches the whole map only when it does not
         bound = SEARCH_BOUND * float(np.hypot(sa[0] - sb[0], sa[1] - sb[1]) + 2.0) * self.cell_size
@@ -116,8 +159,7 @@ class RouteGraph:
         while node >= 0:
             path.append(node)
             node = pred[node]
-        rc = np.array(path[::-1])
-        r, c = rc // self.w, rc % self.w
+        r, c = self.cells(np.array(path[::-1]))
         local = np.stack([(c * self.step + 0.5) * self.sdf.resolution, (r * self.step + 0.5) * self.sdf.resolution], -1)
         o = self.sdf.origin
         pts = frames.local_to_map(local, o.x, o.y, o.yaw)
@@ -129,10 +171,14 @@ _GRAPHS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def route_graph(sdf) -> RouteGraph:
-    """The route graph of ``sdf`` (built on first use, kept while the SDF lives)."""
+    """The route graph of ``sdf`` (built on first use, kept while the SDF lives; for a field
+    updated from another whose graph exists, that graph with the changed region's weights set
+    again, :meth:`RouteGraph.updated`)."""
     g = _GRAPHS.get(sdf)
     if g is None:
-        g = _GRAPHS[sdf] = RouteGraph(sdf)
+        previous = sdf.previous() if getattr(sdf, "previous", None) is not None else None
+        old = _GRAPHS.get(previous) if previous is not None else None
+        g = _GRAPHS[sdf] = old.updated(sdf, sdf.changed_window) if old is not None else RouteGraph(sdf)
     return g
 
 

@@ -213,3 +213,38 @@ def test_route_goes_around_a_wall_and_reports_unreachable():
     closed = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.1, Pose2D(-3.0, -3.0, 0.0)), inflation=0.2)
     with pytest.raises(PlanningError, match="not connected to the start"):
         plan_route(closed, [(-2.0, -2.0), (2.0, -2.0)])
+
+
+@pytest.mark.parametrize("unknown", ["obstacle", "free"])
+def test_an_updated_field_equals_the_whole_conversion_of_the_new_map(unknown):
+    from gmd_ros.maps import SDF_RANGE, MapSettings, sdf_from_grid
+
+    rng = np.random.default_rng(4)
+    a = np.zeros((260, 220), np.int8)
+    for _ in range(25):
+        i, j = rng.integers(0, 240, 2)
+        a[i:i + rng.integers(2, 20), j:j + rng.integers(2, 20)] = 100
+    a[:6, :6] = -1
+    settings = MapSettings(65, unknown, 0.25)
+    field = sdf_from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D(1.0, -2.0, 0.4)), settings)
+    lone = np.zeros((260, 220), np.int8)
+    lone[0, 0] = 100  # one obstacle cell in a corner: the far corner lies 17 m away
+    far = sdf_from_grid(OccupancyGrid.from_array(lone, 0.05), settings)
+    assert far.values.max() == pytest.approx(SDF_RANGE - 0.25)  # distances end at the range
+    for k in range(6):
+        b = a.copy()
+        i, j = rng.integers(0, 230, 2)
+        b[i:i + 25, j:j + 12] = 100 if k % 2 else 0  # an obstacle dropped, or one taken away
+        if k == 5:
+            b[-3:, -3:], b[:6, :6] = 100, 0  # at the border, and the unknown corner cleared
+        grid = OccupancyGrid.from_array(b, 0.05, Pose2D(1.0, -2.0, 0.4))
+        whole, updated = sdf_from_grid(grid, settings), sdf_from_grid(grid, settings, previous=field)
+        assert updated.previous() is field and updated.changed_cells > 0
+        assert np.array_equal(whole.values, updated.values)
+        assert (whole.unknown_cells is None) == (updated.unknown_cells is None)
+        if whole.unknown_cells is not None:
+            assert np.array_equal(whole.unknown_cells, updated.unknown_cells)
+    moved = OccupancyGrid.from_array(a, 0.05, Pose2D(2.0, -2.0, 0.4))  # another place: converted whole
+    assert sdf_from_grid(moved, settings, previous=field).previous is None
+    other = MapSettings(65, unknown, 0.4)  # other settings: converted whole
+    assert sdf_from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D(1.0, -2.0, 0.4)), other, previous=field).previous is None

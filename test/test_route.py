@@ -65,7 +65,7 @@ def test_the_bounded_search_finds_the_whole_maps_shortest_path(rack, a, b):
     from gmd_ros.route import route_graph
 
     g = route_graph(rack)
-    ia, ib = (c[0] * g.w + c[1] for c in (g.cell(a), g.cell(b)))
+    ia, ib = (g.node(g.cell(p)) for p in (a, b))
     _, pred = dijkstra(g.graph, indices=ia, return_predecessors=True)  # the whole map, no bound
     node, cells = ib, []
     while node >= 0:
@@ -73,7 +73,7 @@ def test_the_bounded_search_finds_the_whole_maps_shortest_path(rack, a, b):
         node = pred[node]
     path = g.shortest(a, b)
     assert len(path) == len(cells)
-    r, c = np.array(cells[::-1]) // g.w, np.array(cells[::-1]) % g.w
+    r, c = g.cells(np.array(cells[::-1]))
     centres = np.stack([(c + 0.5) * g.cell_size, (r + 0.5) * g.cell_size], -1)
     assert np.allclose(path[1:-1], centres[1:-1])
 
@@ -238,3 +238,22 @@ def test_the_coast_stops_short_of_an_obstacle(planner, rack):
     assert p.coast_frames() < 39                                     # it comes to rest early
     assert float(rack.query_np(ref).min()) > planner.settings.goals.safe_distance - 1e-6
     assert np.allclose(ref[-10:], ref[-1], atol=1e-6)               # and stands there
+
+
+def test_the_graph_of_an_updated_field_equals_a_new_graph_of_it():
+    from gmd_ros.maps import OccupancyGrid, sdf_from_grid
+    from gmd_ros.route import RouteGraph, route_graph
+    from gmd_ros.types import Pose2D
+
+    a = np.zeros((120, 160), np.int8)
+    a[40:80, 60:64] = 100
+    old = sdf_from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D()))
+    before = route_graph(old)
+    b = a.copy()
+    b[20:100, 100:104] = 100  # a new wall
+    new = sdf_from_grid(OccupancyGrid.from_array(b, 0.05, Pose2D()), previous=old)
+    g, fresh = route_graph(new), RouteGraph(new)
+    assert g is not before and np.array_equal(g.graph.data, fresh.graph.data)
+    assert np.array_equal(g.free, fresh.free)
+    assert np.array_equal(g.shortest((1.0, 1.0), (7.0, 4.0)), fresh.shortest((1.0, 1.0), (7.0, 4.0)))
+    assert not np.array_equal(before.graph.data, g.graph.data)  # the old field's graph is left as it was

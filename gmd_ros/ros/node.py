@@ -294,14 +294,17 @@ class GmdPlannerNode(Node):
         with self._map_lock:
             try:
                 t0 = time.perf_counter()
-                sdf = sdf_from_grid(grid, self._applied.map_settings)
+                with self._lock:
+                    previous = self._sdf
+                sdf = sdf_from_grid(grid, self._applied.map_settings, previous)
                 dt = time.perf_counter() - t0
             except Exception as exc:  # noqa: BLE001
                 self._map_rejected(exc)
                 return
             with self._lock:
                 self._grid, self._sdf, self._map_error = grid, sdf, ""
-        self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution:.4g} m -> SDF in "
+        how = "SDF" if sdf.previous is None else f"SDF updated around {sdf.changed_cells} changed cells"
+        self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution:.4g} m -> {how} in "
                                f"{dt * 1e3:.0f} ms")
         blocked = self._blocked_frame(sdf)
         if blocked is not None:
