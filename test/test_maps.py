@@ -239,7 +239,10 @@ def test_an_updated_field_equals_the_whole_conversion_of_the_new_map(unknown):
             b[-3:, -3:], b[:6, :6] = 100, 0  # at the border, and the unknown corner cleared
         grid = OccupancyGrid.from_array(b, 0.05, Pose2D(1.0, -2.0, 0.4))
         whole, updated = sdf_from_grid(grid, settings), sdf_from_grid(grid, settings, previous=field)
-        assert updated.previous() is field and updated.changed_cells > 0
+        def occ(x):
+            return (x >= 65) | ((x < 0) & (unknown == "obstacle"))
+
+        assert updated.previous() is field and updated.changed_cells == int((occ(b) != occ(a)).sum())
         assert np.array_equal(whole.values, updated.values)
         assert (whole.unknown_cells is None) == (updated.unknown_cells is None)
         if whole.unknown_cells is not None:
