@@ -244,3 +244,26 @@ def test_segments_are_merged_without_a_jump():
     assert P.joint_speed(frames.ros_to_hml(out.joints)).max() < P.joint_speed(clean).max() + 1.0 / 10 * 20 * 1.6
     assert out.costs["min_body_clearance"] == 0.2 and out.costs["min_clearance"] == 0.2  # the worst segment
     assert out.costs["fastest_joint"] == pytest.approx(P.joint_speed(frames.ros_to_hml(out.joints)).max(), rel=1e-4)
+
+
+def test_a_join_keeps_a_standing_foot_where_it_stands_until_it_lifts():
+    from gmd_ros import frames
+    from gmd_ros.motion import skeleton as sk
+    from gmd_ros.motion.body import JOIN_FRAMES, LEGS, blend_join, planted
+
+    rest = frames.hml_to_ros(np.asarray(sk.rest_pose(), np.float64))
+    rest[:, 2] -= rest[:, 2].min()
+    before = np.repeat(rest[None], 20, 0)  # standing still
+    after = np.repeat(rest[None], 40, 0) + np.array([0.06, 0.04, 0.0])  # the next plan stands 7 cm off
+    lift = 15
+    left_foot = [LEGS[0][2], LEGS[0][3]]
+    after[lift:, left_foot, 2] += np.linspace(0.02, 0.3, 40 - lift)[:, None]  # the left foot lifts at frame 15
+    out = blend_join(before, after)
+    foot = LEGS[0][3]
+    assert planted(out, foot)[:lift].all()
+    assert np.abs(out[:lift, foot, :2] - before[-1, foot, :2]).max() < 1e-3  # stays put (a straight knee: < 1 mm)
+    right = LEGS[1][3]
+    assert np.abs(out[:, right, :2] - before[-1, right, :2]).max() < 1e-3  # never lifted: stays put
+    assert np.abs(out[lift + JOIN_FRAMES:, foot] - after[lift + JOIN_FRAMES:, foot]).max() < 1e-6  # faded over its swing
+    lengths = np.linalg.norm(out[:, 1:] - out[:, sk.PARENTS[1:]], axis=-1)
+    assert np.allclose(lengths, lengths[0], atol=1e-9)  # bones kept

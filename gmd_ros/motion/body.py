@@ -35,9 +35,11 @@ from scipy.ndimage import gaussian_filter1d
 from .. import frames
 from ..types import FPS
 from . import skeleton as sk
+from .ik import two_bone_ik
 
 __all__ = ["BONE_LENGTHS", "MAX_TWIST", "SIGMA_SPINE", "SIGMA_LIMBS", "rigid_body", "rigid_projection",
-           "lead_in_features", "continued_features", "in_motion", "MOVING_SPEED", "blend_join", "fade_weights"]
+           "lead_in_features", "continued_features", "in_motion", "MOVING_SPEED", "blend_join", "fade_weights", "planted",
+           "CONTACT_HEIGHT", "CONTACT_SPEED", "LEGS"]
 
 BONE_LENGTHS = np.linalg.norm(np.asarray(sk.rest_offsets(), np.float64), axis=-1)  # (22,), 0 for the root
 MAX_TWIST = math.radians(8.0)
@@ -49,6 +51,9 @@ HIPS = (1, 2)
 TRUNK_BONES = (3, 6, 9, 12)  # pelvis -> spine1 -> spine2 -> spine3 -> neck
 SIGMA_POSTURE = 10.0  # frames: the trunk's bones low-pass filtered; the model's gait-rate sway removed
 OUTLIER_ANGLE = math.radians(35.0)  # a trunk bone this far from its low-passed direction weighs 1/e
+LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))  # hip, knee, ankle, foot of the left and the right leg
+CONTACT_HEIGHT = 0.05  # m above the motion's lowest point ...
+CONTACT_SPEED = 0.5  # m/s ... and slower: a foot that stands on the floor
 MOVING_SPEED = 0.3  # m/s of the pelvis over the ground: a body above it is walking, not standing
 JOIN_FRAMES = 10  # frames over which a plan that continues another fades its first frame's offset out
 
@@ -157,15 +162,45 @@ def in_motion(joints, fps: float = FPS) -> bool:
     return float(np.linalg.norm(j[-1, 0, :2] - j[-2, 0, :2])) * fps > MOVING_SPEED
 
 
+def planted(joints, joint: int, fps: float = FPS) -> np.ndarray:
+    """(T,) whether ``joint`` of ``joints`` (T, 22, 3), map frame (z up), stands on the floor: below
+    :data:`CONTACT_HEIGHT` over the motion's lowest point and slower than :data:`CONTACT_SPEED`
+    (:func:`gmd_ros.motion.metrics.foot_contact_shares`'s rule)."""
+    j = np.asarray(joints, np.float64)
+    speed = np.zeros(len(j))
+    if len(j) > 1:
+        speed[1:] = np.linalg.norm(np.diff(j[:, joint], axis=0), axis=-1) * fps
+        speed[0] = speed[1]
+    return (j[:, joint, 2] - j[:, :, 2].min() < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+
+
 def blend_join(before: np.ndarray, after: np.ndarray, frames: int = JOIN_FRAMES) -> np.ndarray:
-    """``after`` (T, 22, 3) moved onto the end of ``before`` (T', 22, 3): both hold the instant where
-    they meet (``after[0]`` and ``before[-1]``); ``after`` is shifted by their difference at its first
-    frame, fading out over ``frames`` (smoothstep), so the motion goes on from where it was instead of
-    jumping, then its bones are set back to the skeleton's lengths (:func:`rigid_projection`).
-    Either axis convention, as long as both motions are in the same frame."""
-    a = np.asarray(after, np.float64)
-    off = np.asarray(before, np.float64)[-1] - a[0]
-    return rigid_projection(a + fade_weights(len(a), frames)[:, None, None] * off[None])
+    """``after`` (T, 22, 3) moved onto the end of ``before`` (T', 22, 3), both map frame (z up):
+    both hold the instant where they meet (``after[0]`` and ``before[-1]``); ``after`` is shifted by
+    their difference at its first frame, fading out over ``frames`` (smoothstep), so the motion goes
+    on from where it was instead of jumping.  A foot that stands at the join stays where it stands
+    until ``after`` lifts it, and its offset fades out over its swing (the knee placed by
+    :func:`~gmd_ros.motion.ik.two_bone_ik`); then the bones are set back to the skeleton's lengths
+    (:func:`rigid_projection`)."""
+    b, a = np.asarray(before, np.float64), np.asarray(after, np.float64)
+    off = b[-1] - a[0]
+    w = fade_weights(len(a), frames)
+    out = a + w[:, None, None] * off[None]
+    for hip, knee, ankle, foot in LEGS:
+        if len(b) < 2 or not planted(b[-2 * frames:], foot)[-1]:
+            continue
+        stands = planted(a, foot)  # ``after``'s own stance of that foot, from the join on
+        lift = int(np.argmin(stands)) if not stands.all() else len(a)
+        wl = np.ones(len(a))
+        wl[lift:] = fade_weights(len(a) - lift, frames)
+        wl = np.maximum(wl, w)
+        for k in (ankle, foot):
+            out[:, k] = a[:, k] + wl[:, None] * off[k]
+        across = out[:, HIPS[0]] - out[:, HIPS[1]]
+        forward = np.stack([across[:, 1], -across[:, 0], np.zeros(len(a))], -1)
+        out[:, knee], _ = two_bone_ik(out[:, hip], out[:, ankle], out[:, knee], BONE_LENGTHS[knee],
+                                      BONE_LENGTHS[ankle], forward, front=True)
+    return rigid_projection(out)
 
 
 def fade_weights(n: int, frames: int = JOIN_FRAMES) -> np.ndarray:

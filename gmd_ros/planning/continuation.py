@@ -24,17 +24,15 @@ import torch
 from .. import frames
 from ..maps import obstacle_distance
 from ..motion import plausibility
-from ..motion.body import blend_join, fade_weights
+from ..motion.body import LEGS, blend_join, fade_weights, planted
 from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .select import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
-           "stop_goal", "SWITCH_SLACK", "STOP_DISTANCE", "CONTACT_HEIGHT", "CONTACT_SPEED"]
+           "stop_goal", "SWITCH_SLACK", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
-CONTACT_HEIGHT = 0.05  # m: a foot lower than this ...
-CONTACT_SPEED = 0.5  # m/s: ... and slower than this stands on the floor (metrics.foot_contact_shares)
 WINDOW = 20  # frames on each side of a switch that switch_figures looks at
 
 
@@ -134,19 +132,12 @@ def switch_figures(before, after, fps: float = FPS) -> dict:
             "root_jump": float(steps.max() - np.median(steps)) if len(steps) else 0.0}
 
 
-FEET = (10, 11)  # left and right foot joints
-
-
 def _stance_slide(j: np.ndarray, s: int, fps: float) -> float:
     """The largest ground distance a foot on the floor at frame ``s`` moves from where it stands
     there, over the frames around ``s`` it stays on the floor (0 when no foot is on the floor)."""
     slide = 0.0
-    speed = np.zeros((len(j), len(FEET)))
-    speed[1:] = np.linalg.norm(np.diff(j[:, FEET], axis=0), axis=-1) * fps
-    speed[0] = speed[1] if len(j) > 1 else 0.0
-    floor = j[:, :, 2].min()  # the motion's own floor (the clean-up puts the soles on it)
-    for f, joint in enumerate(FEET):
-        on = (j[:, joint, 2] - floor < CONTACT_HEIGHT) & (speed[:, f] < CONTACT_SPEED)
+    for *_leg, joint in LEGS:
+        on = planted(j, joint, fps)
         if not on[s]:
             continue
         lo, hi = s, s

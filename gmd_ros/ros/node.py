@@ -380,6 +380,8 @@ class GmdPlannerNode(Node):
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         start_time = self._now()
+        if playing is not None and k is None and req.start == playing.pose(playing.frames - 1):
+            start_time = max(start_time, playing.time_of(playing.frames - 1))  # from where the motion ends, when it does
         if result.ok:
             self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
         if result.ok and k is not None:

@@ -1,0 +1,463 @@
+#!/usr/bin/env python3
+"""Live replanning, measured from outside the node: a moving goal, an obstacle dropped on the path
+(on a 25 m map and a 200 m x 200 m one), no way round, and periodic replanning sustained.
+
+Runs ``python -m gmd_ros.ros.node`` (the shipped models, node defaults, 2 torch threads) and talks
+to it over ROS like a user: maps on ``map``, goals on ``goal_pose`` and ``generate_motion``.  The
+motion as played is rebuilt from the ``gmd/plan`` messages (each plan plays from its stamp until
+the next one's), and every switch is measured on it with
+:func:`gmd_ros.planning.continuation.switch_figures`; collisions with the map of the moment by the
+planner's own rule (:func:`~gmd_ros.planning.continuation.first_blocked_frame`).  Maps are drawn
+with ``bench/map_suite.py``'s generators at seeds never used for tuning (``--seed``).
+
+    . ./env.sh && python bench/replanning.py --seed 11 --minutes 5
+"""
+from __future__ import annotations
+
+import argparse
+import array
+import functools
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, TOP)
+sys.path.insert(0, os.path.join(TOP, "bench"))
+
+print = functools.partial(print, flush=True)  # noqa: A001
+
+FPS = 20
+LIMITS = {"fastest_joint": 10.0, "peak_yaw_rate": 5.0, "foot_slide": 0.02}  # the plausible-body limits at a switch
+
+
+def pose(x, y, yaw):
+    from geometry_msgs.msg import PoseStamped
+
+    p = PoseStamped()
+    p.header.frame_id = "map"
+    p.pose.position.x, p.pose.position.y = float(x), float(y)
+    p.pose.orientation.z, p.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    return p
+
+
+def stamp_s(st) -> float:
+    return st.sec + st.nanosec * 1e-9
+
+
+class Client:
+    """The bench's ROS side: publishes maps and goals, records plans, playback and status."""
+
+    def __init__(self, ns: str):
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import OccupancyGrid
+        from rclpy.executors import MultiThreadedExecutor
+        from std_msgs.msg import String
+        from visualization_msgs.msg import MarkerArray
+
+        from gmd_ros.msg import MotionPlan
+        from gmd_ros.ros.node import LATCHED
+        from gmd_ros.srv import GenerateMotion
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("replan_bench", namespace=ns, context=self.ctx)
+        self.plans, self.playback, self.status = [], [], []
+        self.lock = threading.Lock()
+        self.node.create_subscription(MotionPlan, "gmd/plan", self._on_plan, LATCHED)
+        self.node.create_subscription(MarkerArray, "gmd/playback", self._on_playback, 50)
+        self.node.create_subscription(String, "gmd/replan_status", lambda m: self.status.append((self.now(), m.data)), 10)
+        self.map_pub = self.node.create_publisher(OccupancyGrid, "map", LATCHED)
+        self.goal_pub = self.node.create_publisher(PoseStamped, "goal_pose", 10)
+        self.srv = self.node.create_client(GenerateMotion, "generate_motion")
+        self.executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
+        self.executor.add_node(self.node)
+        threading.Thread(target=self.executor.spin, daemon=True).start()
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def _on_plan(self, msg) -> None:
+        joints = np.array([[[t.translation.x, t.translation.y, t.translation.z] for t in pt.transforms]
+                           for pt in msg.joints.points])
+        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.path.poses])
+        yaw = np.array([2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in msg.path.poses])
+        with self.lock:
+            self.plans.append({"t0": stamp_s(msg.header.stamp), "joints": joints,
+                               "root": np.concatenate([xy, yaw[:, None]], -1), "received": self.now(),
+                               "planning_time": stamp_s(msg.planning_time)})
+
+    def _on_playback(self, msg) -> None:
+        self.playback.append((self.now(), stamp_s(msg.markers[0].header.stamp)))
+
+    def publish_map(self, grid) -> float:
+        from nav_msgs.msg import OccupancyGrid
+
+        msg = OccupancyGrid()
+        msg.header.frame_id = "map"
+        msg.info.width, msg.info.height, msg.info.resolution = grid.width, grid.height, grid.resolution
+        msg.info.origin.position.x, msg.info.origin.position.y = grid.origin.x, grid.origin.y
+        msg.info.origin.orientation.w = 1.0
+        msg.data = array.array("b", grid.data.astype(np.int8).tobytes())
+        t = self.now()
+        self.map_pub.publish(msg)
+        return t
+
+    def goal(self, p) -> float:
+        t = self.now()
+        self.goal_pub.publish(pose(p.x, p.y, p.yaw))
+        return t
+
+    def plan(self, start, goal, timeout=60.0):
+        from gmd_ros.srv import GenerateMotion
+
+        req = GenerateMotion.Request(text="", duration=0.0, num_candidates=0, seed=-1)
+        req.use_start, req.start, req.use_goal, req.goal, req.use_goal_heading = True, pose(start.x, start.y, start.yaw), \
+            True, pose(goal.x, goal.y, goal.yaw), True
+        req.omit_joints = True
+        assert self.srv.wait_for_service(timeout_sec=30.0)
+        fut = self.srv.call_async(req)
+        end = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < end:
+            time.sleep(0.01)
+        return fut.result()
+
+    def wait(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            time.sleep(0.01)
+        return False
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        import rclpy
+
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def start_node(ns: str, **params):
+    p = {"require_map": True, "playback": True, "publish_sdf": False, "torch_threads": 2}
+    p.update(params)
+    cmd = [sys.executable, "-m", "gmd_ros.ros.node", "--ros-args", "-r", f"__ns:={ns}"]
+    for k, v in p.items():
+        cmd += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+    log = tempfile.NamedTemporaryFile("w+", prefix="gmd_replan_", suffix=".log", delete=False)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(cmd, cwd=TOP, env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc.log_path = log.name
+    return proc
+
+
+def node_log(proc) -> str:
+    with open(proc.log_path, errors="replace") as f:
+        return f.read()
+
+
+def wait_ready(proc, timeout=120.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if "gmd_planner ready" in node_log(proc):
+            return
+        if proc.poll() is not None:
+            raise RuntimeError(node_log(proc)[-3000:])
+        time.sleep(0.2)
+    raise TimeoutError("the node did not start")
+
+
+def stop_node(proc):
+    proc.send_signal(2)
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+# ---------------------------------------------------------------------------------------- played
+def played(plans: list):
+    """The motion as played: each plan from its stamp until the next one's.  Returns the frames
+    (N, 22, 3), their play times (N,) and the switches (index in the frames of each switch frame)."""
+    joints, root, times, switches = [], [], [], []
+    for i, p in enumerate(plans):
+        t_next = plans[i + 1]["t0"] if i + 1 < len(plans) else math.inf
+        n = len(p["joints"])
+        keep = [k for k in range(n) if p["t0"] + k / FPS < t_next - 1e-6]
+        if i > 0:
+            switches.append(len(times))
+        joints.append(p["joints"][keep])
+        root.append(p["root"][keep])
+        times.extend(p["t0"] + k / FPS for k in keep)
+    return np.concatenate(joints), np.concatenate(root), np.asarray(times), switches
+
+
+def switch_table(joints, switches) -> dict:
+    from gmd_ros.planning.continuation import switch_figures
+
+    rows = [switch_figures(joints[:s + 1], joints[s:]) for s in switches]
+    out = {k: float(max(r[k] for r in rows)) if rows else float("nan") for k in ("fastest_joint", "peak_yaw_rate",
+                                                                                  "foot_slide", "root_jump")}
+    out["switches"] = len(rows)
+    out["over_limits"] = sum(any(r[k] > v for k, v in LIMITS.items()) for r in rows)
+    return out
+
+
+def collisions(joints, root, sdf) -> int:
+    from gmd_ros.planning.continuation import first_blocked_frame
+    from gmd_ros.types import MotionResult, Status
+
+    r = MotionResult(Status.OK, "", joints=joints.astype(np.float32), root=root.astype(np.float32))
+    n, start = 0, 0
+    while True:
+        b = first_blocked_frame(r, sdf, 0.0, 0.03, start)
+        if b is None:
+            return n
+        n, start = n + 1, b + 1
+
+
+def free_points(grid, sdf, clearance=0.6):
+    free = np.argwhere(sdf.values >= clearance - sdf.inflation)
+    o, res = grid.origin, grid.resolution
+    return np.stack([o.x + (free[:, 1] + 0.5) * res, o.y + (free[:, 0] + 0.5) * res], -1)
+
+
+def connected(sdf, a, b) -> bool:
+    from gmd_ros.route import route_graph
+
+    return route_graph(sdf).connected(a, b)
+
+
+# ---------------------------------------------------------------------------------------- scenarios
+def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
+    """A goal moved every ``every`` s for ``seconds``; the body must follow without stopping."""
+    from gmd_ros.maps import sdf_from_grid
+    from gmd_ros.types import Pose2D
+
+    sdf = sdf_from_grid(grid)
+    pts = free_points(grid, sdf)
+    a = pts[rng.integers(len(pts))]
+    goals, cur = [], a
+    while len(goals) < int(seconds / every) + 1:
+        b = pts[rng.integers(len(pts))]
+        d = float(np.linalg.norm(b - cur))
+        if 3.0 <= d <= 6.0 and connected(sdf, cur, b):
+            goals.append(Pose2D(float(b[0]), float(b[1]), float(rng.uniform(-math.pi, math.pi))))
+            cur = b
+    client.plans.clear()
+    res = client.plan(Pose2D(float(a[0]), float(a[1]), 0.0), goals[0])
+    assert res.success, res.error_msg
+    t_first = client.now()
+    for k, g in enumerate(goals[1:], 1):
+        while client.now() < t_first + k * every:
+            time.sleep(0.01)
+        client.goal(g)
+    last = goals[-1]
+    client.wait(lambda: len(client.plans) >= len(goals), 30.0)
+    end = client.plans[-1]["t0"] + len(client.plans[-1]["joints"]) / FPS
+    client.wait(lambda: client.now() > end + 0.3 and len(client.plans) >= len(goals), 60.0)
+    joints, root, times, switches = played(list(client.plans))
+    speed = np.linalg.norm(np.diff(root[:, :2], axis=0), axis=-1) * FPS
+    moving = (times[1:] >= times[0] + 1.0) & (times[1:] <= t_first + seconds)  # after the first second
+    win = max(1, FPS // 2)
+    slow = np.convolve(speed[moving], np.ones(win) / win, mode="valid").min() if moving.sum() > win else float("nan")
+    out = {"goals": len(goals), "plans": len(client.plans), **switch_table(joints, switches),
+           "slowest_half_second_m_s": float(slow), "collisions": collisions(joints, root, sdf),
+           "end_to_last_goal_m": float(np.hypot(root[-1, 0] - last.x, root[-1, 1] - last.y)),
+           "planning_time_p90": float(np.percentile([p["planning_time"] for p in client.plans], 90))}
+    return out
+
+
+def drop_obstacle(client, grid, rng, wall=False) -> dict:
+    """A walk to a far goal; then a box (or a wall across the map) on the path ahead."""
+    from gmd_ros.maps import OccupancyGrid, sdf_from_grid
+    from gmd_ros.types import Pose2D
+
+    sdf = sdf_from_grid(grid)
+    pts = free_points(grid, sdf, 0.8)
+    for _ in range(10000):
+        a, b = pts[rng.integers(len(pts))], pts[rng.integers(len(pts))]
+        if 7.0 <= np.linalg.norm(b - a) <= 10.0 and connected(sdf, a, b):
+            break
+    client.plans.clear()
+    client.status.clear()
+    res = client.plan(Pose2D(float(a[0]), float(a[1]), math.atan2(b[1] - a[1], b[0] - a[0])), Pose2D(float(b[0]), float(b[1]), 0.0))
+    assert res.success, res.error_msg
+    client.wait(lambda: len(client.plans) == 1, 10.0)
+    first = client.plans[0]
+    time.sleep(1.0)
+    t = client.now()
+    k = min(int((t - first["t0"]) * FPS) + 2 * FPS, len(first["root"]) - 1)  # about 2 s ahead of the body
+    c = first["root"][k, :2]
+    arr = grid.as_array().copy()
+    res_m, o = grid.resolution, grid.origin
+    ci, cj = int((c[0] - o.x) / res_m), int((c[1] - o.y) / res_m)
+    h = int(0.4 / res_m)
+    if wall:  # across the whole map, through the path point, perpendicular to the walk's direction
+        d = first["root"][min(k + 1, len(first["root"]) - 1), :2] - first["root"][k - 1, :2]
+        if abs(d[0]) > abs(d[1]):
+            arr[:, ci - 3:ci + 3] = 100
+        else:
+            arr[cj - 3:cj + 3, :] = 100
+    else:
+        arr[cj - h:cj + h, ci - h:ci + h] = 100
+    new = OccupancyGrid.from_array(arr, res_m, grid.origin)
+    new_sdf = sdf_from_grid(new)
+    t_map = client.publish_map(new)
+    ok = client.wait(lambda: any(p["t0"] > t_map for p in client.plans[1:]), 30.0)
+    switch = next((p for p in client.plans[1:] if p["t0"] > t_map), None)
+    out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok)}
+    if switch is not None:
+        end = switch["t0"] + len(switch["joints"]) / FPS
+        client.wait(lambda: client.now() > min(end, switch["t0"] + 3.0), 30.0)
+        joints, root, times, switches = played([p for p in client.plans if p["t0"] <= switch["t0"]])
+        after = times >= t_map
+        out.update({"reaction_s": switch["t0"] - t_map, "planning_time_s": switch["planning_time"],
+                    "received_after_s": switch["received"] - t_map,
+                    "collisions_after_update": collisions(joints[after], root[after], new_sdf),
+                    **switch_table(joints, switches[-1:])})
+        if wall:
+            out["end_speed_m_s"] = float(np.linalg.norm(switch["root"][-1, :2] - switch["root"][-2, :2]) * FPS)
+            out["stop_clearance_m"] = float(new_sdf.query_np(switch["root"][-1:, :2])[0])
+    out["status"] = [s for _, s in client.status][-1:] or [""]
+    client.publish_map(grid)  # the map as it was, for the next scenario
+    time.sleep(0.5)
+    return out
+
+
+def sustained(client, proc, grid, rng, minutes: float) -> dict:
+    """replan_rate 1 Hz for ``minutes``, a new goal every 10 s: replan latency, playback, memory."""
+    import psutil
+
+    from gmd_ros.maps import sdf_from_grid
+    from gmd_ros.types import Pose2D
+
+    sdf = sdf_from_grid(grid)
+    pts = free_points(grid, sdf)
+    client.plans.clear()
+    client.playback.clear()
+    def next_goal_from(cur):
+        for _ in range(10000):
+            b = pts[rng.integers(len(pts))]
+            if 4.0 <= np.linalg.norm(b - cur) <= 8.0 and connected(sdf, cur, b):
+                return b, Pose2D(float(b[0]), float(b[1]), float(rng.uniform(-math.pi, math.pi)))
+        raise RuntimeError("no goal found")
+
+    start = pts[rng.integers(len(pts))]
+    cur, goal = next_goal_from(start)
+    res = client.plan(Pose2D(float(start[0]), float(start[1]), 0.0), goal)
+    assert res.success, res.error_msg
+    t_end = client.now() + 60.0 * minutes
+    rss = []
+    next_goal = client.now() + 10.0
+    while client.now() < t_end:
+        if client.now() >= next_goal:
+            cur, goal = next_goal_from(cur)
+            client.goal(goal)
+            next_goal += 10.0
+        rss.append((client.now(), psutil.Process(proc.pid).memory_info().rss / 2 ** 20))
+        time.sleep(1.0)
+    plans = list(client.plans)
+    joints, root, times, switches = played(plans)
+    pb = np.array(client.playback)
+    gaps = np.diff(pb[:, 0]) if len(pb) > 1 else np.zeros(0)
+    t_rss = np.array(rss)
+    base = t_rss[t_rss[:, 0] >= t_rss[0, 0] + 60.0] if (t_rss[:, 0] >= t_rss[0, 0] + 60.0).any() else t_rss
+    periodic = [s for _, s in client.status]
+    log = node_log(proc)
+    return {"minutes": minutes, "plans": len(plans), "planning_time_p50": float(np.percentile([p["planning_time"] for p in plans], 50)),
+            "planning_time_p90": float(np.percentile([p["planning_time"] for p in plans], 90)),
+            "playback_messages": int(len(pb)), "playback_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
+            "playback_gaps_over_one_period": int((gaps > 2.0 / FPS).sum()),
+            "playback_stamp_lag_max_s": float((pb[:, 0] - pb[:, 1]).max()) if len(pb) else float("nan"),
+            "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
+            "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
+            "collisions": collisions(joints, root, sdf), "status_messages": len(periodic),
+            "late_switches": log.count("frames later than planned"), "too_late": log.count("ready too late")}
+
+
+def big_map(tile, size_m=200.0):
+    """A ``size_m`` square map tiled from ``tile`` (an OccupancyGrid)."""
+    from gmd_ros.maps import OccupancyGrid
+
+    n = int(round(size_m / tile.resolution))
+    a = tile.as_array()
+    reps = (-(-n // a.shape[0]), -(-n // a.shape[1]))
+    return OccupancyGrid.from_array(np.tile(a, reps)[:n, :n], tile.resolution, tile.origin)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=11, help="map and goal seed (0-10 were used while building)")
+    ap.add_argument("--minutes", type=float, default=5.0, help="length of the sustained 1 Hz run (0: skip)")
+    ap.add_argument("--skip-big", action="store_true", help="leave out the 200 m x 200 m map")
+    ap.add_argument("--json", default="")
+    args = ap.parse_args(argv)
+
+    import machine
+    from map_suite import make_map
+
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(101, 200)))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    print(machine.describe())
+    rng = np.random.default_rng(args.seed)
+    grid = make_map("warehouse", 7000 + args.seed)
+    results = {"machine": machine.describe(), "seed": args.seed}
+    ns = f"/replan_bench{os.getpid()}"
+    proc = start_node(ns)
+    client = Client(ns)
+    try:
+        wait_ready(proc)
+        client.publish_map(grid)
+        client.wait(lambda: "SDF in" in node_log(proc), 30.0)
+        print(f"map {grid.size_m[0]:.0f} x {grid.size_m[1]:.0f} m")
+        results["moving_goal"] = r = moving_goal(client, grid, rng)
+        print("moving goal:", json.dumps(r))
+        results["obstacle_25m"] = r = drop_obstacle(client, grid, rng)
+        print("obstacle, 25 m map:", json.dumps(r))
+        results["wall_25m"] = r = drop_obstacle(client, grid, rng, wall=True)
+        print("no way round, 25 m map:", json.dumps(r))
+        if not args.skip_big:
+            big = big_map(grid)
+            t = time.perf_counter()
+            client.publish_map(big)
+            client.wait(lambda: node_log(proc).count("4000x4000") >= 1, 120.0)
+            print(f"200 m map converted ({time.perf_counter() - t:.1f} s to the node's log line)")
+            results["obstacle_200m"] = r = drop_obstacle(client, big, rng)
+            print("obstacle, 200 m map:", json.dumps(r))
+            sdf_lines = [ln for ln in node_log(proc).splitlines() if "4000x4000" in ln]
+            print("node:", *sdf_lines[-3:], sep="\n  ")
+            client.publish_map(grid)
+            time.sleep(1.0)
+    finally:
+        client.close()
+        stop_node(proc)
+    if args.minutes > 0:
+        proc = start_node(ns, replan_rate=1.0)
+        client = Client(ns)
+        try:
+            wait_ready(proc)
+            client.publish_map(grid)
+            client.wait(lambda: "SDF in" in node_log(proc), 30.0)
+            results["sustained_1hz"] = r = sustained(client, proc, grid, rng, args.minutes)
+            print("sustained 1 Hz:", json.dumps(r))
+        finally:
+            client.close()
+            stop_node(proc)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
