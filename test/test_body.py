@@ -264,6 +264,7 @@ def test_a_join_keeps_a_standing_foot_where_it_stands_until_it_lifts():
     assert np.abs(out[:lift, foot, :2] - before[-1, foot, :2]).max() < 1e-3  # stays put (a straight knee: < 1 mm)
     right = LEGS[1][3]
     assert np.abs(out[:, right, :2] - before[-1, right, :2]).max() < 1e-3  # never lifted: stays put
-    assert np.abs(out[lift + JOIN_FRAMES:, foot] - after[lift + JOIN_FRAMES:, foot]).max() < 1e-6  # faded over its swing
+    swing = lift + 5 + JOIN_FRAMES  # the foot counts as lifted once 5 cm up or faster than 0.5 m/s
+    assert np.abs(out[swing:, foot] - after[swing:, foot]).max() < 1e-6  # its offset faded over the swing
     lengths = np.linalg.norm(out[:, 1:] - out[:, sk.PARENTS[1:]], axis=-1)
     assert np.allclose(lengths, lengths[0], atol=1e-9)  # bones kept
