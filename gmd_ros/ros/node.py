@@ -558,17 +558,32 @@ class GmdPlannerNode(Node):
 
     def _run_replan(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
         """On the worker: the replan, else keep the motion if it is still clear, else stop before
-        the obstacle, else hold the body at the last clear frame."""
+        the obstacle, else hold the body at the last clear frame.  Nobody waits on this job:
+        whatever goes wrong is logged here."""
         try:
-            result, _ = self._run_plan(req, job, continue_motion=True, route_duration=True)
+            self._replan_steps(req, job, reason, quiet)
+        except Exception as exc:  # noqa: BLE001 -- logged, never lost
+            self._replan_status(f"{reason}: replan failed: internal error: {type(exc).__name__}: {exc}", error=True)
+
+    def _attempt(self, req: MotionRequest, job: Job) -> MotionResult:
+        try:
+            return self._run_plan(req, job, continue_motion=True, route_duration=True)[0]
         except PlanningError as exc:
-            result = MotionResult(exc.status, exc.message)
+            return MotionResult(exc.status, exc.message)
+
+    def _replan_steps(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
+        with self._lock:
+            sdf, playing = self._sdf, self._schedule.newest()
+        blocked = self._blocked_frame(sdf)
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
+            result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
+        else:
+            result = self._attempt(req, job)
         if result.ok:
             if not quiet:
                 self._replan_status(f"{reason}: replanned ({result.message})")
             return
-        with self._lock:
-            sdf = self._sdf
         blocked = self._blocked_frame(sdf)
         if blocked is None:
             self._replan_status(f"{reason}: replan failed ({result.status.name}: {result.message}); "
@@ -576,14 +591,11 @@ class GmdPlannerNode(Node):
             return
         with self._lock:
             playing = self._schedule.newest()
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        # a stop is one candidate: the quickest plan there is
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
         stop = cont.stop_goal(playing, blocked, first) if first is not None else None
         if stop is not None:
-            try:
-                stopped, _ = self._run_plan(replace(req, goal=stop, use_goal_heading=True), job,
-                                            continue_motion=True, route_duration=True)
-            except PlanningError as exc:
-                stopped = MotionResult(exc.status, exc.message)
+            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job)
             if stopped.ok:
                 self._replan_status(f"{reason}: no way on ({result.message}); the body stops "
                                     f"{cont.STOP_DISTANCE:g} m before the obstacle", error=True)
