@@ -296,7 +296,7 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     first = client.plans[0]
     time.sleep(1.0)
     t = client.now()
-    k = min(int((t - first["t0"]) * FPS) + 2 * FPS, len(first["root"]) - 1)  # about 2 s ahead of the body
+    k = min(int((t - first["t0"]) * FPS) + int(3.5 * FPS), len(first["root"]) - 1)  # 3.5 s ahead of the body
     c = first["root"][k, :2]
     arr = grid.as_array().copy()
     res_m, o = grid.resolution, grid.origin
@@ -313,7 +313,6 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     new = OccupancyGrid.from_array(arr, res_m, grid.origin)
     new_sdf = sdf_from_grid(new)
     t_map = client.publish_map(new)
-    print(f"  map at {t_map % 1000:.2f}, first plan t0 {first['t0'] % 1000:.2f}, box at frame {k}")
     ok = client.wait(lambda: any(p["t0"] > t_map for p in client.plans[1:]), 30.0)
     switch = next((p for p in client.plans[1:] if p["t0"] > t_map), None)
     out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok)}

@@ -125,12 +125,12 @@ def test_first_blocked_frame_uses_the_plans_collision_rule_and_stop_goal_keeps_i
     assert cont.stop_goal(p, blocked, first=blocked - 2) is None  # no room left to stop before it
 
 
-def test_plan_times_expect_the_slowest_recent_plan():
+def test_plan_times_expect_the_median_recent_plan():
     t = cont.PlanTimes(first=1.5)
     assert t.expect(4) == 1.5
-    for s in (0.5, 0.7, 0.6):
+    for s in (0.5, 0.9, 0.6):
         t.record(4, s)
-    assert t.expect(4) == 0.7 and t.expect(1) == 1.5
+    assert t.expect(4) == 0.6 and t.expect(1) == 1.5
     for s in (0.4,) * cont.PlanTimes.KEEP:
         t.record(4, s)
     assert t.expect(4) == 0.4
@@ -160,3 +160,15 @@ def test_a_plan_that_continues_a_motion_takes_its_body_and_keeps_its_pace():
                                       cont.Playing(walking(40, speed=0.0), 0.0, MotionRequest()), 20)
     pieces.clear()
     assert planner.plan(standing).ok and pieces[0].ramps == (True, True)  # a body at rest speeds up
+
+
+def test_brake_slows_the_motion_to_a_stop_along_its_own_path():
+    r = walking(80, speed=1.2)
+    p = cont.Playing(r, 0.0, MotionRequest())
+    out = cont.brake(p, 20, 30)
+    assert np.allclose(out.joints[0], r.joints[20], atol=1e-5) and np.allclose(out.joints[-1], r.joints[30], atol=1e-5)
+    assert len(out.joints) == 2 * 10 + 1  # twice the frames' time
+    speed = np.linalg.norm(np.diff(out.root[:, :2], axis=0), axis=-1) * FPS
+    assert speed[0] <= 1.2 + 1e-4 and np.all(np.diff(speed) <= 1e-4) and speed[-1] < 0.1  # ever slower
+    sdf = _box_map(5.0, 5.5)
+    assert cont.first_blocked_frame(out, sdf, 0.0, 0.03) is None  # on the played path, short of the box

@@ -256,3 +256,43 @@ def test_a_robot_continues_from_its_configuration_at_the_switch(ros_context):
         assert np.allclose(new.points[0].positions, old.points[k].positions, atol=1e-9)
     finally:
         h.close()
+
+
+def test_an_obstacle_nearer_than_a_plan_takes_slows_the_motion_to_a_stop_before_it(ros_context):
+    from nav_msgs.msg import OccupancyGrid
+    from std_msgs.msg import String
+
+    from gmd_ros.maps import sdf_from_grid
+    from gmd_ros.ros import convert
+    from gmd_ros.ros.node import LATCHED
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
+                                              "start_x": -3.0})
+    try:
+        plans, status = Plans(h), []
+        h.client.create_subscription(String, "gmd/replan_status", lambda m: status.append(m.data), 10)
+        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
+        free = _free_grid_msg()
+        map_pub.publish(free)
+        assert h.wait_for(lambda: h.node._sdf is not None)
+        first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
+        assert first.success, first.error_msg
+        time.sleep(0.5)
+        h.node._plan_times.first = 30.0  # every plan is expected to take longer than the walk to the wall
+        h.node._plan_times._times.clear()
+        now = h.node.get_clock().now().nanoseconds * 1e-9
+        xy = path_xy(first.plan.path)
+        k = min(int((now - _seconds(first.plan.header.stamp)) * 20) + 25, len(xy) - 1)
+        x = float(xy[k, 0])
+        wall = _grid_with(free, x, x + 0.3, -6.0, 6.0)
+        map_pub.publish(wall)
+        assert h.wait_for(lambda: any("slows down along its path" in s for s in status), 30.0), status
+        assert h.wait_for(lambda: len(plans.msgs) >= 2, 30.0)
+        new = plans.msgs[-1]
+        _check_switch(first.plan, new)
+        xy = path_xy(new.path)
+        sdf = sdf_from_grid(convert.grid_from_msg(wall))
+        speed = np.linalg.norm(np.diff(xy, axis=0), axis=-1) * 20
+        assert (sdf.query_np(xy) > 0).all() and speed[-1] < 0.2 * max(speed[0], 1e-3)  # stopped before it
+    finally:
+        h.close()

@@ -24,12 +24,12 @@ import torch
 from .. import frames
 from ..maps import obstacle_distance
 from ..motion import plausibility
-from ..motion.body import LEGS, blend_join, fade_weights, planted
+from ..motion.body import LEGS, blend_join, fade_weights, planted, rigid_projection
 from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .select import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
-           "stop_goal", "SWITCH_SLACK", "STOP_DISTANCE"]
+           "stop_goal", "brake", "SWITCH_SLACK", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
@@ -214,7 +214,9 @@ class Schedule:
 
 class PlanTimes:
     """How long plans take here: the expected time of the next plan with ``n`` candidates is the
-    longest of the last :attr:`KEEP` with as many (``first`` before there is any)."""
+    median of the last :attr:`KEEP` with as many (``first`` before there is any).  A plan that
+    takes longer switches a few frames late (:func:`splice`), one that is quicker waits for its
+    frame: the median keeps both small."""
 
     KEEP = 5
 
@@ -228,4 +230,36 @@ class PlanTimes:
 
     def expect(self, n: int) -> float:
         t = self._times.get(int(n))
-        return max(t) if t else self.first
+        return float(np.median(t)) if t else self.first
+
+
+def brake(playing: Playing, at: int, last: int) -> MotionResult:
+    """The motion being played from frame ``at`` on, slowed down along its own path to a stop at
+    frame ``last`` (> at): played ever slower, its rate falling linearly from full speed to
+    zero, so the body covers the frames in between in twice their time and then stays there.
+    The fallback when there is no time to plan a stop; the poses are the motion's own (linearly
+    interpolated between frames, bones kept)."""
+    r = playing.result
+    span = last - at
+    if span < 1:
+        raise ValueError(f"no frames between {at} and {last} to brake over")
+    n = 2 * span  # frames of the slow-down: its rate falls from 1 to 0, covering span frames
+    rate = 1.0 - (np.arange(n) + 0.5) / n
+    u = at + np.concatenate([[0.0], np.cumsum(rate)])
+    u = np.minimum(u, last)
+    i0 = np.floor(u).astype(int)
+    i1 = np.minimum(i0 + 1, last)
+    f = (u - i0)[:, None]
+    joints = np.asarray(r.joints, np.float64)
+    j = joints[i0] * (1 - f[..., None]) + joints[i1] * f[..., None]
+    root = np.asarray(r.root, np.float64)
+    yaw = np.unwrap(root[:last + 1, 2])
+    ro = np.concatenate([root[i0, :2] * (1 - f) + root[i1, :2] * f, (yaw[i0] * (1 - f[:, 0]) + yaw[i1] * f[:, 0])[:, None]], -1)
+    ro[:, 2] = frames.wrap_angle(ro[:, 2])
+    j = rigid_projection(j)
+    out = MotionResult(Status.OK, f"the motion being played, slowed to a stop at its frame {last}",
+                       joints=j.astype(np.float32), root=ro.astype(np.float32),
+                       rotations=global_rotations(j).astype(np.float32),
+                       features=np.asarray(r.features)[i0], costs=dict(r.costs), text=r.text)
+    out.costs.update(plausibility.figures(frames.ros_to_hml(j)))
+    return out

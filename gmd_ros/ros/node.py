@@ -602,13 +602,11 @@ class GmdPlannerNode(Node):
                 return
         at = playing.frame_at(self._now()) + cont.SWITCH_SLACK
         last = max(blocked - 1, at + 1)
-        r = playing.result
-        cut = MotionResult(Status.OK, f"the motion being played, cut at its frame {last}",
-                           joints=r.joints[at:last + 1], root=r.root[at:last + 1], rotations=r.rotations[at:last + 1],
-                           features=r.features[at:last + 1], costs=dict(r.costs), text=r.text)
-        self._publish(cut, playing.request, self._resolver.map_frame, None, playing.time_of(at), (playing, at))
-        self._replan_status(f"{reason}: no way on ({result.message}) and no room to stop; the body "
-                            f"halts at frame {last}, before the obstacle", error=True)
+        slowed = cont.brake(playing, at, last)
+        self._publish(slowed, playing.request, self._resolver.map_frame, None, playing.time_of(at), (playing, at))
+        self._replan_status(f"{reason}: no way on ({result.message}) and no time to plan a stop; the "
+                            f"motion slows down along its path to a stop at its frame {last}, before the obstacle",
+                            error=True)
 
     def _replan_status(self, text: str, error: bool = False) -> None:
         (self.get_logger().error if error else self.get_logger().info)(text)
