@@ -240,3 +240,25 @@ def ghost_markers(result: MotionResult, frame_id: str, stamp: Time, every: int =
         line.points.append(Point(x=float(x), y=float(y), z=0.02))
     arr.markers.append(line)
     return arr
+
+
+# -- Nav2 ------------------------------------------------------------------------------------------
+# The nav2_msgs/ComputePathToPose result code of each status (by constant name; a nav2_msgs without
+# that constant gets its UNKNOWN).
+NAV2_ERRORS = {Status.OK: "NONE", Status.START_OUTSIDE_MAP: "START_OUTSIDE_MAP",
+               Status.GOAL_OUTSIDE_MAP: "GOAL_OUTSIDE_MAP", Status.START_OCCUPIED: "START_OCCUPIED",
+               Status.GOAL_OCCUPIED: "GOAL_OCCUPIED", Status.TIMEOUT: "TIMEOUT",
+               Status.NO_VALID_PLAN: "NO_VALID_PATH", Status.INVALID_REQUEST: "UNKNOWN", Status.NO_MAP: "UNKNOWN",
+               Status.BUSY: "UNKNOWN", Status.CANCELED: "UNKNOWN", Status.MODEL_ERROR: "UNKNOWN",
+               Status.UNKNOWN: "UNKNOWN"}
+
+
+def fill_nav2_result(res, result: MotionResult, plan) -> None:
+    """A nav2_msgs ComputePathToPose result: the pelvis path of ``plan`` (a MotionPlan, None when
+    the plan failed), the planning time and the error code (and message, where the message has one)."""
+    if plan is not None:
+        res.path = plan.path
+    res.planning_time = duration_msg(float(result.timings.get("total", 0.0)))
+    res.error_code = int(getattr(type(res), NAV2_ERRORS.get(result.status, "UNKNOWN"), getattr(type(res), "UNKNOWN", 1)))
+    if hasattr(res, "error_msg"):
+        res.error_msg = "" if result.ok else result.message

@@ -165,6 +165,7 @@ class GmdPlannerNode(Node):
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
                                     callback_group=self._serve_group)
         self.pub_replan = self.create_publisher(String, "gmd/replan_status", 10)
+        self._nav2 = self._serve_nav2()
         self._playback_timer = None
         if self.p("playback"):
             self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback, callback_group=self._topic_group)
@@ -524,6 +525,52 @@ class GmdPlannerNode(Node):
         result, _plan = self._submit_and_wait(req, continue_motion=True, route_duration=True)
         if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
+
+    # -- Nav2 ---------------------------------------------------------------------------------------
+    def _serve_nav2(self):
+        """``compute_path_to_pose`` (nav2_msgs/action/ComputePathToPose) where nav2_msgs is
+        installed, so a Nav2 behaviour tree can use this planner; None (and a log line) where not."""
+        try:
+            from nav2_msgs.action import ComputePathToPose
+        except ImportError:
+            self.get_logger().info("nav2_msgs is not installed: compute_path_to_pose (Nav2's ComputePathToPose) "
+                                   "is not served")
+            return None
+        self._nav2_type = ComputePathToPose
+        return ActionServer(self, ComputePathToPose, "compute_path_to_pose", execute_callback=self._on_nav2_goal,
+                            goal_callback=self._on_goal_request, cancel_callback=lambda _h: CancelResponse.ACCEPT,
+                            callback_group=self._serve_group)
+
+    def _on_nav2_goal(self, goal_handle):
+        """Nav2's ComputePathToPose: a plan to ``goal`` with the default text, from ``start`` when
+        ``use_start``, else from the motion being played (or the current start); the result is the
+        pelvis path, and the whole plan is published as for any request.  ``planner_id`` must be
+        empty or "gmd"."""
+        g = goal_handle.request
+        result_msg = self._nav2_type.Result()
+        try:
+            if g.planner_id not in ("", "gmd"):
+                raise PlanningError(Status.INVALID_REQUEST, f"planner_id {g.planner_id!r}: this server has "
+                                                            f"only the planner 'gmd'")
+            with self._lock:
+                start = self._start
+            if g.use_start:
+                start = self._resolver.to_map(g.start.header.frame_id, convert.pose_to_2d(g.start.pose, "start"), "start")
+            goal = self._resolver.to_map(g.goal.header.frame_id, convert.pose_to_2d(g.goal.pose, "goal"), "goal")
+            req = MotionRequest(text=self.p("default_text"), start=start, goal=goal,
+                                duration=float(self.p("default_duration")),
+                                num_candidates=int(self.p("default_candidates")), use_goal_heading=True)
+        except PlanningError as exc:
+            result, plan = MotionResult(exc.status, exc.message), None
+        else:
+            result, plan = self._submit_and_wait(req, continue_motion=not g.use_start, route_duration=not g.use_start)
+        convert.fill_nav2_result(result_msg, result, plan)
+        if result.ok:
+            goal_handle.succeed()
+        else:
+            self.get_logger().warning(f"compute_path_to_pose failed: {result.status.name}: {result.message}")
+            goal_handle.abort()
+        return result_msg
 
     # -- replanning --------------------------------------------------------------------------------
     def _blocked_frame(self, sdf) -> Optional[int]:

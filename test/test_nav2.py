@@ -1,0 +1,98 @@
+"""The Nav2 entry point: ComputePathToPose served where nav2_msgs is installed.  nav2_msgs has no
+PyPI wheel, so here the action's types are stand-ins with its fields and constants (both the
+releases whose result has ``error_msg`` and those without); the handler runs in the real node."""
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from reliability_util import pose
+from test_node import Harness, tiny_planner
+from test_node_topics import path_xy
+
+pytestmark = pytest.mark.ros
+
+
+class _Result:
+    NONE, UNKNOWN, START_OUTSIDE_MAP, GOAL_OUTSIDE_MAP, START_OCCUPIED, GOAL_OCCUPIED, TIMEOUT, NO_VALID_PATH = \
+        0, 1, 3, 4, 5, 6, 7, 8
+
+    def __init__(self):
+        from builtin_interfaces.msg import Duration
+        from nav_msgs.msg import Path
+
+        self.path, self.planning_time, self.error_code = Path(), Duration(), 0
+
+
+class _ResultWithMessage(_Result):
+    INVALID_PLANNER = 301
+
+    def __init__(self):
+        super().__init__()
+        self.error_msg = ""
+
+
+class _Goal:
+    def __init__(self, goal, start=None, planner_id=""):
+        self.goal, self.planner_id = goal, planner_id
+        self.use_start, self.start = start is not None, start if start is not None else pose(0, 0)
+
+
+class _Handle:
+    def __init__(self, request):
+        self.request, self.outcome = request, None
+
+    def succeed(self):
+        self.outcome = "succeeded"
+
+    def abort(self):
+        self.outcome = "aborted"
+
+
+@pytest.mark.skipif(importlib.util.find_spec("nav2_msgs") is not None, reason="nav2_msgs installed here")
+def test_without_nav2_msgs_the_action_is_not_served(ros_context):
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    try:
+        from rclpy.action import get_action_names_and_types
+
+        assert h.node._nav2 is None
+        assert h.wait_for(lambda: any(n.endswith("plan_motion") for n, _ in get_action_names_and_types(h.node)), 10.0)
+        assert not any(n.endswith("compute_path_to_pose") for n, _ in get_action_names_and_types(h.node))
+    finally:
+        h.close()
+
+
+@pytest.mark.parametrize("result_type", [_Result, _ResultWithMessage])
+def test_compute_path_to_pose_plans_to_the_goal_and_maps_the_errors(ros_context, result_type):
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    try:
+        h.node._nav2_type = type("ComputePathToPose", (), {"Result": result_type})
+        handle = _Handle(_Goal(pose(1.5, 0.5, 0.3), start=pose(-0.5, 0.0)))
+        res = h.node._on_nav2_goal(handle)
+        assert handle.outcome == "succeeded" and res.error_code == result_type.NONE
+        xy = path_xy(res.path)
+        assert np.allclose(xy[0], [-0.5, 0.0], atol=1e-4) and np.linalg.norm(xy[-1] - [1.5, 0.5]) < 0.2
+        assert res.planning_time.sec + res.planning_time.nanosec > 0
+        bad = _Handle(_Goal(pose(1.5, 0.5), start=pose(0.0, 0.0, frame="nowhere")))
+        res = h.node._on_nav2_goal(bad)
+        assert bad.outcome == "aborted" and res.error_code == result_type.UNKNOWN
+        other = _Handle(_Goal(pose(1.5, 0.5), planner_id="GridBased"))
+        res = h.node._on_nav2_goal(other)
+        assert other.outcome == "aborted"
+        if hasattr(res, "error_msg"):
+            assert "planner_id 'GridBased'" in res.error_msg
+    finally:
+        h.close()
+
+
+def test_nav2_error_codes_follow_the_statuses():
+    from gmd_ros.ros.convert import NAV2_ERRORS, fill_nav2_result
+    from gmd_ros.types import MotionResult, Status
+
+    assert set(NAV2_ERRORS) == set(Status)
+    for status, name in ((Status.START_OCCUPIED, "START_OCCUPIED"), (Status.GOAL_OUTSIDE_MAP, "GOAL_OUTSIDE_MAP"),
+                         (Status.NO_VALID_PLAN, "NO_VALID_PATH"), (Status.TIMEOUT, "TIMEOUT")):
+        res = _ResultWithMessage()
+        fill_nav2_result(res, MotionResult(status, "why"), None)
+        assert res.error_code == getattr(_ResultWithMessage, name) and res.error_msg == "why"
