@@ -96,3 +96,34 @@ def test_nav2_error_codes_follow_the_statuses():
         res = _ResultWithMessage()
         fill_nav2_result(res, MotionResult(status, "why"), None)
         assert res.error_code == getattr(_ResultWithMessage, name) and res.error_msg == "why"
+
+
+@pytest.mark.skipif(importlib.util.find_spec("nav2_msgs") is None, reason="nav2_msgs is not installed (no PyPI wheel)")
+def test_a_nav2_client_gets_a_path_from_compute_path_to_pose(ros_context):
+    from nav2_msgs.action import ComputePathToPose
+    from rclpy.action import ActionClient
+
+    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    try:
+        assert h.node._nav2 is not None
+        client = ActionClient(h.client, ComputePathToPose, "compute_path_to_pose")
+        assert client.wait_for_server(timeout_sec=10.0)
+        for goal, start, planner_id, ok in ((pose(1.5, 0.5), pose(-0.5, 0.0), "", True),
+                                            (pose(1.5, 0.5), None, "GridBased", False)):
+            g = ComputePathToPose.Goal(goal=goal, planner_id=planner_id, use_start=start is not None)
+            if start is not None:
+                g.start = start
+            sent = client.send_goal_async(g)
+            assert h.wait_for(sent.done, 30.0)
+            got = sent.result().get_result_async()
+            assert h.wait_for(got.done, 60.0)
+            res = got.result().result
+            if ok:
+                xy = path_xy(res.path)
+                assert res.error_code == ComputePathToPose.Result.NONE and np.linalg.norm(xy[-1] - [1.5, 0.5]) < 0.2
+            else:
+                assert res.error_code == ComputePathToPose.Result.UNKNOWN
+                if hasattr(res, "error_msg"):
+                    assert "planner_id" in res.error_msg
+    finally:
+        h.close()

@@ -552,6 +552,9 @@ class GmdPlannerNode(Node):
             if g.planner_id not in ("", "gmd"):
                 raise PlanningError(Status.INVALID_REQUEST, f"planner_id {g.planner_id!r}: this server has "
                                                             f"only the planner 'gmd'")
+            if len(getattr(g, "viapoints", ())):  # newer nav2_msgs only
+                raise PlanningError(Status.INVALID_REQUEST, "viapoints are not supported (send them as "
+                                                            "keyframes to generate_motion)")
             with self._lock:
                 start = self._start
             if g.use_start:
