@@ -175,12 +175,17 @@ def test_with_no_way_round_the_body_stops_before_the_obstacle(ros_context):
         free = _free_grid_msg()
         map_pub.publish(free)
         assert h.wait_for(lambda: h.node._sdf is not None)
+        box = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
+        assert box.success, box.error_msg
+        map_pub.publish(_grid_with(free, 0.5, 1.0, -0.6, 0.6))  # first a box it walks round (logged as info)
+        assert h.wait_for(lambda: any("replanned" in s for s in status), 30.0), status
+        map_pub.publish(free)
         first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
         assert first.success, first.error_msg
-        wall = _grid_with(free, 1.0, 1.3, -6.0, 6.0)  # a wall across the whole map
+        wall = _grid_with(free, 1.0, 1.3, -6.0, 6.0)  # a wall across the whole map (logged as an error)
         map_pub.publish(wall)
         assert h.wait_for(lambda: any("no way on" in s for s in status), 30.0), status
-        assert h.wait_for(lambda: len(plans.msgs) >= 2, 30.0)
+        assert h.wait_for(lambda: _seconds(plans.msgs[-1].header.stamp) > _seconds(first.plan.header.stamp), 30.0)
         new = plans.msgs[-1]
         assert any("the body stops" in s for s in status), status
         _check_switch(first.plan, new)
@@ -294,5 +299,37 @@ def test_an_obstacle_nearer_than_a_plan_takes_slows_the_motion_to_a_stop_before_
         sdf = sdf_from_grid(convert.grid_from_msg(wall))
         speed = np.linalg.norm(np.diff(xy, axis=0), axis=-1) * 20
         assert (sdf.query_np(xy) > 0).all() and speed[-1] < 0.2 * max(speed[0], 1e-3)  # stopped before it
+    finally:
+        h.close()
+
+
+class _Slow:
+    """The tiny planner, taking ``seconds`` longer per plan."""
+
+    def __init__(self, planner, seconds):
+        self.planner, self.seconds, self.settings = planner, seconds, planner.settings
+
+    def plan(self, *a, **kw):
+        time.sleep(self.seconds)
+        return self.planner.plan(*a, **kw)
+
+
+def test_a_newer_goal_pose_replaces_one_still_waiting(ros_context):
+    from geometry_msgs.msg import PoseStamped
+    from reliability_util import pose
+
+    h = Harness(ros_context, _Slow(tiny_planner(), 0.6), {"require_map": False, "playback": True})
+    try:
+        plans = Plans(h)
+        goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
+        assert h.wait_for(lambda: goal_pub.get_subscription_count() > 0)
+        for x, y in ((1.0, 0.0), (1.0, 1.0), (0.0, 1.5)):  # the second waits behind the first, then is replaced
+            goal_pub.publish(pose(x, y))
+            time.sleep(0.15)
+        assert h.wait_for(lambda: len(plans.msgs) >= 2, 20.0)
+        time.sleep(1.5)
+        assert len(plans.msgs) == 2
+        assert np.linalg.norm(path_xy(plans.msgs[0].path)[-1] - [1.0, 0.0]) < 0.3
+        assert np.linalg.norm(path_xy(plans.msgs[1].path)[-1] - [0.0, 1.5]) < 0.3
     finally:
         h.close()

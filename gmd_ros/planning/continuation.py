@@ -228,9 +228,12 @@ class PlanTimes:
         self._times.setdefault(int(n), []).append(float(seconds))
         del self._times[int(n)][:-self.KEEP]
 
-    def expect(self, n: int) -> float:
+    def expect(self, n: int, worst: bool = False) -> float:
+        """The median (``worst``: the longest) of the recent plans with ``n`` candidates."""
         t = self._times.get(int(n))
-        return float(np.median(t)) if t else self.first
+        if not t:
+            return self.first
+        return float(max(t)) if worst else float(np.median(t))
 
 
 def brake(playing: Playing, at: int, last: int) -> MotionResult:

@@ -73,6 +73,8 @@ SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
+NOT_STARTED = "canceled before it started"
+PERIODIC_MIN_LEFT = 1.5  # s of motion a periodic replan must leave to the new plan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,6 +121,7 @@ class GmdPlannerNode(Node):
         self._map_error = "no map received yet"
         self._start = Pose2D(self.p("start_x"), self.p("start_y"), self.p("start_yaw"))
         self._schedule = cont.Schedule()  # the motions played, each from its start time
+        self._goal_job: list = []  # the last goal_pose's job (in a list: set once it is submitted)
         self._plan_times = cont.PlanTimes()
         self._shutting_down = threading.Event()
         self._active = 0  # service/action callbacks running (answered before a shutdown ends)
@@ -359,21 +362,39 @@ class GmdPlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _run_plan(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
-                  route_duration: bool = False):
+                  route_duration: bool = False, before: Optional[int] = None, worst: bool = False):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
         the ones current when the plan starts.  ``continue_motion``: start on the motion being
-        played where it will be when the plan is expected to be ready, and switch to the plan there;
-        ``route_duration``: then last as long as the route needs, not ``req.duration``."""
+        played where it will be when the plan is expected to be ready (``worst``: expecting the
+        slowest of the recent planning times, else their median), and switch to the plan there; a
+        plan ready too late for that is made once more from where the body is then.
+        ``route_duration``: then last as long as the route needs, not ``req.duration``.
+        ``before``: the frame of the motion being played the switch must come before (an obstacle
+        is there); a plan that would switch later is answered TIMEOUT."""
         with self._lock:
             sdf, map_error = self._sdf, self._map_error
-            playing = self._schedule.newest() if continue_motion else None
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
+        if job.cancel_requested.is_set():
+            return MotionResult(Status.CANCELED, NOT_STARTED), None
+        for _attempt in range(2):
+            result, plan, again = self._plan_once(req, job, sdf, progress, continue_motion, route_duration,
+                                                  before, worst)
+            if not again:
+                break
+        return result, plan
+
+    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, worst):
+        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``."""
+        with self._lock:
+            playing = self._schedule.newest() if continue_motion else None
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
         k = None
         if playing is not None:
-            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, worst))
+            if k is None:  # the motion ends before the plan is ready: it starts there, when it ends
+                req = replace(req, start=playing.pose(playing.frames - 1))
         if k is not None:
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
@@ -381,26 +402,31 @@ class GmdPlannerNode(Node):
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         start_time = self._now()
-        if playing is not None and k is None and req.start == playing.pose(playing.frames - 1):
-            start_time = max(start_time, playing.time_of(playing.frames - 1))  # from where the motion ends, when it does
+        if playing is not None and k is None:
+            start_time = max(start_time, playing.time_of(playing.frames - 1))
         if result.ok:
             self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
+        at = None
         if result.ok and k is not None:
             at = max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
+            if before is not None and at >= before:
+                return MotionResult(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle "
+                                                    f"(at frame {at}, the obstacle at {before})",
+                                    timings=result.timings), None, False
             try:
                 spliced = cont.splice(playing, k, result, at)
             except ValueError:
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to take over the motion being "
                                                     f"played (made for its frame {k}, which has played)",
-                                    timings=result.timings), None
+                                    timings=result.timings), None, True
             late = f", {at - k} frames later than planned" if at > k else ""
             spliced.message += f"; takes over the motion being played at its frame {at}{late}"
             result, start_time = spliced, playing.time_of(at)
-        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
         if not result.ok:
-            return result, None
-        prior = (playing, at) if k is not None else None
-        return result, self._publish(result, req, frame, stop, start_time, prior)
+            return result, None, False
+        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
+        prior = (playing, at) if at is not None else None
+        return result, self._publish(result, req, frame, stop, start_time, prior), False
 
     def _shortest_duration(self) -> float:
         limits = getattr(getattr(self._planner, "settings", None), "limits", None)
@@ -522,8 +548,15 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
-        result, _plan = self._submit_and_wait(req, continue_motion=True, route_duration=True)
-        if not result.ok:
+        jobs: list = []
+        with self._lock:
+            previous, self._goal_job = self._goal_job, jobs
+        if previous and not previous[0].started.is_set():  # a newer goal replaces one still waiting
+            previous[0].cancel()
+        result, _plan = self._submit_and_wait(req, job_box=jobs, continue_motion=True, route_duration=True)
+        if result.status == Status.CANCELED and result.message == NOT_STARTED:
+            self.get_logger().info("goal_pose: replaced by a newer goal before it was planned")
+        elif not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- Nav2 ---------------------------------------------------------------------------------------
@@ -590,7 +623,15 @@ class GmdPlannerNode(Node):
                                         sel.body_margin if sel.whole_body else -float("inf"), frame)
 
     def _on_replan_timer(self) -> None:
-        if self._worker.idle():
+        """A periodic replan, when the planner is idle and the motion being played has more than
+        :data:`PERIODIC_MIN_LEFT` s left after the frame a plan would switch at (a walk about to
+        arrive is not planned again)."""
+        with self._lock:
+            playing = self._schedule.newest()
+        if playing is None or not self._worker.idle():
+            return
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(playing.request.num_candidates))
+        if k is not None and (playing.frames - 1 - k) / FPS > PERIODIC_MIN_LEFT:
             self._replan("periodic replan (replan_rate)", quiet=True)
 
     def _replan(self, reason: str, quiet: bool = False) -> None:
@@ -615,9 +656,10 @@ class GmdPlannerNode(Node):
         except Exception as exc:  # noqa: BLE001 -- logged, never lost
             self._replan_status(f"{reason}: replan failed: internal error: {type(exc).__name__}: {exc}", error=True)
 
-    def _attempt(self, req: MotionRequest, job: Job) -> MotionResult:
+    def _attempt(self, req: MotionRequest, job: Job, before: Optional[int]) -> MotionResult:
         try:
-            return self._run_plan(req, job, continue_motion=True, route_duration=True)[0]
+            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before,
+                                  worst=before is not None)[0]
         except PlanningError as exc:
             return MotionResult(exc.status, exc.message)
 
@@ -625,11 +667,11 @@ class GmdPlannerNode(Node):
         with self._lock:
             sdf, playing = self._sdf, self._schedule.newest()
         blocked = self._blocked_frame(sdf)
-        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, blocked is not None))
         if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
             result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
         else:
-            result = self._attempt(req, job)
+            result = self._attempt(req, job, blocked)
         if result.ok:
             if not quiet:
                 self._replan_status(f"{reason}: replanned ({result.message})")
@@ -642,10 +684,10 @@ class GmdPlannerNode(Node):
         with self._lock:
             playing = self._schedule.newest()
         # a stop is one candidate: the quickest plan there is
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1, True))
         stop = cont.stop_goal(playing, blocked, first) if first is not None else None
         if stop is not None:
-            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job)
+            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job, blocked)
             if stopped.ok:
                 self._replan_status(f"{reason}: no way on ({result.message}); the body stops "
                                     f"{cont.STOP_DISTANCE:g} m before the obstacle", error=True)
@@ -659,7 +701,11 @@ class GmdPlannerNode(Node):
                             error=True)
 
     def _replan_status(self, text: str, error: bool = False) -> None:
-        (self.get_logger().error if error else self.get_logger().info)(text)
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if error:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
         if not self._shutting_down.is_set():
             self.pub_replan.publish(String(data=text))
 
