@@ -30,6 +30,7 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>rviz2</exec_depend>  <!-- only for rviz:=true -->
+  <exec_depend>nav2_msgs</exec_depend>  <!-- Nav2's ComputePathToPose, served when it is installed -->
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
