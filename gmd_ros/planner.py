@@ -115,7 +115,7 @@ class Planner:
         quick = Planner(self.trajectory_stage.model if self.trajectory_stage is not None else None,
                         self.motion_stage.model,
                         s.updated({"stage1.steps": min(2, s.stage1.steps), "stage2.steps": min(2, s.stage2.steps),
-                                   "selection.goal_tolerance": float("inf")}))
+                                   "selection.goal_tolerance": 1e6}))
         result = quick.plan(request)
         if not result.ok:
             raise PlanningError(result.status, f"warm-up plan failed: {result.message}")
@@ -225,12 +225,11 @@ class Planner:
         return result
 
     def _coast(self, piece: PlanPiece, sdf) -> Optional[float]:
-        """Metres a walk may coast on past its last keyframe (``imputation.after_keyframes``): as
-        far as the map is free beyond ``goals.safe_distance`` in the route's end direction; None when
-        it stands there (a goal, no keyframe, or ``stand``)."""
+        """Metres a walk may coast on past its last keyframe: as far as the map is free beyond
+        ``goals.safe_distance`` in the route's end direction; None when it stands there (a goal or no
+        keyframe)."""
         req = piece.request
-        if self.settings.imputation.after_keyframes != "coast" or req.goal is not None or not req.keyframes \
-                or piece.route is None:
+        if req.goal is not None or not req.keyframes or piece.route is None:
             return None
         longest = 0.5 * self.settings.limits.max_keyframe_speed * req.duration
         return piece.route.run_out(sdf if hasattr(sdf, "is_free") else None, self.settings.goals.safe_distance, longest)

@@ -1,4 +1,4 @@
-"""Golden outputs of the planner: 20 fixed-seed requests -> root, joints, status, costs.
+"""Golden outputs of the planner: 19 fixed-seed requests -> root, joints, status, costs.
 
 ``record`` writes them to an ``.npz``; ``compare`` plans the same requests again and reports the
 largest absolute difference per case (and any status that changed).  ``--models tiny`` uses the
@@ -73,16 +73,15 @@ CASES = [
     Case("no_p2p_no_dense", _req(goal=Pose2D(2.0, -0.5, 0.0), seed=17),
          settings={"ablation": {"p2p_imputation": False},
                    "stage1": {"guidance": {"dense": False}}, "stage2": {"guidance": {"dense": False}}}),
-    Case("impute_heading", _req(goal=Pose2D(1.5, 0.5, 0.5), seed=18), settings={"imputation": {"heading": True}}),
-    Case("lock_no_post", _req(goal=Pose2D(2.0, 0.0, 0.0), seed=19),
-         settings={"post": {"foot_cleanup_method": "lock", "keyframe_snap": False, "trajectory_smoothing": 0.0}}),
+    Case("no_snap", _req(keyframes=(Keyframe(1.0, 0.6, 0.3),), goal=Pose2D(2.0, 0.0, 0.0), seed=19),
+         settings={"post": {"keyframe_snap": False}}),
     Case("no_projection", _req(goal=Pose2D(1.0, 1.0, 0.0), seed=20),
          settings={"ablation": {"emphasis_projection": False}}, model="noproj"),
     Case("few_steps_map", _req(start=Pose2D(-0.5, 1.0, 0.0), goal=Pose2D(2.6, -0.9, 0.0), duration=4.0,
                                num_candidates=3, seed=21), use_map=True,
          settings={"stage1": {"steps": 5}, "stage2": {"steps": 4}}),
 ]
-assert len(CASES) == 20
+assert len(CASES) == 19
 
 
 def golden_map():

@@ -9,7 +9,6 @@ from gmd_ros.diffusion.sampling import Denoiser, Imputation, ModelSpace, guided_
 from gmd_ros.motion.representation import heading_to_yaw, yaw_to_heading
 from gmd_ros.planning.facing import (MAX_TURN_RATE, FacingImputer, FacingSettings, facing_heading, limit_turn_rate,
                                     travel_direction, walking_frames)
-from gmd_ros.planning.settings import PlannerSettings
 from tiny_models import tiny_motion_model
 
 T = 60
@@ -85,10 +84,9 @@ def test_facing_imputer_imputes_the_facing_from_its_decision_step():
 
 
 def test_facing_settings_are_checked():
-    assert PlannerSettings().imputation.facing.enabled
     for bad in ({"decide_t": -1}, {"min_speed": float("nan")}, {"min_agreement": 1.5}):
         with pytest.raises(ValueError, match="facing"):
-            PlannerSettings().updated({f"imputation.facing.{k}": v for k, v in bad.items()})
+            FacingSettings(**bad)
 
 
 def test_turn_rate_limit_spreads_a_heading_step_and_meets_its_pins():

@@ -40,7 +40,3 @@ def test_stage2_gives_a_contact_model_the_footsteps_of_stage1s_path():
     want = torch.as_tensor(toe_stances(tr.xz[0].numpy(), tr.heading[0].numpy())).float() * 2 - 1
     T = want.shape[0]
     assert all(torch.equal(c[:, 5:, :T], want.T.expand(c.shape[0], 2, T)) for c in seen)
-    seen.clear()
-    off = Planner(tiny_trajectory_model(), motion, PlannerSettings().updated({**fixed_steps(3, 3), "stage2.footsteps": False}))
-    off.plan(MotionRequest(text="walk", start=Pose2D(), goal=Pose2D(1.5, 0.3, 0.0), duration=2.0, seed=0))
-    assert seen and all(torch.equal(c[:, 5:], torch.zeros_like(c[:, 5:])) for c in seen)

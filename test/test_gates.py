@@ -339,35 +339,27 @@ def test_defaults_guide_densely_only_where_keyframes_need_it(models, monkeypatch
     (kf1, kf2, goal1, goal2) = spy.dense
     assert kf1 and all(kf1) and goal1 and not any(goal1)
     assert kf2 and goal2 and not any(kf2 + goal2)
-    switched_off = Planner(*models, settings(stage1__dense_keyframes_only=False))
-    spy.dense.clear()
-    switched_off.plan(replace(KF_REQUEST, keyframes=()))
-    assert all(spy.dense[0])
 
 
-def test_stage1_chain_per_request_route_steps_line_steps_and_line_below(models, box_sdf, monkeypatch):
-    """A bare goal (its route on the map, or the straight line without one, imputed above tau) takes
-    ``stage1.route_steps`` evenly spaced; a request with keyframes (their p2p line imputed above tau)
-    keeps ``stage1.line_steps`` of the steps at or above tau and 0 and ``stage1.line_below`` (or every
-    step of ``stage1.steps``) below it; a text only
-    takes all ``stage1.steps``; stage 2 always ``stage2.steps``."""
+def test_stage1_chain_per_request_with_and_without_step_caps(models, box_sdf, monkeypatch):
+    """With ``stage1.step_caps`` a bare goal (its route on the map, or the straight line without one,
+    imputed above tau) takes ROUTE_STEPS (6) evenly spaced; a request with keyframes (their p2p line
+    imputed above tau) keeps at most LINE_STEPS (5) of the steps at or above tau and 0, 20, 22 below
+    it; a text only takes all ``stage1.steps``; stage 2 always ``stage2.steps``.  Without the caps
+    every request takes ``stage1.steps``."""
     spy = SamplerSpy(monkeypatch)
-    planner = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage1__line_steps=2,
-                                        stage1__line_below=None, stage2__steps=4, imputation__tau=300))
+    capped = Planner(*models, settings(stage1__steps=8, stage2__steps=4, imputation__tau=300))
+    even = Planner(*models, settings(stage1__steps=8, stage1__step_caps=False, stage2__steps=4, imputation__tau=300))
     goal = MotionRequest(goal=Pose2D(2.5, 0.0, 0.0), duration=3.0, num_candidates=1, seed=0)
     keyframes = replace(goal, keyframes=(Keyframe(1.0, 1.4, 1.5),))
-    # 5 evenly spaced steps are 0, 250, 500, 749, 999: below tau = 300 only 0 and 250; the repair of a
-    # colliding batch imputes the line at every step (tau = 0), which leaves a keyframe request 2 steps
-    cases = ((goal, box_sdf, [0, 500, 999], [0, 500, 999]),
-             (keyframes, box_sdf, [0, 250, 500, 999], [0, 999]),
-             (goal, None, [0, 500, 999], None),
-             (replace(goal, goal=None), None, [0, 250, 500, 749, 999], None))
-    # stage1.line_below (50, 150, 400) sets a keyframe request's steps below tau (0, 250) to 0, 50, 150
-    # (400 is not below tau); the others, and the repair (nothing below tau = 0), keep their chains
-    ended = Planner(*models, settings(stage1__steps=5, stage1__route_steps=3, stage1__line_steps=2,
-                                      stage1__line_below=(50, 150, 400), stage2__steps=4, imputation__tau=300))
-    for planner, (request, sdf, first, repair) in [(planner, c) for c in cases] + [
-            (ended, (keyframes, box_sdf, [0, 50, 150, 500, 999], [0, 999])), (ended, cases[0])]:
+    eight = [0, 143, 285, 428, 571, 714, 856, 999]  # 8 evenly spaced steps; tau = 300
+    # the repair of a colliding batch imputes the line at every step (tau = 0): 5 steps for keyframes
+    cases = ((capped, goal, box_sdf, [0, 200, 400, 599, 799, 999], [0, 200, 400, 599, 799, 999]),
+             (capped, keyframes, box_sdf, [0, 20, 22, 428, 571, 714, 856, 999], [0, 250, 500, 749, 999]),
+             (capped, goal, None, [0, 200, 400, 599, 799, 999], None),
+             (capped, replace(goal, goal=None), None, eight, None),
+             (even, goal, box_sdf, eight, eight), (even, keyframes, box_sdf, eight, eight))
+    for planner, request, sdf, first, repair in cases:
         spy.calls.clear()
         planner.plan(request, sdf=sdf)
         kept = [c["timesteps"] for c in spy.calls]  # (stage 1, stage 2) per batch, a repair included

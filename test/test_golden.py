@@ -1,4 +1,4 @@
-"""The planner's outputs do not drift: 20 fixed-seed requests with the tiny models give the root,
+"""The planner's outputs do not drift: 19 fixed-seed requests with the tiny models give the root,
 joints, status and costs recorded in ``test/data/golden_tiny.npz`` (``scripts/golden.py record``).
 
 A change that alters behaviour on purpose re-records the file and says so in its commit."""
@@ -22,7 +22,7 @@ def golden():
 
 def test_golden_requests_give_the_recorded_outputs(golden):
     before = golden.load(golden.TINY_FILE)
-    assert len(before) == 20
+    assert len(before) == 19
     rows = golden.compare(before, golden.run_cases("tiny"))
     changed = [(name, sb, sa) for name, sb, sa, _ in rows if sb != sa]
     assert not changed, changed

@@ -1,7 +1,10 @@
 """Planner.plan (Algorithm 1) with tiny random models: well-formed results, statuses, switches."""
 from dataclasses import replace
 
+import re
+
 import numpy as np
+
 import pytest
 import torch
 
@@ -162,37 +165,15 @@ def test_ablation_switches(models):
         Planner(traj, motion, fast(ablation__emphasis_projection=False))
 
 
-def test_stage1_post_processes_are_applied(models):
-    """keyframe_snap makes keyframes exact (the sampled miss stays in the costs); trajectory_smoothing
-    lowers frame-to-frame jitter; imputation.heading hands the stage-1 heading to the motion model."""
+def test_keyframe_snap_makes_keyframes_exact(models):
+    """keyframe_snap makes keyframes exact (the sampled miss stays in the costs)."""
     kfs = (Keyframe(t=0.5, x=0.6, y=0.2), Keyframe(t=1.2, x=1.2, y=-0.3))
     req = MotionRequest(keyframes=kfs, duration=1.5, seed=3)
-    base = dict(post__trajectory_smoothing=0.0, post__keyframe_snap=False, post__retime=False,
-                imputation__heading=False)
-    raw = Planner(*models, fast(**base)).plan(req)
-    snapped = Planner(*models, fast(**dict(base, post__keyframe_snap=True))).plan(req)
+    raw = Planner(*models, fast(post__keyframe_snap=False)).plan(req)
+    snapped = Planner(*models, fast(post__keyframe_snap=True)).plan(req)
     assert raw.ok and snapped.ok, (raw.message, snapped.message)
     assert snapped.costs["goal_error"] < 1e-3 < raw.costs["goal_error"]
     assert snapped.costs["goal_error_sampled"] == pytest.approx(raw.costs["goal_error_sampled"], abs=1e-9)
-    # without the keyframe snap only the start snap (frame 0 onto the start) moves the sampled path
-    assert raw.costs["goal_error"] == pytest.approx(raw.costs["goal_error_sampled"], abs=1e-3)
-    smooth = Planner(*models, fast(**dict(base, post__trajectory_smoothing=2.0))).plan(req)
-    jitter = lambda r: np.abs(np.diff(r.root[:, :2], 2, axis=0)).mean()  # noqa: E731
-    assert jitter(smooth) < 0.5 * jitter(raw)
-    p = Planner(*models, fast(**dict(base, imputation__heading=True)))
-    seen = {}
-    space = p.trajectory_stage.space
-    root = space.root
-
-    def spy(z):
-        xz, h = root(z)
-        seen["h"] = h.detach()
-        return xz, h
-
-    space.root = spy
-    r = p.plan(MotionRequest(keyframes=kfs, duration=1.5, seed=3, num_candidates=1))
-    h1 = (seen["h"][0] - seen["h"][0, 0]).numpy()
-    np.testing.assert_allclose(r.features[:, 0], h1, atol=1e-4)
 
 
 def test_settings_yaml_and_from_default(tmp_path):
@@ -212,15 +193,17 @@ def test_settings_yaml_and_from_default(tmp_path):
         s.updated({"steps_stage1": 4})
     with pytest.raises(ValueError, match="limits.long_goals"):
         s.updated({"limits.long_goals": "teleport"})
-    assert s.stage1.line_below == (20, 22)  # the YAML list, as the default's tuple
-    assert s.updated({"stage2.spacing": "rquad", "stage2.steps": 10}).stage2.timesteps(1000)[-3:] == [950, 987, 999]
-    with pytest.raises(ValueError, match="stage2.spacing"):
-        s.updated({"stage2.spacing": "log"})
-    for bad in ([20, 20], [0, 20], "20", [20.5], [[20]]):
-        with pytest.raises(ValueError, match="stage1.line_below"):
-            s.updated({"stage1.line_below": bad})
+    for name, bad, rule in [("stage1.steps", 0, "out of range [1, 10000]"), ("stage1.steps", 2.5, "not an integer"),
+                            ("stage2.guidance.scale", float("nan"), "not a finite number"),
+                            ("limits.max_duration", 0.0, "must be > 0"), ("ablation.two_stage", 1, "true or false"),
+                            ("selection.heading_tolerance_deg", 181.0, "out of range [0, 180]")]:
+        with pytest.raises(ValueError, match=rf"{name}: .*{re.escape(rule)}"):
+            s.updated({name: bad})
+    for gone in ("stage2.spacing", "stage1.route_steps", "imputation.heading", "post.foot_cleanup_method"):
+        with pytest.raises(ValueError, match="unknown planner setting"):
+            s.updated({gone: None})
     flat = flatten(s)
-    assert flat["stage1.guidance.scale"] == 100.0 and flat["post.foot_cleanup_method"] == "plant"
+    assert flat["stage1.guidance.scale"] == 100.0 and flat["post.foot_cleanup"] is True
     assert settings_from_dict(flat) == s
     with pytest.raises(PlanningError) as e:
         Planner.from_default(model_dir=str(tmp_path))

@@ -217,15 +217,8 @@ def test_after_the_last_keyframe_the_reference_coasts_to_rest(planner):
     assert step[40] == pytest.approx(step[35], rel=1e-3)            # the last leg's pace carries on
     assert np.allclose(ref[41:, 0], 6.5, atol=1e-5) and np.all(np.diff(ref[40:, 1]) > 0)  # along it
     assert step[-1] < 0.2 * step[40]                                # at rest at the end
-    stand = _keyframe_problem(Planner(planner.traj_model, planner.motion_model,
-                                      planner.settings.updated({"imputation.after_keyframes": "stand"})))
-    assert stand.coast is None and torch_allclose_rows(stand.reference()[40:])  # the published line
     goal = _keyframe_problem(planner, goal=Pose2D(6.5, 4.0, 0.0))
     assert goal.coast is None                                       # a goal ends the walk itself
-
-
-def torch_allclose_rows(x):
-    return bool((x - x[:1]).abs().max() < 1e-6)
 
 
 def test_the_coast_stops_short_of_an_obstacle(planner, rack):

@@ -13,7 +13,7 @@ from gmd_ros.models.checkpoint import ModelConfig, load_model, save_model  # noq
 from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, trajectory_condition  # noqa: E402
 from gmd_ros.models.unet import UNetConfig  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
-from gmd_ros.planning.settings import PlannerSettings, fixed_steps  # noqa: E402
+from gmd_ros.planning.settings import STAGE2_X0_AVERAGE, PlannerSettings, fixed_steps  # noqa: E402
 from gmd_ros.train import TrainConfig, data_trajectory_condition, model_to_features, train  # noqa: E402
 from gmd_ros.types import FPS, MotionRequest, Pose2D  # noqa: E402
 
@@ -72,8 +72,8 @@ def test_stage2_gives_the_model_stage1s_path_and_single_stage_gives_none():
     assert r.ok and len(seen) == 3
     want = trajectory_condition(motion, paths[0].xz, torch.ones(paths[0].xz.shape[:2], dtype=torch.bool))
     copies = [c.shape[0] // (2 * want.shape[0]) for c in seen]
-    averaged = PlannerSettings().stage2.x0_average.copies
-    assert copies == [1, averaged, averaged]  # t = 999; t = 500 and 0 lie below x0_average.below_t (600)
+    averaged = STAGE2_X0_AVERAGE.copies
+    assert copies == [1, averaged, averaged]  # t = 999; t = 500 and 0 lie below its below_t (600)
     for c, k in zip(seen, copies):  # both classifier-free halves and every copy get it: guidance drops the text only
         assert c is not None and c.shape[0] == 2 * k * want.shape[0]
         assert torch.allclose(c[:, :, :want.shape[-1]], torch.cat([want] * (2 * k)))

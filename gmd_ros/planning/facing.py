@@ -36,7 +36,7 @@ MAX_TURN_RATE = 2.5  # rad/s: the fastest imputed turn (the procedural data turn
 
 @dataclass
 class FacingSettings:
-    """``enabled``: stage 2 imputes the facing (:class:`FacingImputer`); ``decide_t``: the model's facing
+    """How stage 2 imputes the facing (:class:`FacingImputer`): ``decide_t``: the model's facing
     mode is read off its x0 at the first step with original t at or below it (at t = 999 a sidestep
     has not turned sideways yet); ``min_speed``: m/s of the path above which it walks, for at least
     ``min_seconds`` on end (a standing body's drift is no walk); ``min_agreement``: the facing is
@@ -44,7 +44,6 @@ class FacingSettings:
     offsets from the direction of travel at least this (a body that walks half forwards, half
     backwards stays the model's)."""
 
-    enabled: bool = True
     decide_t: int = 700
     min_speed: float = 0.5
     min_seconds: float = 1.0

@@ -113,7 +113,7 @@ def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings
     if post.foot_cleanup:
         from ..motion.cleanup import clean_motion
         tf = time.perf_counter()
-        joints_c = rigid_projection(clean_motion(joints_c, method=post.foot_cleanup_method))
+        joints_c = rigid_projection(clean_motion(joints_c))
         timings["cleanup"] = time.perf_counter() - tf
     costs = dict(foot_skating_raw=skate_raw,
                  foot_skating=float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0,

@@ -1,123 +1,216 @@
 """Planner settings grouped by concern (``config/planner.yaml`` documents every key).
 
-``PlannerSettings(stage1, stage2, ablation, imputation, goals, selection, limits, post, models)``;
-each stage is ``StageSettings(steps, cfg, guidance)`` and its ``guidance`` is the
-:class:`~gmd_ros.diffusion.sampling.GuidanceSettings` that the sampler takes as it is.
+``PlannerSettings(stage1, stage2, ablation, imputation, goals, selection, limits, post, models)``.
+Every leaf is a typed field with its :class:`Rule` (range, exclusive bound, choices; numbers
+finite), declared once with :func:`setting`: :meth:`PlannerSettings.validate` checks every leaf
+by its rule, and the node builds the ROS descriptors of its ``planner.*`` parameters from the
+same rules (``gmd_ros.ros.params``).
 
 A setting has a dotted name, ``group.key`` (``stage1.guidance.scale``): :func:`load_settings`
 reads the grouped YAML, :meth:`PlannerSettings.updated` takes changes by dotted name or as nested
-dicts, :func:`flatten` lists every leaf by its dotted name (the node's ROS parameters).
+dicts, :func:`leaves` walks every leaf with its rule and :func:`flatten` lists them by name.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Optional
+from typing import Any, Iterator, Mapping, Optional
 
 from ..diffusion.sampling import GuidanceSettings, X0Averaging
-from .facing import FacingSettings
 from ..diffusion.schedule import set_below, space_timesteps, thin_above
 from ..models.loading import ModelSettings, share_file
 
-__all__ = ["StageSettings", "AblationSettings", "ImputationSettings", "GoalSettings", "SelectionSettings",
-           "LimitSettings", "PostSettings", "PlannerSettings", "load_settings", "flatten", "unflatten",
-           "settings_from_dict", "default_config_path", "fixed_steps"]
+__all__ = ["Rule", "SettingError", "setting", "Guidance", "Stage1Settings", "Stage2Settings", "AblationSettings",
+           "ImputationSettings", "GoalSettings", "SelectionSettings", "LimitSettings", "PostSettings",
+           "PlannerSettings", "leaves", "load_settings", "flatten", "unflatten", "settings_from_dict",
+           "default_config_path", "fixed_steps"]
 
 
-SPACINGS = ("even", "quad", "rquad")
+# ---- the schema: one rule per value -------------------------------------------------------------
+class SettingError(ValueError):
+    """A value its rule refuses; ``name`` is the setting (or parameter), the message says the rule."""
+
+    def __init__(self, name: str, reason: str):
+        self.name, self.reason = name, reason
+        super().__init__(f"{name}: {reason}")
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What a value may be: its type ``kind``, ``lo``/``hi`` an inclusive range,
+    ``above`` an exclusive lower bound, ``choices`` the allowed strings; a number is always finite.
+    ``doc`` says what the value does; ``read_only``: a ROS parameter that only start-up reads."""
+
+    doc: str = ""
+    kind: type = object
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    above: Optional[float] = None
+    choices: tuple = ()
+    read_only: bool = False
+
+    def check(self, name: str, value) -> None:
+        """Raise :class:`SettingError` naming ``name`` and the rule when ``value`` breaks it."""
+        kind = self.kind
+        if kind is bool or isinstance(value, bool):
+            ok = isinstance(value, kind)
+        elif kind is float:
+            ok = isinstance(value, (int, float))
+        else:
+            ok = isinstance(value, kind)
+        if not ok:
+            raise SettingError(name, f"{value!r} is not {_KIND_NAMES.get(kind, kind.__name__)}")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise SettingError(name, f"{value!r} is not a finite number")
+            if (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
+                lo = "-inf" if self.lo is None else f"{self.lo:g}"
+                hi = "inf" if self.hi is None else f"{self.hi:g}"
+                raise SettingError(name, f"{value!r} is out of range [{lo}, {hi}]")
+            if self.above is not None and not value > self.above:
+                raise SettingError(name, f"{value!r} must be > {self.above:g}")
+        if self.choices and value not in self.choices:
+            raise SettingError(name, f"{value!r} is not one of {', '.join(self.choices)}")
+
+    def describe(self) -> str:
+        """``doc`` with the choices and the exclusive bound (ROS descriptors carry the range)."""
+        text = self.doc
+        if self.choices:
+            text += f" (one of: {', '.join(self.choices)})"
+        if self.above is not None:
+            text += f" (> {self.above:g})"
+        return text
+
+
+_KIND_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string", list: "a list"}
+
+
+def setting(default, doc: str = "", **rule) -> Any:
+    """A dataclass field with its default and its :class:`Rule` (``lo``, ``hi``, ``above``, ``choices``)."""
+    return field(default=default, metadata={"rule": Rule(doc, type(default), **rule)})
+
+
+def leaves(settings, prefix: str = "") -> Iterator[tuple[str, Any, Rule]]:
+    """``(dotted name, value, rule)`` for every ruled leaf below ``settings`` (groups walked; fields
+    without a rule, the model files, skipped)."""
+    for f in dataclasses.fields(settings):
+        value = getattr(settings, f.name)
+        if dataclasses.is_dataclass(value):
+            yield from leaves(value, f"{prefix}{f.name}.")
+        elif "rule" in f.metadata:
+            yield f"{prefix}{f.name}", value, f.metadata["rule"]
+
+
+
+# ---- the groups -------------------------------------------------------------------------------------
+# Stage 1's shortened chains (``Stage1Settings.step_caps``): a goal its route leads takes at most
+# ROUTE_STEPS steps (the route is imputed while t >= imputation.tau, which the steps above tau
+# only repeat); a request whose p2p line is imputed keeps at most LINE_STEPS steps at or above tau
+# and, below it, 0 and LINE_BELOW (>= imputation.min_t and guidance.min_t, where the keyframes are
+# still imputed and guided).
+ROUTE_STEPS = 6
+LINE_STEPS = 5
+LINE_BELOW = (20, 22)
+# Stage 2's x0 below t = 600 is the mean of two predictions (gmd_ros.diffusion.sampling.X0Averaging).
+STAGE2_X0_AVERAGE = X0Averaging(copies=2, below_t=600)
 
 
 @dataclass
-class StageSettings:
-    """One stage of Algorithm 1: respaced steps, classifier-free guidance weight, goal guidance.
-    ``spacing``: how the ``steps`` lie over the T original ones: ``even``, ``quad`` (dense at low
-    noise) or ``rquad`` (dense at high noise; :func:`~gmd_ros.diffusion.schedule.space_timesteps`).
-    ``dense_keyframes_only``: with ``guidance.dense`` on, a request without keyframes of its own (a
-    goal, which the route or the p2p line already leads to) is guided w.r.t. x0 instead, without the
-    backward pass through the denoiser.  ``route_steps``: at most this many respaced steps for a
-    request that its route leads (a goal without keyframes of its own; the route on the map, else
-    the straight line), None = ``steps`` always: the route is imputed while t >= ``imputation.tau``,
-    which the steps above tau only repeat.  ``line_steps``: any other request whose p2p line is
-    imputed (the line through its keyframes) keeps at most this many of its ``steps`` at or above
-    tau (:func:`~gmd_ros.diffusion.schedule.thin_above`): above tau the line replaces the sampled
-    path and only the heading moves; None = all ``steps``.  ``line_below``: such a request's steps
-    below tau are 0 and these original steps (those of them below tau;
-    :func:`~gmd_ros.diffusion.schedule.set_below`).  The last x0 comes from the lowest of them, so
-    keep them at or above ``imputation.min_t`` and this stage's ``guidance.min_t``, where the
-    keyframes are imputed and guided (a step below them doubles the keyframe error:
-    docs/evaluation.md); None = the steps of ``steps`` below tau.  ``x0_average``: the x0 of the
-    steps below ``x0_average.below_t`` as the mean of ``x0_average.copies`` predictions
-    (:class:`~gmd_ros.diffusion.sampling.X0Averaging`; 1 copy = the plain prediction).
-    ``footsteps``: stage 2 gives a motion model with the contact condition the toes' stance frames
-    of footsteps planned on stage 1's path (:func:`~gmd_ros.planning.footsteps.toe_stances`);
-    False: none (the model picks its own gait)."""
+class Guidance:
+    """Classifier guidance of one stage (Eq. 2): :meth:`sampler` gives the sampler's settings."""
 
-    steps: int = 20
-    spacing: str = "even"
-    cfg: float = 2.5
-    guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
-    dense_keyframes_only: bool = False
-    route_steps: Optional[int] = None
-    line_steps: Optional[int] = None
-    line_below: Optional[tuple] = None
-    x0_average: X0Averaging = field(default_factory=X0Averaging)
-    footsteps: bool = True
+    scale: float = setting(100.0, "classifier-guidance scale s of Eq. 2 (0 = none)", lo=0.0, hi=1e9)
+    dense: bool = setting(True, "Eq. 7: the gradient through the denoiser (false: w.r.t. x0)")
+    min_t: int = setting(20, "no guidance below this original timestep", lo=0, hi=100000)
 
-    def __post_init__(self):
-        if isinstance(self.line_below, list):  # as YAML gives it
-            self.line_below = tuple(self.line_below)
+    def sampler(self) -> GuidanceSettings:
+        return GuidanceSettings(scale=self.scale, dense=self.dense, min_t=self.min_t)
+
+
+_STEPS = dict(lo=1, hi=10000)
+_CFG = dict(lo=0.0, hi=100.0)
+
+
+@dataclass
+class Stage1Settings:
+    """Algorithm 1, lines 1-11 (the trajectory model).  Dense guidance (``guidance.dense``) only for
+    a request with keyframes of its own; a goal, which its route or p2p line leads to, is guided
+    w.r.t. x0.  ``step_caps``: the chains are shortened as ROUTE_STEPS, LINE_STEPS and LINE_BELOW
+    say; false: ``steps`` evenly spaced for every request (the published schedule)."""
+
+    steps: int = setting(20, "respaced denoising steps of the trajectory stage", **_STEPS)
+    cfg: float = setting(2.5, "classifier-free guidance weight of the trajectory stage", **_CFG)
+    guidance: Guidance = field(default_factory=Guidance)
+    step_caps: bool = setting(True, "shortened chains for route-led goals and keyframes (false: steps always)")
+    averaging = X0Averaging()  # the plain x0 prediction
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
-        """The original steps (ascending) of the chain for a request of a T-step model: a request its
-        route leads takes ``min(steps, route_steps)`` evenly spaced; another takes ``steps`` evenly
-        spaced, thinned to ``line_steps`` at or above ``line_tau`` and set to 0 and ``line_below``
-        below it when its p2p line is imputed while t >= ``line_tau`` (None: no line)."""
-        if route_led and self.route_steps is not None:
-            return space_timesteps(T, self._spaced(min(self.steps, self.route_steps)))
-        kept = space_timesteps(T, self._spaced(self.steps))
-        if line_tau is not None and self.line_steps is not None:
-            kept = thin_above(kept, line_tau, self.line_steps)
-        if line_tau is not None and self.line_below is not None:
-            kept = set_below(kept, line_tau, self.line_below)
+        """The original steps (ascending) of the chain for a request of a T-step model: with
+        ``step_caps`` a request its route leads takes ``min(steps, ROUTE_STEPS)`` evenly spaced;
+        another takes ``steps`` evenly spaced, thinned to LINE_STEPS at or above ``line_tau`` and
+        set to 0 and LINE_BELOW below it when its p2p line is imputed while t >= ``line_tau``
+        (None: no line)."""
+        if self.step_caps and route_led:
+            return space_timesteps(T, min(self.steps, ROUTE_STEPS))
+        kept = space_timesteps(T, self.steps)
+        if self.step_caps and line_tau is not None:
+            kept = set_below(thin_above(kept, line_tau, LINE_STEPS), line_tau, LINE_BELOW)
         return kept
 
-    def _spaced(self, n: int):
-        return n if self.spacing == "even" or n < 2 else f"{self.spacing}{n}"
+    def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
+        """The sampler's guidance of a request with or without keyframes of its own."""
+        g = self.guidance.sampler()
+        return g if has_keyframes else dataclasses.replace(g, dense=False)
+
+
+@dataclass
+class Stage2Settings:
+    """Algorithm 1, lines 12-25 (the motion model): ``steps`` evenly spaced, the x0 of the steps
+    below t = 600 averaged over two predictions (STAGE2_X0_AVERAGE); guided w.r.t. x0 by default
+    (stage 1's root is imputed at every step, and the whole-body obstacle goal moves the limbs in x0)."""
+
+    steps: int = setting(7, "respaced denoising steps of the motion stage", **_STEPS)
+    cfg: float = setting(2.5, "classifier-free guidance weight of the motion stage", **_CFG)
+    guidance: Guidance = field(default_factory=lambda: Guidance(dense=False))
+    averaging = STAGE2_X0_AVERAGE
+
+    def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
+        """``steps`` evenly spaced original steps (ascending) of a T-step model, for every request."""
+        return space_timesteps(T, self.steps)
 
     def guidance_for(self, has_keyframes: bool) -> GuidanceSettings:
-        """The guidance of a request with or without keyframes of its own."""
-        if self.guidance.dense and self.dense_keyframes_only and not has_keyframes:
-            return dataclasses.replace(self.guidance, dense=False)
-        return self.guidance
+        return self.guidance.sampler()
 
 
 @dataclass
 class AblationSettings:
     """Table 3's switches (dense guidance is per stage: ``stageN.guidance.dense``)."""
 
-    two_stage: bool = True
-    emphasis_projection: bool = True
-    p2p_imputation: bool = True
+    two_stage: bool = setting(True, "false: the motion model alone (the single-stage ablation)")
+    emphasis_projection: bool = setting(True, "the motion model's emphasis projection (Sec. 4)")
+    p2p_imputation: bool = setting(True, "the point-to-point line through the keyframes imputed while t >= tau")
+
+
+_T = dict(lo=0, hi=100000)  # original timesteps (above the model's T: never)
 
 
 @dataclass
 class ImputationSettings:
     """Eq. 3 / Sec. 5.2: the p2p line while the original t >= ``tau``, keyframes while t >= ``min_t``;
-    ``start``: frame 0 at the canonical origin facing +z; ``heading``: stage 2 also takes the
-    stage-1 heading (else the motion model's own).  ``after_keyframes``: what the p2p line does
-    after the last keyframe when the plan goes on (no goal): ``stand`` there (the published line),
-    or ``coast``: walk on along the last leg at its pace and come to rest at the end, as far as the map
-    is free (:meth:`~gmd_ros.planning.problem.PlanProblem.reference`).  ``facing``: stage 2 imputes
-    the heading along the path in the facing mode the motion model picks
-    (:mod:`gmd_ros.planning.facing`), where ``heading`` leaves it to the model."""
+    ``start``: frame 0 at the canonical origin facing +z.  After the last keyframe of a plan without a
+    goal the line walks on along the last leg at its pace and comes to rest at the end, as far as the
+    map is free; stage 2 imputes the heading along the path in the facing mode the motion model picks
+    (:mod:`gmd_ros.planning.facing`)."""
 
-    tau: int = 100
-    min_t: int = 20
-    start: bool = True
-    heading: bool = False
-    after_keyframes: str = "coast"
-    facing: FacingSettings = field(default_factory=FacingSettings)
+    tau: int = setting(100, "the point-to-point line is imputed while the original t >= tau", **_T)
+    min_t: int = setting(20, "no keyframe imputation below this original timestep", **_T)
+    start: bool = setting(True, "frame 0 at the start pose")
+
+
+_WEIGHT = dict(lo=0.0, hi=1e9)
+_METRES = dict(lo=0.0, hi=100.0)
 
 
 @dataclass
@@ -127,13 +220,13 @@ class GoalSettings:
     on every joint's horizontal position, which keeps ``body_safe_distance`` metres from the
     occupied cells themselves (not the inflated ones)."""
 
-    keyframe_weight: float = 1.0
-    obstacle_weight: float = 5.0
-    heading_weight: float = 1.0
-    trajectory_weight: float = 1.0
-    safe_distance: float = 0.1
-    body_obstacle_weight: float = 300.0
-    body_safe_distance: float = 0.25
+    keyframe_weight: float = setting(1.0, "weight of the keyframe goal term", **_WEIGHT)
+    obstacle_weight: float = setting(5.0, "weight of the root obstacle goal term", **_WEIGHT)
+    heading_weight: float = setting(1.0, "weight of the heading goal term", **_WEIGHT)
+    trajectory_weight: float = setting(1.0, "weight of the trajectory goal term", **_WEIGHT)
+    safe_distance: float = setting(0.1, "metres kept beyond the inflated obstacles (Eq. 13)", **_METRES)
+    body_obstacle_weight: float = setting(300.0, "weight of the whole-body obstacle goal term", **_WEIGHT)
+    body_safe_distance: float = setting(0.25, "metres every joint keeps from occupied cells", **_METRES)
 
 
 @dataclass
@@ -143,11 +236,16 @@ class SelectionSettings:
     whose final yaw misses the requested goal heading by more than ``heading_tolerance_deg``
     (degrees) stays valid, and its message says so (``costs["heading_error"]``, radians)."""
 
-    goal_tolerance: float = 0.5
-    collision_margin: float = 0.0
-    whole_body: bool = True     # every joint out of the occupied cells too (False: the root only, as published)
-    body_margin: float = 0.03   # metres a joint keeps from an occupied cell (covers the SDF's cell-size error)
-    heading_tolerance_deg: float = 20.0
+    goal_tolerance: float = setting(0.5, "metres a valid candidate may miss its goal/keyframes by", lo=0.0, hi=1e6)
+    collision_margin: float = setting(0.0, "metres a valid candidate's root clears the inflated obstacles by",
+                                      **_METRES)
+    whole_body: bool = setting(True, "every joint out of the occupied cells too (false: the root only)")
+    body_margin: float = setting(0.03, "metres a valid candidate's joints clear occupied cells by", **_METRES)
+    heading_tolerance_deg: float = setting(20.0, "degrees the final heading may miss the goal heading by "
+                                                 "before the message says so", lo=0.0, hi=180.0)
+
+
+LONG_GOALS = ("extend", "segments", "reject")
 
 
 @dataclass
@@ -155,62 +253,32 @@ class LimitSettings:
     """What a request may ask, and how long goals are handled (``long_goals``: extend the duration,
     then segments; segments only; or reject)."""
 
-    max_duration: float = 9.8
-    min_frames: int = 8
-    max_candidates: int = 32
-    max_speed: float = 1.6
-    max_keyframe_speed: float = 4.0
-    long_goals: str = "extend"
-    max_segments: int = 10
+    max_duration: float = setting(9.8, "longest motion, seconds", above=0.0, hi=3600.0)
+    min_frames: int = setting(8, "shortest motion, frames", lo=1, hi=10000)
+    max_candidates: int = setting(32, "most candidates per request", lo=1, hi=1024)
+    max_speed: float = setting(1.6, "m/s of a bare goal (farther goals take longer)", above=0.0, hi=100.0)
+    max_keyframe_speed: float = setting(4.0, "m/s up to which timed keyframes are honoured", above=0.0, hi=100.0)
+    long_goals: str = setting("extend", "what a goal too far for one plan does", choices=LONG_GOALS)
+    max_segments: int = setting(10, "most segments of a long goal", lo=1, hi=1000)
 
 
 @dataclass
 class PostSettings:
-    """Post-processing of the sampled motion (``gmd_ros.motion.cleanup``): stage-1 path smoothing
-    (Gaussian sigma in frames, 0 = off), ``retime`` (with a route: the stage-1 path walked at the
-    route's pace, ``gmd_ros.route.retime``) and keyframe snap; foot clean-up of the chosen joints."""
+    """Post-processing of the sampled motion: the stage-1 path is smoothed and, with a route,
+    walked at the route's pace (``gmd_ros.planning.stages``); ``keyframe_snap``: timed keyframes and
+    the goal made exact by a smooth correction; ``foot_cleanup``: the chosen joints grounded and
+    their feet planted (``gmd_ros.motion.cleanup``)."""
 
-    trajectory_smoothing: float = 1.5
-    retime: bool = True
-    keyframe_snap: bool = True
-    keyframe_snap_sigma: float = 6.0
-    foot_cleanup: bool = True
-    foot_cleanup_method: str = "plant"
-
-
-def _stage1() -> StageSettings:
-    # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route, which the chain
-    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md); keyframes take
-    # 5 steps above tau and end at the lowest guided ones, 22 and 20 (docs/evaluation.md, "Fewer
-    # trajectory steps for keyframes")
-    return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=5, line_below=(20, 22))
-
-
-def _stage2() -> StageSettings:
-    # w.r.t. x0: stage 1's root is imputed at every step, and the whole-body obstacle goal moves the
-    # limbs in x0 directly (through the denoiser it cost twice the time for no better plans)
-    # 7 steps with two predictions averaged below t = 600 cost what 8 plain steps did, and the model's
-    # own motion shakes and slides less (docs/evaluation.md, "Averaged x0")
-    return StageSettings(steps=7, guidance=GuidanceSettings(dense=False), x0_average=X0Averaging(copies=2))
-
-
-def _check_line_below(name: str, steps) -> None:
-    """``line_below`` is null or a list of distinct positive original steps."""
-    if steps is None:
-        return
-    if (not isinstance(steps, (list, tuple))
-            or not all(isinstance(t, int) and not isinstance(t, bool) and t > 0 for t in steps)
-            or len(set(steps)) != len(steps)):
-        raise ValueError(f"{name}.line_below must be null or a list of distinct positive integer steps, "
-                         f"got {steps!r}")
+    keyframe_snap: bool = setting(True, "timed keyframes and the goal made exact by a smooth correction")
+    foot_cleanup: bool = setting(True, "ground the motion, then plant the feet")
 
 
 @dataclass
 class PlannerSettings:
     """Every planner setting, one group per concern (the module docstring lists the groups)."""
 
-    stage1: StageSettings = field(default_factory=_stage1)
-    stage2: StageSettings = field(default_factory=_stage2)
+    stage1: Stage1Settings = field(default_factory=Stage1Settings)
+    stage2: Stage2Settings = field(default_factory=Stage2Settings)
     ablation: AblationSettings = field(default_factory=AblationSettings)
     imputation: ImputationSettings = field(default_factory=ImputationSettings)
     goals: GoalSettings = field(default_factory=GoalSettings)
@@ -220,32 +288,9 @@ class PlannerSettings:
     models: ModelSettings = field(default_factory=ModelSettings)
 
     def validate(self) -> None:
-        lim, post = self.limits, self.post
-        if self.stage1.steps < 1 or self.stage2.steps < 1:
-            raise ValueError("stage1.steps and stage2.steps must be >= 1")
-        for name, st in (("stage1", self.stage1), ("stage2", self.stage2)):
-            if st.spacing not in SPACINGS:
-                raise ValueError(f"{name}.spacing must be one of {', '.join(SPACINGS)}, got {st.spacing!r}")
-            for key in ("route_steps", "line_steps"):
-                v = getattr(st, key)
-                if v is not None and v < 1:
-                    raise ValueError(f"{name}.{key} must be >= 1 or null, got {v}")
-            _check_line_below(name, st.line_below)
-        if self.imputation.after_keyframes not in ("coast", "stand"):
-            raise ValueError(f"imputation.after_keyframes must be coast|stand, got {self.imputation.after_keyframes!r}")
-        if lim.long_goals not in ("extend", "segments", "reject"):
-            raise ValueError(f"limits.long_goals must be extend|segments|reject, got {lim.long_goals!r}")
-        if lim.max_duration <= 0 or lim.max_candidates < 1:
-            raise ValueError("limits.max_duration and limits.max_candidates must be positive")
-        if not (lim.max_speed > 0 and lim.max_keyframe_speed > 0):
-            raise ValueError("limits.max_speed and limits.max_keyframe_speed must be positive (m/s)")
-        if post.foot_cleanup_method not in ("plant", "lock"):
-            raise ValueError(f"post.foot_cleanup_method must be plant|lock, got {post.foot_cleanup_method!r}")
-        if not 0 <= self.selection.heading_tolerance_deg <= 180:
-            raise ValueError("selection.heading_tolerance_deg must be within 0..180 degrees, "
-                             f"got {self.selection.heading_tolerance_deg}")
-        if not post.trajectory_smoothing >= 0:
-            raise ValueError(f"post.trajectory_smoothing must be >= 0 frames, got {post.trajectory_smoothing}")
+        """Every leaf by its rule; :class:`SettingError` names the first refused one."""
+        for name, value, rule in leaves(self):
+            rule.check(name, value)
 
     def updated(self, changes: Mapping[str, Any]) -> "PlannerSettings":
         """A copy with ``changes`` applied: dotted names (``{"stage1.steps": 4}``) or nested dicts."""
@@ -255,11 +300,8 @@ class PlannerSettings:
 # ----------------------------------------------------------------------------------------------
 def fixed_steps(stage1: int, stage2: int) -> dict:
     """The changes that sample every request with ``stage1`` + ``stage2`` evenly spaced respaced
-    steps (``stage1.route_steps``, ``stage1.line_steps`` and ``stage1.line_below`` off, both
-    stages' ``spacing`` even), e.g. the published 1000 + 1000."""
-    return {"stage1.steps": int(stage1), "stage1.route_steps": None, "stage1.line_steps": None,
-            "stage1.line_below": None, "stage1.spacing": "even", "stage2.steps": int(stage2),
-            "stage2.spacing": "even"}
+    steps (``stage1.step_caps`` off), e.g. the published 1000 + 1000."""
+    return {"stage1.steps": int(stage1), "stage1.step_caps": False, "stage2.steps": int(stage2)}
 
 
 def unflatten(values: Mapping[str, Any]) -> dict:

@@ -10,7 +10,7 @@ its x0 prediction itself.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, Optional, Union
 
 import numpy as np
 import torch
@@ -19,14 +19,20 @@ from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..route import retime
-from .facing import FacingImputer
+from .facing import FacingImputer, FacingSettings
 from .footsteps import toe_stances
 from .problem import PlanProblem
-from .settings import PlannerSettings, StageSettings
+from .settings import PlannerSettings, Stage1Settings, Stage2Settings
 
 __all__ = ["Trajectory", "TrajectoryStage", "MotionStage"]
 
 Callback = Optional[Callable[[int, int], None]]
+
+# Stage 1's path: Gaussian smoothing (sigma in frames, the keyframes kept), and the frames over which
+# the keyframe snap's correction fades.
+PATH_SMOOTHING = 1.5
+SNAP_SIGMA = 6.0
+FACING = FacingSettings()  # stage 2's facing imputation (gmd_ros.planning.facing)
 
 
 @dataclass
@@ -50,7 +56,7 @@ def _travel_heading(path: torch.Tensor) -> torch.Tensor:
 
 
 class _Stage:
-    def __init__(self, model, stage: StageSettings, settings: PlannerSettings, device, use_projection=True):
+    def __init__(self, model, stage: Union[Stage1Settings, Stage2Settings], settings: PlannerSettings, device, use_projection=True):
         self.model = model.to(device).eval()
         self.space = ModelSpace(self.model, use_projection=use_projection)
         self.stage, self.settings, self.device = stage, settings, device
@@ -69,7 +75,7 @@ class _Stage:
         return 0 if problem.follow_route else self.settings.imputation.tau
 
     def chain(self, problem: PlanProblem):
-        """The respaced chain this stage samples the problem with (``StageSettings.timesteps``)."""
+        """The respaced chain this stage samples the problem with (its settings' ``timesteps``)."""
         kept = tuple(self.stage.timesteps(self.model.schedule.T, self.route_led(problem), self.line_tau(problem)))
         if kept not in self._chains:
             self._chains[kept] = self.model.schedule.respace(kept)
@@ -88,7 +94,7 @@ class _Stage:
         chain = self.chain(problem)
         return guided_sample(Denoiser(self.space, emb, self.stage.cfg, traj_cond), x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
-                             generator=problem.generator, averaging=self.stage.x0_average)
+                             generator=problem.generator, averaging=self.stage.averaging)
 
     def keyframe_imputer(self, problem: PlanProblem, sdf, kind=SampleImputer) -> Imputer:
         """Keyframes (and the start) for t >= min_t, the p2p route for t >= tau (Sec. 5.2), imputed
@@ -131,18 +137,17 @@ class TrajectoryStage(_Stage):
         goal = problem.goal(self.settings.goals, sdf)
         z_model = self._sample(problem, goal, self.keyframe_imputer(problem, sdf), callback)
         xz, heading = self.space.root(z_model)
-        post = self.settings.post
-        xz = smooth_path(xz.detach(), post.trajectory_smoothing, keep=problem.kf_frames)
-        if post.retime and problem.route is not None:  # the path's shape, the route's pace
+        xz = smooth_path(xz.detach(), PATH_SMOOTHING, keep=problem.kf_frames)
+        if problem.route is not None:  # the path's shape, the route's pace
             xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames, problem.coast_frames(), problem.holds)
         err = problem.keyframe_error(xz) if problem.kf_frames else None  # the sampler's own miss
         frames_, targets = [], []
         if self.settings.imputation.start:  # the plan starts exactly at the start pose
             frames_, targets = [0], [torch.zeros(1, 2)]
-        if problem.kf_frames and post.keyframe_snap:
+        if problem.kf_frames and self.settings.post.keyframe_snap:
             frames_, targets = frames_ + list(problem.kf_frames), targets + [problem.kf_xz]
         if frames_:
-            xz = snap_to_keyframes(xz, frames_, torch.cat(targets), post.keyframe_snap_sigma, pin_start=False)
+            xz = snap_to_keyframes(xz, frames_, torch.cat(targets), SNAP_SIGMA, pin_start=False)
         return Trajectory(xz, heading.detach(), err)
 
 
@@ -167,18 +172,14 @@ class MotionStage(_Stage):
         target = self._trajectory_target(problem, trajectory)
         cond = None
         if self.model.takes_trajectory:  # the path also goes in clean (models/trajectory_condition.py)
-            stances = self._footsteps(trajectory) if self.model.takes_contacts and self.stage.footsteps else None
+            stances = self._footsteps(trajectory) if self.model.takes_contacts else None
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
-        facing = self.settings.imputation.facing
-        if facing.enabled and not self.settings.imputation.heading:
-            # the heading at every frame, through the start and the requested headings
-            pins = dict(zip(problem.head_frames, problem.head_yaw))
-            if self.settings.imputation.start:
-                pins[0] = 0.0
-            imputer = FacingImputer(self.space, target, facing, pins=pins)
-        else:
-            imputer = X0Imputer(self.space, target, min_t=0)
+        # the heading at every frame, through the start and the requested headings
+        pins = dict(zip(problem.head_frames, problem.head_yaw))
+        if self.settings.imputation.start:
+            pins[0] = 0.0
+        imputer = FacingImputer(self.space, target, FACING, pins=pins)
         return self._sample(problem, goal, imputer, callback, cond)  # the path at every step
 
     @staticmethod
@@ -188,23 +189,13 @@ class MotionStage(_Stage):
         return torch.as_tensor(np.stack([toe_stances(p, h) for p, h in zip(xz, heading)]))
 
     def _trajectory_target(self, problem: PlanProblem, trajectory: Trajectory) -> Imputation:
-        """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame; the start heading, and with
-        ``imputation.heading`` the stage-1 heading (relative to its first frame) at every frame."""
-        imp = self.settings.imputation
+        """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame and the start heading (the
+        facing imputation adds the heading along the path, turning to the goal heading at its end)."""
         B, T = problem.B, problem.T
         hmask = torch.zeros(B, T, dtype=torch.bool)
         hval = torch.zeros(B, T)
-        if imp.heading:
-            h1 = trajectory.heading
-            hmask[:] = True
-            hval = h1 - h1[:, :1] if imp.start else h1
-        if imp.start:
+        if self.settings.imputation.start:
             hmask[:, 0] = True
-        goal_r = problem.goal_heading(trajectory.heading[:, -1])
-        if goal_r is not None and problem.route is not None and (imp.heading or not imp.facing.enabled):
-            # the walk ends facing the goal heading (with the facing, its heading profile turns there)
-            r = problem.ramp_frames
-            hval[:, T - r:], hmask[:, T - r:] = goal_r[:, None], True
         pose = pose_mask = None
         if problem.lead_in is not None:  # the whole body of the motion this plan continues, at frame 0
             pose = torch.zeros(T, len(problem.lead_in))
