@@ -273,10 +273,20 @@ def write_tiny_models(folder):
     return str(traj), str(motion)
 
 
-def node_command(traj, motion, **params):
-    p = {"trajectory_model": traj, "motion_model": motion, "require_map": False, "playback": False,
-         "publish_sdf": False}
-    p.update({f"planner.{k}": v for k, v in FAST.items()})
+def node_command(traj, motion, settings=None, **params):
+    """The node's command line: the FAST planner settings and ``settings`` (dotted names) in a
+    planner_config file beside the models, ``params`` as ROS parameters; ``traj`` None: the
+    embedded default models at the default settings."""
+    import yaml
+
+    from gmd_ros.planning.settings import unflatten
+
+    p = {"require_map": False, "playback": False, "publish_sdf": False}
+    if traj is not None:
+        config = os.path.join(os.path.dirname(traj), "planner_fast.yaml")
+        with open(config, "w") as f:
+            yaml.safe_dump({"planner": unflatten({**FAST, **(settings or {})})}, f)
+        p.update(trajectory_model=traj, motion_model=motion, planner_config=config)
     p.update(params)
     args = [sys.executable, "-m", "gmd_ros.ros.node", "--ros-args"]
     for k, v in p.items():
@@ -286,13 +296,14 @@ def node_command(traj, motion, **params):
     return args
 
 
-def start_node_process(traj, motion, node_name="gmd_planner", env_extra=None, namespace=None, **params):
-    """``python -m gmd_ros.ros.node`` on the given checkpoints (stdout/stderr piped, text)."""
+def start_node_process(traj, motion, node_name="gmd_planner", env_extra=None, namespace=None, settings=None,
+                       **params):
+    """``python -m gmd_ros.ros.node`` on the given checkpoints (:func:`node_command`; output to a file)."""
     env = dict(os.environ)
     env.setdefault("OMP_NUM_THREADS", "1")  # 2 shared cores: one torch thread plans fastest
     env["PYTHONUNBUFFERED"] = "1"
     env.update(env_extra or {})
-    cmd = node_command(traj, motion, **params)
+    cmd = node_command(traj, motion, settings, **params)
     if node_name != "gmd_planner":
         cmd += ["-r", f"__node:={node_name}"]
     if namespace:

@@ -1,8 +1,8 @@
-"""launch/bringup.launch.py lifecycle (issue 19, item 3): the launch exits when gmd_planner fails to
+"""launch/bringup.launch.py lifecycle: the launch exits, with exit code 1, when gmd_planner fails to
 start, stopping the map publisher it started; rviz:=true without rviz2 starts nothing.
 
-Runs where launch and launch_ros are installed (there are no PyPI wheels for them); skipped with
-the reason elsewhere."""
+The whole launch runs where launch and launch_ros are installed (there are no PyPI wheels for
+them; skipped with the reason elsewhere); the exit handler is checked everywhere."""
 from __future__ import annotations
 
 import os
@@ -48,6 +48,26 @@ needs_launch = pytest.mark.skipif(MISSING is not None,
                                   reason=f"launch / launch_ros are not installed here ({MISSING}); no PyPI wheels")
 
 
+def test_a_required_process_exiting_non_zero_fails_the_launch():
+    """The on_exit handler of gmd_planner and the map publisher raises for a non-zero exit code:
+    launch's LaunchService then shuts down and returns 1 (it returns 0 after a plain Shutdown)."""
+    import importlib.util
+    import types
+
+    spec = importlib.util.spec_from_file_location("bringup_launch", LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # launch itself is imported only when the description is built
+    on_exit = module.required_exited("gmd_planner")
+    for code in (1, -15):
+        with pytest.raises(RuntimeError, match=f"gmd_planner exited with code {code}"):
+            on_exit(types.SimpleNamespace(returncode=code), None)
+    if MISSING is None:
+        from launch.actions import Shutdown
+
+        [action] = on_exit(types.SimpleNamespace(returncode=0), None)
+        assert isinstance(action, Shutdown)
+
+
 def run_launch(*args, timeout=120):
     env = dict(os.environ)
     env["PYTHONPATH"] = TOP + os.pathsep + env.get("PYTHONPATH", "")  # the planner runs this checkout
@@ -63,8 +83,9 @@ def test_launch_exits_when_the_planner_fails_to_start():
     out = r.stdout + r.stderr
     assert "failed to start: model checkpoint /nonexistent/trajectory.safetensors not found" in out, out[-3000:]
     assert "[map_server]: published" in out, out[-3000:]  # the map publisher was running ...
-    assert "process[gmd_planner-1] was required: shutting down launched system" in out, out[-3000:]
+    assert "gmd_planner exited with code 1" in out, out[-3000:]
     assert "sending signal 'SIGINT' to process[map_publisher-2]" in out, out[-3000:]  # ... and was stopped
+    assert r.returncode == 1, out[-3000:]
 
 
 @needs_launch
@@ -74,7 +95,7 @@ def test_launch_with_a_bad_parameter_exits_naming_it(tmp_path):
     r = run_launch(f"params_file:={params}")
     out = r.stdout + r.stderr
     assert "failed to start: parameter unknown_policy: 'maybe' is not one of obstacle, free" in out, out[-3000:]
-    assert "was required: shutting down launched system" in out, out[-3000:]
+    assert "gmd_planner exited with code 1" in out and r.returncode == 1, out[-3000:]
 
 
 @needs_launch

@@ -310,8 +310,8 @@ def test_action_goal_is_rejected_when_the_queue_is_full(ros_context):
 
 
 def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context):
-    """rviz's 2D Goal Pose steers the final heading (use_goal_heading). The embedded models hold a
-    heading with imputation.heading and goals.heading_weight 10 (the defaults miss by up to 0.7 rad)."""
+    """rviz's 2D Goal Pose steers the final heading (use_goal_heading) with the embedded models and
+    the default settings."""
     from geometry_msgs.msg import PoseStamped
 
     from gmd_ros.msg import MotionPlan
@@ -322,8 +322,7 @@ def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context)
     model_dir = ModelSettings().dir
     if not os.path.isfile(os.path.join(model_dir, "motion.safetensors")):
         pytest.skip(f"no embedded default models in {model_dir}")
-    planner = Planner.from_default(PlannerSettings().updated({"imputation.heading": True,
-                                                              "goals.heading_weight": 10.0}))
+    planner = Planner.from_default(PlannerSettings())
     h = Harness(ros_context, planner, {"require_map": False, "playback": False, "default_duration": 5.0,
                                        "default_candidates": 2, "start_x": 0.5, "start_y": -0.5})
     try:
@@ -347,8 +346,8 @@ def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context)
 
 
 def test_config_yaml_matches_declared_parameters(ros_context, tmp_path):
-    """Every key of config/gmd.yaml is a parameter the node declares (typos would be ignored by ROS),
-    and a node that loads its planner takes the planner parameters from planner_config."""
+    """config/gmd.yaml lists every parameter the node declares (typos would be ignored by ROS), and
+    a node that loads its planner takes the planner parameters' defaults from planner_config."""
     from rclpy.parameter import Parameter
     from reliability_util import write_tiny_models
 
@@ -370,8 +369,8 @@ def test_config_yaml_matches_declared_parameters(ros_context, tmp_path):
     node = GmdPlannerNode(context=ros_context,
                           parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
     try:
-        declared = {name for name in node._parameters}
-        assert set(values) <= declared, sorted(set(values) - declared)
+        declared = set(node._parameters) - {"use_sim_time", "start_type_description_service"}
+        assert set(values) == declared, sorted(set(values) ^ declared)
         from gmd_ros.planning.settings import load_settings
 
         settings = node.planner_settings()  # planner_config '' = config/planner.yaml, device from the node

@@ -1,5 +1,6 @@
 """The node's parameters over real rclpy: descriptors, refused sets with their reason, accepted sets
-that change the next plan, and start-up errors that name the parameter (issue 19, item 1)."""
+that change the next plan, start-up errors that name the parameter, and the one table of rules
+every parameter is checked and described by."""
 from __future__ import annotations
 
 import numpy as np
@@ -55,8 +56,7 @@ def action_plan(h, req):
 
 @pytest.mark.parametrize("name, value, fragment", [
     ("planner.stage1.steps", -3, "out of range"),
-    ("planner.stage2.x0_average.copies", 0, "out of range"),
-    ("planner.post.foot_cleanup_method", "bogus", "not one of plant, lock"),
+    ("planner.limits.max_candidates", 0, "out of range"),
     ("planner.limits.long_goals", "sometimes", "not one of extend, segments, reject"),
     ("unknown_policy", "maybe", "not one of obstacle, free"),
     ("plan_timeout", -1.0, "must be > 0"),
@@ -69,6 +69,7 @@ def action_plan(h, req):
     ("map_frame", " ", "must not be empty"),
     ("device", "cuda", "read-only"),
     ("max_queue", 9, "read-only"),
+    ("replan_rate", 11.0, "out of range"),
 ])
 def test_a_bad_value_is_refused_with_a_reason_naming_the_parameter(served, name, value, fragment):
     client = param_client(served)
@@ -82,13 +83,14 @@ def test_a_bad_value_is_refused_with_a_reason_naming_the_parameter(served, name,
 
 def test_descriptors_carry_ranges_choices_and_read_only(served):
     client = param_client(served)
-    fut = client.describe_parameters(["planner.stage1.steps", "planner.stage1.cfg", "unknown_policy", "device",
-                                      "plan_timeout"])
+    fut = client.describe_parameters(["planner.stage1.steps", "planner.stage2.guidance.scale", "unknown_policy",
+                                      "device", "plan_timeout", "planner.limits.long_goals"])
     assert served.wait_for(fut.done, 10.0)
-    steps, cfg, unknown, device, timeout = fut.result().descriptors
+    steps, scale, unknown, device, timeout, long_goals = fut.result().descriptors
     assert (steps.integer_range[0].from_value, steps.integer_range[0].to_value) == (1, 10000)
-    assert cfg.floating_point_range[0].from_value == 0.0
+    assert scale.floating_point_range[0].from_value == 0.0
     assert "one of: obstacle, free" in unknown.description
+    assert "one of: extend, segments, reject" in long_goals.description
     assert device.read_only and not steps.read_only
     assert "(> 0)" in timeout.description
 
@@ -189,6 +191,18 @@ def test_planner_config_gives_the_planner_parameters_their_defaults(ros_context,
         build(bad)
 
 
+def test_main_logs_a_params_file_with_a_yaml_error_and_exits_1(capfd, tmp_path):
+    from gmd_ros.ros.node import main
+
+    bad = tmp_path / "gmd.yaml"
+    bad.write_text("gmd_planner:\n  ros__parameters:\n    device: [cpu\n")
+    rc = main(["gmd_planner", "--ros-args", "--params-file", str(bad)])
+    err = capfd.readouterr().err
+    assert rc == 1
+    assert "[FATAL]" in err and "failed to start" in err and str(bad) in err, err
+    assert "Traceback" not in err
+
+
 def test_main_logs_a_bad_parameter_and_exits_1(capfd):
     from gmd_ros.ros.node import main
 
@@ -199,88 +213,79 @@ def test_main_logs_a_bad_parameter_and_exits_1(capfd):
     assert "Traceback" not in err
 
 
-def test_nested_settings_become_dotted_parameters():
-    """The walk over the PlannerSettings tree: a nested group is planner.<group>.<field>, skipped
-    groups stay out, values are laid over nested copies, and a refused combination names the
-    parameter being set."""
-    from dataclasses import dataclass, field
-
-    from gmd_ros.ros import params
-
-    @dataclass
-    class Stage:
-        steps: int = 20
-        guidance: float = 100.0
-
-    @dataclass
-    class Models:
-        device: str = "cpu"
-
-    @dataclass
-    class Settings:
-        stage1: Stage = field(default_factory=Stage)
-        stage2: Stage = field(default_factory=lambda: Stage(10))
-        long_goals: str = "extend"
-        models: Models = field(default_factory=Models)
-
-        def validate(self):
-            if self.stage2.steps > self.stage1.steps:
-                raise ValueError("stage 2 may not take more steps than stage 1")
-
-    template = Settings()
-    leaves = {name: value for name, _path, value in params.settings_leaves(template)}
-    assert leaves == {"planner.stage1.steps": 20, "planner.stage1.guidance": 100.0, "planner.stage2.steps": 10,
-                      "planner.stage2.guidance": 100.0, "planner.long_goals": "extend"}
-    changed = params.with_values(template, {("stage2", "steps"): 4, ("long_goals",): "reject"})
-    assert (changed.stage2.steps, changed.stage1.steps, changed.long_goals) == (4, 20, "reject")
-    assert template.stage2.steps == 10  # the template is not modified
-
-    values = {"map_frame": "map", "static_frames": [""], **leaves, "planner.stage2.steps": 30}
-    with pytest.raises(params.ParameterError, match=r"parameter planner\.stage2\.steps: stage 2 may not"):
-        params.check(values, template, ["planner.stage2.steps"])
-    values["planner.stage2.steps"] = 5
-    settings, _ = params.check(values, template, ["planner.stage2.steps"])
-    assert settings.stage2.steps == 5
+PARAMETERS = {
+    "trajectory_model", "motion_model", "device", "torch_threads", "robot", "map_frame", "static_frames",
+    "require_map", "occupied_threshold", "unknown_policy", "body_radius", "planner_config", "default_text",
+    "default_duration", "default_candidates", "start_x", "start_y", "start_yaw", "max_queue", "plan_timeout",
+    "max_map_cells", "publish_sdf", "playback", "replan_rate",
+    "planner.stage1.steps", "planner.stage2.steps", "planner.stage1.guidance.scale", "planner.stage2.guidance.scale",
+    "planner.limits.max_candidates", "planner.limits.long_goals"}
 
 
-def test_spacing_parameters_offer_the_settings_spacings():
-    from gmd_ros.planning.settings import SPACINGS
-    from gmd_ros.ros.params import PREFIX, SPECS
-    for stage in ("stage1", "stage2"):
-        assert SPECS[f"{PREFIX}.{stage}.spacing"].choices == SPACINGS
+def test_the_node_declares_these_30_parameters(served):
+    names = set(served.node._parameters) - {"use_sim_time", "start_type_description_service"}
+    assert names == PARAMETERS and len(PARAMETERS) == 30
 
 
-def test_every_number_parameter_refuses_nan_and_inf_naming_itself():
-    """Walks every numeric parameter (the node's and the planner's): NaN, +inf and -inf are refused
-    with a reason naming the parameter; the defaults pass."""
+def _all_defaults():
     from gmd_ros.planning.settings import default_config_path, load_settings
     from gmd_ros.ros import params
 
     template = load_settings(default_config_path())
-    defaults = {**params.NODE_PARAMETERS, **{n: v for n, _p, v in params.settings_leaves(template)}}
+    table = {**params.NODE_PARAMETERS, **params.planner_parameters(template)}
+    return template, table
+
+
+def test_every_parameter_refuses_what_its_rule_refuses_naming_itself_and_the_rule():
+    """Walks every parameter: the defaults pass; every number refuses NaN, +inf and -inf, and a
+    value past each end of its range; every string with choices refuses another string; every value
+    refuses one of another type. Each refusal names the parameter and the rule."""
+    from gmd_ros.ros import params
+
+    template, table = _all_defaults()
+    defaults = {n: p.default for n, p in table.items()}
     params.check(dict(defaults), template)
-    numeric = [n for n, v in defaults.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    assert len(numeric) >= 45
-    for name in numeric:
-        for bad in (float("nan"), float("inf"), float("-inf")):
-            with pytest.raises(params.ParameterError) as err:
-                params.check({**defaults, name: bad}, template, [name])
-            assert name in str(err.value) and "finite" in str(err.value), (name, str(err.value))
+    assert set(table) == PARAMETERS
+
+    def refused(name, value, rule):
+        with pytest.raises(params.ParameterError) as err:
+            params.check({**defaults, name: value}, template, [name])
+        assert f"parameter {name}: " in str(err.value) and rule in str(err.value), (name, value, str(err.value))
+
+    for name, (default, rule) in table.items():
+        if isinstance(default, bool):
+            refused(name, 1, "not true or false")
+        elif isinstance(default, (int, float)):
+            refused(name, "1", "is not")
+            if isinstance(default, float):
+                for bad in (float("nan"), float("inf"), float("-inf")):
+                    refused(name, bad, "not a finite number")
+            else:
+                refused(name, 0.5, "not an integer")
+            assert rule.hi is not None, name  # every number has an upper bound
+            refused(name, type(default)(rule.hi + 1), "out of range")
+            if rule.lo is not None:
+                refused(name, type(default)(rule.lo - 1), "out of range")
+            else:
+                assert rule.above is not None, name
+                refused(name, type(default)(rule.above), f"must be > {rule.above:g}")
+        elif isinstance(default, str):
+            refused(name, 3, "not a string")
+            if rule.choices:
+                refused(name, "bogus", f"not one of {', '.join(rule.choices)}")
+        else:
+            refused(name, "odom 0 0 0", "not a list")
 
 
-@pytest.mark.parametrize("name, value, fragment", [
-    ("planner.stage2.guidance.scale", -5.0, "out of range"),
-    ("planner.stage1.guidance.max_step", 0.0, "must be > 0"),
-    ("planner.goals.body_obstacle_weight", -1.0, "out of range"),
-    ("plan_timeout", 1e300, "out of range"),
-    ("default_duration", 1e9, "out of range"),
-])
-def test_out_of_range_numbers_are_refused_by_the_check(name, value, fragment):
-    from gmd_ros.planning.settings import default_config_path, load_settings
+def test_the_ros_descriptors_come_from_the_same_rules():
     from gmd_ros.ros import params
 
-    template = load_settings(default_config_path())
-    defaults = {**params.NODE_PARAMETERS, **{n: v for n, _p, v in params.settings_leaves(template)}}
-    with pytest.raises(params.ParameterError, match=fragment) as err:
-        params.check({**defaults, name: value}, template, [name])
-    assert name in str(err.value)
+    _template, table = _all_defaults()
+    for name, param in table.items():
+        d = params.descriptor(name, param)
+        assert d.description == param.rule.describe() and d.read_only == param.rule.read_only
+        ranges = list(d.integer_range) + list(d.floating_point_range)
+        if param.rule.lo is not None:
+            assert [(r.from_value, r.to_value) for r in ranges] == [(param.rule.lo, param.rule.hi)], name
+        else:
+            assert not ranges, name

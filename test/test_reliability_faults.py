@@ -92,16 +92,19 @@ def test_bad_checkpoint_fails_node_construction_naming_the_file(ros_context, mod
     assert bad in err.value.message and EXPECTED[kind] in err.value.message, err.value.message
 
 
-def test_good_checkpoints_load_with_the_limit_parameters(ros_context, models):
-    """The planner.* limits reach the planner built from files and are enforced with their code."""
+def test_good_checkpoints_load_with_the_limit_parameters(ros_context, models, tmp_path):
+    """The planner limits (a planner.* parameter, the planner_config file) reach the planner built
+    from files and are enforced with their code."""
     from rclpy.parameter import Parameter
 
     from gmd_ros.ros.node import GmdPlannerNode
     from gmd_ros.types import MotionRequest, Pose2D, Status
 
     _d, traj, motion = models
+    config = tmp_path / "planner.yaml"
+    config.write_text("planner:\n  limits:\n    max_duration: 2.0\n")
     params = {"trajectory_model": traj, "motion_model": motion, "planner.limits.max_candidates": 3,
-              "planner.limits.max_duration": 2.0, "planner.stage1.steps": 2, "planner.stage2.steps": 1}
+              "planner_config": str(config), "planner.stage1.steps": 2, "planner.stage2.steps": 1}
     node = GmdPlannerNode(context=ros_context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     try:
         s = node._planner.settings
@@ -113,9 +116,7 @@ def test_good_checkpoints_load_with_the_limit_parameters(ros_context, models):
         assert r.status == Status.INVALID_REQUEST and "exceeds the limit 2.0 s" in r.message
         r = node._planner.plan(MotionRequest(duration=1.0, num_candidates=1, **base))
         assert r.status == Status.OK, r.message
-        # defaults of the node-side limits
-        assert (node.p("max_map_cells"), node.p("max_text_length"), node.p("max_keyframes")) == \
-            (16_000_000, 1000, 32)
+        assert node.p("max_map_cells") == 16_000_000  # the default of the node-side limit
     finally:
         node.destroy_node()
 
@@ -285,9 +286,8 @@ def long_plan_node(models, ctx, tag):
     """The node as a process whose plans take hundreds of steps, and a Caller: (proc, ns, caller)."""
     _d, traj, motion = models
     ns = f"/{tag}{os.getpid()}"
-    proc = start_node_process(traj, motion, namespace=ns, **{"planner.stage1.steps": 500,
-                                                            "planner.stage1.route_steps": 500,
-                                                            "planner.stage2.steps": 500})
+    proc = start_node_process(traj, motion, namespace=ns, settings={"stage1.step_caps": False},
+                              **{"planner.stage1.steps": 500, "planner.stage2.steps": 500})
     c = Caller(ctx, f"{tag}_client", f"{ns}/generate_motion")
     try:
         assert c.wait(90.0, proc), "the node never came up"
@@ -347,3 +347,47 @@ def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_con
         print(f"\nSIGINT during an action: status {res.status}, {res.result.error_code}: {res.result.error_msg}")
         assert res.status in (GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
         assert res.result.error_code == Status.CANCELED and "shutting down" in res.result.error_msg
+
+
+def test_sigint_during_a_default_plan_cancels_it_and_exits_0(ros_context):
+    """The embedded models at the default settings: SIGINT while a plan_motion goal runs (its
+    feedback seen) cancels the plan between denoising steps; the node logs the cancelled request
+    and exits with code 0 (the exit time is printed; the bound is generous)."""
+    from rclpy.action import ActionClient
+
+    from gmd_ros.action import GenerateMotion as GenerateMotionAction
+    from gmd_ros.models.loading import ModelSettings
+    from gmd_ros.types import Status
+
+    if not os.path.isfile(os.path.join(ModelSettings().dir, "motion.safetensors")):
+        pytest.skip(f"no embedded default models in {ModelSettings().dir}")
+    ns = f"/sigdefault{os.getpid()}"
+    proc = start_node_process(None, None, namespace=ns)
+    c = Caller(ros_context, "sigdefault_client", f"{ns}/generate_motion")
+    try:
+        assert c.wait(180.0, proc), "the node never came up"
+        client = ActionClient(c.node, GenerateMotionAction, f"{ns}/plan_motion")
+        assert client.wait_for_server(timeout_sec=10.0)
+        seen = threading.Event()
+        goal = action_goal(motion_request(duration=6.0, candidates=4))
+        sent = client.send_goal_async(goal, feedback_callback=lambda _m: seen.set())
+        assert NodeHarness.wait_for(sent.done, 10.0) and sent.result().accepted
+        result = sent.result().get_result_async()
+        assert NodeHarness.wait_for(seen.is_set, 60.0), "no feedback from the running goal"
+        t0 = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(30)
+        took = time.perf_counter() - t0
+        out = node_output(proc)
+        print(f"\nSIGINT during a default plan: exit code {rc} after {took:.2f} s")
+        assert rc == 0, out[-3000:]
+        assert took < 10.0, took
+        assert "request failed: CANCELED" in out and "shutting down" in out, out[-3000:]
+        assert "Traceback" not in out, out[-3000:]
+        assert NodeHarness.wait_for(result.done, 5.0), "the goal got no result before the node exited"
+        assert result.result().result.error_code == Status.CANCELED
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        c.close()

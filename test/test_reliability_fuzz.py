@@ -24,11 +24,11 @@ pytestmark = pytest.mark.ros
 COMMON = dict(deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                     HealthCheck.too_slow])
 MAX_CANDIDATES = 4
-MAX_KEYFRAMES = 4
-MAX_TEXT = 1000
-NODE_PARAMS = {"require_map": True, "playback": False, "publish_sdf": False, "max_keyframes": MAX_KEYFRAMES,
-               "max_text_length": MAX_TEXT, "default_duration": 1.0, "default_text": "a person strolls",
-               "static_frames": ["odom 1.0 0.0 0.0"]}
+MAX_KEYFRAMES = 4  # of the valid requests drawn
+NODE_MAX_KEYFRAMES = 32  # gmd_ros.ros.node.MAX_KEYFRAMES
+MAX_TEXT = 1000  # gmd_ros.ros.node.MAX_TEXT_LENGTH
+NODE_PARAMS = {"require_map": True, "playback": False, "publish_sdf": False, "default_duration": 1.0,
+               "default_text": "a person strolls", "static_frames": ["odom 1.0 0.0 0.0"]}
 
 TALLY = {"tried": 0, "answered": 0, "maps_tried": 0, "maps_handled": 0}
 
@@ -222,7 +222,7 @@ def test_zero_duration_and_empty_text_take_the_defaults(served):
        ch=st.sampled_from(["a", " ", "\u00e9", "\u4eba", "\U0001f600", "\n"]))
 def test_long_text_is_refused(served, n, ch):
     res = ask(served, motion_request(text=ch * n))
-    expect(res, S().INVALID_REQUEST, f"text has {n} characters", f"max_text_length={MAX_TEXT}")
+    expect(res, S().INVALID_REQUEST, f"text has {n} characters, more than {MAX_TEXT}")
 
 
 def test_text_at_the_limit_is_planned(served):
@@ -249,10 +249,10 @@ def test_too_many_candidates(served, n):
 
 
 @settings(max_examples=5, **COMMON)
-@given(n=st.integers(MAX_KEYFRAMES + 1, 200))
+@given(n=st.integers(NODE_MAX_KEYFRAMES + 1, 200))
 def test_too_many_keyframes(served, n):
     req = motion_request(keyframes=[(0.01 * (k + 1), 0.1, 0.0) for k in range(n)])
-    expect(ask(served, req), S().INVALID_REQUEST, f"{n} keyframes", f"max_keyframes={MAX_KEYFRAMES}")
+    expect(ask(served, req), S().INVALID_REQUEST, f"{n} keyframes, more than {NODE_MAX_KEYFRAMES}")
 
 
 def test_request_without_goal_or_keyframes(served):

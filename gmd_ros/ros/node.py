@@ -45,7 +45,7 @@ from gmd_ros.msg import MotionPlan
 from gmd_ros.ros import convert, params
 from gmd_ros.ros.params import NODE_PARAMETERS, PREFIX, ParameterError
 from gmd_ros.ros.joint_output import JointOutput
-from gmd_ros.ros.worker import Busy, Job, PlanWorker
+from gmd_ros.ros.worker import Busy, Job, JobSlot, PlanWorker
 from gmd_ros.srv import GenerateMotion
 from gmd_ros.types import MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
@@ -59,6 +59,8 @@ SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
+MAX_TEXT_LENGTH = 1000  # characters; a longer text is refused
+MAX_KEYFRAMES = 32  # a request with more keyframes is refused
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +97,7 @@ class GmdPlannerNode(Node):
             super().destroy_node()
             raise
         self._lock = threading.Lock()
+        self._goal_slots: dict = {}  # running action goal -> where its job arrives (cancels reach it)
         self._map_lock = threading.RLock()  # one map conversion at a time
         self._applied = applied
         self._planner = applied.planner
@@ -148,7 +151,7 @@ class GmdPlannerNode(Node):
                             callback_group=self._serve_group)
         self._action = ActionServer(self, GenerateMotionAction, "plan_motion", execute_callback=self._on_action,
                                     goal_callback=self._on_goal_request,
-                                    cancel_callback=lambda _handle: CancelResponse.ACCEPT,
+                                    cancel_callback=self._on_cancel,
                                     callback_group=self._serve_group)
         self._playback_timer = None
         if self.p("playback"):
@@ -162,16 +165,17 @@ class GmdPlannerNode(Node):
         """Declare the node's and the planner's parameters; returns the PlannerSettings whose
         values are the planner parameters' defaults: the given planner's own settings, else the
         planner_config file."""
-        self._defaults = dict(NODE_PARAMETERS)
-        for name, default in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, params.descriptor(name, default))
+        self._defaults = {}
+        for name, param in NODE_PARAMETERS.items():
+            self._defaults[name] = param.default
+            self.declare_parameter(name, param.default, params.descriptor(name, param))
         template = getattr(planner, "settings", None) if planner is not None else None
         if template is None:  # the node loads the planner: the planner_config file on the device parameter
             template = params.file_settings(self.p("planner_config"), self.p("device"))
         self._template = template
-        for name, _path, default in params.settings_leaves(template):
-            self._defaults[name] = default
-            self.declare_parameter(name, default, params.descriptor(name, default))
+        for name, param in params.planner_parameters(template).items():
+            self._defaults[name] = param.default
+            self.declare_parameter(name, param.default, params.descriptor(name, param))
         return template
 
     def _values(self) -> dict:
@@ -304,12 +308,11 @@ class GmdPlannerNode(Node):
 
     def _check_limits(self, req: MotionRequest) -> None:
         """The node's own limits (the planner validates the rest of the request)."""
-        if len(req.text) > int(self.p("max_text_length")):
+        if len(req.text) > MAX_TEXT_LENGTH:
             raise PlanningError(Status.INVALID_REQUEST, f"text has {len(req.text)} characters, more than "
-                                                        f"max_text_length={self.p('max_text_length')}")
-        if len(req.keyframes) > int(self.p("max_keyframes")):
-            raise PlanningError(Status.INVALID_REQUEST, f"{len(req.keyframes)} keyframes, more than "
-                                                        f"max_keyframes={self.p('max_keyframes')}")
+                                                        f"{MAX_TEXT_LENGTH}")
+        if len(req.keyframes) > MAX_KEYFRAMES:
+            raise PlanningError(Status.INVALID_REQUEST, f"{len(req.keyframes)} keyframes, more than {MAX_KEYFRAMES}")
 
     def _to_request(self, msg) -> MotionRequest:
         with self._lock:
@@ -400,36 +403,41 @@ class GmdPlannerNode(Node):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def _on_action(self, goal_handle):
-        jobs: list = []
+    def _goal_slot(self, goal_handle) -> JobSlot:
+        with self._lock:
+            return self._goal_slots.setdefault(bytes(goal_handle.goal_id.uuid), JobSlot())
 
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        """A client cancels an action goal: its job is cancelled at once (the sampler stops at its
+        next step), or when it is queued if it is not yet."""
+        self._goal_slot(goal_handle).cancel()
+        return CancelResponse.ACCEPT
+
+    def _on_action(self, goal_handle):
         def progress(fraction: float, stage: str = "") -> None:
             if self._shutting_down.is_set():
                 return  # the feedback publisher may be gone already
             goal_handle.publish_feedback(GenerateMotionAction.Feedback(progress=float(fraction), stage=str(stage)))
 
-        watcher_stop = threading.Event()
-
-        def watch_cancel():  # forwards the client's cancel request to the running job
-            while not watcher_stop.wait(0.02):
-                if goal_handle.is_cancel_requested and jobs:
-                    jobs[0].cancel()
-                    return
-
-        watcher = threading.Thread(target=watch_cancel, daemon=True)
-        watcher.start()
+        slot = self._goal_slot(goal_handle)
         try:
-            result, plan = self._plan_message(goal_handle.request, progress, jobs)
+            result, plan = self._plan_message(goal_handle.request, progress, slot)
+            result_msg = GenerateMotionAction.Result()
+            self._fill_response(result_msg, result, plan, bool(goal_handle.request.omit_joints))
+            if result.status == Status.CANCELED and slot.canceled:
+                # the goal turns CANCELING once the cancel callback has returned
+                end = time.monotonic() + 1.0
+                while not goal_handle.is_cancel_requested and time.monotonic() < end:
+                    time.sleep(0.005)
+            if result.status == Status.CANCELED and goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            elif result.ok:
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
         finally:
-            watcher_stop.set()
-        result_msg = GenerateMotionAction.Result()
-        self._fill_response(result_msg, result, plan, bool(goal_handle.request.omit_joints))
-        if result.status == Status.CANCELED and goal_handle.is_cancel_requested:
-            goal_handle.canceled()
-        elif result.ok:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+            with self._lock:
+                self._goal_slots.pop(bytes(goal_handle.goal_id.uuid), None)
         return result_msg
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
@@ -531,10 +539,10 @@ def _spin_until_signal(node: GmdPlannerNode, executor) -> None:
 def main(args=None) -> int:
     # The node handles SIGINT itself: rclpy's handler would shut the context down at once, and a
     # running action could then neither publish nor report its result.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # parses --params-file
         node = GmdPlannerNode()
-    except Exception as exc:  # a missing/corrupt checkpoint or a bad parameter: a clear start-up error
+    except Exception as exc:  # a bad params file, checkpoint or parameter: a [FATAL] line, exit code 1
         rclpy.logging.get_logger("gmd_planner").fatal(f"failed to start: {exc}")
         rclpy.try_shutdown()
         return 1

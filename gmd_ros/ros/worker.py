@@ -52,6 +52,32 @@ class Job:
         self.cancel_requested.set()
 
 
+class JobSlot:
+    """Where a request's job arrives once it is queued (``append``, as ``job_box``); a cancel made
+    before it arrives reaches it on arrival."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._job: Optional[Job] = None
+        self._canceled = False
+
+    def append(self, job: Job) -> None:
+        with self._lock:
+            self._job, canceled = job, self._canceled
+        if canceled:
+            job.cancel()
+
+    @property
+    def canceled(self) -> bool:
+        return self._canceled
+
+    def cancel(self) -> None:
+        with self._lock:
+            self._canceled, job = True, self._job
+        if job is not None:
+            job.cancel()
+
+
 class PlanWorker:
     """Runs jobs one at a time on a daemon thread; at most ``max_queue`` wait behind the running one."""
 
