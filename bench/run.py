@@ -1011,8 +1011,8 @@ def published_section(b: Bench, d: DefaultRun, R: BenchResults) -> None:
     meas = [r for r in lat if r["setting"].startswith("published") and r["kind"] == "measured"]
     R.latency_note = (
         f"The default's steps are those its plans ran, stage 1 + stage 2, counted from the planner's progress "
-        f"reports (a range where requests differ: a goal its route leads takes stage1.route_steps, keyframes "
-        f"stage1.line_steps above tau and the steps below it; a repair batch adds its own). "
+        f"reports (a range where requests differ: with stage1.step_caps a goal its route leads takes "
+        f"at most 6, keyframes 5 above tau and 3 below it; a repair batch adds its own). "
         f"Per-step cost at the default: stage 1 {c1 * 1e3:.2f} ms, stage 2 {c2 * 1e3:.2f} ms (median over "
         f"plans of stage time / steps run). " + (f"The published schedule was MEASURED on {meas[0]['plans']} plans "
                          f"({n_k} keyframe + {n_g} goal requests); "
