@@ -136,7 +136,8 @@ class Planner:
         checkpoint fault, UNKNOWN with the traceback logged for a bug in the planner itself).
 
         ``progress(fraction, stage)``: the share of denoising steps done and the running stage,
-        "trajectory" or "motion"."""
+        "trajectory" or "motion". ``should_cancel()``: asked before every denoising step and before
+        the selection; True ends the plan CANCELED."""
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
@@ -251,6 +252,8 @@ class Planner:
         cb2 = self._callback(progress, should_cancel, n1, n_total, "motion")
         x = self.motion_stage.run(problem, trajectory, sdf, cb2)
         timings["stage2"] = time.perf_counter() - tb
+        if should_cancel is not None and should_cancel():  # after the last step: before the selection
+            raise Canceled("planning canceled")
         tc = time.perf_counter()
         best = select(problem, self.motion_stage.space, x, sdf, s,
                       trajectory.keyframe_error if trajectory is not None else None)

@@ -394,3 +394,17 @@ def test_launch_file_is_importable():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert hasattr(module, "generate_launch_description")
+
+
+def test_a_cancel_reaches_the_job_whether_it_comes_before_or_after_the_job_is_queued():
+    from gmd_ros.ros.worker import Job, JobSlot
+
+    early, job = JobSlot(), Job(lambda _j: None)
+    early.cancel()
+    early.append(job)
+    assert job.cancel_requested.is_set() and early.canceled
+    late, job = JobSlot(), Job(lambda _j: None)
+    late.append(job)
+    assert not job.cancel_requested.is_set()
+    late.cancel()
+    assert job.cancel_requested.is_set()

@@ -191,14 +191,16 @@ def test_planner_config_gives_the_planner_parameters_their_defaults(ros_context,
         build(bad)
 
 
-def test_main_logs_a_params_file_with_a_yaml_error_and_exits_1(capfd, tmp_path):
-    from gmd_ros.ros.node import main
+def test_a_params_file_with_a_yaml_error_ends_the_node_process_with_a_fatal_line_and_code_1(tmp_path):
+    import subprocess
+    import sys
 
     bad = tmp_path / "gmd.yaml"
     bad.write_text("gmd_planner:\n  ros__parameters:\n    device: [cpu\n")
-    rc = main(["gmd_planner", "--ros-args", "--params-file", str(bad)])
-    err = capfd.readouterr().err
-    assert rc == 1
+    r = subprocess.run([sys.executable, "-m", "gmd_ros.ros.node", "--ros-args", "--params-file", str(bad)],
+                       capture_output=True, text=True, timeout=120)
+    err = r.stdout + r.stderr
+    assert r.returncode == 1, err
     assert "[FATAL]" in err and "failed to start" in err and str(bad) in err, err
     assert "Traceback" not in err
 

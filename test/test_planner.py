@@ -117,6 +117,13 @@ def test_cancel(planner):
     assert r.status == Status.CANCELED
 
 
+def test_a_cancel_during_the_last_step_ends_the_plan_before_the_selection(planner):
+    done = []
+    r = planner.plan(MotionRequest(goal=Pose2D(1, 0, 0), duration=1.0, seed=0),
+                     progress=lambda fraction, _stage: done.append(fraction), should_cancel=lambda: 1.0 in done)
+    assert done[-1] == 1.0 and r.status == Status.CANCELED, r.message
+
+
 def test_long_goal_extends_duration(planner):
     r = planner.plan(MotionRequest(goal=Pose2D(6.0, 0.0, 0.0), duration=1.0, seed=0))
     assert r.status == Status.OK, r.message

@@ -560,5 +560,19 @@ def main(args=None) -> int:
     return 0
 
 
+def exit_process(code: int) -> None:
+    """End the process with ``code`` once the exit handlers have run (rclpy's logging among them),
+    without the interpreter's teardown: freeing the models' memory object by object takes seconds on
+    a busy machine, which launch would answer with SIGTERM."""
+    import atexit
+    import os
+    import sys
+
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_process(main())
