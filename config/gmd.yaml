@@ -25,8 +25,8 @@ gmd_planner:
     start_yaw: 0.0
     max_queue: 2
     plan_timeout: 60.0  # seconds a service call waits for its plan
-    playback: true
-    replan_rate: 0.0  # plans per second of live replanning (0 = off)
+    playback: true  # play the motion on gmd/playback (and gmd/joint_states)
+    replan_rate: 0.0  # Hz; 0: replan only on a new goal or a map that blocks the motion being played
     planner:
       stage1:
         steps: 20

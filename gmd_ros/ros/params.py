@@ -66,10 +66,11 @@ NODE_PARAMETERS = {
     "plan_timeout": _param(60.0, "seconds a request waits for its plan (at most a day)", above=0.0, hi=86400.0),
     "max_map_cells": _param(16_000_000, "larger maps are refused", lo=1, hi=2 ** 40),
     "publish_sdf": _param(True, "publish the SDF of each map on gmd/sdf"),
-    "playback": _param(True, f"replay the last plan on gmd/playback; {_RELOAD}", read_only=True),
+    "playback": _param(True, f"play the motion on gmd/playback (and gmd/joint_states); {_RELOAD}", read_only=True),
     "robot": _param("none", "joint-state output: none, avatar, g1, h1, or a robot YAML path (gmd_ros.robots); "
                             "read at start-up", read_only=True),
-    "replan_rate": _param(0.0, "plans per second of live replanning (0 = off)", lo=0.0, hi=10.0),
+    "replan_rate": _param(0.0, "Hz at which the node replans toward the goal being walked to, from the motion "
+                               "being played (0: only on a new goal or a map that blocks the motion)", lo=0.0, hi=10.0),
 }
 
 # The planner settings that are ROS parameters too, as planner.<path>: the knobs of quality and speed
