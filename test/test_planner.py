@@ -211,6 +211,7 @@ def test_settings_yaml_and_from_default(tmp_path):
             s.updated({gone: None})
     flat = flatten(s)
     assert flat["stage1.guidance.scale"] == 100.0 and flat["post.foot_cleanup"] is True
+    assert isinstance(load_settings(None, stage2={"guidance": {"scale": 50}}).stage2.guidance.scale, float)
     assert settings_from_dict(flat) == s
     with pytest.raises(PlanningError) as e:
         Planner.from_default(model_dir=str(tmp_path))

@@ -334,6 +334,9 @@ def _build(cls, values: Mapping[str, Any], prefix: str):
     kw = {}
     for name, v in values.items():
         sub = _group_type(known[name])
+        rule = known[name].metadata.get("rule")
+        if rule is not None and rule.kind is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)  # YAML's 100 for a float setting (its ROS parameter stays a double)
         kw[name] = _build(sub, v, f"{prefix}{name}.") if sub is not None else v
     return cls(**kw)
 
