@@ -103,7 +103,10 @@ class Probe:
             f0 = probe._flops()
             out = orig_predict(model, x_t, *a, **kw)
             probe._add("forward calls")
-            probe._add("forward rows", x_t.shape[0] * (2 if model.cfg_batched else 1))
+            text_emb = a[1] if len(a) > 1 else kw.get("text_emb")
+            guidance = a[2] if len(a) > 2 else kw.get("guidance", 2.5)
+            halves = 1 if text_emb is None or guidance is None or guidance == 1.0 else 2
+            probe._add("forward rows", x_t.shape[0] * halves)
             probe._add("forward flops", probe._flops() - f0)
             return out
 

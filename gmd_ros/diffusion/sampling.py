@@ -175,18 +175,26 @@ class ModelSpace:
 class Denoiser:
     """A model in its space bound to a text embedding (or None), a classifier-free guidance
     weight and, for a model that takes one, a trajectory condition (B, 5, T) (or None):
-    ``denoiser(x_t, t) -> x0`` in model space (``t`` the (B,) original timesteps)."""
+    ``denoiser(x_t, t) -> x0`` in model space (``t`` the (B,) original timesteps).
+
+    ``cfg_min_t``: classifier-free guidance only where every row's original t >= cfg_min_t; below
+    it the conditional prediction alone (one forward of the rows instead of two; 0: guidance at
+    every step)."""
 
     def __init__(self, space: ModelSpace, text_emb: Optional[torch.Tensor] = None, cfg: Optional[float] = 2.5,
-                 traj_cond: Optional[torch.Tensor] = None):
+                 traj_cond: Optional[torch.Tensor] = None, cfg_min_t: int = 0):
         self.space, self.text_emb, self.cfg, self.traj_cond = space, text_emb, cfg, traj_cond
+        self.cfg_min_t = cfg_min_t
 
     def __call__(self, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """x0 of ``x_t`` (B', C, T); B' may be a multiple of the conditions' batch B, whose rows
         are then tiled (copy k of row b is row k B + b)."""
         text_emb, traj_cond = _tiled(self.text_emb, x_t.shape[0]), _tiled(self.traj_cond, x_t.shape[0])
+        cfg = self.cfg
+        if self.cfg_min_t and cfg is not None and int(t.max()) < self.cfg_min_t:
+            cfg = None  # the conditional prediction alone
         try:
-            return self.space.model.predict_x0(x_t, t, text_emb, self.cfg, traj_cond)
+            return self.space.model.predict_x0(x_t, t, text_emb, cfg, traj_cond)
         except RuntimeError as e:  # shape/dtype/device/memory faults of the network
             raise ModelError(f"the model's forward pass failed: {type(e).__name__}: {e}") from e
 

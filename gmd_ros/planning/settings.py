@@ -145,6 +145,8 @@ class Stage1Settings:
     guidance: Guidance = field(default_factory=Guidance)
     step_caps: bool = setting(True, "shortened chains for route-led goals and keyframes (false: steps always)")
     averaging = X0Averaging()  # the plain x0 prediction
+    cfg_min_t = 0  # classifier-free guidance at every step (sampling.Denoiser)
+    shared_route = False  # a goal its route leads: one stage-1 path per candidate (true: one for all)
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
         """The original steps (ascending) of the chain for a request of a T-step model: with
@@ -175,6 +177,8 @@ class Stage2Settings:
     cfg: float = setting(2.5, "classifier-free guidance weight of the motion stage", **_CFG)
     guidance: Guidance = field(default_factory=lambda: Guidance(dense=False))
     averaging = STAGE2_X0_AVERAGE
+    cfg_min_t = 0  # classifier-free guidance at every step (sampling.Denoiser)
+    shared_route = False  # stage 1 only
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
         """``steps`` evenly spaced original steps (ascending) of a T-step model, for every request."""

@@ -9,7 +9,7 @@ its x0 prediction itself.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Optional, Union
 
 import numpy as np
@@ -92,7 +92,8 @@ class _Stage:
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
         guidance = self.stage.guidance_for(bool(problem.request.keyframes))
         chain = self.chain(problem)
-        return guided_sample(Denoiser(self.space, emb, self.stage.cfg, traj_cond), x_T, chain, goal=goal,
+        denoiser = Denoiser(self.space, emb, self.stage.cfg, traj_cond, self.stage.cfg_min_t)
+        return guided_sample(denoiser, x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator, averaging=self.stage.averaging)
 
@@ -134,6 +135,12 @@ class TrajectoryStage(_Stage):
         super().__init__(model, settings.stage1, settings, device)
 
     def run(self, problem: PlanProblem, sdf=None, callback: Callback = None) -> Trajectory:
+        if self.stage.shared_route and problem.B > 1 and self.route_led(problem) and not problem.follow_route:
+            # one path for every candidate: the route leads it; stage 2 draws the candidates apart
+            one = self.run(replace(problem, B=1), sdf, callback)
+            B = problem.B
+            return Trajectory(one.xz.expand(B, -1, -1).contiguous(), one.heading.expand(B, -1).contiguous(),
+                              None if one.keyframe_error is None else one.keyframe_error.expand(B).contiguous())
         goal = problem.goal(self.settings.goals, sdf)
         z_model = self._sample(problem, goal, self.keyframe_imputer(problem, sdf), callback)
         xz, heading = self.space.root(z_model)
