@@ -301,3 +301,26 @@ def test_warmup_encodes_the_text_and_plans(models):
     short = Planner(models[0], models[1], fast(limits__max_duration=1.0))
     with pytest.raises(PlanningError, match="warm-up plan failed"):
         short.warmup()
+
+
+def test_a_route_led_goal_samples_one_stage1_path_for_all_candidates(models):
+    from gmd_ros.planning.settings import ROUTE_STEPS
+    from tiny_models import record_stage2
+    p = Planner(*models, fast())
+    _, paths = record_stage2(p, models[1])
+    rows = []
+    forward = models[0].net.forward
+    models[0].net.forward = lambda x, *a, **k: (rows.append(x.shape[0]), forward(x, *a, **k))[1]
+    try:
+        r = p.plan(MotionRequest(text="walk", goal=Pose2D(1.5, 0.3, 0.0), duration=2.0, num_candidates=3, seed=0))
+        kf = p.plan(MotionRequest(text="walk", keyframes=(Keyframe(1.0, 0.8, 0.2),), goal=Pose2D(1.5, 0.3, 0.0),
+                                  duration=2.0, num_candidates=3, seed=0))
+    finally:
+        models[0].net.forward = forward
+    assert r.ok and kf.ok and len(paths) == 2
+    shared, own = paths
+    assert shared.xz.shape[0] == 3 and all(torch.equal(shared.xz[0], shared.xz[b]) for b in (1, 2))
+    assert not torch.equal(own.xz[0], own.xz[1])  # keyframes of its own: a path per candidate
+    n1 = min(FAST["stage1.steps"], ROUTE_STEPS)
+    assert rows[:n1] == [2] * n1  # one path: the two classifier-free halves of one row
+    assert rows[n1:] and set(rows[n1:]) == {6}

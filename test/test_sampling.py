@@ -346,3 +346,21 @@ def test_two_copies_halve_the_noise_a_linear_denoiser_carries_into_x0(traj):
 def test_x0_averaging_rejects_bad_settings(bad):
     with pytest.raises(ValueError, match="x0_average"):
         X0Averaging(**bad)
+
+
+def test_classifier_free_guidance_only_at_and_above_cfg_min_t(traj):
+    """Below ``cfg_min_t`` the denoiser gives the conditional prediction alone, at and above it
+    the guided one."""
+    space = ModelSpace(traj)
+    emb = torch.randn(2, traj.config.unet.text_dim, generator=torch.Generator().manual_seed(1))
+    x = torch.randn(2, 4, T, generator=torch.Generator().manual_seed(2))
+    gated, always = Denoiser(space, emb, 2.5, cfg_min_t=600), Denoiser(space, emb, 2.5)
+    with torch.no_grad():
+        for t in (599, 0):
+            tb = torch.full((2,), t)
+            cond = traj.predict_x0(x, tb, emb, None)
+            assert torch.allclose(gated(x, tb), cond, atol=1e-6)
+            assert not torch.allclose(always(x, tb), cond, atol=1e-4)
+        for t in (600, 999):
+            tb = torch.full((2,), t)
+            assert torch.equal(gated(x, tb), always(x, tb))

@@ -13,7 +13,7 @@ from gmd_ros.models.checkpoint import ModelConfig, load_model, save_model  # noq
 from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, trajectory_condition  # noqa: E402
 from gmd_ros.models.unet import UNetConfig  # noqa: E402
 from gmd_ros.planner import Planner  # noqa: E402
-from gmd_ros.planning.settings import STAGE2_X0_AVERAGE, PlannerSettings, fixed_steps  # noqa: E402
+from gmd_ros.planning.settings import STAGE2_CFG_MIN_T, STAGE2_X0_AVERAGE, PlannerSettings, fixed_steps  # noqa: E402
 from gmd_ros.train import TrainConfig, data_trajectory_condition, model_to_features, train  # noqa: E402
 from gmd_ros.types import FPS, MotionRequest, Pose2D  # noqa: E402
 
@@ -71,12 +71,15 @@ def test_stage2_gives_the_model_stage1s_path_and_single_stage_gives_none():
     r = p.plan(MotionRequest(text="walk", start=Pose2D(), goal=Pose2D(1.5, 0.3, 0.0), duration=2.0, seed=0))
     assert r.ok and len(seen) == 3
     want = trajectory_condition(motion, paths[0].xz, torch.ones(paths[0].xz.shape[:2], dtype=torch.bool))
-    copies = [c.shape[0] // (2 * want.shape[0]) for c in seen]
-    averaged = STAGE2_X0_AVERAGE.copies
-    assert copies == [1, averaged, averaged]  # t = 999; t = 500 and 0 lie below its below_t (600)
-    for c, k in zip(seen, copies):  # both classifier-free halves and every copy get it: guidance drops the text only
-        assert c is not None and c.shape[0] == 2 * k * want.shape[0]
-        assert torch.allclose(c[:, :, :want.shape[-1]], torch.cat([want] * (2 * k)))
+    # the steps at t = 999, 500, 0: both classifier-free halves at t >= STAGE2_CFG_MIN_T, the
+    # conditional one alone below; averaged copies after the first step below below_t
+    av = STAGE2_X0_AVERAGE
+    rows = [(2 if t >= STAGE2_CFG_MIN_T else 1, av.copies if k and t < av.below_t else 1)
+            for k, t in enumerate((999, 500, 0))]
+    assert rows == [(2, 1), (1, 2), (1, 2)]
+    assert [c.shape[0] for c in seen] == [h * k * want.shape[0] for h, k in rows]
+    for c, (h, k) in zip(seen, rows):  # every half and every copy get it: guidance drops the text only
+        assert torch.allclose(c[:, :, :want.shape[-1]], torch.cat([want] * (h * k)))
     seen.clear()
     single = Planner(tiny_trajectory_model(), motion,
                      PlannerSettings().updated({**fixed_steps(3, 3), "ablation.two_stage": False}))

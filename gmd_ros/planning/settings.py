@@ -115,6 +115,12 @@ LINE_STEPS = 5
 LINE_BELOW = (20, 22)
 # Stage 2's x0 below t = 600 is the mean of two predictions (gmd_ros.diffusion.sampling.X0Averaging).
 STAGE2_X0_AVERAGE = X0Averaging(copies=2, below_t=600)
+# Stage 2's classifier-free guidance runs at original t >= 600 only; below it the conditional
+# prediction alone (one half of the rows; sampling.Denoiser's cfg_min_t).
+STAGE2_CFG_MIN_T = 600
+# A goal its route leads: stage 1 samples one path for all candidates (the route is imputed while
+# t >= imputation.tau); stage 2 draws the candidates apart on it.
+SHARED_ROUTE = True
 
 
 @dataclass
@@ -138,7 +144,8 @@ class Stage1Settings:
     """Algorithm 1, lines 1-11 (the trajectory model).  Dense guidance (``guidance.dense``) only for
     a request with keyframes of its own; a goal, which its route or p2p line leads to, is guided
     w.r.t. x0.  ``step_caps``: the chains are shortened as ROUTE_STEPS, LINE_STEPS and LINE_BELOW
-    say; false: ``steps`` evenly spaced for every request (the published schedule)."""
+    say; false: ``steps`` evenly spaced for every request (the published schedule).  A goal its
+    route leads samples one path for all its candidates (SHARED_ROUTE)."""
 
     steps: int = setting(20, "respaced denoising steps of the trajectory stage", **_STEPS)
     cfg: float = setting(2.5, "classifier-free guidance weight of the trajectory stage", **_CFG)
@@ -146,7 +153,7 @@ class Stage1Settings:
     step_caps: bool = setting(True, "shortened chains for route-led goals and keyframes (false: steps always)")
     averaging = X0Averaging()  # the plain x0 prediction
     cfg_min_t = 0  # classifier-free guidance at every step (sampling.Denoiser)
-    shared_route = False  # a goal its route leads: one stage-1 path per candidate (true: one for all)
+    shared_route = SHARED_ROUTE
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
         """The original steps (ascending) of the chain for a request of a T-step model: with
@@ -170,14 +177,15 @@ class Stage1Settings:
 @dataclass
 class Stage2Settings:
     """Algorithm 1, lines 12-25 (the motion model): ``steps`` evenly spaced, the x0 of the steps
-    below t = 600 averaged over two predictions (STAGE2_X0_AVERAGE); guided w.r.t. x0 by default
+    below t = 600 averaged over two predictions (STAGE2_X0_AVERAGE) and made without
+    classifier-free guidance (STAGE2_CFG_MIN_T, the conditional prediction alone); guided w.r.t. x0 by default
     (stage 1's root is imputed at every step, and the whole-body obstacle goal moves the limbs in x0)."""
 
     steps: int = setting(7, "respaced denoising steps of the motion stage", **_STEPS)
     cfg: float = setting(2.5, "classifier-free guidance weight of the motion stage", **_CFG)
     guidance: Guidance = field(default_factory=lambda: Guidance(dense=False))
     averaging = STAGE2_X0_AVERAGE
-    cfg_min_t = 0  # classifier-free guidance at every step (sampling.Denoiser)
+    cfg_min_t = STAGE2_CFG_MIN_T
     shared_route = False  # stage 1 only
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
