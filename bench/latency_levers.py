@@ -1,17 +1,20 @@
-"""Levers on a plan's cost, each on its own against the current settings, in one run.
+"""Levers on a plan's cost, each on its own against the code before them, in one run.
 
     . ./env.sh && python bench/latency_levers.py [--pairs 8] [--repeats 2] [--threads 2]
-                                                  [--levers base cfg600 ...] [--text-seeds 1001 1002]
+                                                  [--candidates 4 1] [--levers after cfg600 ...]
+                                                  [--text-seeds 1001 1002]
                                                   [--json out.json]
 
-Every lever is a planner on the same models with one change to the settings; ``base`` is the
-settings as configured.  Per lever, on bench/node_latency.py's requests (the map suite's short
-pairs, the node's default request: 4 candidates, 6 s, a map):
+Every lever is a planner on the same models with one change to the settings, against ``before``:
+the switches of stage 2's classifier-free guidance interval and stage 1's shared path off, which
+gives the outputs of the code before them exactly (its golden file); ``after`` is the settings as
+configured.  Per lever, on bench/node_latency.py's requests (the map suite's short pairs, the
+node's default request: 6 s, a map), with each of ``--candidates``:
 
 * **time**: every request planned by every lever in turn (the order rotated per request), each
-  ``--repeats`` times; the median over requests of (lever time / base time of the same request);
+  ``--repeats`` times; the median over requests of (lever time / ``before`` time of the same request);
 * **count**: denoiser rows per plan (candidates x classifier-free halves x averaged copies, summed
-  over the steps) and FLOPs (``FlopCounterMode``), medians over the requests, and their ratio to base;
+  over the steps) and FLOPs (``FlopCounterMode``), medians over the first 3 requests, and their ratio to ``before``;
 * **quality on the maps**: OK plans, frames with a joint in an obstacle cell (bench/map_suite.py's
   measure on the raw grid), the goal error, the delivered body's figures
   (``gmd_ros.motion.plausibility``: peak yaw rate, fastest joint, bone-length spread, spine
@@ -61,22 +64,32 @@ def _attr(group: str, **values):
     return apply
 
 
-def _updated(**changes):
-    return lambda settings: settings.updated({k.replace("__", "."): v for k, v in changes.items()})
+def _before(settings):
+    """The switches as they were before the CFG interval and the shared stage-1 path (the golden
+    outputs of that code, exactly)."""
+    settings.stage2.cfg_min_t, settings.stage1.shared_route = 0, False
+    return settings
+
+
+def _on_before(change):
+    return lambda settings: change(_before(settings))
 
 
 # name -> (what it changes, settings -> settings)
 LEVERS = {
-    "base": ("the settings as configured", lambda s: s),
-    "cfg600": ("stage 2: classifier-free guidance only at t >= 600 (conditional alone below)",
-               _attr("stage2", cfg_min_t=600)),
-    "cfg400": ("stage 2: classifier-free guidance only at t >= 400", _attr("stage2", cfg_min_t=400)),
-    "shared1": ("stage 1: one path for all candidates of a route-led goal", _attr("stage1", shared_route=True)),
-    "avg_off": ("stage 2: no averaged x0 (one prediction per step)", _attr("stage2", averaging=X0Averaging())),
-    "steps6": ("stage 2: 6 steps instead of 7", _updated(stage2__steps=6)),
-    "steps5": ("stage 2: 5 steps instead of 7", _updated(stage2__steps=5)),
-    "cfg0": ("stage 2: classifier-free guidance at every step", _attr("stage2", cfg_min_t=0)),
+    "after": ("the settings as configured", lambda s: s),
+    "before": ("stage 2 CFG at every step, a stage-1 path per candidate (the code before)", _before),
+    "cfg600": ("before + stage 2: classifier-free guidance only at t >= 600 (conditional alone below)",
+               _on_before(_attr("stage2", cfg_min_t=600))),
+    "cfg400": ("before + stage 2: classifier-free guidance only at t >= 400", _on_before(_attr("stage2", cfg_min_t=400))),
+    "shared1": ("before + stage 1: one path for all candidates of a route-led goal",
+                _on_before(_attr("stage1", shared_route=True))),
+    "avg_off": ("before + stage 2: no averaged x0 (one prediction per step)",
+                _on_before(_attr("stage2", averaging=X0Averaging()))),
+    "steps6": ("before + stage 2: 6 steps instead of 7", _on_before(_attr("stage2", steps=6))),
+    "steps5": ("before + stage 2: 5 steps instead of 7", _on_before(_attr("stage2", steps=5))),
 }
+BASE = "before"
 
 
 def planners(names):
@@ -125,62 +138,84 @@ def text_figures(planner, prompts, seeds) -> dict:
                 stand_spine_jitter_deg=float(np.median(stand)) if stand else float("nan"))
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pairs", type=int, default=8)
-    ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--levers", nargs="+", default=["base", "cfg600", "shared1", "avg_off", "steps5"])
-    ap.add_argument("--text-seeds", type=int, nargs="*", default=[1001, 1002])
-    ap.add_argument("--json")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    names = ["base"] + [n for n in args.levers if n != "base"]
-    ps = planners(names)
-    reqs = node_latency.requests(ps["base"], args.pairs)
-    for n in names:  # each planner's first plan builds its chains
-        ps[n].plan(reqs[0][3], sdf=reqs[0][2])
-    load0 = os.getloadavg()[0]
-    times = collections.defaultdict(lambda: collections.defaultdict(list))  # lever -> request -> [s]
+def timed(ps, names, reqs, cand: int, repeats: int):
+    """lever -> request -> [seconds], every request planned by every lever in turn (the order rotated
+    per request and repeat); and the first repeat's (result, map quality) per lever."""
+    times = collections.defaultdict(lambda: collections.defaultdict(list))
     results = collections.defaultdict(list)
-    for rep in range(args.repeats):
+    for rep in range(repeats):
         for k, (name, grid, sdf, req) in enumerate(reqs):
-            order = names[(k + rep) % len(names):] + names[:(k + rep) % len(names)]
-            for n in order:
+            req = replace(req, num_candidates=cand)
+            turn = (k + rep) % len(names)
+            for n in names[turn:] + names[:turn]:
                 dt, r = node_latency.timed_plan(ps[n], req, sdf)
                 times[n][k].append(dt)
                 if rep == 0:
                     results[n].append((r, node_latency.quality(r, grid, req.goal)))
+    return times, results
+
+
+def ratios(times, n: str) -> tuple:
+    """(median over requests of lever n's median seconds, median over requests of n / BASE)."""
+    med = {k: statistics.median(v) for k, v in times[n].items()}
+    base = {k: statistics.median(v) for k, v in times[BASE].items()}
+    return statistics.median(med.values()), statistics.median(med[k] / base[k] for k in med)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--candidates", type=int, nargs="+", default=[4, 1], help="timed; the quality from the first")
+    ap.add_argument("--levers", nargs="+", default=["after", "cfg600", "shared1"])
+    ap.add_argument("--text-seeds", type=int, nargs="*", default=[1001, 1002])
+    ap.add_argument("--json")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    names = [BASE] + [n for n in args.levers if n != BASE]
+    ps = planners(names)
+    reqs = node_latency.requests(ps[BASE], args.pairs)
+    for n in names:  # each planner's first plans build its chains and the kernels of its shapes
+        for cand in args.candidates:
+            ps[n].plan(replace(reqs[0][3], num_candidates=cand), sdf=reqs[0][2])
+    load0 = os.getloadavg()[0]
+    timing, results = {}, None
+    for cand in args.candidates:
+        timing[cand], res = timed(ps, names, reqs, cand, args.repeats)
+        results = results or res
     load1 = os.getloadavg()[0]
-    counts = {n: [counted(ps[n], req, sdf) for _, _, sdf, req in reqs[:3]] for n in names}
-    prompts = []
-    seen = set()
+    counts = {n: [counted(ps[n], replace(req, num_candidates=args.candidates[0]), sdf) for _, _, sdf, req in reqs[:3]]
+              for n in names}
+    prompts, seen = [], set()
     for b, p in text_following.read_prompts(text_following.DATA_PHRASING):
         if b not in seen:
             seen.add(b)
             prompts.append((b, p))
     text = {n: text_figures(ps[n], prompts, args.text_seeds) for n in names} if args.text_seeds else {}
-    base_t = {k: statistics.median(v) for k, v in times["base"].items()}
     out = {}
     for n in names:
-        med_t = {k: statistics.median(v) for k, v in times[n].items()}
         c = {key: statistics.median(x[key] for x in counts[n]) for key in ("rows", "gflop")}
-        cb = {key: statistics.median(x[key] for x in counts["base"]) for key in ("rows", "gflop")}
-        out[n] = dict(change=LEVERS[n][0], median_s=statistics.median(med_t.values()),
-                      time_ratio=statistics.median(med_t[k] / base_t[k] for k in med_t),
+        cb = {key: statistics.median(x[key] for x in counts[BASE]) for key in ("rows", "gflop")}
+        t = {cand: ratios(timing[cand], n) for cand in args.candidates}
+        out[n] = dict(change=LEVERS[n][0], seconds={c_: v[0] for c_, v in t.items()},
+                      time_ratio={c_: v[1] for c_, v in t.items()},
                       rows=c["rows"], rows_ratio=c["rows"] / cb["rows"], gflop=c["gflop"],
                       gflop_ratio=c["gflop"] / cb["gflop"], **map_figures(results[n]), **text.get(n, {}))
     machine = (f"{describe()}, torch {torch.__version__}, {args.threads} threads, load average {load0:.2f} "
                f"before / {load1:.2f} after the timed plans")
-    print(f"# Levers, one run ({machine}); {len(reqs)} requests x {args.repeats}, 4 candidates, 6 s, a map")
+    cands = args.candidates
+    print(f"# Levers, one run ({machine}); {len(reqs)} requests x {args.repeats} repeats, interleaved; "
+          f"6 s, a map; quality with {cands[0]} candidates")
     print()
-    print("| lever | change | median s | time / base | rows (ratio) | GFLOP (ratio) | OK | joint-in-obstacle frames | "
-          "goal error m | peak yaw rate | fastest joint | bone std | spine jitter deg | skating | text pass "
-          "(model alone) | stand jitter deg |")
-    print("|" + "---|" * 16)
+    print("| lever | change | " + " | ".join(f"{c_} cand.: median s, / {BASE}" for c_ in cands) +
+          f" | rows (/ {BASE}) | GFLOP (/ {BASE}) | OK | joint-in-obstacle frames | goal error m | peak yaw rate | "
+          "fastest joint | bone std | spine jitter deg | skating | text pass (model alone) | stand jitter deg |")
+    print("|" + "---|" * (15 + len(cands)))
     for n, d in out.items():
-        print(f"| {n} | {d['change']} | {d['median_s']:.3f} | {d['time_ratio']:.2f} | {d['rows']:.0f} "
-              f"({d['rows_ratio']:.2f}) | {d['gflop']:.1f} ({d['gflop_ratio']:.2f}) | {d['ok']}/{d['plans']} | "
+        tcols = " | ".join(f"{d['seconds'][c_]:.3f}, {d['time_ratio'][c_]:.2f}" for c_ in cands)
+        print(f"| {n} | {d['change']} | {tcols} | {d['rows']:.0f} ({d['rows_ratio']:.2f}) | "
+              f"{d['gflop']:.1f} ({d['gflop_ratio']:.2f}) | {d['ok']}/{d['plans']} | "
               f"{d['body_hits']} | {d['goal_error']:.3f} | {d['peak_yaw_rate']:.2f} | {d['fastest_joint']:.2f} | "
               f"{d['bone_length_std']:.4f} | {d['spine_jitter_deg']:.2f} | {d['foot_skating']:.3f} | "
               f"{d.get('text_pass', 0)}/{d.get('text_plans', 0)} ({d.get('text_model_pass', 0)}) | "
