@@ -208,7 +208,10 @@ def switch_table(joints, switches) -> dict:
     out = {k: float(max(r[k] for r in rows)) if rows else float("nan") for k in ("fastest_joint", "peak_yaw_rate",
                                                                                   "foot_slide", "root_jump")}
     out["switches"] = len(rows)
-    out["over_limits"] = sum(any(r[k] > v for k, v in LIMITS.items()) for r in rows)
+    over = [{k: round(v, 3) for k, v in r.items()} for r in rows if any(r[k] > v for k, v in LIMITS.items())]
+    out["over_limits"] = len(over)
+    if over:
+        out["worst"] = over[:3]
     return out
 
 
@@ -269,9 +272,12 @@ def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
     speed = np.linalg.norm(np.diff(root[:, :2], axis=0), axis=-1) * FPS
     moving = (times[1:] >= times[0] + 1.0) & (times[1:] <= t_first + seconds)  # after the first second
     win = max(1, FPS // 2)
-    slow = np.convolve(speed[moving], np.ones(win) / win, mode="valid").min() if moving.sum() > win else float("nan")
+    smooth = np.convolve(speed[moving], np.ones(win) / win, mode="valid") if moving.sum() > win else np.zeros(0)
+    slow = float(smooth.min()) if len(smooth) else float("nan")
+    slow_at = float(times[1:][moving][int(np.argmin(smooth))] - times[0]) if len(smooth) else float("nan")
     out = {"goals": len(goals), "plans": len(client.plans), **switch_table(joints, switches),
-           "slowest_half_second_m_s": float(slow), "collisions": collisions(joints, root, sdf),
+           "slowest_half_second_m_s": slow, "slowest_at_s": slow_at,
+           "half_seconds_below_0.3_m_s": int((smooth[::win] < 0.3).sum()), "collisions": collisions(joints, root, sdf),
            "end_to_last_goal_m": float(np.hypot(root[-1, 0] - last.x, root[-1, 1] - last.y)),
            "planning_time_p90": float(np.percentile([p["planning_time"] for p in client.plans], 90))}
     return out
@@ -315,7 +321,8 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     t_map = client.publish_map(new)
     ok = client.wait(lambda: any(p["t0"] > t_map for p in client.plans[1:]), 30.0)
     switch = next((p for p in client.plans[1:] if p["t0"] > t_map), None)
-    out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok)}
+    out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok),
+           "first_plan_frames": len(first["root"]), "first_plan_age_s": t_map - first["t0"]}
     if switch is not None:
         end = switch["t0"] + len(switch["joints"]) / FPS
         client.wait(lambda: client.now() > min(end, switch["t0"] + 3.0), 30.0)
@@ -369,16 +376,17 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
     plans = list(client.plans)
     joints, root, times, switches = played(plans)
     pb = np.array(client.playback)
-    gaps = np.diff(pb[:, 0]) if len(pb) > 1 else np.zeros(0)
+    gaps = np.diff(pb[:, 1]) if len(pb) > 1 else np.zeros(0)  # between the frames' own stamps: the node's ticks
+    gaps = gaps[gaps > 0]  # a motion's last frame held (same stamp rule) or a switch back in time: not a tick gap
     t_rss = np.array(rss)
     base = t_rss[t_rss[:, 0] >= t_rss[0, 0] + 60.0] if (t_rss[:, 0] >= t_rss[0, 0] + 60.0).any() else t_rss
     periodic = [s for _, s in client.status]
     log = node_log(proc)
     return {"minutes": minutes, "plans": len(plans), "planning_time_p50": float(np.percentile([p["planning_time"] for p in plans], 50)),
             "planning_time_p90": float(np.percentile([p["planning_time"] for p in plans], 90)),
-            "playback_messages": int(len(pb)), "playback_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
-            "playback_gaps_over_one_period": int((gaps > 2.0 / FPS).sum()),
-            "playback_stamp_lag_max_s": float((pb[:, 0] - pb[:, 1]).max()) if len(pb) else float("nan"),
+            "playback_messages": int(len(pb)), "playback_frame_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
+            "playback_frames_late": int((gaps > 2.0 / FPS + 1e-3).sum()),
+            "playback_receive_lag_p99_s": float(np.percentile(pb[:, 0] - pb[:, 1], 99)) if len(pb) else float("nan"),
             "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
             "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
             "collisions": collisions(joints, root, sdf), "status_messages": len(periodic),

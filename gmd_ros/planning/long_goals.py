@@ -151,7 +151,8 @@ def merge_segments(parts: list, text: str) -> MotionResult:
     """Concatenated segment results (the frame two pieces share appears once; each piece's joints
     fade onto its predecessor's last frame, :func:`gmd_ros.motion.body.blend_join`); timings add up,
     costs take the worst segment's value (the least clearance, the largest of the rest), the goal
-    error is the last segment's, and the body figures are those of the whole motion."""
+    error is the last segment's, the body figures are those of the whole motion, and
+    ``costs["segments"]`` counts the pieces."""
     out = MotionResult(Status.OK, f"planned in {len(parts)} segments along the route", text=text)
     joints = [np.asarray(parts[0].joints, np.float64)]
     for p in parts[1:]:
@@ -168,5 +169,6 @@ def merge_segments(parts: list, text: str) -> MotionResult:
             out.costs[key] = min(out.costs.get(key, np.inf), v) if "clearance" in key else \
                 max(out.costs.get(key, -np.inf), v)
     out.costs["goal_error"] = parts[-1].costs.get("goal_error", 0.0)
+    out.costs["segments"] = float(len(parts))
     out.costs.update(plausibility.figures(frames.ros_to_hml(np.asarray(out.joints, np.float64))))
     return out

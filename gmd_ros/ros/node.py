@@ -174,7 +174,9 @@ class GmdPlannerNode(Node):
         self._nav2 = self._serve_nav2()
         self._playback_timer = None
         if self.p("playback"):
-            self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback, callback_group=self._topic_group)
+            # its own group: a long map conversion never holds the playback up
+            self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback,
+                                                     callback_group=MutuallyExclusiveCallbackGroup())
         self._replan_timer = None
         self._set_replan_rate(float(self.p("replan_rate")))
 
@@ -407,8 +409,8 @@ class GmdPlannerNode(Node):
         start_time = self._now()
         if playing is not None and k is None:
             start_time = max(start_time, playing.time_of(playing.frames - 1))
-        if result.ok:
-            self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
+        if result.ok:  # per segment: a replan is mostly one
+            self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
         at = None
         if result.ok and k is not None:
             at = max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
