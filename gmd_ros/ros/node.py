@@ -73,7 +73,6 @@ SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
-NOT_STARTED = "canceled before it started"
 PERIODIC_MIN_LEFT = 1.5  # s of motion a periodic replan must leave to the new plan
 MAX_TEXT_LENGTH = 1000  # characters; a longer text is refused
 MAX_KEYFRAMES = 32  # a request with more keyframes is refused
@@ -124,7 +123,7 @@ class GmdPlannerNode(Node):
         self._map_error = "no map received yet"
         self._start = Pose2D(self.p("start_x"), self.p("start_y"), self.p("start_yaw"))
         self._schedule = cont.Schedule()  # the motions played, each from its start time
-        self._goal_job: list = []  # the last goal_pose's job (in a list: set once it is submitted)
+        self._next_goal: Optional[MotionRequest] = None  # a goal_pose waiting for the planner
         self._plan_times = cont.PlanTimes()
         self._shutting_down = threading.Event()
         self._active = 0  # service/action callbacks running (answered before a shutdown ends)
@@ -380,8 +379,6 @@ class GmdPlannerNode(Node):
             sdf, map_error = self._sdf, self._map_error
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
-        if job.cancel_requested.is_set():
-            return MotionResult(Status.CANCELED, NOT_STARTED), None
         for _attempt in range(2):
             result, plan, again = self._plan_once(req, job, sdf, progress, continue_motion, route_duration,
                                                   before, worst)
@@ -558,15 +555,29 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
-        jobs: list = []
+        with self._lock:  # one goal job waits at a time, and plans the newest goal when it runs
+            waiting, self._next_goal = self._next_goal is not None, req
+        if waiting:
+            self.get_logger().info("goal_pose: replaces the goal still waiting to be planned")
+            return
+        try:
+            self._worker.submit(self._run_goal_pose)
+        except Busy as exc:
+            with self._lock:
+                self._next_goal = None
+            self.get_logger().error(f"goal_pose: BUSY: {exc}")
+
+    def _run_goal_pose(self, job: Job) -> None:
+        """On the worker: the newest goal_pose; nobody waits on it, so the outcome is logged."""
         with self._lock:
-            previous, self._goal_job = self._goal_job, jobs
-        if previous and not previous[0].started.is_set():  # a newer goal replaces one still waiting
-            previous[0].cancel()
-        result, _plan = self._submit_and_wait(req, job_box=jobs, continue_motion=True, route_duration=True)
-        if result.status == Status.CANCELED and result.message == NOT_STARTED:
-            self.get_logger().info("goal_pose: replaced by a newer goal before it was planned")
-        elif not result.ok:
+            req, self._next_goal = self._next_goal, None
+        try:
+            result, _plan = self._run_plan(req, job, continue_motion=True, route_duration=True)
+        except PlanningError as exc:
+            result = MotionResult(exc.status, exc.message)
+        except Exception as exc:  # noqa: BLE001 -- logged, never lost
+            result = MotionResult(Status.UNKNOWN, f"internal error: {type(exc).__name__}: {exc}")
+        if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- Nav2 ---------------------------------------------------------------------------------------

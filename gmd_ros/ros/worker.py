@@ -23,10 +23,8 @@ class Job:
         self._result: Any = None
         self._error: Optional[BaseException] = None
         self.cancel_requested = threading.Event()
-        self.started = threading.Event()
 
     def run(self) -> None:
-        self.started.set()
         try:
             self._result = self._fn(self)
         except BaseException as exc:  # delivered to the waiter, never lost
