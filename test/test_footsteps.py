@@ -3,7 +3,7 @@ motion model with the contact condition."""
 import numpy as np
 import torch
 
-from gmd_ros.data.synth import cadence, duty
+from gmd_ros.motion.gait import cadence, duty
 from gmd_ros.planner import Planner
 from gmd_ros.planning.footsteps import toe_stances
 from gmd_ros.planning.settings import PlannerSettings, fixed_steps

@@ -263,7 +263,7 @@ def test_mish_matches_torch_mish_and_its_gradient():
 
 
 def test_temporal_lowpass_keeps_ends_and_lines_and_removes_shake():
-    from gmd_ros.models.checkpoint import temporal_lowpass
+    from gmd_ros.motion.filters import temporal_lowpass
     T = 40
     t = torch.arange(T, dtype=torch.float32)
     line = (0.3 * t - 2.0).expand(2, 3, T).clone()
@@ -283,7 +283,7 @@ def test_x0_smoothing_is_part_of_the_model_and_saved(tmp_path):
         raw = m.predict_x0(x, t, te, 2.5)
         m.config.x0_smoothing = 1.5
         smooth = m.predict_x0(x, t, te, 2.5)
-    from gmd_ros.models.checkpoint import temporal_lowpass
+    from gmd_ros.motion.filters import temporal_lowpass
     assert torch.allclose(smooth, temporal_lowpass(raw, 1.5), atol=1e-5)
     assert not torch.allclose(smooth, raw)
     m2 = load_model(save_model(tmp_path / "m.safetensors", m))

@@ -173,7 +173,7 @@ def test_smooth_x0_head_trains_and_its_loss_sees_the_filtered_prediction(tmp_pat
         losses.append(float(diffusion_loss(m, shaking, x0, torch.ones(2, 32, dtype=torch.bool), None, 0.0)))
     assert losses[1] < 0.1 * losses[0]
     # the geometric terms see the head's x0 once filtered, as sampling does
-    from gmd_ros.models.checkpoint import temporal_lowpass
+    from gmd_ros.motion.filters import temporal_lowpass
     terms = {}
     mask = torch.ones(2, 32, dtype=torch.bool)
     diffusion_loss(m, shaking, x0, mask, None, 0.0, loss=LossConfig(joints=1.0), terms=terms)

@@ -32,6 +32,7 @@ import numpy as np
 
 from gmd_ros.motion import representation as rep
 from gmd_ros.motion import skeleton
+from gmd_ros.motion.gait import cadence, duty, plan_steps, yaw_dirs as _yaw_dirs
 from gmd_ros.motion.ik import two_bone_ik
 
 FPS = 20
@@ -97,13 +98,6 @@ def _apply(R: np.ndarray, v) -> np.ndarray:
     return np.einsum("tij,tj->ti", R, v)
 
 
-def _yaw_dirs(psi):
-    """Forward and left ground directions (x, z) for yaw psi (facing (sin psi, cos psi))."""
-    f = np.stack([np.sin(psi), np.cos(psi)], -1)
-    l = np.stack([np.cos(psi), -np.sin(psi)], -1)
-    return f, l
-
-
 def _rot_about(v: np.ndarray, axis: np.ndarray, ang: np.ndarray) -> np.ndarray:
     """Rodrigues rotation of (T,3) vectors about unit (T,3) axes by (T,) angles."""
     c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
@@ -118,21 +112,7 @@ def _two_bone(root, target, a, b, pole):
     return two_bone_ik(root, target, root + pole, a, b, max_extension=(ab - 1e-6) / ab, aim=True)
 
 
-# ----------------------------------------------------------------------------------- gait model
-def cadence(speed):
-    """Steps per second as a function of ground speed (walk / run branches, blended)."""
-    s = np.asarray(speed, dtype=np.float64)
-    walk = 1.19 + 0.467 * s
-    run = 2.05 + 0.2 * s
-    g = np.clip((s - 1.9) / 0.4, 0.0, 1.0)
-    return (1 - g) * walk + g * run
-
-
-def duty(speed):
-    """Stance time / stride time."""
-    return np.interp(speed, [0.0, 1.0, 1.8, 2.2, 3.5], [0.66, 0.63, 0.59, 0.40, 0.29])
-
-
+# ----------------------------------------------------------------------------------- programs
 @dataclass
 class Segment:
     dur: float  # seconds
@@ -168,80 +148,6 @@ def _integrate(fwd, lat, yr):
     vel = f * fwd[:, None] + l * lat[:, None]
     xz = np.concatenate([[[0.0, 0.0]], np.cumsum(vel[:-1] * DT, axis=0)])
     return xz, psi, vel
-
-
-def plan_steps(xz, psi, speed, yr, half_width, rng, params, jump=None):
-    """Alternating footsteps on the root path.  Returns per-foot lists of swings
-    (lift_time, land_time, from_xz, to_xz, from_yaw, to_yaw) in seconds, and initial footholds."""
-    T = len(xz)
-    t_end = (T - 1) * DT
-    times = np.arange(T) * DT
-
-    def at(arr, t):
-        t = min(max(t, 0.0), t_end)
-        i = t * FPS
-        i0 = int(math.floor(i))
-        i1 = min(i0 + 1, T - 1)
-        w = i - i0
-        return arr[i0] * (1 - w) + arr[i1] * w
-
-    fo = params.toe_fwd
-
-    def foothold(side, t):
-        p = at(xz, t)
-        a = at(psi, t)
-        f, l = _yaw_dirs(np.array(a))
-        return p + side * half_width * l + fo * f, float(a)
-
-    sides = (1.0, -1.0)  # left, right
-    feet = [list(foothold(s, 0.0)) for s in sides]
-    init = [(f[0].copy(), f[1]) for f in feet]
-    swings = [[], []]
-    if jump is not None:
-        t0, t1 = jump["takeoff"], jump["land"]
-        for k, s in enumerate(sides):
-            to, ya = foothold(s, t1 + 0.2)
-            swings[k].append((t0, t1, feet[k][0].copy(), to, feet[k][1], ya))
-        return swings, init
-
-    eff = np.maximum(speed, np.abs(yr) * 0.45)  # turning in place also needs steps
-    # first foot: lead with the foot on the side of lateral motion / turn, else random
-    nxt = int(rng.integers(2))
-    t = 0.0
-    jitter = params.step_jitter
-    while t < t_end:
-        s_now = float(at(eff, t))
-        c = float(cadence(s_now))
-        Tp = 1.0 / c
-        d = float(duty(s_now))
-        Ts = (1.0 - d) * 2.0 * Tp
-        stance = 2.0 * Tp - Ts
-        alpha = 0.5
-        t_land = t + Ts
-        moving = float(np.max(eff[int(t * FPS): min(T, int((t_land + stance) * FPS) + 2)])) > 0.05
-        # choose the foot: alternate while moving; when idle, the foot farthest from its spot
-        errs = []
-        for k in range(2):
-            tgt, ya = foothold(sides[k], t_land + alpha * stance)
-            e = np.linalg.norm(tgt - feet[k][0]) + 0.1 * abs((ya - feet[k][1] + np.pi) % (2 * np.pi) - np.pi)
-            errs.append((e, tgt, ya))
-        if not moving:
-            k = int(np.argmax([e[0] for e in errs]))
-            if errs[k][0] < 0.04:
-                t += DT
-                continue
-            nxt = k
-        k = nxt
-        _, tgt, ya = errs[k]
-        if moving and jitter > 0:
-            tgt = tgt + rng.normal(0.0, jitter, 2)
-        if t_land > t_end + 0.5:
-            break
-        swings[k].append((t, t_land, feet[k][0].copy(), tgt, feet[k][1], ya))
-        feet[k] = [tgt, ya]
-        nxt = 1 - k
-        t += Tp
-    return swings, init
 
 
 def _foot_tracks(T, swings, init, params, speed):
@@ -601,7 +507,8 @@ def synthesize(prog: Program, rng, offsets: np.ndarray | None = None, preroll: f
     root = _root_path(prog, rng, preroll)
     T, times = len(root.xz), root.times
     jump = None if prog.jump is None else dict(prog.jump)
-    swings, init = plan_steps(root.xz, root.psi, root.speed, root.yr, limbs.hip_w * P.stance_w, rng, P, jump)
+    swings, init = plan_steps(root.xz, root.psi, root.speed, root.yr, limbs.hip_w * P.stance_w, rng,
+                               P.toe_fwd, P.step_jitter, jump)
     tracks = _foot_tracks(T, swings, init, P, root.speed)
     gait = _gait(swings, root)
     pose = _posture(prog, limbs, root, gait, jump)

@@ -28,8 +28,9 @@ from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_combine, cfg_forward
 from gmd_ros.models.projection import EmphasisProjection
 from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS
 from gmd_ros.models.unet import TemporalUNet, UNetConfig, autocast_denoiser
+from gmd_ros.motion.filters import temporal_lowpass
 
-__all__ = ["CheckpointError", "ModelConfig", "GMDModel", "temporal_lowpass", "build_model", "save_model", "load_model",
+__all__ = ["CheckpointError", "ModelConfig", "GMDModel", "build_model", "save_model", "load_model",
            "FORMAT"]
 
 FORMAT = "gmd_ros.checkpoint/1"
@@ -55,7 +56,7 @@ class ModelConfig:
     the encoder's default).  The frame padding is ``unet.pad_to``; an imported projection has
     ``projection["basis"] == "imported"``.
     ``x0_smoothing``: sigma (frames) of a fixed Gaussian low-pass along time that ends the model's
-    x0 head (:func:`temporal_lowpass`), in sampling and in training alike; 0 = none (published).
+    x0 head (:func:`gmd_ros.motion.filters.temporal_lowpass`), in sampling and in training alike; 0 = none (published).
     """
 
     kind: str = "trajectory"
@@ -113,26 +114,6 @@ class ModelConfig:
         unet = unet or UNetConfig(in_channels=263, widths=[256, 256, 512])
         return cls(kind="motion", prediction=prediction, unet=unet, dims=list(range(263)), clip_x0=None,
                    projection={"dim": 263, "c": c, "emphasized": [0, 1, 2], "seed": seed, "basis": basis}, **kw)
-
-
-def temporal_lowpass(x: torch.Tensor, sigma: float, truncate: float = 3.0) -> torch.Tensor:
-    """Gaussian low-pass of ``x (B, C, T)`` along time (sigma in frames; <= 0: ``x`` itself; the
-    kernel reaches ``truncate`` sigmas, at most T - 1 frames), differentiable.  The ends are padded by point reflection (``2 x_0 - x_k``), so the first and last
-    frames keep their values and a linear trend (a root walking on) passes through unchanged.  A
-    per-channel filter commutes with the normalisation and the emphasis projection, so model space
-    and feature space give the same result."""
-    if not sigma or sigma <= 0 or x.shape[-1] < 3:
-        return x
-    T = x.shape[-1]
-    r = min(int(math.ceil(truncate * sigma)), T - 1)
-    k = torch.arange(-r, r + 1, dtype=x.dtype, device=x.device)
-    kernel = torch.exp(-0.5 * (k / sigma) ** 2)
-    kernel = (kernel / kernel.sum()).view(1, 1, -1)
-    head = 2 * x[..., :1] - x[..., 1:r + 1].flip(-1)
-    tail = 2 * x[..., -1:] - x[..., -r - 1:-1].flip(-1)
-    padded = torch.cat([head, x, tail], -1)
-    B, C = x.shape[0], x.shape[1]
-    return F.conv1d(padded.reshape(B * C, 1, -1), kernel).reshape(B, C, T)
 
 
 class GMDModel(nn.Module):

@@ -635,7 +635,7 @@ def smooth_path(path, sigma: float, keep=()):
     T = p.shape[-2]
     if T < 3:
         return path
-    from gmd_ros.models.checkpoint import temporal_lowpass  # the x0 head's filter, 4 sigmas wide here
+    from gmd_ros.motion.filters import temporal_lowpass  # the x0 head's filter, 4 sigmas wide here
     x = torch.from_numpy(np.ascontiguousarray(np.moveaxis(p, -2, -1)))  # (..., D, T)
     out = np.moveaxis(temporal_lowpass(x.reshape(-1, 1, T), sigma, truncate=4.0).reshape(x.shape).numpy(), -1, -2)
     anchors = sorted({int(k) % T for k in keep} | {0, T - 1})

@@ -2,32 +2,29 @@
 
 The motion model with the contact condition (:mod:`gmd_ros.models.trajectory_condition`) takes
 the stance frames of both toes beside the path.  Sampled from noise without them, the model picks
-a gait phase at the high-noise steps and its feet glide (docs/evaluation.md, "Short strides").
-Given them, the phase is set before the first step.
+a gait phase at the high-noise steps and its feet glide; given them, the phase is set before the
+first step.
 
-They come from the gait law of the procedural data (:func:`gmd_ros.data.synth.plan_steps`:
+They come from the gait law of the procedural data (:func:`gmd_ros.motion.gait.plan_steps`:
 cadence and duty factor from the ground speed, alternating feet while moving, a step when idle
-only where a foot is far from its spot), run on stage 1's path with a mean body.  Its walking cadence (1.19 + 0.47 v steps/s: 1.8 at
-1.3 m/s) and duty factor (0.63 at 1 m/s, 0.29 at a 3.5 m/s run) lie near the figures measured on
-people; the procedural data were made with it, real motion only follows it roughly.
+only where a foot is far from its spot), run on stage 1's path with a mean body (no foothold
+noise).  Its walking cadence (1.19 + 0.47 v steps/s: 1.8 at 1.3 m/s) and duty factor (0.63 at
+1 m/s, 0.29 at a 3.5 m/s run) lie near the figures measured on people; the procedural data were
+made with it, real motion only follows it roughly.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..data import synth
+from ..motion.gait import plan_steps
 from ..motion.representation import heading_to_yaw
 from ..types import FPS
 
 __all__ = ["toe_stances"]
 
-# a mean body of the data's draws (gmd_ros.data.synth.body_params): only the foothold parameters matter
-_HALF_WIDTH = 0.064 * 0.85  # the rest skeleton's half hip width x the mean stance width share
-_MEAN_BODY = synth.BodyParams(clear=0.085, pitch_off=np.deg2rad(52.5), heel_rise=0.475, stance_w=0.85,
-                              step_jitter=0.0, bob=0.0085, bob_run=0.0525, sway=0.02, knee_soft=0.96,
-                              crouch_run=0.035, lean=1.5, twist=5.0, roll=3.25, arm_swing=25.0, elbow=17.5,
-                              abduct=8.5, head_pitch=0.0, smooth=5.5, wave_hz=1.6, shift_period=3.0,
-                              shift_phase=0.0)
+# the foothold half-width of a mean body of the procedural data: the rest skeleton's half hip
+# width x the mean stance width share
+_HALF_WIDTH = 0.064 * 0.85
 
 
 def toe_stances(xz: np.ndarray, heading: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -43,7 +40,7 @@ def toe_stances(xz: np.ndarray, heading: np.ndarray, seed: int = 0) -> np.ndarra
     psi = np.unwrap(np.asarray(heading_to_yaw(np.asarray(heading, np.float64)), np.float64))
     speed = np.linalg.norm(np.gradient(xz, axis=0), axis=-1) * FPS
     yaw_rate = np.gradient(psi) * FPS
-    swings, _ = synth.plan_steps(xz, psi, speed, yaw_rate, _HALF_WIDTH, np.random.default_rng(seed), _MEAN_BODY)
+    swings, _ = plan_steps(xz, psi, speed, yaw_rate, _HALF_WIDTH, np.random.default_rng(seed))
     times = np.arange(T) / FPS
     stance = np.ones((T, 2), bool)
     for k in range(2):
