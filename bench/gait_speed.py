@@ -41,9 +41,9 @@ class StraightPath:
         return 0
 
     def run(self, problem, sdf=None, callback=None):
-        z = torch.arange(problem.T, dtype=torch.float32) / FPS * self.speed
-        xz = torch.stack([torch.zeros_like(z), z], -1)[None].repeat(problem.B, 1, 1)
-        return Trajectory(xz, torch.zeros(problem.B, problem.T), None)
+        z = torch.arange(problem.num_frames, dtype=torch.float32) / FPS * self.speed
+        xz = torch.stack([torch.zeros_like(z), z], -1)[None].repeat(problem.num_candidates, 1, 1)
+        return Trajectory(xz, torch.zeros(problem.num_candidates, problem.num_frames), None)
 
 
 def gait(joints: np.ndarray) -> dict:

@@ -43,6 +43,7 @@ sys.path.insert(0, ROOT)
 
 from gmd_ros import frames, plan_checks  # noqa: E402
 from gmd_ros.motion import plausibility  # noqa: E402
+from gmd_ros.motion.metrics import heading_error  # noqa: E402
 from gmd_ros.maps import OccupancyGrid, SignedDistanceField, load_map  # noqa: E402
 from gmd_ros.types import MotionRequest, Pose2D, Status  # noqa: E402
 
@@ -260,8 +261,8 @@ def measure(row: Row, result, grid, raw, goal: Pose2D, body_radius: float) -> Ro
         return row
     row.body_hits = int(plan_checks.body_collisions(result.joints, grid).any(axis=1).sum())
     row.min_root_clearance = float(plan_checks.root_clearance(result.root[:, :2], grid, sdf=raw).min())
-    row.goal_error = float(np.linalg.norm(result.root[-1, :2] - [goal.x, goal.y]))
-    row.heading_error_deg = math.degrees(plan_checks.heading_error(float(result.root[-1, 2]), goal.yaw))
+    row.goal_error = plan_checks.goal_error(result.root, goal)
+    row.heading_error_deg = math.degrees(heading_error(float(result.root[-1, 2]), goal.yaw))
     row.burst = plan_checks.speed_burst(result.root[:, :2])
     row.duration = result.root.shape[0] / 20.0
     figs = plausibility.figures(frames.ros_to_hml(np.asarray(result.joints, np.float64)))

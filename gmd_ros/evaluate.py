@@ -68,10 +68,11 @@ import numpy as np
 import torch
 
 from . import frames
-from .maps import OccupancyGrid, SignedDistanceField, load_map, sdf_from_grid
+from .maps import OccupancyGrid, SignedDistanceField, least_clearance, load_map, sdf_from_grid
 from .models.loading import model_dir
 from .motion import metrics as M
 from .motion.representation import features_to_joints, heading_to_yaw, root_from_features
+from .plan_checks import goal_error
 from .planner import Planner, PlannerSettings, load_settings
 from .planning.settings import flatten
 from .models.loading import share_file
@@ -451,9 +452,9 @@ def evaluate_pairs(planner: Planner, sdf, pairs, candidates: int, duration: floa
         r = planner.plan(req, sdf=sdf)
         dt = time.perf_counter() - t0
         if r.root.shape[0]:
-            err = float(np.linalg.norm(r.root[-1, :2] - [g.x, g.y]))
+            err = goal_error(r.root, g)
             with torch.no_grad():
-                clear = float(sdf(torch.tensor(r.root[:, :2])).min())
+                clear = float(least_clearance(sdf, torch.tensor(r.root[:, :2])))
         else:
             err, clear = float("inf"), float("nan")
         rows.append(dict(status=Status(r.status).name, goal_error=err, min_clearance=clear,

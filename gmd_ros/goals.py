@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 import torch
 
 from . import frames
-from .maps import obstacle_distance
+from .maps import DistanceMap, obstacle_distance
 from .types import Pose2D
 
 _EPS = 1e-8
@@ -131,7 +131,7 @@ class ObstacleGoal(Goal):
 
     name = "obstacle"
 
-    def __init__(self, sdf, start: Pose2D, safe_distance: float = 0.0, name: str = "obstacle",
+    def __init__(self, sdf: DistanceMap, start: Pose2D, safe_distance: float = 0.0, name: str = "obstacle",
                  frames_mask=None):
         self.sdf = sdf
         self.start = start
@@ -142,7 +142,7 @@ class ObstacleGoal(Goal):
     def sdf_values(self, xz: torch.Tensor) -> torch.Tensor:
         """(B, T) SDF (metres, inflated) along the path."""
         _check_xz(xz)
-        return self.sdf(frames.canonical_to_map(xz, self.start))
+        return self.sdf.query(frames.canonical_to_map(xz, self.start))
 
     def __call__(self, xz, heading=None):
         pen = torch.relu(self.c - self.sdf_values(xz))
@@ -161,7 +161,7 @@ class BodyObstacleGoal(Goal):
     name = "body_obstacle"
     needs_joints = True
 
-    def __init__(self, sdf, start: Pose2D, safe_distance: float = 0.05, name: str = "body_obstacle"):
+    def __init__(self, sdf: DistanceMap, start: Pose2D, safe_distance: float = 0.05, name: str = "body_obstacle"):
         self.sdf = sdf
         self.start = start
         self.c = float(safe_distance)

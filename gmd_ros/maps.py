@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Optional, Union
+from typing import Optional, Protocol, Union
 
 import numpy as np
 import torch
@@ -222,12 +222,47 @@ def load_map(yaml_path: str) -> OccupancyGrid:
 
 
 # ----------------------------------------------------------------------------------------------
+# What the planner reads of a map
+# ----------------------------------------------------------------------------------------------
+class DistanceMap(Protocol):
+    """Everything the planner, the route and the metrics read of a map (map-frame points ``(..., 2)``).
+
+    :class:`SignedDistanceField` is the implementation; a stand-in (a test's probe) offers the same
+    members.  Consumers take ``Optional[DistanceMap]`` (None: no map) and never probe for members.
+    """
+
+    values: np.ndarray   # (height, width) inflated distance (m) at the cell centres, row 0 the origin row
+    resolution: float    # metres per cell
+    origin: Pose2D       # the lower-left corner of cell (0, 0)
+    inflation: float     # the body radius subtracted from the distance to the occupied cells
+
+    def query(self, xy_map) -> torch.Tensor:
+        """Inflated signed distance (m) at the points, differentiable (torch)."""
+
+    def __call__(self, xy_map) -> torch.Tensor:
+        """The same as :meth:`query`."""
+
+    def query_np(self, xy_map) -> np.ndarray:
+        """:meth:`query` without gradient, as numpy."""
+
+    def contains(self, xy_map) -> np.ndarray:
+        """Whether the points lie inside the map's rectangle."""
+
+    def on_unknown_cell(self, xy_map) -> np.ndarray:
+        """Whether the points lie on a cell the grid left unknown (counted as an obstacle)."""
+
+    def is_free(self, xy_map, margin: float = 0.0) -> np.ndarray:
+        """Inside the map and the inflated distance above ``margin``."""
+
+
+# ----------------------------------------------------------------------------------------------
 # Signed distance field
 # ----------------------------------------------------------------------------------------------
 class SignedDistanceField:
     """Signed Euclidean distance (metres, map frame) to the occupied cells, minus an inflation radius.
 
     Positive outside obstacles, negative inside; ``query`` is a differentiable bilinear lookup.
+    Implements :class:`DistanceMap`.
     """
 
     OUTSIDE_POLICIES = ("obstacle", "clamp")
@@ -384,10 +419,18 @@ class MapSettings:
     body_radius: float = 0.25
 
 
-def obstacle_distance(sdf, xy_map):
+def obstacle_distance(sdf: DistanceMap, xy_map) -> torch.Tensor:
     """Distance (m) of map-frame points to the occupied cells themselves: the inflated SDF plus its
-    inflation (<= 0 inside an occupied cell). ``sdf`` may be any callable SDF (no inflation: as is)."""
-    return sdf(xy_map) + float(getattr(sdf, "inflation", 0.0))
+    inflation (<= 0 inside an occupied cell)."""
+    return sdf.query(xy_map) + float(sdf.inflation)
+
+
+def least_clearance(sdf: DistanceMap, xy_map, body: bool = False) -> torch.Tensor:
+    """The least clearance (m) over the points of each path ``xy_map`` ``(..., N, 2)`` -> ``(...)``:
+    the inflated distance (a root path: <= 0 collides), or with ``body`` the distance to the
+    occupied cells themselves (:func:`obstacle_distance`: a body's joints, <= 0 inside a cell)."""
+    d = obstacle_distance(sdf, xy_map) if body else sdf.query(xy_map)
+    return d.min(-1).values
 
 
 def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None) -> SignedDistanceField:
@@ -398,6 +441,6 @@ def sdf_from_grid(grid: OccupancyGrid, settings: Optional[MapSettings] = None) -
 
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
-__all__ = ["OccupancyGrid", "SignedDistanceField", "MapError", "MapSettings", "load_map", "image_to_occupancy",
-           "obstacle_distance",
+__all__ = ["OccupancyGrid", "DistanceMap", "SignedDistanceField", "MapError", "MapSettings", "load_map", "image_to_occupancy",
+           "obstacle_distance", "least_clearance",
            "sdf_from_grid", "UNKNOWN"]

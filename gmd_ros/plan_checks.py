@@ -7,7 +7,8 @@ These measure what a user of the plan cares about, independently of the planner'
 * :func:`root_clearance`   the root's distance (m) to the nearest occupied/unknown cell edge;
 * :func:`speed_burst`      the maximum root speed over the 90th-percentile speed (a burst at the
                            ends shows as a ratio well above 1);
-* :func:`heading_error`    the wrapped difference between the final yaw and a goal yaw.
+* :func:`goal_error`       the distance of the last root point to the goal (the heading error is
+                           :func:`gmd_ros.motion.metrics.heading_error`).
 """
 from __future__ import annotations
 
@@ -15,10 +16,10 @@ import numpy as np
 
 from . import frames
 from .maps import OccupancyGrid, SignedDistanceField
-from .types import FPS
+from .types import FPS, Pose2D
 
 __all__ = ["obstacle_cells", "body_collisions", "root_clearance", "root_speeds", "speed_burst",
-           "heading_error"]
+           "goal_error"]
 
 
 def obstacle_cells(grid: OccupancyGrid, occupied_threshold: int = 65) -> np.ndarray:
@@ -75,6 +76,7 @@ def speed_burst(root_xy: np.ndarray, fps: int = FPS) -> float:
     return max(float(v.max()) / p90, 1.0) if v.max() > 0.05 else 1.0
 
 
-def heading_error(final_yaw: float, goal_yaw: float) -> float:
-    """|final - goal| wrapped, radians."""
-    return float(abs(frames.wrap_angle(final_yaw - goal_yaw)))
+def goal_error(root: np.ndarray, goal: Pose2D) -> float:
+    """Distance (m) of a plan's last root point ``root[-1, :2]`` (map frame) to the goal."""
+    end = np.asarray(root, np.float64)[-1, :2]
+    return float(np.linalg.norm(end - [goal.x, goal.y]))

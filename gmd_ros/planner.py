@@ -3,7 +3,7 @@
 A request is validated, split when its goal is too far for one plan
 (:mod:`gmd_ros.planning.long_goals`), turned into a :class:`~gmd_ros.planning.problem.PlanProblem`
 and planned: the trajectory stage, the motion stage (:mod:`gmd_ros.planning.stages`), best of N
-and the map-frame result (:mod:`gmd_ros.planning.select`).  ``N`` candidates run as one batch.
+and the map-frame result (:mod:`gmd_ros.planning.best_of`).  ``N`` candidates run as one batch.
 Everything the caller sees is in the map frame (``gmd_ros.frames`` does every conversion).
 """
 from __future__ import annotations
@@ -20,10 +20,11 @@ import torch
 from . import frames
 from .diffusion.sampling import Canceled
 from .motion.body import lead_in_features
+from .maps import DistanceMap
 from .models.loading import load_models
 from .planning.long_goals import PlanPiece, Reach, merge_segments, split_request
 from .planning.problem import PlanProblem, check_on_map
-from .planning.select import select, to_result
+from .planning.best_of import select, to_result
 from .planning.settings import PlannerSettings, load_settings
 from .planning.stages import MotionStage, TrajectoryStage
 from .types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
@@ -122,7 +123,7 @@ class Planner:
         return result
 
     # ------------------------------------------------------------------------------------------
-    def validate(self, request: MotionRequest, sdf=None) -> None:
+    def validate(self, request: MotionRequest, sdf: Optional[DistanceMap] = None) -> None:
         """Raise :class:`PlanningError` with the right :class:`Status` for a bad request."""
         if not isinstance(request, MotionRequest):
             raise PlanningError(Status.INVALID_REQUEST, "request must be a MotionRequest")
@@ -130,7 +131,7 @@ class Planner:
         if sdf is not None:
             check_on_map(request, sdf)
 
-    def plan(self, request: MotionRequest, sdf=None, progress: Progress = None,
+    def plan(self, request: MotionRequest, sdf: Optional[DistanceMap] = None, progress: Progress = None,
              should_cancel: ShouldCancel = None) -> MotionResult:
         """Plan a motion; never raises: the status says what went wrong (MODEL_ERROR for a model or
         checkpoint fault, UNKNOWN with the traceback logged for a bug in the planner itself).
@@ -170,7 +171,7 @@ class Planner:
             up = T // m * m
         return replace(piece, request=replace(piece.request, duration=up / FPS))
 
-    def _plan_segments(self, pieces, sdf, progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
+    def _plan_segments(self, pieces, sdf: Optional[DistanceMap], progress: Progress, should_cancel: ShouldCancel, t0) -> MotionResult:
         """The pieces one after the other, each starting where the last one ends and continuing its
         whole body there (its first frame imputed from the last one's delivered last frame)."""
         parts = []
@@ -202,7 +203,7 @@ class Planner:
                 raise Canceled("planning canceled")
         return callback
 
-    def _plan_one(self, piece: PlanPiece, sdf, progress: Progress, should_cancel: ShouldCancel,
+    def _plan_one(self, piece: PlanPiece, sdf: Optional[DistanceMap], progress: Progress, should_cancel: ShouldCancel,
                   t0: float, lead_in=None) -> MotionResult:
         """One plan; when every candidate collides, one repair: a new batch of twice the candidates
         whose trajectory follows the route's reference at every denoising step (imputed down to
@@ -224,7 +225,7 @@ class Planner:
             return repaired
         return result
 
-    def _coast(self, piece: PlanPiece, sdf) -> Optional[float]:
+    def _coast(self, piece: PlanPiece, sdf: Optional[DistanceMap]) -> Optional[float]:
         """Metres a walk may coast on past its last keyframe (``imputation.after_keyframes``): as
         far as the map is free beyond ``goals.safe_distance`` in the route's end direction; None when
         it stands there (a goal, no keyframe, or ``stand``)."""
@@ -233,9 +234,9 @@ class Planner:
                 or piece.route is None:
             return None
         longest = 0.5 * self.settings.limits.max_keyframe_speed * req.duration
-        return piece.route.run_out(sdf if hasattr(sdf, "is_free") else None, self.settings.goals.safe_distance, longest)
+        return piece.route.run_out(sdf, self.settings.goals.safe_distance, longest)
 
-    def _algorithm1(self, problem: PlanProblem, sdf, progress: Progress, should_cancel: ShouldCancel,
+    def _algorithm1(self, problem: PlanProblem, sdf: Optional[DistanceMap], progress: Progress, should_cancel: ShouldCancel,
                     t0: float) -> MotionResult:
         """Algorithm 1 on one problem: trajectory stage, motion stage, best of N, the result."""
         s = self.settings

@@ -15,12 +15,15 @@ import math
 import re
 import weakref
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Optional, Sequence
 
 import numpy as np
 
 from . import frames
 from .types import PlanningError, Status
+
+if TYPE_CHECKING:
+    from .maps import DistanceMap
 
 __all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_speeds", "ramp_profile",
            "coast_steps", "retime", "free_run", "RAMP_SECONDS"]
@@ -53,7 +56,7 @@ class RouteGraph:
     A map of more than ``MAX_GRAPH_CELLS`` cells is searched on every ``step``-th cell in each
     direction (the selection still checks the plan on the full-resolution SDF)."""
 
-    def __init__(self, sdf, cost_weight: float = 10.0, cost_decay: float = 0.15):
+    def __init__(self, sdf: DistanceMap, cost_weight: float = 10.0, cost_decay: float = 0.15):
         from scipy.sparse import coo_matrix
 
         self.step = max(1, int(math.ceil(math.sqrt(sdf.values.size / MAX_GRAPH_CELLS))))
@@ -128,7 +131,7 @@ class RouteGraph:
 _GRAPHS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def route_graph(sdf) -> RouteGraph:
+def route_graph(sdf: DistanceMap) -> RouteGraph:
     """The route graph of ``sdf`` (built on first use, kept while the SDF lives)."""
     g = _GRAPHS.get(sdf)
     if g is None:
@@ -181,13 +184,13 @@ class Route:
         n = float(np.linalg.norm(d))
         return d / n if n > 1e-9 else np.zeros(2)
 
-    def run_out(self, sdf, margin: float, max_len: float, step: float = 0.05) -> float:
+    def run_out(self, sdf: Optional[DistanceMap], margin: float, max_len: float, step: float = 0.05) -> float:
         """How far (metres, up to ``max_len``) the walk can go on straight past the route's end
         (:meth:`end_direction`) with the inflated distance above ``margin`` (``sdf`` None:
         ``max_len``)."""
         return free_run(sdf, self.points[-1], self.end_direction(), margin, max_len, step)
 
-    def cut_points(self, max_len: float, sdf=None, window: float = 0.3) -> list[float]:
+    def cut_points(self, max_len: float, sdf: Optional[DistanceMap] = None, window: float = 0.3) -> list[float]:
         """Arc lengths at which to cut the route into pieces of at most ``max_len`` metres.
 
         The route is cut into ``n = ceil(length / max_len)`` near-equal pieces; each cut moves, within
@@ -256,7 +259,7 @@ def coast_steps(n: int, stop: int, ramp_frames: int) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(v)])
 
 
-def free_run(sdf, origin, direction, margin: float, max_len: float, step: float = 0.05) -> float:
+def free_run(sdf: Optional[DistanceMap], origin, direction, margin: float, max_len: float, step: float = 0.05) -> float:
     """Metres (up to ``max_len``) from ``origin`` along ``direction`` (map frame) before the first
     point at ``step`` spacing that is not free (:meth:`~gmd_ros.maps.SignedDistanceField.is_free`
     with ``margin``), less one step; ``max_len`` without ``sdf``, 0 for a zero direction."""
@@ -312,7 +315,7 @@ def _name(k: int, n: int, has_goal: bool) -> str:
     return f"keyframe {k}"
 
 
-def plan_route(sdf, points: Sequence[Sequence[float]], has_goal: bool = True) -> Route:
+def plan_route(sdf: DistanceMap, points: Sequence[Sequence[float]], has_goal: bool = True) -> Route:
     """The route from ``points[0]`` (the start) through every further point, in order.
 
     Raises :class:`PlanningError` (NO_VALID_PLAN) naming the first point that no route reaches.
@@ -328,7 +331,7 @@ def plan_route(sdf, points: Sequence[Sequence[float]], has_goal: bool = True) ->
             else:
                 why = f"{what} ({pts[k][0]:.2f}, {pts[k][1]:.2f}) cannot be reached from the previous waypoint"
             raise PlanningError(Status.NO_VALID_PLAN, f"no route: {why} (with the body radius "
-                                                      f"{getattr(sdf, 'inflation', 0.0):.2f} m)")
+                                                      f"{sdf.inflation:.2f} m)")
         leg = g.shortest(pts[k - 1], pts[k])
         out.append(leg[1:])
         anchors.append(anchors[-1] + len(leg) - 1)

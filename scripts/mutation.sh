@@ -25,7 +25,7 @@ JOBS="${MUTATION_JOBS:-2}"
 PY="${PYTHON:-python}"
 MUTMUT="${MUTMUT:-mutmut}"  # the console script: `python -m mutmut` breaks mutmut's trampolines
 
-SEL='gmd_ros.planning.select'
+SEL='gmd_ros.planning.best_of'
 GOALS='gmd_ros.goals'
 SAMP='gmd_ros.diffusion.sampling'
 CORE_GLOBS=(
@@ -56,14 +56,14 @@ echo "[mutation] scratch copy: $WORK"
 mkdir -p "$WORK"
 (cd "$TOP" && git ls-files -co --exclude-standard -z | tar --null -T - -cf -) | tar -C "$WORK" -xf -
 cd "$WORK"
-sed -i '/^@torch.no_grad()$/{N;s/^@torch.no_grad()\ndef select(/def select(/}' gmd_ros/planning/select.py
-grep -q '^def select(' gmd_ros/planning/select.py
+sed -i '/^@torch.no_grad()$/{N;s/^@torch.no_grad()\ndef select(/def select(/}' gmd_ros/planning/best_of.py
+grep -q '^def select(' gmd_ros/planning/best_of.py
 
 cat > setup.cfg <<EOF
 [mutmut]
 source_paths = gmd_ros/
 only_mutate =
-    gmd_ros/planning/select.py
+    gmd_ros/planning/best_of.py
     gmd_ros/goals.py
     gmd_ros/diffusion/sampling.py
     gmd_ros/maps.py

@@ -225,7 +225,7 @@ def test_segments_are_merged_without_a_jump():
     segments' bodies becomes a motion no faster than its own, and the figures are the whole motion's."""
     from gmd_ros.motion.representation import joints_to_features
     from gmd_ros.planning.long_goals import merge_segments
-    from gmd_ros.planning.select import global_rotations
+    from gmd_ros.planning.best_of import global_rotations
     from gmd_ros.types import MotionResult, Status
 
     clean, _ = _walk(60)

@@ -18,7 +18,7 @@ from gmd_ros.maps import OccupancyGrid, SignedDistanceField
 from gmd_ros.planner import Planner, PlannerSettings
 from gmd_ros.planning import stages
 from gmd_ros.planning.problem import PlanProblem
-from gmd_ros.planning.select import select, to_result
+from gmd_ros.planning.best_of import select, to_result
 from gmd_ros.types import Keyframe, ModelError, MotionRequest, Pose2D, Status
 from tiny_models import tiny_motion_model, tiny_trajectory_model
 

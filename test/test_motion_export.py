@@ -7,6 +7,7 @@ from gmd_ros import frames
 from gmd_ros.motion import export as ex
 from gmd_ros.motion import representation as rep
 from gmd_ros.motion import skeleton as sk
+from gmd_ros.maps import OccupancyGrid, SignedDistanceField
 from gmd_ros.types import Pose2D
 
 import bvhio  # noqa: E402  (the independent BVH parser, in requirements.txt)
@@ -65,8 +66,9 @@ def test_previews_png_and_gif(tmp_path):
     start = Pose2D(1.0, -2.0, 0.7)
     j_map = frames.canonical_points_to_map(rep.canonicalize_joints(j_hml), start)
 
-    def sdf(xy):
-        return np.linalg.norm(xy - np.array([2.0, -1.0]), axis=-1) - 0.3
+    a = np.zeros((100, 100), np.int8)
+    a[44:56, 74:86] = 100  # a 0.6 m square at (2, -1) on a 5 x 5 m map from (-2, -3.5)
+    sdf = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D(-2.0, -3.5, 0.0)))
 
     png = tmp_path / "p.png"
     ex.render_preview(png, j_map, sdf=sdf, title="walk", goal_xy=(2.0, -1.5))

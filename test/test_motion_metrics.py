@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from gmd_ros.maps import SignedDistanceField
 from gmd_ros.motion import metrics as M
 from gmd_ros.motion import skeleton as sk
 
@@ -87,24 +88,27 @@ def test_trajectory_diversity_known():
     assert M.trajectory_diversity(np.stack([base, base, base])) == pytest.approx(0.0, abs=1e-12)
 
 
-def test_obstacle_penetration_with_circle_sdf():
-    def circle(xy):  # obstacle: disc of radius 0.5 m at (2, 0), map frame
-        return np.linalg.norm(xy - np.array([2.0, 0.0]), axis=-1) - 0.5
+def disc_sdf(centre=(2.0, 0.0), radius=0.5, res=0.02):
+    """The exact signed distance to a disc, sampled on an 8 x 12 m field (origin (-2, -6))."""
+    from gmd_ros.types import Pose2D
 
-    x = np.linspace(0, 4, 41)  # 0.1 m steps
+    origin = Pose2D(-2.0, -6.0, 0.0)
+    cx, cy = np.meshgrid(origin.x + (np.arange(400) + 0.5) * res, origin.y + (np.arange(600) + 0.5) * res)
+    values = np.hypot(cx - centre[0], cy - centre[1]) - radius
+    return SignedDistanceField(values, res, origin, outside="clamp")
+
+
+def test_obstacle_penetration_with_circle_sdf():
+    circle = disc_sdf()  # obstacle: disc of radius 0.5 m at (2, 0), map frame
+    x = np.linspace(0.05, 3.95, 40)  # 0.1 m steps, none within 5 cm of the disc's edge (or of it + 0.3 m)
     root = np.stack([x, np.zeros_like(x)], -1)
     inside = np.sum(np.abs(x - 2.0) < 0.5)
-    assert M.obstacle_penetration(root, circle) == pytest.approx(inside / 41)
+    assert inside == 10
+    assert M.obstacle_penetration(root, circle) == pytest.approx(inside / 40)
     with_radius = np.sum(np.abs(x - 2.0) < 0.8)
-    assert M.obstacle_penetration(root, circle, radius=0.3) == pytest.approx(with_radius / 41)
+    assert M.obstacle_penetration(root, circle, radius=0.3) == pytest.approx(with_radius / 40)
     far = root + [0, 5.0]
     assert M.obstacle_penetration(far, circle, radius=0.3) == 0.0
-
-    class QuerySDF:  # torch .query interface like maps.SignedDistanceField
-        def query(self, xy):
-            return torch.linalg.norm(xy - torch.tensor([2.0, 0.0]), dim=-1) - 0.5
-
-    assert M.obstacle_penetration(root, QuerySDF()) == pytest.approx(inside / 41)
 
 
 def test_heading_error_wraps():
@@ -139,7 +143,7 @@ def test_metric_validation():
     with pytest.raises(ValueError, match="at least 2 samples"):
         M.trajectory_diversity(np.zeros((1, 5, 2)))
     with pytest.raises(ValueError, match="root_xy contains NaN"):
-        M.obstacle_penetration(np.array([[np.nan, 0.0]]), lambda xy: np.ones(len(xy)))
+        M.obstacle_penetration(np.array([[np.nan, 0.0]]), disc_sdf())
     with pytest.raises(ValueError, match="goal_yaw contains inf"):
         M.heading_error(0.0, np.inf)
 

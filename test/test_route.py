@@ -193,7 +193,8 @@ def test_plan_checks_known_answers():
     assert plan_checks.speed_burst(xy) == pytest.approx(1.0)
     xy[-1, 0] += 0.3                 # a 6 m/s jump in the last frame
     assert plan_checks.speed_burst(xy) > 5.0
-    assert plan_checks.heading_error(3.1, -3.1) == pytest.approx(2 * math.pi - 6.2)
+    root = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 3.1]], np.float32)
+    assert plan_checks.goal_error(root, Pose2D(0.0, 0.0, -3.1)) == pytest.approx(5.0)
 
 
 def _keyframe_problem(planner, sdf=None, **kw):

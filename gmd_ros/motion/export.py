@@ -9,13 +9,16 @@ backend and Pillow only (no display needed).
 from __future__ import annotations
 
 import os
-from typing import Optional, Sequence, Union
+from typing import TYPE_CHECKING, Optional, Sequence, Union
 
 import numpy as np
 
 from gmd_ros.motion import skeleton as sk
 from gmd_ros.motion.skeleton import NUM_JOINTS, check_array
 from gmd_ros.types import FPS
+
+if TYPE_CHECKING:
+    from gmd_ros.maps import DistanceMap
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -190,21 +193,19 @@ def _mpl():
     return plt
 
 
-def _sdf_image(sdf, extent: Sequence[float], res: int = 200):
-    """Sample ``sdf`` (callable on (N, 2) map xy, or ``.query``) on a grid: (res, res) image."""
-    from gmd_ros.motion.metrics import _eval_sdf
-
+def _sdf_image(sdf: "DistanceMap", extent: Sequence[float], res: int = 200):
+    """Sample ``sdf`` on a grid: (res, res) image."""
     x0, x1, y0, y1 = extent
     xs, ys = np.linspace(x0, x1, res), np.linspace(y0, y1, res)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.stack([gx.ravel(), gy.ravel()], -1)
-    return _eval_sdf(sdf, pts).reshape(res, res)
+    return sdf.query_np(pts).reshape(res, res)
 
 
 def render_png(
     path: PathLike,
     joints_map_frame,
-    sdf=None,
+    sdf: Optional["DistanceMap"] = None,
     map_image: Optional[np.ndarray] = None,
     extent: Optional[Sequence[float]] = None,
     n_poses: int = 5,
@@ -213,8 +214,8 @@ def render_png(
 ) -> None:
     """PNG: top-down root trajectory (over an SDF or map image) and a few stick-figure poses.
 
-    ``joints_map_frame``: ``(T, 22, 3)`` ROS map frame, z up, metres.  ``sdf``: callable
-    ``sdf(xy (N, 2)) -> (N,)`` or an object with ``.query``; ``map_image``: any 2-D array drawn
+    ``joints_map_frame``: ``(T, 22, 3)`` ROS map frame, z up, metres.  ``sdf``: the map's
+    :class:`~gmd_ros.maps.DistanceMap`; ``map_image``: any 2-D array drawn
     with ``extent = (xmin, xmax, ymin, ymax)`` (map metres; default: around the motion).
     """
     j = _np(joints_map_frame)
@@ -311,7 +312,7 @@ def render_gif(
     frames_img[0].save(path, save_all=True, append_images=frames_img[1:], duration=duration, loop=0)
 
 
-def render_preview(path: PathLike, joints_map_frame, sdf=None, **kwargs) -> None:
+def render_preview(path: PathLike, joints_map_frame, sdf: Optional["DistanceMap"] = None, **kwargs) -> None:
     """PNG or GIF preview by file extension (``.png`` -> :func:`render_png`, ``.gif`` -> :func:`render_gif`).
 
     ``joints_map_frame``: ``(T, 22, 3)`` ROS map frame, z up, metres.

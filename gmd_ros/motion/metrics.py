@@ -17,13 +17,16 @@ Definitions follow GMD's published evaluation (see ``gmd-implementation-facts.md
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
 from gmd_ros import frames as _frames
 from gmd_ros.motion.skeleton import NUM_JOINTS, check_array
 from gmd_ros.types import FPS
+
+if TYPE_CHECKING:
+    from gmd_ros.maps import DistanceMap
 
 SKATING_FEET = (10, 11)
 
@@ -175,29 +178,12 @@ def trajectory_diversity(samples_xz) -> float:
     return float(np.sqrt(((s - mean) ** 2).sum(-1).mean()))
 
 
-def _eval_sdf(sdf, xy: np.ndarray) -> np.ndarray:
-    """Evaluate a callable ``sdf(xy (N, 2)) -> (N,)`` or an object with ``.query`` (torch)."""
-    if callable(sdf):
-        out = sdf(xy)
-    elif hasattr(sdf, "query"):
-        import torch
-
-        out = sdf.query(torch.as_tensor(xy, dtype=torch.float32))
-    else:
-        raise ValueError(f"sdf must be callable or have .query, got {type(sdf).__name__}")
-    out = _np(out, "sdf output").reshape(-1)
-    if out.shape[0] != xy.shape[0]:
-        raise ValueError(f"sdf returned {out.shape[0]} values for {xy.shape[0]} points")
-    return out
-
-
-def obstacle_penetration(root_xy, sdf: Callable, radius: float = 0.0) -> float:
+def obstacle_penetration(root_xy, sdf: "DistanceMap", radius: float = 0.0) -> float:
     """Share of frames whose root disc (``radius`` metres) overlaps an obstacle.
 
     ``root_xy``: ``(T, 2)`` root ground positions in the **map frame** (ROS x, y, metres);
-    ``sdf``: callable ``sdf(xy (N, 2) numpy, map frame) -> (N,)`` signed distance in metres
-    (negative inside obstacles), or an object with ``.query(torch (N, 2))`` such as
-    ``maps.SignedDistanceField``.  A frame penetrates when ``sdf(root) < radius``.
+    ``sdf``: the map (:class:`~gmd_ros.maps.DistanceMap`, its signed distance in metres, negative
+    inside obstacles).  A frame penetrates when ``sdf(root) < radius``.
     """
     xy = _np(root_xy, "root_xy")
     check_array("root_xy", xy, (None, 2))
@@ -205,7 +191,7 @@ def obstacle_penetration(root_xy, sdf: Callable, radius: float = 0.0) -> float:
         raise ValueError("root_xy must have at least 1 frame, got 0")
     if not np.isfinite(radius) or radius < 0:
         raise ValueError(f"radius must be finite and >= 0, got {radius}")
-    d = _eval_sdf(sdf, xy)
+    d = _np(sdf.query(xy), "sdf output").reshape(-1)
     if not np.all(np.isfinite(d)):
         raise ValueError("sdf returned NaN or inf")
     return float((d < radius).mean())

@@ -21,11 +21,12 @@ import numpy as np
 
 from .. import frames
 from ..diffusion.sampling import ModelSpace
+from ..maps import DistanceMap
 from ..route import RAMP_SECONDS, Route, pace_for_text, plan_route
 from ..types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 from ..motion import plausibility
 from ..motion.body import blend_join
-from .select import global_rotations
+from .best_of import global_rotations
 from .settings import LimitSettings
 from .turns import route_turns
 
@@ -67,7 +68,7 @@ class PlanPiece:
     ramps: tuple = (True, True)
 
 
-def request_route(request: MotionRequest, sdf=None) -> Optional[Route]:
+def request_route(request: MotionRequest, sdf: Optional[DistanceMap] = None) -> Optional[Route]:
     """The route through the start, the keyframes and the goal: on the map when there is one
     (NO_VALID_PLAN naming the point no route reaches), else the straight polyline."""
     pts = [(request.start.x, request.start.y)] + [(k.x, k.y) for k in request.keyframes]
@@ -75,7 +76,7 @@ def request_route(request: MotionRequest, sdf=None) -> Optional[Route]:
         pts.append((request.goal.x, request.goal.y))
     if len(pts) == 1:
         return None
-    if sdf is not None and hasattr(sdf, "values"):
+    if sdf is not None:
         return plan_route(sdf, pts, has_goal=request.goal is not None)
     return Route(np.asarray(pts, np.float64), tuple(range(len(pts))))
 
@@ -87,11 +88,11 @@ def _extended(request: MotionRequest, need: float, limits: LimitSettings) -> Mot
     return replace(request, duration=float(need), keyframes=tuple(replace(k, t=k.t * scale) for k in request.keyframes))
 
 
-def _segments(request: MotionRequest, route: Route, sdf, pace: float, radius: float, limits: LimitSettings) -> list:
+def _segments(request: MotionRequest, route: Route, sdf: Optional[DistanceMap], pace: float, radius: float, limits: LimitSettings) -> list:
     """Plans of at most one window each along the route, cut where it is straight and open; an
     inner cut is a goal facing along the route, reached at the walk's pace."""
     seg_len = min(pace * (limits.max_duration - RAMP_SECONDS) * 0.9, radius)
-    cuts = route.cut_points(seg_len, sdf if hasattr(sdf, "query_np") else None)
+    cuts = route.cut_points(seg_len, sdf)
     n = len(cuts) + 1
     if n > limits.max_segments:
         raise PlanningError(Status.INVALID_REQUEST, f"the route to the goal is {route.length:.1f} m long and "
@@ -114,7 +115,7 @@ def _segments(request: MotionRequest, route: Route, sdf, pace: float, radius: fl
 
 
 def split_request(request: MotionRequest, limits: LimitSettings, reach: Optional[Reach] = None,
-                  sdf=None) -> list:
+                  sdf: Optional[DistanceMap] = None) -> list:
     """The plans to make one after the other (:class:`PlanPiece`): the request when its duration
     suffices for its route, else the request with a longer duration, else pieces of the route (a
     bare goal only)."""

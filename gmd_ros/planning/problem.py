@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from .. import frames
+from ..maps import DistanceMap
 from ..goals import BodyObstacleGoal, HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum, point_to_point
 from ..motion.representation import yaw_to_heading
 from ..route import RAMP_SECONDS, Route, coast_steps, ramp_profile
@@ -29,8 +30,8 @@ class PlanProblem:
 
     request: MotionRequest
     start: Pose2D
-    T: int
-    B: int
+    num_frames: int
+    num_candidates: int
     kf_frames: list
     kf_xy: np.ndarray
     kf_xz: torch.Tensor
@@ -82,7 +83,7 @@ class PlanProblem:
         else the straight line)."""
         return self.route is not None and not self.request.keyframes
 
-    def goal(self, weights: GoalSettings, sdf=None, keyframes: bool = True,
+    def goal(self, weights: GoalSettings, sdf: Optional[DistanceMap] = None, keyframes: bool = True,
              trajectory: Optional[torch.Tensor] = None, body: bool = False) -> Optional[WeightedSum]:
         """The weighted goal ``G(xz, heading[, joints])``: the stage-1 ``trajectory`` (stage 2), the
         keyframes (Eq. 12, unless ``keyframes=False``), the obstacles (Eq. 13; with ``body`` on every
@@ -110,13 +111,13 @@ class PlanProblem:
     @property
     def ramp_frames(self) -> int:
         """Frames over which the walk speeds up at the start and slows down at the end."""
-        return min(int(round(0.5 * RAMP_SECONDS * FPS)), self.T // 4)
+        return min(int(round(0.5 * RAMP_SECONDS * FPS)), self.num_frames // 4)
 
     @property
     def last_keyframe(self) -> Optional[int]:
         """The frame of the latest keyframe, when frames follow it (None: none does, or no keyframe)."""
         f = max(self.kf_frames) if self.kf_frames else None
-        return f if f is not None and f < self.T - 1 else None
+        return f if f is not None and f < self.num_frames - 1 else None
 
     def reference(self) -> torch.Tensor:
         """The point-to-point trajectory (Sec. 5.2) through the start and the keyframes, (T, 2) canonical.
@@ -133,7 +134,7 @@ class PlanProblem:
         line = self._legs(ramp_out=self.ramps[1] and stop is None)
         if stop is not None:
             f = self.last_keyframe
-            s = torch.as_tensor(coast_steps(self.T - f, stop, self.ramp_frames), dtype=line.dtype)
+            s = torch.as_tensor(coast_steps(self.num_frames - f, stop, self.ramp_frames), dtype=line.dtype)
             line[f:] = line[f] + self._coast_step(line) * s[:, None]
         return line
 
@@ -154,7 +155,7 @@ class PlanProblem:
         speed = float(self._coast_step(self._legs(ramp_out=False)).norm())
         if speed <= 1e-6:  # the last leg does not move: nothing to coast on
             return None
-        rest = self.T - 1 - f
+        rest = self.num_frames - 1 - f
         for stop in range(rest, 0, -1):  # the longest coast that the free metres hold
             if speed * coast_steps(rest + 1, stop, self.ramp_frames)[-1] <= self.coast:
                 return stop
@@ -163,7 +164,7 @@ class PlanProblem:
     def _legs(self, ramp_out: bool) -> torch.Tensor:
         """The reference up to the last keyframe (constant after it); ``ramp_out``: the last leg
         slows down into it."""
-        line = point_to_point(self.kf_frames, self.kf_xz, self.T)
+        line = point_to_point(self.kf_frames, self.kf_xz, self.num_frames)
         route = self.route
         if route is None or len(route.anchors) != len(self.kf_frames) + 1:
             return line
@@ -187,27 +188,27 @@ class PlanProblem:
         that an imputed goal heading continues the candidate's own turning instead of a spin.
         """
         if self.request.goal is None or not self.request.use_goal_heading or not self.head_frames \
-                or self.head_frames[-1] != self.T - 1:
+                or self.head_frames[-1] != self.num_frames - 1:
             return None
         r = float(yaw_to_heading(np.float64(self.head_yaw[-1])))
         near = torch.as_tensor(near, dtype=torch.float32)
         return r + math.pi * torch.round((near - r) / math.pi)
 
 
-def _check_point(sdf, p, outside: Status, occupied: Status, what: str) -> None:
+def _check_point(sdf: DistanceMap, p, outside: Status, occupied: Status, what: str) -> None:
     xy = np.array([p.x, p.y], np.float64)
-    if hasattr(sdf, "contains") and not bool(sdf.contains(xy)):
+    if not bool(sdf.contains(xy)):
         raise PlanningError(outside, f"{what} ({p.x:.2f}, {p.y:.2f}) is outside the map")
     with torch.no_grad():
-        d = float(sdf(torch.tensor(xy, dtype=torch.float32)))
+        d = float(sdf.query(torch.tensor(xy, dtype=torch.float32)))
     if d <= 0.0:
-        unknown = hasattr(sdf, "on_unknown_cell") and bool(sdf.on_unknown_cell(xy))
+        unknown = bool(sdf.on_unknown_cell(xy))
         state = "on an unknown map cell (unknown cells count as obstacles)" if unknown else "occupied"
         raise PlanningError(occupied, f"{what} ({p.x:.2f}, {p.y:.2f}) is {state} "
                                       f"(inflated clearance {d:.2f} m)")
 
 
-def check_on_map(request: MotionRequest, sdf) -> None:
+def check_on_map(request: MotionRequest, sdf: DistanceMap) -> None:
     """The start, goal and keyframes lie inside the map and outside the inflated obstacles."""
     _check_point(sdf, request.start, Status.START_OUTSIDE_MAP, Status.START_OCCUPIED, "start")
     if request.goal is not None:

@@ -81,8 +81,8 @@ class _Stage:
 
     def _sample(self, problem: PlanProblem, goal, imputer, callback: Callback, traj_cond=None) -> torch.Tensor:
         text = problem.request.text
-        emb = self.model.encode_text([text]).to(self.device).expand(problem.B, -1) if text else None
-        shape = (problem.B, self.space.C, problem.T)
+        emb = self.model.encode_text([text]).to(self.device).expand(problem.num_candidates, -1) if text else None
+        shape = (problem.num_candidates, self.space.C, problem.num_frames)
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
         guidance = self.stage.guidance_for(bool(problem.request.keyframes))
         chain = self.chain(problem)
@@ -90,11 +90,11 @@ class _Stage:
                              guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator, averaging=self.stage.x0_average)
 
-    def keyframe_imputer(self, problem: PlanProblem, sdf, kind=SampleImputer) -> Imputer:
+    def keyframe_imputer(self, problem: PlanProblem, sdf: Optional[DistanceMap], kind=SampleImputer) -> Imputer:
         """Keyframes (and the start) for t >= min_t, the p2p route for t >= tau (Sec. 5.2), imputed
         into the sample (``SampleImputer``, Eq. 3) or into x0 (``X0Imputer``, Eq. 5/6)."""
         imp = self.settings.imputation
-        B, T = problem.B, problem.T
+        B, T = problem.num_candidates, problem.num_frames
         kxz = torch.zeros(B, T, 2)
         kmask = torch.zeros(B, T, dtype=torch.bool)
         for f, p in zip(problem.kf_frames, problem.kf_xz):
@@ -127,7 +127,7 @@ class TrajectoryStage(_Stage):
     def __init__(self, model, settings: PlannerSettings, device):
         super().__init__(model, settings.stage1, settings, device)
 
-    def run(self, problem: PlanProblem, sdf=None, callback: Callback = None) -> Trajectory:
+    def run(self, problem: PlanProblem, sdf: Optional[DistanceMap] = None, callback: Callback = None) -> Trajectory:
         goal = problem.goal(self.settings.goals, sdf)
         z_model = self._sample(problem, goal, self.keyframe_imputer(problem, sdf), callback)
         xz, heading = self.space.root(z_model)
@@ -157,7 +157,7 @@ class MotionStage(_Stage):
         """Stage 2 imputes stage 1's trajectory, a line only in the single-stage ablation."""
         return None if self.settings.ablation.two_stage else super().line_tau(problem)
 
-    def run(self, problem: PlanProblem, trajectory: Optional[Trajectory], sdf=None,
+    def run(self, problem: PlanProblem, trajectory: Optional[Trajectory], sdf: Optional[DistanceMap] = None,
             callback: Callback = None) -> torch.Tensor:
         """x_0 of the motion model, (B, C, T) model space."""
         if trajectory is None:
@@ -191,7 +191,7 @@ class MotionStage(_Stage):
         """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame; the start heading, and with
         ``imputation.heading`` the stage-1 heading (relative to its first frame) at every frame."""
         imp = self.settings.imputation
-        B, T = problem.B, problem.T
+        B, T = problem.num_candidates, problem.num_frames
         hmask = torch.zeros(B, T, dtype=torch.bool)
         hval = torch.zeros(B, T)
         if imp.heading:

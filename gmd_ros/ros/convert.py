@@ -16,7 +16,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from gmd_ros import frames
 from gmd_ros.maps import OccupancyGrid
+from gmd_ros.motion.metrics import heading_error
 from gmd_ros.motion.skeleton import JOINT_NAMES, KINEMATIC_CHAIN
+from gmd_ros.plan_checks import goal_error
 from gmd_ros.types import FPS, Keyframe, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 
@@ -180,8 +182,8 @@ def fill_plan(plan, result: MotionResult, frame_id: str, stamp: Time, request: O
     plan.num_candidates = int(request.num_candidates) if request is not None else 1
     if goal is not None and len(result.root):
         end = result.root[-1]
-        plan.goal_error = float(math.hypot(end[0] - goal.x, end[1] - goal.y))
-        plan.heading_error = float(abs(frames.wrap_angle(end[2] - goal.yaw)))
+        plan.goal_error = goal_error(result.root, goal)
+        plan.heading_error = heading_error(float(end[2]), goal.yaw)
     else:
         plan.goal_error = plan.heading_error = -1.0
     plan.min_obstacle_distance = float(result.costs.get("min_clearance", math.inf))

@@ -12,9 +12,9 @@ import torch
 
 from .. import frames
 from ..diffusion.sampling import ModelSpace
-from ..maps import obstacle_distance
+from ..maps import DistanceMap, least_clearance
 from ..motion import skeleton
-from ..motion.metrics import foot_contact_shares, foot_skating_ratio
+from ..motion.metrics import foot_contact_shares, foot_skating_ratio, heading_error
 from ..motion import plausibility
 from ..motion.body import rigid_body, rigid_projection
 from ..motion.representation import features_to_joints, heading_to_yaw, root_from_features
@@ -45,7 +45,7 @@ class Selection:
 
 
 @torch.no_grad()
-def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settings: PlannerSettings,
+def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf: Optional[DistanceMap], settings: PlannerSettings,
            keyframe_error_sampled: Optional[torch.Tensor] = None) -> Selection:
     """A candidate is valid when every root point clears the inflated obstacles by more than the
     collision margin, no joint's horizontal position lies in an occupied cell, and it meets its
@@ -74,7 +74,7 @@ def select(problem: PlanProblem, space: ModelSpace, x: torch.Tensor, sdf, settin
                      clearance, body, collides, valid, order)
 
 
-def clearances(joints: torch.Tensor, xz: torch.Tensor, sdf, start) -> tuple:
+def clearances(joints: torch.Tensor, xz: torch.Tensor, sdf: Optional[DistanceMap], start) -> tuple:
     """Per candidate: the root's least inflated clearance, and the least distance of any joint's
     horizontal position to an occupied cell (the inflated SDF plus its inflation; <= 0 inside one).
     ``joints`` (B, T, 22, 3) and ``xz`` (B, T, 2) canonical; inf without a map."""
@@ -82,9 +82,8 @@ def clearances(joints: torch.Tensor, xz: torch.Tensor, sdf, start) -> tuple:
     if sdf is None:
         inf = torch.full((B,), float("inf"))
         return inf, inf
-    root = sdf(frames.canonical_to_map(xz, start)).min(-1).values
-    ground = frames.canonical_to_map(joints[..., [0, 2]].reshape(B, -1, 2), start)
-    body = obstacle_distance(sdf, ground).min(-1).values
+    root = least_clearance(sdf, frames.canonical_to_map(xz, start))
+    body = least_clearance(sdf, frames.canonical_to_map(joints[..., [0, 2]].reshape(B, -1, 2), start), body=True)
     return root, body
 
 
@@ -106,7 +105,7 @@ def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings
     The delivered body is one rigid skeleton turning with the root (:func:`gmd_ros.motion.body.rigid_body`),
     its feet cleaned up, its bone lengths restored after the clean-up."""
     joints_c = features_to_joints(features, absolute=True)
-    T = problem.T
+    T = problem.num_frames
     skate_raw = float(foot_skating_ratio(joints_c)) if T >= 2 else 0.0
     r, _, _ = root_from_features(features, absolute=True)
     joints_c = rigid_body(joints_c, np.unwrap(np.asarray(heading_to_yaw(np.asarray(r, np.float64)))))
@@ -126,13 +125,13 @@ def _post_process(features: np.ndarray, problem: PlanProblem, post: PostSettings
     return joints, rotations, costs
 
 
-def _delivered_clearance(joints_map: np.ndarray, sdf) -> float:
+def _delivered_clearance(joints_map: np.ndarray, sdf: Optional[DistanceMap]) -> float:
     """The least distance (m) of a delivered joint's horizontal position to an occupied cell."""
     if sdf is None or len(joints_map) == 0:
         return float("inf")
     pts = torch.as_tensor(joints_map[..., :2].reshape(-1, 2), dtype=torch.float32)
     with torch.no_grad():
-        return float(obstacle_distance(sdf, pts).min())
+        return float(least_clearance(sdf, pts, body=True))
 
 
 def _heading_report(problem: PlanProblem, final_yaw: float, settings: PlannerSettings, costs: dict) -> str:
@@ -141,7 +140,7 @@ def _heading_report(problem: PlanProblem, final_yaw: float, settings: PlannerSet
     req = problem.request
     if req.goal is None or not req.use_goal_heading:
         return ""
-    err = abs(float(frames.wrap_angle(final_yaw - req.goal.yaw)))
+    err = heading_error(final_yaw, req.goal.yaw)
     costs["heading_error"] = err
     tol = settings.selection.heading_tolerance_deg
     if math.degrees(err) <= tol:
@@ -150,11 +149,11 @@ def _heading_report(problem: PlanProblem, final_yaw: float, settings: PlannerSet
 
 
 def to_result(problem: PlanProblem, sel: Selection, settings: PlannerSettings, timings: dict,
-              t0: float, sdf=None) -> MotionResult:
+              t0: float, sdf: Optional[DistanceMap] = None) -> MotionResult:
     """The best candidate whose delivered joints (after the clean-up) also clear the obstacles, as a
     map-frame MotionResult; NO_VALID_PLAN saying why when there is none.  A failed result carries
     no trajectory (empty joints, root and features): nothing a client could execute by mistake."""
-    start, B, T = problem.start, problem.B, problem.T
+    start, B, T = problem.start, problem.num_candidates, problem.num_frames
     delivered = None
     for b in sel.order:
         if not bool(sel.valid[b]):
