@@ -18,6 +18,7 @@ import torch
 from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
 from ..motion.cleanup import smooth_path, snap_to_keyframes
+from ..maps import DistanceMap
 from ..route import retime
 from .facing import FacingImputer
 from .footsteps import toe_stances
