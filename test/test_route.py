@@ -87,6 +87,18 @@ def test_route_goes_around_the_rack(rack):
     assert r.points[:, 0].max() > 5.5
 
 
+def test_the_route_keeps_its_distance_from_a_pillar_the_straight_line_grazes():
+    """The step cost grows near obstacles (1 + 10 exp(-d / 0.15)): a route past a pillar bows
+    away from it instead of taking the shortest line, which grazes its inflated edge."""
+    pillar = SignedDistanceField.from_grid(grid_from_boxes(8.0, 6.0, [(3.5, 2.0, 4.5, 3.0)]), inflation=0.25)
+    a, b = (1.0, 3.3), (7.0, 3.3)   # 0.3 m above the pillar's top edge: 0.05 m inflated clearance
+    line = np.stack([np.linspace(a[0], b[0], 200), np.full(200, a[1])], -1)
+    assert float(pillar.query_np(line).min()) == pytest.approx(0.05, abs=0.03)
+    r = plan_route(pillar, [a, b])
+    assert float(pillar.query_np(r.points).min()) > 0.3
+    assert r.length < 1.2 * 6.0     # a bow (on the 8-connected grid), not a detour
+
+
 def test_walled_off_goal_is_no_route_naming_the_goal(walled_room):
     with pytest.raises(PlanningError) as e:
         plan_route(walled_room, [(2.0, 3.0), (8.0, 3.0)])
