@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Optional, Protocol, Union
+from typing import Optional, Protocol, Union, runtime_checkable
 
 import numpy as np
 import torch
@@ -224,6 +224,7 @@ def load_map(yaml_path: str) -> OccupancyGrid:
 # ----------------------------------------------------------------------------------------------
 # What the planner reads of a map
 # ----------------------------------------------------------------------------------------------
+@runtime_checkable
 class DistanceMap(Protocol):
     """Everything the planner, the route and the metrics read of a map (map-frame points ``(..., 2)``).
 

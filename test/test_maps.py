@@ -213,3 +213,17 @@ def test_route_goes_around_a_wall_and_reports_unreachable():
     closed = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.1, Pose2D(-3.0, -3.0, 0.0)), inflation=0.2)
     with pytest.raises(PlanningError, match="not connected to the start"):
         plan_route(closed, [(-2.0, -2.0), (2.0, -2.0)])
+
+
+def test_the_sdf_offers_what_the_planner_reads_of_a_map_and_a_bare_callable_does_not():
+    from gmd_ros.maps import DistanceMap, least_clearance, obstacle_distance
+
+    a = np.zeros((60, 60), np.int8)
+    a[25:35, 25:35] = 100  # a 1 m square in the middle of a 6 x 6 m map
+    sdf = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.1), inflation=0.2)
+    assert isinstance(sdf, DistanceMap)
+    assert not isinstance(lambda xy: np.ones(len(xy)), DistanceMap)
+    pts = torch.tensor([[[1.5, 3.0], [2.0, 3.0]], [[3.0, 1.5], [3.0, 4.2]]])  # 1.0, 0.5 / 1.0, 0.7 m from it
+    np.testing.assert_allclose(obstacle_distance(sdf, pts).numpy(), [[1.0, 0.5], [1.0, 0.7]], atol=0.02)
+    np.testing.assert_allclose(least_clearance(sdf, pts).numpy(), [0.3, 0.5], atol=0.02)  # inflated
+    np.testing.assert_allclose(least_clearance(sdf, pts, body=True).numpy(), [0.5, 0.7], atol=0.02)
