@@ -52,7 +52,7 @@ def requests(planner: Planner, n: int, seed: int = 0):
     """``n`` (map name, grid, sdf, request) over the suite's maps in turn: the node's default request
     on pairs whose route the planner walks in the requested 6 s (120 frames, one piece)."""
     worlds = list(map_suite.suite_maps(os.path.join(HERE, "maps"), 0, 0))
-    worlds.sort(key=lambda w: w[0] != "tb3_sandbox")  # the issue's map first
+    worlds.sort(key=lambda w: w[0] != "tb3_sandbox")  # the TurtleBot3 sandbox first
     sdfs = {name: SignedDistanceField.from_grid(grid, inflation=BODY_RADIUS) for name, grid in worlds}
     fitting = {}
     for k, (name, grid) in enumerate(worlds):

@@ -73,7 +73,7 @@ import keyframe_task as kt  # noqa: E402
 PUBLISHED_GPU_SECONDS = 110.0   # GMD as published, per sample, data-centre GPU (paper / facts file)
 TARGET_LATENCY = 1.0            # s per plan on 2 CPU cores
 TARGET_SPEEDUP = 100.0          # against the published schedule
-TARGET_LATENCY_ONE = 0.4        # s per plan with 1 candidate, a goal on a map (issue 18)
+TARGET_LATENCY_ONE = 0.4        # s per plan with 1 candidate, a goal on a map
 STAGES = ("stage1", "stage2", "select", "cleanup", "total", "cpu")  # cpu: process CPU time per plan, all threads
 SEED = 1000                     # request i of a set is planned with seed SEED + i in every setting
 

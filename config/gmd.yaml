@@ -5,7 +5,7 @@ gmd_planner:
     trajectory_model: ""  # '' = the embedded default (share/gmd_ros/models)
     motion_model: ""
     device: "cpu"
-    torch_threads: 2  # intra-op threads: both cores of a 2-core computer (docs/node_latency.md times 1 and 2)
+    torch_threads: 2  # intra-op threads: both cores of a 2-core computer (bench/node_latency.py times 1 and 2)
     map_frame: "map"
     static_frames: [""]  # "frame_id x y yaw" (the frame's pose in the map frame)
     require_map: true  # False: plan in open space until a map arrives

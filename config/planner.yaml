@@ -3,7 +3,7 @@
 # `planner_config` parameter) and takes single keys as parameters `planner.<group>.<key>`.
 planner:
   # Stage 1 (Algorithm 1, lines 1-11): the small epsilon trajectory model, guided with backprop.
-  # (The published schedule is 1000 + 1000 steps; docs/benchmarks.md compares the costs.)
+  # (The published schedule is 1000 + 1000 steps; bench/run.py compares the costs.)
   stage1:
     steps: 20               # respaced sampling steps
     spacing: even           # even | quad (dense at low noise) | rquad (dense at high noise)
@@ -19,11 +19,11 @@ planner:
     line_below: [20, 22]    # keyframes: below tau only 0 and these (imputed and guided: >= imputation.min_t, guidance.min_t); null = those of steps
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
-    steps: 7                # with x0_average below: the cost of 8 plain steps (docs/evaluation.md, "Averaged x0")
-    spacing: even           # rquad (dense at high noise) gives the model's own feet longer strides: docs/evaluation.md
+    steps: 7                # with x0_average below: the cost of 8 plain steps
+    spacing: even           # even | quad | rquad
     cfg: 2.5
     x0_average:             # below t = below_t, x0 = the mean of `copies` predictions (x_t and the last x0 noised afresh), one batch
-      copies: 2             # 1 = the plain prediction (published); docs/evaluation.md, "Averaged x0"
+      copies: 2             # 1 = the plain prediction (published)
       below_t: 600
     footsteps: true         # a model with the contact condition gets footsteps planned on the stage-1 path
     guidance:

@@ -1,7 +1,5 @@
-# A larger motion model trained from scratch (issue 22: the shipped model's own feet slide and its
-# strides swing the toes about 0.06 m where the data's swing 0.15 m; fine-tunes of the shipped size
-# did not change that).  1.5x the shipped widths (about 1.9x the parameters, within the 50 MB
-# budget), the shipped objective (v prediction, no geometric terms) with the smooth x0 head trained
+# The larger motion model, trained from scratch: 1.5x the widths of config/train_motion.yaml (about
+# 1.9x the parameters, within the 50 MB budget), the objective (v prediction, no geometric terms) with the smooth x0 head trained
 # through, on windows that start at the origin.  A CPU run spans sessions: resume it with --resume.
 #   python -m gmd_ros.train --config config/train_motion_large.yaml --data DATA --out runs/motion_large [--resume]
 kind: motion

@@ -1,7 +1,6 @@
 # A second schedule for config/train_motion_large_contacts.yaml's model (its EMA at 3000 steps), the
-# same objective and data: the contact condition's weights had not settled when that schedule
-# ended (docs/evaluation.md, "Footsteps for the motion model").  Weights and EMA start from that
-# model, with a fresh optimizer.
+# same objective and data, so that the contact condition's weights settle.  Weights and EMA start
+# from that model, with a fresh optimizer.
 #   python -m gmd_ros.train --config config/train_motion_large_contacts_more.yaml --data DATA \
 #       --out runs/motion_large_contacts_more --init-from runs/motion_large_contacts/model.safetensors
 kind: motion

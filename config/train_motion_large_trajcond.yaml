@@ -1,7 +1,6 @@
 # The motion model with the trajectory condition (gmd_ros/models/trajectory_condition.py): the
-# ground path as clean input channels beside x_t.  With imputation alone the models trained here
-# pick their gait from the text and ignore the speed of the path they are given, so their feet
-# slide on any path whose speed differs from the text's usual one (docs/evaluation.md).
+# ground path as clean input channels beside x_t, so that the gait follows the path's speed and
+# not only the text's (bench/gait_speed.py measures it).
 # Starts from config/train_motion_large.yaml's EMA (its condition weights start at zero, so the
 # run starts as that model) and trains the shipped objective with 80 % of the windows given their
 # own path.

@@ -4,7 +4,6 @@
 # config/train_trajectory_text.yaml (mirrored copies, v2 caption phrasings), the same objective as
 # the shipped model's last run, a fresh optimizer:
 #   python -m gmd_ros.train --config config/train_motion_text.yaml
-# (docs/evaluation.md, "Text following": steps, wall time and the benchmark figures)
 kind: motion
 model:
   text_encoder: all-MiniLM-L6-v2+sides

@@ -1,7 +1,5 @@
-# Fine-tune of the trajectory model on windows that start at the origin facing +z (the data loader
-# moves every window cut from inside a motion there; before, a third of the windows started up to
-# metres away, and the model's paths started off the origin, which the start snap turned into a
-# burst).  The model sections equal config/train_trajectory.yaml (its weights start this run).
+# Fine-tune of the trajectory model on windows that start at the origin facing +z, as a plan does
+# (the data loader moves every window cut from inside a motion there).  The model sections equal config/train_trajectory.yaml (its weights start this run).
 #   python -m gmd_ros.train --config config/train_trajectory_canonical.yaml --data DATA --out runs/trajectory_canonical
 kind: trajectory
 model:

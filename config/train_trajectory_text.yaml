@@ -5,7 +5,6 @@
 #   python -m gmd_ros.data.synth --out data/synth_text --num 8000 --seed 0 --workers 1 --mirror \
 #       --phrasing v2 --stats-from models/motion.safetensors
 #   python -m gmd_ros.train --config config/train_trajectory_text.yaml
-# (docs/evaluation.md, "Text following": steps, wall time and the benchmark figures)
 kind: trajectory
 model:
   text_encoder: all-MiniLM-L6-v2+sides

@@ -1,8 +1,6 @@
-# Text following for the trajectory model (stage 1), second run: as config/train_trajectory_text.yaml
-# but with the side features times 10 (text encoder "all-MiniLM-L6-v2+sides10"): in the first run
-# (side features times 1, 1500 steps) their input weights grew to a column norm of 0.01-0.03 against
-# 0.57 for the sentence embedding's, and the side of a sidestep still followed the noise, not the
-# words (docs/evaluation.md, "Text following"). Same data, from the shipped model:
+# Text following for the trajectory model (stage 1): as config/train_trajectory_text.yaml but with
+# the side features times 10 (text encoder "all-MiniLM-L6-v2+sides10"), so that their zero-started
+# input weights grow faster.  Same data, from the shipped model:
 #   python -m gmd_ros.train --config config/train_trajectory_text_sides10.yaml
 kind: trajectory
 model:

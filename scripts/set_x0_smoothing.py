@@ -3,8 +3,7 @@ sigma in frames; 0 = none) in a model file, weights unchanged.
 
     python scripts/set_x0_smoothing.py models/motion.safetensors --sigma 1.0 [--out OTHER.safetensors]
 
-The shipped motion model was trained without the filter and then given sigma = 1 frame this way
-(docs/evaluation.md, "Smoothness", has the figures with and without it).
+A motion model trained without the filter can be given one this way.
 """
 from __future__ import annotations
 

@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
-# The text-following fine-tune of the shipped models (issue 35; docs/evaluation.md, "Text
-# following": steps, wall times and the benchmark figures). A set of 8000 procedural motions with
-# their mirror images (left/right joints and words swapped) and the v2 caption phrasings, with the
-# shipped models' mean/std; then both models fine-tuned from the shipped checkpoints with side
-# features appended to the text embedding: the trajectory model with "all-MiniLM-L6-v2+sides10"
-# (2000 steps), the motion model with "all-MiniLM-L6-v2+sides" (its 2000-step schedule, stopped at
-# step 1100 by the session's time). CPU, one torch thread each; the two runs can go side by side.
+# The text-following fine-tune of the shipped models (bench/text_following.py measures it). A set
+# of 8000 procedural motions with their mirror images (left/right joints and words swapped) and the
+# v2 caption phrasings, with the shipped models' mean/std; then both models fine-tuned from the
+# shipped checkpoints with side features appended to the text embedding: the trajectory model with
+# "all-MiniLM-L6-v2+sides10" (2000 steps), the motion model with "all-MiniLM-L6-v2+sides" (2000
+# steps). CPU, one torch thread each; the two runs can go side by side.
 # Their EMA weights land in runs/text_candidate/.
 #   . ./env.sh && scripts/train_text_models.sh
 set -euo pipefail

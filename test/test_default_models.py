@@ -1,7 +1,7 @@
 """Quality checks of the embedded default models (models/*.safetensors) at the default settings.
 
 These are the shipped artefacts a user gets with no download; the full evaluation is
-`python -m gmd_ros.evaluate` (docs/evaluation.md). Fixed seeds; a few plans only.
+`python -m gmd_ros.evaluate` (docs/evaluation.md describes it). Fixed seeds; a few plans only.
 """
 import math
 import os

@@ -75,7 +75,7 @@ class X0Averaging:
     ``copies`` predictions made in one batched forward: one from the chain's ``x_t``, the others
     from the previous step's x0 (with the values imputed into x_t) noised afresh to level t.  A
     single prediction carries part of its input's noise into x0 as a shake that the later steps
-    keep (docs/evaluation.md, "Averaged x0"); the copies' noise is independent, so for a linear
+    keep; the copies' noise is independent, so for a linear
     denoiser 2 copies halve that part's variance.  ``copies = 1``: the plain prediction (as
     published).
     """

@@ -1,10 +1,10 @@
 """The trajectory condition: a ground path given to the motion model as clean input channels.
 
 GMD's stage 2 hands the motion model stage 1's path by imputation alone (Eq. 6): the path enters
-the denoiser only through the noised sample ``x_t``.  Measured on the models trained here, the
-legs then follow the text and not the path: imposed root speeds of 0.5 to 2.5 m/s leave the
-stride and the cadence unchanged, so the feet slide whenever the path's speed differs from the
-text's usual one (docs/evaluation.md, "The gait ignores the path's speed").  A model trained with
+the denoiser only through the noised sample ``x_t``, and the legs of the models trained here then
+follow the text and not the path: their stride and cadence stay the same at any imposed root speed
+(``bench/gait_speed.py``), so the feet slide whenever the path's speed differs from the text's
+usual one.  A model trained with
 ``cond_channels`` = :data:`COND_CHANNELS` also sees the path clean, beside ``x_t``, at every noise
 level, the way inpainting diffusion models see the known part of an image; the imputation still
 runs as published.

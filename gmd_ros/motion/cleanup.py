@@ -464,8 +464,7 @@ def plan_stances(joints, fps: float = FPS, h_max: float = 0.12, drift: float = 0
     the hip (``max_extension`` of the clip's mean thigh + shin), and at least ``min_swing`` frames
     away from the foot's other stances.  6 frames (0.3 s at 20 fps) is about the shortest swing
     of a human step; a shorter one lets a foot that the body has left ``drift`` metres behind jump
-    to its next pin in a few frames, which shakes the legs (docs/evaluation.md, "Swings of at
-    least 0.3 s")."""
+    to its next pin in a few frames, which shakes the legs."""
     j, _ = _as_joints(joints)
     _check(j)
     T = j.shape[0]
@@ -600,8 +599,7 @@ def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: f
     ``ground_mode="robust"`` (default) puts the floor at the median of the per-frame lowest foot
     point rather than at the single lowest point: a jittery generated clip with one foot 18 cm
     under the floor would otherwise be lifted by 18 cm and float above the ground for the rest of
-    the clip, which also hides its skating from the metric (feet above 5 cm never count; see
-    docs/evaluation.md, "Foot skating").  Feet still under the floor are then lifted by the foot method (no toe below the
+    the clip, which also hides its skating from the metric (feet above 5 cm never count).  Feet still under the floor are then lifted by the foot method (no toe below the
     floor after :func:`plant_feet`; no ankle/toe after :func:`lock_feet`'s floor constraint)."""
     if method not in ("plant", "lock"):
         raise ValueError(f"method must be 'plant' or 'lock', got {method!r}")

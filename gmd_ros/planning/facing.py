@@ -1,7 +1,7 @@
 """Stage 2's facing: the body turned along the path the way the motion model chose to face it.
 
 Stage 2 imputes stage 1's ground path but leaves the heading to the motion model (stage 1's own
-heading channel points anywhere: docs/evaluation.md, "Facing along the path").  On keyframe paths
+heading channel points anywhere).  On keyframe paths
 the model's own heading lags the turns: its body faced 22-33 degrees off the direction of travel on
 zigzags, circles and goto walks (the data's: about 5), and its legs, stepping along the body, slid.
 

@@ -45,8 +45,7 @@ class StageSettings:
     below tau are 0 and these original steps (those of them below tau;
     :func:`~gmd_ros.diffusion.schedule.set_below`).  The last x0 comes from the lowest of them, so
     keep them at or above ``imputation.min_t`` and this stage's ``guidance.min_t``, where the
-    keyframes are imputed and guided (a step below them doubles the keyframe error:
-    docs/evaluation.md); None = the steps of ``steps`` below tau.  ``x0_average``: the x0 of the
+    keyframes are imputed and guided (a step below them doubles the keyframe error); None = the steps of ``steps`` below tau.  ``x0_average``: the x0 of the
     steps below ``x0_average.below_t`` as the mean of ``x0_average.copies`` predictions
     (:class:`~gmd_ros.diffusion.sampling.X0Averaging`; 1 copy = the plain prediction).
     ``footsteps``: stage 2 gives a motion model with the contact condition the toes' stance frames
@@ -180,9 +179,8 @@ class PostSettings:
 
 def _stage1() -> StageSettings:
     # dense (Eq. 7) where it matters: keyframes; a goal's path is led by its route, which the chain
-    # imputes above tau: 6 steps leave one free step below it (docs/node_latency.md); keyframes take
-    # 5 steps above tau and end at the lowest guided ones, 22 and 20 (docs/evaluation.md, "Fewer
-    # trajectory steps for keyframes")
+    # imputes above tau: 6 steps leave one free step below it; keyframes take 5 steps above tau and
+    # end at the lowest guided ones, 22 and 20
     return StageSettings(steps=20, dense_keyframes_only=True, route_steps=6, line_steps=5, line_below=(20, 22))
 
 
@@ -190,7 +188,7 @@ def _stage2() -> StageSettings:
     # w.r.t. x0: stage 1's root is imputed at every step, and the whole-body obstacle goal moves the
     # limbs in x0 directly (through the denoiser it cost twice the time for no better plans)
     # 7 steps with two predictions averaged below t = 600 cost what 8 plain steps did, and the model's
-    # own motion shakes and slides less (docs/evaluation.md, "Averaged x0")
+    # own motion shakes and slides less
     return StageSettings(steps=7, guidance=GuidanceSettings(dense=False), x0_average=X0Averaging(copies=2))
 
 
