@@ -14,7 +14,6 @@ naming the file.  The authors' published GMD checkpoints are converted into this
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,7 +21,6 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from gmd_ros.diffusion.schedule import NoiseSchedule, cfg_combine, cfg_forward
 from gmd_ros.models.projection import EmphasisProjection
