@@ -165,6 +165,7 @@ class GmdPlannerNode(Node):
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
                                     callback_group=self._serve_group)
         self.pub_replan = self.create_publisher(String, "gmd/replan_status", 10)
+        self._nav2 = self._serve_nav2()
         self._playback_timer = None
         if self.p("playback"):
             self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback, callback_group=self._topic_group)
@@ -380,6 +381,8 @@ class GmdPlannerNode(Node):
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         start_time = self._now()
+        if playing is not None and k is None and req.start == playing.pose(playing.frames - 1):
+            start_time = max(start_time, playing.time_of(playing.frames - 1))  # from where the motion ends, when it does
         if result.ok:
             self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
         if result.ok and k is not None:
@@ -523,6 +526,55 @@ class GmdPlannerNode(Node):
         if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
+    # -- Nav2 ---------------------------------------------------------------------------------------
+    def _serve_nav2(self):
+        """``compute_path_to_pose`` (nav2_msgs/action/ComputePathToPose) where nav2_msgs is
+        installed, so a Nav2 behaviour tree can use this planner; None (and a log line) where not."""
+        try:
+            from nav2_msgs.action import ComputePathToPose
+        except ImportError:
+            self.get_logger().info("nav2_msgs is not installed: compute_path_to_pose (Nav2's ComputePathToPose) "
+                                   "is not served")
+            return None
+        self._nav2_type = ComputePathToPose
+        return ActionServer(self, ComputePathToPose, "compute_path_to_pose", execute_callback=self._on_nav2_goal,
+                            goal_callback=self._on_goal_request, cancel_callback=lambda _h: CancelResponse.ACCEPT,
+                            callback_group=self._serve_group)
+
+    def _on_nav2_goal(self, goal_handle):
+        """Nav2's ComputePathToPose: a plan to ``goal`` with the default text, from ``start`` when
+        ``use_start``, else from the motion being played (or the current start); the result is the
+        pelvis path, and the whole plan is published as for any request.  ``planner_id`` must be
+        empty or "gmd"."""
+        g = goal_handle.request
+        result_msg = self._nav2_type.Result()
+        try:
+            if g.planner_id not in ("", "gmd"):
+                raise PlanningError(Status.INVALID_REQUEST, f"planner_id {g.planner_id!r}: this server has "
+                                                            f"only the planner 'gmd'")
+            if len(getattr(g, "viapoints", ())):  # newer nav2_msgs only
+                raise PlanningError(Status.INVALID_REQUEST, "viapoints are not supported (send them as "
+                                                            "keyframes to generate_motion)")
+            with self._lock:
+                start = self._start
+            if g.use_start:
+                start = self._resolver.to_map(g.start.header.frame_id, convert.pose_to_2d(g.start.pose, "start"), "start")
+            goal = self._resolver.to_map(g.goal.header.frame_id, convert.pose_to_2d(g.goal.pose, "goal"), "goal")
+            req = MotionRequest(text=self.p("default_text"), start=start, goal=goal,
+                                duration=float(self.p("default_duration")),
+                                num_candidates=int(self.p("default_candidates")), use_goal_heading=True)
+        except PlanningError as exc:
+            result, plan = MotionResult(exc.status, exc.message), None
+        else:
+            result, plan = self._submit_and_wait(req, continue_motion=not g.use_start, route_duration=not g.use_start)
+        convert.fill_nav2_result(result_msg, result, plan)
+        if result.ok:
+            goal_handle.succeed()
+        else:
+            self.get_logger().warning(f"compute_path_to_pose failed: {result.status.name}: {result.message}")
+            goal_handle.abort()
+        return result_msg
+
     # -- replanning --------------------------------------------------------------------------------
     def _blocked_frame(self, sdf) -> Optional[int]:
         """The first frame of the motion being played, from the one playing now, that ``sdf``
@@ -556,17 +608,32 @@ class GmdPlannerNode(Node):
 
     def _run_replan(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
         """On the worker: the replan, else keep the motion if it is still clear, else stop before
-        the obstacle, else hold the body at the last clear frame."""
+        the obstacle, else hold the body at the last clear frame.  Nobody waits on this job:
+        whatever goes wrong is logged here."""
         try:
-            result, _ = self._run_plan(req, job, continue_motion=True, route_duration=True)
+            self._replan_steps(req, job, reason, quiet)
+        except Exception as exc:  # noqa: BLE001 -- logged, never lost
+            self._replan_status(f"{reason}: replan failed: internal error: {type(exc).__name__}: {exc}", error=True)
+
+    def _attempt(self, req: MotionRequest, job: Job) -> MotionResult:
+        try:
+            return self._run_plan(req, job, continue_motion=True, route_duration=True)[0]
         except PlanningError as exc:
-            result = MotionResult(exc.status, exc.message)
+            return MotionResult(exc.status, exc.message)
+
+    def _replan_steps(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
+        with self._lock:
+            sdf, playing = self._sdf, self._schedule.newest()
+        blocked = self._blocked_frame(sdf)
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
+            result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
+        else:
+            result = self._attempt(req, job)
         if result.ok:
             if not quiet:
                 self._replan_status(f"{reason}: replanned ({result.message})")
             return
-        with self._lock:
-            sdf = self._sdf
         blocked = self._blocked_frame(sdf)
         if blocked is None:
             self._replan_status(f"{reason}: replan failed ({result.status.name}: {result.message}); "
@@ -574,27 +641,22 @@ class GmdPlannerNode(Node):
             return
         with self._lock:
             playing = self._schedule.newest()
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        # a stop is one candidate: the quickest plan there is
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
         stop = cont.stop_goal(playing, blocked, first) if first is not None else None
         if stop is not None:
-            try:
-                stopped, _ = self._run_plan(replace(req, goal=stop, use_goal_heading=True), job,
-                                            continue_motion=True, route_duration=True)
-            except PlanningError as exc:
-                stopped = MotionResult(exc.status, exc.message)
+            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job)
             if stopped.ok:
                 self._replan_status(f"{reason}: no way on ({result.message}); the body stops "
                                     f"{cont.STOP_DISTANCE:g} m before the obstacle", error=True)
                 return
         at = playing.frame_at(self._now()) + cont.SWITCH_SLACK
         last = max(blocked - 1, at + 1)
-        r = playing.result
-        cut = MotionResult(Status.OK, f"the motion being played, cut at its frame {last}",
-                           joints=r.joints[at:last + 1], root=r.root[at:last + 1], rotations=r.rotations[at:last + 1],
-                           features=r.features[at:last + 1], costs=dict(r.costs), text=r.text)
-        self._publish(cut, playing.request, self._resolver.map_frame, None, playing.time_of(at), (playing, at))
-        self._replan_status(f"{reason}: no way on ({result.message}) and no room to stop; the body "
-                            f"halts at frame {last}, before the obstacle", error=True)
+        slowed = cont.brake(playing, at, last)
+        self._publish(slowed, playing.request, self._resolver.map_frame, None, playing.time_of(at), (playing, at))
+        self._replan_status(f"{reason}: no way on ({result.message}) and no time to plan a stop; the "
+                            f"motion slows down along its path to a stop at its frame {last}, before the obstacle",
+                            error=True)
 
     def _replan_status(self, text: str, error: bool = False) -> None:
         (self.get_logger().error if error else self.get_logger().info)(text)
