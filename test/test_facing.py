@@ -9,7 +9,6 @@ from gmd_ros.diffusion.sampling import Denoiser, Imputation, ModelSpace, guided_
 from gmd_ros.motion.representation import heading_to_yaw, yaw_to_heading
 from gmd_ros.planning.facing import (MAX_TURN_RATE, FacingImputer, FacingSettings, facing_heading, limit_turn_rate,
                                     travel_direction, walking_frames)
-from gmd_ros.planning.settings import PlannerSettings
 from tiny_models import tiny_motion_model
 
 T = 60
@@ -85,10 +84,9 @@ def test_facing_imputer_imputes_the_facing_from_its_decision_step():
 
 
 def test_facing_settings_are_checked():
-    assert PlannerSettings().imputation.facing.enabled
     for bad in ({"decide_t": -1}, {"min_speed": float("nan")}, {"min_agreement": 1.5}):
         with pytest.raises(ValueError, match="facing"):
-            PlannerSettings().updated({f"imputation.facing.{k}": v for k, v in bad.items()})
+            FacingSettings(**bad)
 
 
 def test_turn_rate_limit_spreads_a_heading_step_and_meets_its_pins():
@@ -122,20 +120,17 @@ def test_the_facing_turns_into_a_goal_heading_at_a_human_rate():
     assert len(turning) >= int(goal / (MAX_TURN_RATE / 20)) - 1  # the turn takes the time the limit needs
 
 
-@pytest.mark.parametrize("settings", [{"imputation.facing.enabled": False}, {"imputation.heading": True}])
-def test_without_the_facing_stage_2_ends_on_the_goal_heading(settings):
-    """Where stage 2 does not impute the facing, it imputes the goal heading over the walk's last
-    (slowing) frames: the plan ends facing the goal yaw there, not the motion model's own way."""
+def test_stage_2_ends_on_the_goal_heading():
+    """Stage 2's facing turns the body to the goal heading by the walk's last frame (the goal's pin),
+    not the motion model's own way or along the path."""
     from gmd_ros.models.tiny import tiny_trajectory_model
-    from gmd_ros.planner import Planner
-    from gmd_ros.planning.problem import PlanProblem
+    from gmd_ros.planner import Planner, PlannerSettings
     from gmd_ros.types import MotionRequest, Pose2D
 
-    s = PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3, **settings})
+    s = PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3})
     planner = Planner(tiny_trajectory_model(0), tiny_motion_model(1), s)
     for seed, goal in ((5, Pose2D(1.5, 0.5, 2.0)), (6, Pose2D(1.0, -1.0, -2.5))):
         req = MotionRequest(start=Pose2D(0.0, 0.0, 0.0), goal=goal, duration=3.0, num_candidates=2, seed=seed)
         r = planner.plan(req)
         assert r.ok, r.message
-        last = PlanProblem.from_request(req).ramp_frames
-        assert np.abs(_wrap_deg(np.degrees(r.root[-last:, 2] - goal.yaw))).max() < 1.0
+        assert abs(_wrap_deg(np.degrees(r.root[-1, 2] - goal.yaw))) < 1.0

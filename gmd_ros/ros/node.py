@@ -59,7 +59,7 @@ from gmd_ros.planning import continuation as cont
 from gmd_ros.ros import convert, params
 from gmd_ros.ros.params import NODE_PARAMETERS, PREFIX, ParameterError
 from gmd_ros.ros.joint_output import JointOutput
-from gmd_ros.ros.worker import Busy, Job, PlanWorker
+from gmd_ros.ros.worker import Busy, Job, JobSlot, PlanWorker
 from gmd_ros.srv import GenerateMotion
 from gmd_ros.types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
@@ -73,6 +73,10 @@ SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
+NOT_STARTED = "canceled before it started"
+PERIODIC_MIN_LEFT = 1.5  # s of motion a periodic replan must leave to the new plan
+MAX_TEXT_LENGTH = 1000  # characters; a longer text is refused
+MAX_KEYFRAMES = 32  # a request with more keyframes is refused
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,6 +113,7 @@ class GmdPlannerNode(Node):
             super().destroy_node()
             raise
         self._lock = threading.Lock()
+        self._goal_slots: dict = {}  # running action goal -> where its job arrives (cancels reach it)
         self._map_lock = threading.RLock()  # one map conversion at a time
         self._applied = applied
         self._planner = applied.planner
@@ -119,6 +124,7 @@ class GmdPlannerNode(Node):
         self._map_error = "no map received yet"
         self._start = Pose2D(self.p("start_x"), self.p("start_y"), self.p("start_yaw"))
         self._schedule = cont.Schedule()  # the motions played, each from its start time
+        self._goal_job: list = []  # the last goal_pose's job (in a list: set once it is submitted)
         self._plan_times = cont.PlanTimes()
         self._shutting_down = threading.Event()
         self._active = 0  # service/action callbacks running (answered before a shutdown ends)
@@ -162,7 +168,7 @@ class GmdPlannerNode(Node):
                             callback_group=self._serve_group)
         self._action = ActionServer(self, GenerateMotionAction, "plan_motion", execute_callback=self._on_action,
                                     goal_callback=self._on_goal_request,
-                                    cancel_callback=lambda _handle: CancelResponse.ACCEPT,
+                                    cancel_callback=self._on_cancel,
                                     callback_group=self._serve_group)
         self.pub_replan = self.create_publisher(String, "gmd/replan_status", 10)
         self._nav2 = self._serve_nav2()
@@ -180,16 +186,17 @@ class GmdPlannerNode(Node):
         """Declare the node's and the planner's parameters; returns the PlannerSettings whose
         values are the planner parameters' defaults: the given planner's own settings, else the
         planner_config file."""
-        self._defaults = dict(NODE_PARAMETERS)
-        for name, default in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, params.descriptor(name, default))
+        self._defaults = {}
+        for name, param in NODE_PARAMETERS.items():
+            self._defaults[name] = param.default
+            self.declare_parameter(name, param.default, params.descriptor(name, param))
         template = getattr(planner, "settings", None) if planner is not None else None
         if template is None:  # the node loads the planner: the planner_config file on the device parameter
             template = params.file_settings(self.p("planner_config"), self.p("device"))
         self._template = template
-        for name, _path, default in params.settings_leaves(template):
-            self._defaults[name] = default
-            self.declare_parameter(name, default, params.descriptor(name, default))
+        for name, param in params.planner_parameters(template).items():
+            self._defaults[name] = param.default
+            self.declare_parameter(name, param.default, params.descriptor(name, param))
         return template
 
     def _values(self) -> dict:
@@ -338,12 +345,11 @@ class GmdPlannerNode(Node):
 
     def _check_limits(self, req: MotionRequest) -> None:
         """The node's own limits (the planner validates the rest of the request)."""
-        if len(req.text) > int(self.p("max_text_length")):
+        if len(req.text) > MAX_TEXT_LENGTH:
             raise PlanningError(Status.INVALID_REQUEST, f"text has {len(req.text)} characters, more than "
-                                                        f"max_text_length={self.p('max_text_length')}")
-        if len(req.keyframes) > int(self.p("max_keyframes")):
-            raise PlanningError(Status.INVALID_REQUEST, f"{len(req.keyframes)} keyframes, more than "
-                                                        f"max_keyframes={self.p('max_keyframes')}")
+                                                        f"{MAX_TEXT_LENGTH}")
+        if len(req.keyframes) > MAX_KEYFRAMES:
+            raise PlanningError(Status.INVALID_REQUEST, f"{len(req.keyframes)} keyframes, more than {MAX_KEYFRAMES}")
 
     def _to_request(self, msg) -> MotionRequest:
         if msg.use_start and msg.continue_motion:
@@ -359,21 +365,39 @@ class GmdPlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _run_plan(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
-                  route_duration: bool = False):
+                  route_duration: bool = False, before: Optional[int] = None, worst: bool = False):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
         the ones current when the plan starts.  ``continue_motion``: start on the motion being
-        played where it will be when the plan is expected to be ready, and switch to the plan there;
-        ``route_duration``: then last as long as the route needs, not ``req.duration``."""
+        played where it will be when the plan is expected to be ready (``worst``: expecting the
+        slowest of the recent planning times, else their median), and switch to the plan there; a
+        plan ready too late for that is made once more from where the body is then.
+        ``route_duration``: then last as long as the route needs, not ``req.duration``.
+        ``before``: the frame of the motion being played the switch must come before (an obstacle
+        is there); a plan that would switch later is answered TIMEOUT."""
         with self._lock:
             sdf, map_error = self._sdf, self._map_error
-            playing = self._schedule.newest() if continue_motion else None
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
+        if job.cancel_requested.is_set():
+            return MotionResult(Status.CANCELED, NOT_STARTED), None
+        for _attempt in range(2):
+            result, plan, again = self._plan_once(req, job, sdf, progress, continue_motion, route_duration,
+                                                  before, worst)
+            if not again:
+                break
+        return result, plan
+
+    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, worst):
+        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``."""
+        with self._lock:
+            playing = self._schedule.newest() if continue_motion else None
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
         k = None
         if playing is not None:
-            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, worst))
+            if k is None:  # the motion ends before the plan is ready: it starts there, when it ends
+                req = replace(req, start=playing.pose(playing.frames - 1))
         if k is not None:
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
@@ -381,26 +405,31 @@ class GmdPlannerNode(Node):
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         start_time = self._now()
-        if playing is not None and k is None and req.start == playing.pose(playing.frames - 1):
-            start_time = max(start_time, playing.time_of(playing.frames - 1))  # from where the motion ends, when it does
+        if playing is not None and k is None:
+            start_time = max(start_time, playing.time_of(playing.frames - 1))
         if result.ok:
             self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
+        at = None
         if result.ok and k is not None:
             at = max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
+            if before is not None and at >= before:
+                return MotionResult(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle "
+                                                    f"(at frame {at}, the obstacle at {before})",
+                                    timings=result.timings), None, False
             try:
                 spliced = cont.splice(playing, k, result, at)
             except ValueError:
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to take over the motion being "
                                                     f"played (made for its frame {k}, which has played)",
-                                    timings=result.timings), None
+                                    timings=result.timings), None, True
             late = f", {at - k} frames later than planned" if at > k else ""
             spliced.message += f"; takes over the motion being played at its frame {at}{late}"
             result, start_time = spliced, playing.time_of(at)
-        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
         if not result.ok:
-            return result, None
-        prior = (playing, at) if k is not None else None
-        return result, self._publish(result, req, frame, stop, start_time, prior)
+            return result, None, False
+        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
+        prior = (playing, at) if at is not None else None
+        return result, self._publish(result, req, frame, stop, start_time, prior), False
 
     def _shortest_duration(self) -> float:
         limits = getattr(getattr(self._planner, "settings", None), "limits", None)
@@ -476,36 +505,41 @@ class GmdPlannerNode(Node):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def _on_action(self, goal_handle):
-        jobs: list = []
+    def _goal_slot(self, goal_handle) -> JobSlot:
+        with self._lock:
+            return self._goal_slots.setdefault(bytes(goal_handle.goal_id.uuid), JobSlot())
 
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        """A client cancels an action goal: its job is cancelled at once (the sampler stops at its
+        next step), or when it is queued if it is not yet."""
+        self._goal_slot(goal_handle).cancel()
+        return CancelResponse.ACCEPT
+
+    def _on_action(self, goal_handle):
         def progress(fraction: float, stage: str = "") -> None:
             if self._shutting_down.is_set():
                 return  # the feedback publisher may be gone already
             goal_handle.publish_feedback(GenerateMotionAction.Feedback(progress=float(fraction), stage=str(stage)))
 
-        watcher_stop = threading.Event()
-
-        def watch_cancel():  # forwards the client's cancel request to the running job
-            while not watcher_stop.wait(0.02):
-                if goal_handle.is_cancel_requested and jobs:
-                    jobs[0].cancel()
-                    return
-
-        watcher = threading.Thread(target=watch_cancel, daemon=True)
-        watcher.start()
+        slot = self._goal_slot(goal_handle)
         try:
-            result, plan = self._plan_message(goal_handle.request, progress, jobs)
+            result, plan = self._plan_message(goal_handle.request, progress, slot)
+            result_msg = GenerateMotionAction.Result()
+            self._fill_response(result_msg, result, plan, bool(goal_handle.request.omit_joints))
+            if result.status == Status.CANCELED and slot.canceled:
+                # the goal turns CANCELING once the cancel callback has returned
+                end = time.monotonic() + 1.0
+                while not goal_handle.is_cancel_requested and time.monotonic() < end:
+                    time.sleep(0.005)
+            if result.status == Status.CANCELED and goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            elif result.ok:
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
         finally:
-            watcher_stop.set()
-        result_msg = GenerateMotionAction.Result()
-        self._fill_response(result_msg, result, plan, bool(goal_handle.request.omit_joints))
-        if result.status == Status.CANCELED and goal_handle.is_cancel_requested:
-            goal_handle.canceled()
-        elif result.ok:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+            with self._lock:
+                self._goal_slots.pop(bytes(goal_handle.goal_id.uuid), None)
         return result_msg
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
@@ -522,8 +556,15 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
-        result, _plan = self._submit_and_wait(req, continue_motion=True, route_duration=True)
-        if not result.ok:
+        jobs: list = []
+        with self._lock:
+            previous, self._goal_job = self._goal_job, jobs
+        if previous and not previous[0].started.is_set():  # a newer goal replaces one still waiting
+            previous[0].cancel()
+        result, _plan = self._submit_and_wait(req, job_box=jobs, continue_motion=True, route_duration=True)
+        if result.status == Status.CANCELED and result.message == NOT_STARTED:
+            self.get_logger().info("goal_pose: replaced by a newer goal before it was planned")
+        elif not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- Nav2 ---------------------------------------------------------------------------------------
@@ -590,7 +631,15 @@ class GmdPlannerNode(Node):
                                         sel.body_margin if sel.whole_body else -float("inf"), frame)
 
     def _on_replan_timer(self) -> None:
-        if self._worker.idle():
+        """A periodic replan, when the planner is idle and the motion being played has more than
+        :data:`PERIODIC_MIN_LEFT` s left after the frame a plan would switch at (a walk about to
+        arrive is not planned again)."""
+        with self._lock:
+            playing = self._schedule.newest()
+        if playing is None or not self._worker.idle():
+            return
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(playing.request.num_candidates))
+        if k is not None and (playing.frames - 1 - k) / FPS > PERIODIC_MIN_LEFT:
             self._replan("periodic replan (replan_rate)", quiet=True)
 
     def _replan(self, reason: str, quiet: bool = False) -> None:
@@ -615,9 +664,10 @@ class GmdPlannerNode(Node):
         except Exception as exc:  # noqa: BLE001 -- logged, never lost
             self._replan_status(f"{reason}: replan failed: internal error: {type(exc).__name__}: {exc}", error=True)
 
-    def _attempt(self, req: MotionRequest, job: Job) -> MotionResult:
+    def _attempt(self, req: MotionRequest, job: Job, before: Optional[int]) -> MotionResult:
         try:
-            return self._run_plan(req, job, continue_motion=True, route_duration=True)[0]
+            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before,
+                                  worst=before is not None)[0]
         except PlanningError as exc:
             return MotionResult(exc.status, exc.message)
 
@@ -625,11 +675,11 @@ class GmdPlannerNode(Node):
         with self._lock:
             sdf, playing = self._sdf, self._schedule.newest()
         blocked = self._blocked_frame(sdf)
-        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, blocked is not None))
         if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
             result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
         else:
-            result = self._attempt(req, job)
+            result = self._attempt(req, job, blocked)
         if result.ok:
             if not quiet:
                 self._replan_status(f"{reason}: replanned ({result.message})")
@@ -642,10 +692,10 @@ class GmdPlannerNode(Node):
         with self._lock:
             playing = self._schedule.newest()
         # a stop is one candidate: the quickest plan there is
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1, True))
         stop = cont.stop_goal(playing, blocked, first) if first is not None else None
         if stop is not None:
-            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job)
+            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job, blocked)
             if stopped.ok:
                 self._replan_status(f"{reason}: no way on ({result.message}); the body stops "
                                     f"{cont.STOP_DISTANCE:g} m before the obstacle", error=True)
@@ -659,7 +709,11 @@ class GmdPlannerNode(Node):
                             error=True)
 
     def _replan_status(self, text: str, error: bool = False) -> None:
-        (self.get_logger().error if error else self.get_logger().info)(text)
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if error:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
         if not self._shutting_down.is_set():
             self.pub_replan.publish(String(data=text))
 
@@ -756,10 +810,10 @@ def _spin_until_signal(node: GmdPlannerNode, executor) -> None:
 def main(args=None) -> int:
     # The node handles SIGINT itself: rclpy's handler would shut the context down at once, and a
     # running action could then neither publish nor report its result.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # parses --params-file
         node = GmdPlannerNode()
-    except Exception as exc:  # a missing/corrupt checkpoint or a bad parameter: a clear start-up error
+    except Exception as exc:  # a bad params file, checkpoint or parameter: a [FATAL] line, exit code 1
         rclpy.logging.get_logger("gmd_planner").fatal(f"failed to start: {exc}")
         rclpy.try_shutdown()
         return 1
@@ -777,5 +831,19 @@ def main(args=None) -> int:
     return 0
 
 
+def exit_process(code: int) -> None:
+    """End the process with ``code`` once the exit handlers have run (rclpy's logging among them),
+    without the interpreter's teardown: freeing the models' memory object by object takes seconds on
+    a busy machine, which launch would answer with SIGTERM."""
+    import atexit
+    import os
+    import sys
+
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_process(main())

@@ -23,8 +23,10 @@ class Job:
         self._result: Any = None
         self._error: Optional[BaseException] = None
         self.cancel_requested = threading.Event()
+        self.started = threading.Event()
 
     def run(self) -> None:
+        self.started.set()
         try:
             self._result = self._fn(self)
         except BaseException as exc:  # delivered to the waiter, never lost
@@ -50,6 +52,32 @@ class Job:
 
     def cancel(self) -> None:
         self.cancel_requested.set()
+
+
+class JobSlot:
+    """Where a request's job arrives once it is queued (``append``, as ``job_box``); a cancel made
+    before it arrives reaches it on arrival."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._job: Optional[Job] = None
+        self._canceled = False
+
+    def append(self, job: Job) -> None:
+        with self._lock:
+            self._job, canceled = job, self._canceled
+        if canceled:
+            job.cancel()
+
+    @property
+    def canceled(self) -> bool:
+        return self._canceled
+
+    def cancel(self) -> None:
+        with self._lock:
+            self._canceled, job = True, self._job
+        if job is not None:
+            job.cancel()
 
 
 class PlanWorker:
