@@ -22,11 +22,11 @@ import numpy as np
 import torch
 
 from .. import frames
-from ..maps import obstacle_distance
+from ..maps import DistanceMap, least_clearance
 from ..motion import plausibility
 from ..motion.body import LEGS, blend_join, fade_weights, planted, rigid_projection
 from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
-from .select import global_rotations
+from .best_of import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
            "stop_goal", "brake", "SWITCH_SLACK", "STOP_DISTANCE"]
@@ -150,17 +150,17 @@ def _stance_slide(j: np.ndarray, s: int, fps: float) -> float:
     return slide
 
 
-def first_blocked_frame(result: MotionResult, sdf, collision_margin: float, body_margin: float,
+def first_blocked_frame(result: MotionResult, sdf: Optional[DistanceMap], collision_margin: float, body_margin: float,
                         start: int = 0) -> Optional[int]:
     """The first frame at or after ``start`` where ``result`` collides on ``sdf`` by the plan's
-    own rule (:func:`gmd_ros.planning.select.to_result`): the root within ``collision_margin`` of
+    own rule (:func:`gmd_ros.planning.best_of.to_result`): the root within ``collision_margin`` of
     the inflated obstacles, or a joint within ``body_margin`` of an occupied cell; None if clear."""
     if sdf is None or start >= len(result.joints):
         return None
     with torch.no_grad():
         root = torch.as_tensor(np.asarray(result.root[start:, :2], np.float64), dtype=torch.float32)
         joints = torch.as_tensor(np.asarray(result.joints[start:, :, :2], np.float64), dtype=torch.float32)
-        bad = (sdf(root) <= collision_margin) | (obstacle_distance(sdf, joints).min(-1).values <= body_margin)
+        bad = (sdf.query(root) <= collision_margin) | (least_clearance(sdf, joints, body=True) <= body_margin)
     hit = np.flatnonzero(bad.numpy())
     return int(start + hit[0]) if len(hit) else None
 
