@@ -228,10 +228,14 @@ def collisions(joints, root, sdf) -> int:
         n, start = n + 1, b + 1
 
 
-def free_points(grid, sdf, clearance=0.6):
+def free_points(grid, sdf, clearance=0.6, within=40.0):
+    """Cell centres at least ``clearance`` from every obstacle and the map's edge, within ``within``
+    metres of the map's origin corner (a region the size of a building on larger maps)."""
     free = np.argwhere(sdf.values >= clearance - sdf.inflation)
     o, res = grid.origin, grid.resolution
-    return np.stack([o.x + (free[:, 1] + 0.5) * res, o.y + (free[:, 0] + 0.5) * res], -1)
+    xy = np.stack([o.x + (free[:, 1] + 0.5) * res, o.y + (free[:, 0] + 0.5) * res], -1)
+    xy = xy[(np.abs(xy - [o.x, o.y]) < within).all(-1)]
+    return xy[sdf.query_np(xy) >= clearance - sdf.inflation]
 
 
 def connected(sdf, a, b) -> bool:
@@ -249,13 +253,15 @@ def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
     sdf = sdf_from_grid(grid)
     pts = free_points(grid, sdf)
     a = pts[rng.integers(len(pts))]
-    goals, cur = [], a
-    while len(goals) < int(seconds / every) + 1:
+    goals, cur, heading = [], a, None
+    while len(goals) < int(seconds / every) + 1:  # a goal that walks about: 2-4 m on, within 90 deg of its last step
         b = pts[rng.integers(len(pts))]
         d = float(np.linalg.norm(b - cur))
-        if 3.0 <= d <= 6.0 and connected(sdf, cur, b):
-            goals.append(Pose2D(float(b[0]), float(b[1]), float(rng.uniform(-math.pi, math.pi))))
-            cur = b
+        step = math.atan2(b[1] - cur[1], b[0] - cur[0])
+        ahead = heading is None or abs(math.remainder(step - heading, 2 * math.pi)) <= math.pi / 2
+        if (3.0 if not goals else 2.0) <= d <= 4.0 + 2.0 * (not goals) and ahead and connected(sdf, cur, b):
+            goals.append(Pose2D(float(b[0]), float(b[1]), step))
+            cur, heading = b, step
     client.plans.clear()
     res = client.plan(Pose2D(float(a[0]), float(a[1]), 0.0), goals[0])
     assert res.success, res.error_msg

@@ -27,7 +27,7 @@ from .planning.problem import PlanProblem, check_on_map
 from .planning.best_of import select, to_result
 from .planning.settings import PlannerSettings, load_settings
 from .planning.stages import MotionStage, TrajectoryStage
-from .planning.turns import route_turns
+from .planning.turns import TURN_BACK, route_turns, turn_seconds
 from .types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
 
 __all__ = ["PlannerSettings", "Planner", "load_settings", "text_overruled_note"]
@@ -147,9 +147,10 @@ class Planner:
             lead_in = None
             if request.lead_in is not None:
                 lead_in = continued_features(request.lead_in, request.start)
-                # a walk taken over keeps its pace (no start ramp), unless its route turns away
-                # farther than a walk absorbs: then it slows and turns on the spot first
-                if in_motion(request.lead_in) and route_turns(parts[0].request, parts[0].route)[0] == 0.0:
+                # a walk taken over keeps its pace (no start ramp) and curves onto its new route,
+                # unless that route turns back (beyond TURN_BACK): then it slows and turns first
+                if in_motion(request.lead_in) and \
+                        route_turns(parts[0].request, parts[0].route)[0] <= turn_seconds(TURN_BACK):
                     parts[0] = replace(parts[0], ramps=(False, parts[0].ramps[1]))
             if len(parts) > 1:
                 result = self._plan_segments(parts, sdf, progress, should_cancel, t0, lead_in)

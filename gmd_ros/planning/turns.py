@@ -17,10 +17,11 @@ import math
 from .. import frames
 from ..types import FPS, MotionRequest
 
-__all__ = ["TURN_RATE", "FREE_TURN", "facing_offsets", "turn_seconds", "route_turns", "hold_frames"]
+__all__ = ["TURN_RATE", "FREE_TURN", "TURN_BACK", "facing_offsets", "turn_seconds", "route_turns", "hold_frames"]
 
 TURN_RATE = 1.5  # rad/s: a turn on the spot (the procedural data turns in place at up to 2)
 FREE_TURN = math.radians(45.0)  # what a walk turns while it speeds up or slows down
+TURN_BACK = math.radians(120.0)  # a walking body whose new route turns farther stops to turn; less, it curves on
 
 
 def facing_offsets(text: str) -> tuple:
