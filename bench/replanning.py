@@ -94,7 +94,8 @@ class Client:
         with self.lock:
             self.plans.append({"t0": stamp_s(msg.header.stamp), "joints": joints,
                                "root": np.concatenate([xy, yaw[:, None]], -1), "received": self.now(),
-                               "planning_time": stamp_s(msg.planning_time)})
+                               "planning_time": stamp_s(msg.planning_time),
+                               "costs": dict(zip(msg.cost_names, msg.cost_values))})
 
     def _on_playback(self, msg) -> None:
         self.playback.append((self.now(), stamp_s(msg.markers[0].header.stamp)))
@@ -323,8 +324,8 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     else:
         arr[cj - h:cj + h, ci - h:ci + h] = 100
     new = OccupancyGrid.from_array(arr, res_m, grid.origin)
-    new_sdf = sdf_from_grid(new)
     t_map = client.publish_map(new)
+    new_sdf = sdf_from_grid(new, previous=sdf)  # the bench's own copy, for its collision count
     ok = client.wait(lambda: any(p["t0"] > t_map for p in client.plans[1:]), 30.0)
     switch = next((p for p in client.plans[1:] if p["t0"] > t_map), None)
     out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok),
@@ -396,7 +397,8 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
             "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
             "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
             "collisions": collisions(joints, root, sdf), "status_messages": len(periodic),
-            "late_switches": log.count("frames later than planned"), "too_late": log.count("ready too late")}
+            "late_switches": sum(p["costs"].get("switch.late_frames", 0) > 0 for p in plans),
+            "planned_again_too_late": log.count("too late to take over")}
 
 
 def big_map(tile, size_m=200.0):

@@ -4,8 +4,9 @@ A :class:`Playing` motion is a planned result and the time its first frame plays
 continues it starts at a frame the playback has not reached yet (:func:`switch_frame`: now plus
 the expected planning time), from that frame's root pose and whole body
 (:func:`continued_request`: ``MotionRequest.lead_in``, imputed into the new plan's first frame).
-When the plan is ready, :func:`splice` joins it on at that frame, or at a later one when the plan
-came late (the new motion is then taken from the same instant on), fading the offset between the
+When the plan is ready, :func:`splice` joins it on at that frame, or at most :data:`MAX_LATE`
+frames later when the plan came late (the new motion is then taken from the same instant on; the
+caller plans again when it is later still), fading the offset between the
 two bodies out over :data:`~gmd_ros.motion.body.JOIN_FRAMES` frames; :func:`switch_figures`
 measures the switch.  :func:`first_blocked_frame` finds where a motion meets an obstacle of a
 newer map, and :func:`stop_goal` a pose to stop at before it.
@@ -29,9 +30,10 @@ from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .best_of import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
-           "stop_goal", "brake", "SWITCH_SLACK", "STOP_DISTANCE"]
+           "stop_goal", "brake", "SWITCH_SLACK", "MAX_LATE", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
+MAX_LATE = 4  # frames a plan may switch after the frame it was made for (more: the motions have parted)
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
 WINDOW = 20  # frames on each side of a switch that switch_figures looks at
 
@@ -91,7 +93,7 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
     it takes over at frame ``at`` (>= k; default k), from its own frame ``at - k``, the offset of
     its body and root to the played frame ``at`` faded out (:func:`~gmd_ros.motion.body.blend_join`).
     Frame 0 of the result is played frame ``at``.  Its costs are ``new``'s, the body figures of
-    the result, and :func:`switch_figures` as ``switch.<name>``."""
+    the result, :func:`switch_figures` as ``switch.<name>`` and ``switch.late_frames`` (at - k)."""
     at = k if at is None else int(at)
     skip = at - k
     if not new.ok or skip < 0 or skip >= len(new.joints) - 1 or at >= playing.frames:
@@ -111,6 +113,7 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
                        costs=dict(new.costs), text=new.text)
     out.costs.update(plausibility.figures(frames.ros_to_hml(joints)))
     out.costs.update({f"switch.{n}": v for n, v in switch_figures(before, joints).items()})
+    out.costs["switch.late_frames"] = float(skip)
     return out
 
 
@@ -228,12 +231,9 @@ class PlanTimes:
         self._times.setdefault(int(n), []).append(float(seconds))
         del self._times[int(n)][:-self.KEEP]
 
-    def expect(self, n: int, worst: bool = False) -> float:
-        """The median (``worst``: the longest) of the recent plans with ``n`` candidates."""
+    def expect(self, n: int) -> float:
         t = self._times.get(int(n))
-        if not t:
-            return self.first
-        return float(max(t)) if worst else float(np.median(t))
+        return float(np.median(t)) if t else self.first
 
 
 def brake(playing: Playing, at: int, last: int) -> MotionResult:

@@ -366,11 +366,11 @@ class GmdPlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _run_plan(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
-                  route_duration: bool = False, before: Optional[int] = None, worst: bool = False):
+                  route_duration: bool = False, before: Optional[int] = None):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
         the ones current when the plan starts.  ``continue_motion``: start on the motion being
-        played where it will be when the plan is expected to be ready (``worst``: expecting the
-        slowest of the recent planning times, else their median), and switch to the plan there; a
+        played where it will be when the plan is expected to be ready (the median of the recent
+        planning times, :class:`~gmd_ros.planning.continuation.PlanTimes`), and switch to it there; a
         plan ready too late for that is made once more from where the body is then.
         ``route_duration``: then last as long as the route needs, not ``req.duration``.
         ``before``: the frame of the motion being played the switch must come before (an obstacle
@@ -381,12 +381,12 @@ class GmdPlannerNode(Node):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
         for _attempt in range(2):
             result, plan, again = self._plan_once(req, job, sdf, progress, continue_motion, route_duration,
-                                                  before, worst)
+                                                  before)
             if not again:
                 break
         return result, plan
 
-    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, worst):
+    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before):
         """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``."""
         with self._lock:
             playing = self._schedule.newest() if continue_motion else None
@@ -394,7 +394,7 @@ class GmdPlannerNode(Node):
         t0 = time.perf_counter()
         k = None
         if playing is not None:
-            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, worst))
+            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
             if k is None:  # the motion ends before the plan is ready: it starts there, when it ends
                 req = replace(req, start=playing.pose(playing.frames - 1))
         if k is not None:
@@ -415,6 +415,11 @@ class GmdPlannerNode(Node):
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle "
                                                     f"(at frame {at}, the obstacle at {before})",
                                     timings=result.timings), None, False
+            if at - k > cont.MAX_LATE:  # taken later, the two motions have parted: plan again from there
+                self.get_logger().info(f"plan ready {at - k} frames too late to take over the motion being played: "
+                                       f"planning again from where the body is")
+                return MotionResult(Status.TIMEOUT, f"the plan was ready {at - k} frames too late to take over the "
+                                                    f"motion being played", timings=result.timings), None, True
             try:
                 spliced = cont.splice(playing, k, result, at)
             except ValueError:
@@ -679,8 +684,7 @@ class GmdPlannerNode(Node):
 
     def _attempt(self, req: MotionRequest, job: Job, before: Optional[int]) -> MotionResult:
         try:
-            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before,
-                                  worst=before is not None)[0]
+            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before)[0]
         except PlanningError as exc:
             return MotionResult(exc.status, exc.message)
 
@@ -688,7 +692,7 @@ class GmdPlannerNode(Node):
         with self._lock:
             sdf, playing = self._sdf, self._schedule.newest()
         blocked = self._blocked_frame(sdf)
-        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, blocked is not None))
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
         if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
             result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
         else:
@@ -705,7 +709,7 @@ class GmdPlannerNode(Node):
         with self._lock:
             playing = self._schedule.newest()
         # a stop is one candidate: the quickest plan there is
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1, True))
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
         stop = cont.stop_goal(playing, blocked, first) if first is not None else None
         if stop is not None:
             stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job, blocked)
