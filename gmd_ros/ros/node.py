@@ -337,6 +337,7 @@ class GmdPlannerNode(Node):
             return
         with self._lock:
             self._start = pose
+            self._schedule.clear()  # the body stands there now: nothing to continue
         self.get_logger().info(f"start set to ({pose.x:.2f}, {pose.y:.2f}, {pose.yaw:.2f})")
 
     # -- planning ----------------------------------------------------------------------------------
@@ -379,38 +380,42 @@ class GmdPlannerNode(Node):
             sdf, map_error = self._sdf, self._map_error
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
-        for _attempt in range(2):
+        expected = None
+        for _attempt in range(2):  # the second expects what the first took
+            t = time.perf_counter()
             result, plan, again = self._plan_once(req, job, sdf, progress, continue_motion, route_duration,
-                                                  before)
+                                                  before, expected)
             if not again:
                 break
+            expected = time.perf_counter() - t
         return result, plan
 
-    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before):
-        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``."""
+    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, expected=None):
+        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``;
+        ``expected``: the seconds it will take (default: :class:`~gmd_ros.planning.continuation.PlanTimes`)."""
         with self._lock:
             playing = self._schedule.newest() if continue_motion else None
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
         k = None
         if playing is not None:
-            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
-            if k is None:  # the motion ends before the plan is ready: it starts there, when it ends
-                req = replace(req, start=playing.pose(playing.frames - 1))
-        if k is not None:
+            last = playing.frames - 1
+            if expected is None:
+                expected = self._plan_times.expect(req.num_candidates)
+            k = cont.switch_frame(playing, self._now() + expected)
+            if k is None:  # the motion ends before the plan is ready: it goes on from its last frame
+                k = last
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
                 req = replace(req, duration=self._shortest_duration())
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         start_time = self._now()
-        if playing is not None and k is None:
-            start_time = max(start_time, playing.time_of(playing.frames - 1))
         if result.ok:  # per segment: a replan is mostly one
             self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
         at = None
         if result.ok and k is not None:
-            at = max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
+            at = last if k == last else max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
             if before is not None and at >= before:
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle "
                                                     f"(at frame {at}, the obstacle at {before})",
@@ -427,8 +432,9 @@ class GmdPlannerNode(Node):
                                                     f"played (made for its frame {k}, which has played)",
                                     timings=result.timings), None, True
             late = f", {at - k} frames later than planned" if at > k else ""
-            spliced.message += f"; takes over the motion being played at its frame {at}{late}"
-            result, start_time = spliced, playing.time_of(at)
+            spliced.message += f"; goes on from the last frame of the motion before it" if at == last else \
+                f"; takes over the motion being played at its frame {at}{late}"
+            result, start_time = spliced, max(playing.time_of(at), self._now() if at == last else 0.0)
         if not result.ok:
             return result, None, False
         stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
