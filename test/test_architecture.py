@@ -129,3 +129,9 @@ def test_architecture_md_names_exactly_the_modules_that_import_ros():
     section = ARCH.split("## The ROS boundary", 1)[1].split("\n## ", 1)[0]
     listed = sorted(set(re.findall(r"`([\w/]+\.py)`", section)))
     assert listed == actual
+
+
+def test_the_readme_stays_a_usage_page_within_12_kb():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.encode()) <= 12_000
+    assert not re.search(r"\bissue #?\d+", text, re.I)  # history lives in git, not in the docs
