@@ -172,3 +172,17 @@ def test_brake_slows_the_motion_to_a_stop_along_its_own_path():
     assert speed[0] <= 1.2 + 1e-4 and np.all(np.diff(speed) <= 1e-4) and speed[-1] < 0.1  # ever slower
     sdf = _box_map(5.0, 5.5)
     assert cont.first_blocked_frame(out, sdf, 0.0, 0.03) is None  # on the played path, short of the box
+
+
+def test_a_far_offset_fades_slowly_enough_to_add_little_speed():
+    old = walking(120)
+    p = cont.Playing(old, 0.0, MotionRequest())
+    new = walking(100, x0=float(old.root[30, 0]) + 0.0)
+    new.joints = new.joints + np.float32([0.0, 1.0, 0.0])  # a plan that parted by 1 m sideways
+    new.root[:, 1] += 1.0
+    out = cont.splice(p, 30, new, at=30)
+    n = cont.blend_frames(1.0)
+    assert n > 50
+    speed = np.linalg.norm(np.diff(out.root[:, :2], axis=0), axis=-1) * FPS
+    assert speed.max() <= 1.2 + cont.BLEND_SPEED + 0.05  # the walk's pace plus at most the fade's share
+    assert np.allclose(out.root[n:, :2], new.root[n:, :2], atol=1e-5)

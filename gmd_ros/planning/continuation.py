@@ -6,8 +6,8 @@ the expected planning time), from that frame's root pose and whole body
 (:func:`continued_request`: ``MotionRequest.lead_in``, imputed into the new plan's first frame).
 When the plan is ready, :func:`splice` joins it on at that frame, or at most :data:`MAX_LATE`
 frames later when the plan came late (the new motion is then taken from the same instant on; the
-caller plans again when it is later still), fading the offset between the
-two bodies out over :data:`~gmd_ros.motion.body.JOIN_FRAMES` frames; :func:`switch_figures`
+caller plans again when it is later still), fading the offset between the two bodies out over
+:data:`~gmd_ros.motion.body.JOIN_FRAMES` frames, more for a large one (:func:`blend_frames`); :func:`switch_figures`
 measures the switch.  :func:`first_blocked_frame` finds where a motion meets an obstacle of a
 newer map, and :func:`stop_goal` a pose to stop at before it.
 
@@ -25,15 +25,16 @@ import torch
 from .. import frames
 from ..maps import DistanceMap, least_clearance
 from ..motion import plausibility
-from ..motion.body import LEGS, blend_join, fade_weights, planted, rigid_projection
+from ..motion.body import JOIN_FRAMES, LEGS, blend_join, fade_weights, planted, rigid_projection
 from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .best_of import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
-           "stop_goal", "brake", "SWITCH_SLACK", "MAX_LATE", "STOP_DISTANCE"]
+           "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
-MAX_LATE = 4  # frames a plan may switch after the frame it was made for (more: the motions have parted)
+MAX_LATE = 20  # frames a plan may switch after the frame it was made for (more: plan again)
+BLEND_SPEED = 0.5  # m/s: the most a join's fade adds to the pelvis speed
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
 WINDOW = 20  # frames on each side of a switch that switch_figures looks at
 
@@ -100,9 +101,11 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
         raise ValueError(f"cannot switch at frame {at} to a plan of {len(new.joints)} frames made for frame {k}")
     old = playing.result
     before = np.asarray(old.joints[:at + 1], np.float64)
-    joints = blend_join(before, np.asarray(new.joints[skip:], np.float64))
     root = np.asarray(new.root[skip:], np.float64).copy()
-    w = fade_weights(len(root))
+    gap = float(np.linalg.norm(np.asarray(old.root[at, :2], np.float64) - root[0, :2]))
+    n = blend_frames(gap)
+    joints = blend_join(before, np.asarray(new.joints[skip:], np.float64), n)
+    w = fade_weights(len(root), n)
     root[:, :2] += w[:, None] * (np.asarray(old.root[at, :2], np.float64) - root[0, :2])
     yaw = _unwrap_onto(root[:, 2], float(old.root[at, 2]))
     yaw += w * (float(old.root[at, 2]) - yaw[0])
@@ -115,6 +118,13 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
     out.costs.update({f"switch.{n}": v for n, v in switch_figures(before, joints).items()})
     out.costs["switch.late_frames"] = float(skip)
     return out
+
+
+def blend_frames(gap: float) -> int:
+    """Frames over which a join fades a root offset of ``gap`` metres: :data:`JOIN_FRAMES`, or more
+    so that the fade adds at most :data:`BLEND_SPEED` to the pelvis (a smoothstep's steepest slope
+    is 1.5 times its mean)."""
+    return max(JOIN_FRAMES, int(math.ceil(1.5 * gap * FPS / BLEND_SPEED)))
 
 
 def switch_figures(before, after, fps: float = FPS) -> dict:
