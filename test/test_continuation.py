@@ -125,15 +125,15 @@ def test_first_blocked_frame_uses_the_plans_collision_rule_and_stop_goal_keeps_i
     assert cont.stop_goal(p, blocked, first=blocked - 2) is None  # no room left to stop before it
 
 
-def test_plan_times_expect_the_median_recent_plan():
+def test_plan_times_expect_the_quickest_recent_plan():
     t = cont.PlanTimes(first=1.5)
     assert t.expect(4) == 1.5
     for s in (0.5, 0.9, 0.6):
         t.record(4, s)
-    assert t.expect(4) == 0.6 and t.expect(1) == 1.5
-    for s in (0.4,) * cont.PlanTimes.KEEP:
+    assert t.expect(4) == 0.5 and t.expect(1) == 1.5
+    for s in (0.7,) * cont.PlanTimes.KEEP:  # only the last KEEP count
         t.record(4, s)
-    assert t.expect(4) == 0.4
+    assert t.expect(4) == 0.7
 
 
 def test_a_plan_that_continues_a_motion_takes_its_body_and_keeps_its_pace():

@@ -227,9 +227,10 @@ class Schedule:
 
 class PlanTimes:
     """How long plans take here: the expected time of the next plan with ``n`` candidates is the
-    median of the last :attr:`KEEP` with as many (``first`` before there is any).  A plan that
-    takes longer switches a few frames late (:func:`splice`), one that is quicker waits for its
-    frame: the median keeps both small."""
+    shortest of the last :attr:`KEEP` with as many (``first`` before there is any).  A plan that
+    takes longer switches a few frames late, from the same instant of both motions
+    (:func:`splice`, up to :data:`MAX_LATE`); one that is quicker would wait for its frame.  The
+    shortest keeps the switch nearest the moment the plan is ready."""
 
     KEEP = 5
 
@@ -243,7 +244,7 @@ class PlanTimes:
 
     def expect(self, n: int) -> float:
         t = self._times.get(int(n))
-        return float(np.median(t)) if t else self.first
+        return float(min(t)) if t else self.first
 
 
 def brake(playing: Playing, at: int, last: int) -> MotionResult:

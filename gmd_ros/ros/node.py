@@ -370,7 +370,7 @@ class GmdPlannerNode(Node):
                   route_duration: bool = False, before: Optional[int] = None):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
         the ones current when the plan starts.  ``continue_motion``: start on the motion being
-        played where it will be when the plan is expected to be ready (the median of the recent
+        played where it will be when the plan is expected to be ready (the quickest of the recent
         planning times, :class:`~gmd_ros.planning.continuation.PlanTimes`), and switch to it there; a
         plan ready too late for that is made once more from where the body is then.
         ``route_duration``: then last as long as the route needs, not ``req.duration``.
