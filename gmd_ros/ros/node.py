@@ -431,6 +431,10 @@ class GmdPlannerNode(Node):
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to take over the motion being "
                                                     f"played (made for its frame {k}, which has played)",
                                     timings=result.timings), None, True
+            blocked = self._motion_blocked(spliced, sdf)
+            if blocked is not None:  # the fade onto the new plan passes an obstacle: not published
+                return MotionResult(Status.NO_VALID_PLAN, f"the join onto the new plan touches an obstacle at its "
+                                                          f"frame {blocked}", timings=result.timings), None, True
             late = f", {at - k} frames later than planned" if at > k else ""
             spliced.message += f"; goes on from the last frame of the motion before it" if at == last else \
                 f"; takes over the motion being played at its frame {at}{late}"
@@ -440,6 +444,17 @@ class GmdPlannerNode(Node):
         stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
         prior = (playing, at) if at is not None else None
         return result, self._publish(result, req, frame, stop, start_time, prior), False
+
+    def _motion_blocked(self, result: MotionResult, sdf, start: int = 0) -> Optional[int]:
+        """The first frame from ``start`` of ``result`` that ``sdf`` blocks by the plan's own rule
+        (a motion being played on a newer map; a spliced one, whose fade the planner never saw),
+        or None."""
+        settings = getattr(self._planner, "settings", None)
+        if sdf is None or settings is None:
+            return None
+        sel = settings.selection
+        return cont.first_blocked_frame(result, sdf, sel.collision_margin,
+                                        sel.body_margin if sel.whole_body else -float("inf"), start)
 
     def _shortest_duration(self) -> float:
         limits = getattr(getattr(self._planner, "settings", None), "limits", None)
@@ -650,9 +665,7 @@ class GmdPlannerNode(Node):
         if now is None or settings is None or not now[0].moving(self._now()):
             return None
         playing, frame = now
-        sel = settings.selection
-        return cont.first_blocked_frame(playing.result, sdf, sel.collision_margin,
-                                        sel.body_margin if sel.whole_body else -float("inf"), frame)
+        return self._motion_blocked(playing.result, sdf, frame)
 
     def _on_replan_timer(self) -> None:
         """A periodic replan, when the planner is idle and the motion being played has more than
