@@ -94,7 +94,8 @@ class Client:
         with self.lock:
             self.plans.append({"t0": stamp_s(msg.header.stamp), "joints": joints,
                                "root": np.concatenate([xy, yaw[:, None]], -1), "received": self.now(),
-                               "planning_time": stamp_s(msg.planning_time)})
+                               "planning_time": stamp_s(msg.planning_time),
+                               "costs": dict(zip(msg.cost_names, msg.cost_values))})
 
     def _on_playback(self, msg) -> None:
         self.playback.append((self.now(), stamp_s(msg.markers[0].header.stamp)))
@@ -208,7 +209,10 @@ def switch_table(joints, switches) -> dict:
     out = {k: float(max(r[k] for r in rows)) if rows else float("nan") for k in ("fastest_joint", "peak_yaw_rate",
                                                                                   "foot_slide", "root_jump")}
     out["switches"] = len(rows)
-    out["over_limits"] = sum(any(r[k] > v for k, v in LIMITS.items()) for r in rows)
+    over = [{k: round(v, 3) for k, v in r.items()} for r in rows if any(r[k] > v for k, v in LIMITS.items())]
+    out["over_limits"] = len(over)
+    if over:
+        out["worst"] = over[:3]
     return out
 
 
@@ -225,10 +229,14 @@ def collisions(joints, root, sdf) -> int:
         n, start = n + 1, b + 1
 
 
-def free_points(grid, sdf, clearance=0.6):
+def free_points(grid, sdf, clearance=0.6, within=40.0):
+    """Cell centres at least ``clearance`` from every obstacle and the map's edge, within ``within``
+    metres of the map's origin corner (a region the size of a building on larger maps)."""
     free = np.argwhere(sdf.values >= clearance - sdf.inflation)
     o, res = grid.origin, grid.resolution
-    return np.stack([o.x + (free[:, 1] + 0.5) * res, o.y + (free[:, 0] + 0.5) * res], -1)
+    xy = np.stack([o.x + (free[:, 1] + 0.5) * res, o.y + (free[:, 0] + 0.5) * res], -1)
+    xy = xy[(np.abs(xy - [o.x, o.y]) < within).all(-1)]
+    return xy[sdf.query_np(xy) >= clearance - sdf.inflation]
 
 
 def connected(sdf, a, b) -> bool:
@@ -246,13 +254,15 @@ def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
     sdf = sdf_from_grid(grid)
     pts = free_points(grid, sdf)
     a = pts[rng.integers(len(pts))]
-    goals, cur = [], a
-    while len(goals) < int(seconds / every) + 1:
+    goals, cur, heading = [], a, None
+    while len(goals) < int(seconds / every) + 1:  # a goal that walks about: 2-4 m on, within 90 deg of its last step
         b = pts[rng.integers(len(pts))]
         d = float(np.linalg.norm(b - cur))
-        if 3.0 <= d <= 6.0 and connected(sdf, cur, b):
-            goals.append(Pose2D(float(b[0]), float(b[1]), float(rng.uniform(-math.pi, math.pi))))
-            cur = b
+        step = math.atan2(b[1] - cur[1], b[0] - cur[0])
+        ahead = heading is None or abs(math.remainder(step - heading, 2 * math.pi)) <= math.pi / 2
+        if (3.0 if not goals else 2.0) <= d <= 4.0 + 2.0 * (not goals) and ahead and connected(sdf, cur, b):
+            goals.append(Pose2D(float(b[0]), float(b[1]), step))
+            cur, heading = b, step
     client.plans.clear()
     res = client.plan(Pose2D(float(a[0]), float(a[1]), 0.0), goals[0])
     assert res.success, res.error_msg
@@ -269,9 +279,12 @@ def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
     speed = np.linalg.norm(np.diff(root[:, :2], axis=0), axis=-1) * FPS
     moving = (times[1:] >= times[0] + 1.0) & (times[1:] <= t_first + seconds)  # after the first second
     win = max(1, FPS // 2)
-    slow = np.convolve(speed[moving], np.ones(win) / win, mode="valid").min() if moving.sum() > win else float("nan")
+    smooth = np.convolve(speed[moving], np.ones(win) / win, mode="valid") if moving.sum() > win else np.zeros(0)
+    slow = float(smooth.min()) if len(smooth) else float("nan")
+    slow_at = float(times[1:][moving][int(np.argmin(smooth))] - times[0]) if len(smooth) else float("nan")
     out = {"goals": len(goals), "plans": len(client.plans), **switch_table(joints, switches),
-           "slowest_half_second_m_s": float(slow), "collisions": collisions(joints, root, sdf),
+           "slowest_half_second_m_s": slow, "slowest_at_s": slow_at,
+           "half_seconds_below_0.3_m_s": int((smooth[::win] < 0.3).sum()), "collisions": collisions(joints, root, sdf),
            "end_to_last_goal_m": float(np.hypot(root[-1, 0] - last.x, root[-1, 1] - last.y)),
            "planning_time_p90": float(np.percentile([p["planning_time"] for p in client.plans], 90))}
     return out
@@ -311,11 +324,12 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     else:
         arr[cj - h:cj + h, ci - h:ci + h] = 100
     new = OccupancyGrid.from_array(arr, res_m, grid.origin)
-    new_sdf = sdf_from_grid(new)
     t_map = client.publish_map(new)
+    new_sdf = sdf_from_grid(new, previous=sdf)  # the bench's own copy, for its collision count
     ok = client.wait(lambda: any(p["t0"] > t_map for p in client.plans[1:]), 30.0)
     switch = next((p for p in client.plans[1:] if p["t0"] > t_map), None)
-    out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok)}
+    out = {"obstacle_frames_ahead": k - int((t_map - first["t0"]) * FPS), "switched": bool(ok),
+           "first_plan_frames": len(first["root"]), "first_plan_age_s": t_map - first["t0"]}
     if switch is not None:
         end = switch["t0"] + len(switch["joints"]) / FPS
         client.wait(lambda: client.now() > min(end, switch["t0"] + 3.0), 30.0)
@@ -369,20 +383,22 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
     plans = list(client.plans)
     joints, root, times, switches = played(plans)
     pb = np.array(client.playback)
-    gaps = np.diff(pb[:, 0]) if len(pb) > 1 else np.zeros(0)
+    gaps = np.diff(pb[:, 1]) if len(pb) > 1 else np.zeros(0)  # between the frames' own stamps: the node's ticks
+    gaps = gaps[gaps > 0]  # a motion's last frame held (same stamp rule) or a switch back in time: not a tick gap
     t_rss = np.array(rss)
     base = t_rss[t_rss[:, 0] >= t_rss[0, 0] + 60.0] if (t_rss[:, 0] >= t_rss[0, 0] + 60.0).any() else t_rss
     periodic = [s for _, s in client.status]
     log = node_log(proc)
     return {"minutes": minutes, "plans": len(plans), "planning_time_p50": float(np.percentile([p["planning_time"] for p in plans], 50)),
             "planning_time_p90": float(np.percentile([p["planning_time"] for p in plans], 90)),
-            "playback_messages": int(len(pb)), "playback_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
-            "playback_gaps_over_one_period": int((gaps > 2.0 / FPS).sum()),
-            "playback_stamp_lag_max_s": float((pb[:, 0] - pb[:, 1]).max()) if len(pb) else float("nan"),
+            "playback_messages": int(len(pb)), "playback_frame_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
+            "playback_frames_late": int((gaps > 2.0 / FPS + 1e-3).sum()),
+            "playback_receive_lag_p99_s": float(np.percentile(pb[:, 0] - pb[:, 1], 99)) if len(pb) else float("nan"),
             "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
             "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
             "collisions": collisions(joints, root, sdf), "status_messages": len(periodic),
-            "late_switches": log.count("frames later than planned"), "too_late": log.count("ready too late")}
+            "late_switches": sum(p["costs"].get("switch.late_frames", 0) > 0 for p in plans),
+            "planned_again_too_late": log.count("too late to take over")}
 
 
 def big_map(tile, size_m=200.0):

@@ -16,12 +16,15 @@ import math
 import re
 import weakref
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Optional, Sequence
 
 import numpy as np
 
 from . import frames
 from .types import PlanningError, Status
+
+if TYPE_CHECKING:
+    from .maps import DistanceMap
 
 __all__ = ["RouteGraph", "Route", "plan_route", "pace_for_text", "route_graph", "ramp_speeds", "ramp_profile",
            "coast_steps", "retime", "free_run", "RAMP_SECONDS"]
@@ -58,7 +61,7 @@ class RouteGraph:
     cell that is not free weighing infinity, so a newer map changes weights only
     (:meth:`updated`)."""
 
-    def __init__(self, sdf, cost_weight: float = 10.0, cost_decay: float = 0.15):
+    def __init__(self, sdf: DistanceMap, cost_weight: float = 10.0, cost_decay: float = 0.15):
         from scipy.sparse import csr_matrix
 
         self.step = max(1, int(math.ceil(math.sqrt(sdf.values.size / MAX_GRAPH_CELLS))))
@@ -98,7 +101,7 @@ class RouteGraph:
             there = self._pen[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
             self._weights[rows, k] = (0.5 * (here + there) * self.cell_size * math.hypot(dr, dc)).reshape(-1)
 
-    def updated(self, sdf, window: tuple) -> "RouteGraph":
+    def updated(self, sdf: DistanceMap, window: tuple) -> "RouteGraph":
         """The graph of ``sdf``, a newer field of the same map whose values changed only within
         ``window`` (r0, r1, c0, c1 full-resolution cells): a copy with those cells' weights set again."""
         g = copy.copy(self)
@@ -170,13 +173,13 @@ class RouteGraph:
 _GRAPHS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def route_graph(sdf) -> RouteGraph:
+def route_graph(sdf: DistanceMap) -> RouteGraph:
     """The route graph of ``sdf`` (built on first use, kept while the SDF lives; for a field
     updated from another whose graph exists, that graph with the changed region's weights set
     again, :meth:`RouteGraph.updated`)."""
     g = _GRAPHS.get(sdf)
     if g is None:
-        previous = sdf.previous() if getattr(sdf, "previous", None) is not None else None
+        previous = sdf.previous() if sdf.previous is not None else None
         old = _GRAPHS.get(previous) if previous is not None else None
         g = _GRAPHS[sdf] = old.updated(sdf, sdf.changed_window) if old is not None else RouteGraph(sdf)
     return g
@@ -227,13 +230,13 @@ class Route:
         n = float(np.linalg.norm(d))
         return d / n if n > 1e-9 else np.zeros(2)
 
-    def run_out(self, sdf, margin: float, max_len: float, step: float = 0.05) -> float:
+    def run_out(self, sdf: Optional[DistanceMap], margin: float, max_len: float, step: float = 0.05) -> float:
         """How far (metres, up to ``max_len``) the walk can go on straight past the route's end
         (:meth:`end_direction`) with the inflated distance above ``margin`` (``sdf`` None:
         ``max_len``)."""
         return free_run(sdf, self.points[-1], self.end_direction(), margin, max_len, step)
 
-    def cut_points(self, max_len: float, sdf=None, window: float = 0.3) -> list[float]:
+    def cut_points(self, max_len: float, sdf: Optional[DistanceMap] = None, window: float = 0.3) -> list[float]:
         """Arc lengths at which to cut the route into pieces of at most ``max_len`` metres.
 
         The route is cut into ``n = ceil(length / max_len)`` near-equal pieces; each cut moves, within
@@ -302,7 +305,7 @@ def coast_steps(n: int, stop: int, ramp_frames: int) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(v)])
 
 
-def free_run(sdf, origin, direction, margin: float, max_len: float, step: float = 0.05) -> float:
+def free_run(sdf: Optional[DistanceMap], origin, direction, margin: float, max_len: float, step: float = 0.05) -> float:
     """Metres (up to ``max_len``) from ``origin`` along ``direction`` (map frame) before the first
     point at ``step`` spacing that is not free (:meth:`~gmd_ros.maps.SignedDistanceField.is_free`
     with ``margin``), less one step; ``max_len`` without ``sdf``, 0 for a zero direction."""
@@ -358,7 +361,7 @@ def _name(k: int, n: int, has_goal: bool) -> str:
     return f"keyframe {k}"
 
 
-def plan_route(sdf, points: Sequence[Sequence[float]], has_goal: bool = True) -> Route:
+def plan_route(sdf: DistanceMap, points: Sequence[Sequence[float]], has_goal: bool = True) -> Route:
     """The route from ``points[0]`` (the start) through every further point, in order.
 
     Raises :class:`PlanningError` (NO_VALID_PLAN) naming the first point that no route reaches.
@@ -374,7 +377,7 @@ def plan_route(sdf, points: Sequence[Sequence[float]], has_goal: bool = True) ->
             else:
                 why = f"{what} ({pts[k][0]:.2f}, {pts[k][1]:.2f}) cannot be reached from the previous waypoint"
             raise PlanningError(Status.NO_VALID_PLAN, f"no route: {why} (with the body radius "
-                                                      f"{getattr(sdf, 'inflation', 0.0):.2f} m)")
+                                                      f"{sdf.inflation:.2f} m)")
         leg = g.shortest(pts[k - 1], pts[k])
         out.append(leg[1:])
         anchors.append(anchors[-1] + len(leg) - 1)

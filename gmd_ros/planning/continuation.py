@@ -4,9 +4,10 @@ A :class:`Playing` motion is a planned result and the time its first frame plays
 continues it starts at a frame the playback has not reached yet (:func:`switch_frame`: now plus
 the expected planning time), from that frame's root pose and whole body
 (:func:`continued_request`: ``MotionRequest.lead_in``, imputed into the new plan's first frame).
-When the plan is ready, :func:`splice` joins it on at that frame, or at a later one when the plan
-came late (the new motion is then taken from the same instant on), fading the offset between the
-two bodies out over :data:`~gmd_ros.motion.body.JOIN_FRAMES` frames; :func:`switch_figures`
+When the plan is ready, :func:`splice` joins it on at that frame, or at most :data:`MAX_LATE`
+frames later when the plan came late (the new motion is then taken from the same instant on; the
+caller plans again when it is later still), fading the offset between the two bodies out over
+:data:`~gmd_ros.motion.body.JOIN_FRAMES` frames, more for a large one (:func:`blend_frames`); :func:`switch_figures`
 measures the switch.  :func:`first_blocked_frame` finds where a motion meets an obstacle of a
 newer map, and :func:`stop_goal` a pose to stop at before it.
 
@@ -22,16 +23,18 @@ import numpy as np
 import torch
 
 from .. import frames
-from ..maps import obstacle_distance
+from ..maps import DistanceMap, least_clearance
 from ..motion import plausibility
-from ..motion.body import LEGS, blend_join, fade_weights, planted, rigid_projection
+from ..motion.body import JOIN_FRAMES, LEGS, blend_join, fade_weights, planted, rigid_projection
 from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
-from .select import global_rotations
+from .best_of import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
-           "stop_goal", "brake", "SWITCH_SLACK", "STOP_DISTANCE"]
+           "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
+MAX_LATE = 20  # frames a plan may switch after the frame it was made for (more: plan again)
+BLEND_SPEED = 0.5  # m/s: the most a join's fade adds to the pelvis speed
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
 WINDOW = 20  # frames on each side of a switch that switch_figures looks at
 
@@ -91,16 +94,18 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
     it takes over at frame ``at`` (>= k; default k), from its own frame ``at - k``, the offset of
     its body and root to the played frame ``at`` faded out (:func:`~gmd_ros.motion.body.blend_join`).
     Frame 0 of the result is played frame ``at``.  Its costs are ``new``'s, the body figures of
-    the result, and :func:`switch_figures` as ``switch.<name>``."""
+    the result, :func:`switch_figures` as ``switch.<name>`` and ``switch.late_frames`` (at - k)."""
     at = k if at is None else int(at)
     skip = at - k
     if not new.ok or skip < 0 or skip >= len(new.joints) - 1 or at >= playing.frames:
         raise ValueError(f"cannot switch at frame {at} to a plan of {len(new.joints)} frames made for frame {k}")
     old = playing.result
     before = np.asarray(old.joints[:at + 1], np.float64)
-    joints = blend_join(before, np.asarray(new.joints[skip:], np.float64))
     root = np.asarray(new.root[skip:], np.float64).copy()
-    w = fade_weights(len(root))
+    gap = float(np.linalg.norm(np.asarray(old.root[at, :2], np.float64) - root[0, :2]))
+    n = blend_frames(gap)
+    joints = blend_join(before, np.asarray(new.joints[skip:], np.float64), n)
+    w = fade_weights(len(root), n)
     root[:, :2] += w[:, None] * (np.asarray(old.root[at, :2], np.float64) - root[0, :2])
     yaw = _unwrap_onto(root[:, 2], float(old.root[at, 2]))
     yaw += w * (float(old.root[at, 2]) - yaw[0])
@@ -111,7 +116,15 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
                        costs=dict(new.costs), text=new.text)
     out.costs.update(plausibility.figures(frames.ros_to_hml(joints)))
     out.costs.update({f"switch.{n}": v for n, v in switch_figures(before, joints).items()})
+    out.costs["switch.late_frames"] = float(skip)
     return out
+
+
+def blend_frames(gap: float) -> int:
+    """Frames over which a join fades a root offset of ``gap`` metres: :data:`JOIN_FRAMES`, or more
+    so that the fade adds at most :data:`BLEND_SPEED` to the pelvis (a smoothstep's steepest slope
+    is 1.5 times its mean)."""
+    return max(JOIN_FRAMES, int(math.ceil(1.5 * gap * FPS / BLEND_SPEED)))
 
 
 def switch_figures(before, after, fps: float = FPS) -> dict:
@@ -150,17 +163,17 @@ def _stance_slide(j: np.ndarray, s: int, fps: float) -> float:
     return slide
 
 
-def first_blocked_frame(result: MotionResult, sdf, collision_margin: float, body_margin: float,
+def first_blocked_frame(result: MotionResult, sdf: Optional[DistanceMap], collision_margin: float, body_margin: float,
                         start: int = 0) -> Optional[int]:
     """The first frame at or after ``start`` where ``result`` collides on ``sdf`` by the plan's
-    own rule (:func:`gmd_ros.planning.select.to_result`): the root within ``collision_margin`` of
+    own rule (:func:`gmd_ros.planning.best_of.to_result`): the root within ``collision_margin`` of
     the inflated obstacles, or a joint within ``body_margin`` of an occupied cell; None if clear."""
     if sdf is None or start >= len(result.joints):
         return None
     with torch.no_grad():
         root = torch.as_tensor(np.asarray(result.root[start:, :2], np.float64), dtype=torch.float32)
         joints = torch.as_tensor(np.asarray(result.joints[start:, :, :2], np.float64), dtype=torch.float32)
-        bad = (sdf(root) <= collision_margin) | (obstacle_distance(sdf, joints).min(-1).values <= body_margin)
+        bad = (sdf.query(root) <= collision_margin) | (least_clearance(sdf, joints, body=True) <= body_margin)
     hit = np.flatnonzero(bad.numpy())
     return int(start + hit[0]) if len(hit) else None
 
@@ -214,9 +227,10 @@ class Schedule:
 
 class PlanTimes:
     """How long plans take here: the expected time of the next plan with ``n`` candidates is the
-    median of the last :attr:`KEEP` with as many (``first`` before there is any).  A plan that
-    takes longer switches a few frames late (:func:`splice`), one that is quicker waits for its
-    frame: the median keeps both small."""
+    shortest of the last :attr:`KEEP` with as many (``first`` before there is any).  A plan that
+    takes longer switches a few frames late, from the same instant of both motions
+    (:func:`splice`, up to :data:`MAX_LATE`); one that is quicker would wait for its frame.  The
+    shortest keeps the switch nearest the moment the plan is ready."""
 
     KEEP = 5
 
@@ -228,12 +242,9 @@ class PlanTimes:
         self._times.setdefault(int(n), []).append(float(seconds))
         del self._times[int(n)][:-self.KEEP]
 
-    def expect(self, n: int, worst: bool = False) -> float:
-        """The median (``worst``: the longest) of the recent plans with ``n`` candidates."""
+    def expect(self, n: int) -> float:
         t = self._times.get(int(n))
-        if not t:
-            return self.first
-        return float(max(t)) if worst else float(np.median(t))
+        return float(min(t)) if t else self.first
 
 
 def brake(playing: Playing, at: int, last: int) -> MotionResult:

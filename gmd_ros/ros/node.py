@@ -73,7 +73,6 @@ SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
-NOT_STARTED = "canceled before it started"
 PERIODIC_MIN_LEFT = 1.5  # s of motion a periodic replan must leave to the new plan
 MAX_TEXT_LENGTH = 1000  # characters; a longer text is refused
 MAX_KEYFRAMES = 32  # a request with more keyframes is refused
@@ -124,7 +123,7 @@ class GmdPlannerNode(Node):
         self._map_error = "no map received yet"
         self._start = Pose2D(self.p("start_x"), self.p("start_y"), self.p("start_yaw"))
         self._schedule = cont.Schedule()  # the motions played, each from its start time
-        self._goal_job: list = []  # the last goal_pose's job (in a list: set once it is submitted)
+        self._next_goal: Optional[MotionRequest] = None  # a goal_pose waiting for the planner
         self._plan_times = cont.PlanTimes()
         self._shutting_down = threading.Event()
         self._active = 0  # service/action callbacks running (answered before a shutdown ends)
@@ -174,7 +173,9 @@ class GmdPlannerNode(Node):
         self._nav2 = self._serve_nav2()
         self._playback_timer = None
         if self.p("playback"):
-            self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback, callback_group=self._topic_group)
+            # its own group: a long map conversion never holds the playback up
+            self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback,
+                                                     callback_group=MutuallyExclusiveCallbackGroup())
         self._replan_timer = None
         self._set_replan_rate(float(self.p("replan_rate")))
 
@@ -336,6 +337,7 @@ class GmdPlannerNode(Node):
             return
         with self._lock:
             self._start = pose
+            self._schedule.clear()  # the body stands there now: nothing to continue
         self.get_logger().info(f"start set to ({pose.x:.2f}, {pose.y:.2f}, {pose.yaw:.2f})")
 
     # -- planning ----------------------------------------------------------------------------------
@@ -365,11 +367,11 @@ class GmdPlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _run_plan(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
-                  route_duration: bool = False, before: Optional[int] = None, worst: bool = False):
+                  route_duration: bool = False, before: Optional[int] = None):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
         the ones current when the plan starts.  ``continue_motion``: start on the motion being
-        played where it will be when the plan is expected to be ready (``worst``: expecting the
-        slowest of the recent planning times, else their median), and switch to the plan there; a
+        played where it will be when the plan is expected to be ready (the quickest of the recent
+        planning times, :class:`~gmd_ros.planning.continuation.PlanTimes`), and switch to it there; a
         plan ready too late for that is made once more from where the body is then.
         ``route_duration``: then last as long as the route needs, not ``req.duration``.
         ``before``: the frame of the motion being played the switch must come before (an obstacle
@@ -378,58 +380,81 @@ class GmdPlannerNode(Node):
             sdf, map_error = self._sdf, self._map_error
         if sdf is None and self.p("require_map"):
             raise PlanningError(Status.NO_MAP, f"no map to plan on ({map_error})")
-        if job.cancel_requested.is_set():
-            return MotionResult(Status.CANCELED, NOT_STARTED), None
-        for _attempt in range(2):
+        expected = None
+        for _attempt in range(2):  # the second expects what the first took
+            t = time.perf_counter()
             result, plan, again = self._plan_once(req, job, sdf, progress, continue_motion, route_duration,
-                                                  before, worst)
+                                                  before, expected)
             if not again:
                 break
+            expected = time.perf_counter() - t
         return result, plan
 
-    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, worst):
-        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``."""
+    def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, expected=None):
+        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``;
+        ``expected``: the seconds it will take (default: :class:`~gmd_ros.planning.continuation.PlanTimes`)."""
         with self._lock:
             playing = self._schedule.newest() if continue_motion else None
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
         k = None
         if playing is not None:
-            k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, worst))
-            if k is None:  # the motion ends before the plan is ready: it starts there, when it ends
-                req = replace(req, start=playing.pose(playing.frames - 1))
-        if k is not None:
+            last = playing.frames - 1
+            if expected is None:
+                expected = self._plan_times.expect(req.num_candidates)
+            k = cont.switch_frame(playing, self._now() + expected)
+            if k is None:  # the motion ends before the plan is ready: it goes on from its last frame
+                k = last
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
                 req = replace(req, duration=self._shortest_duration())
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
         start_time = self._now()
-        if playing is not None and k is None:
-            start_time = max(start_time, playing.time_of(playing.frames - 1))
-        if result.ok:
-            self._plan_times.record(req.num_candidates, time.perf_counter() - t0)
+        if result.ok:  # per segment: a replan is mostly one
+            self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
         at = None
         if result.ok and k is not None:
-            at = max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
+            at = last if k == last else max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
             if before is not None and at >= before:
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle "
                                                     f"(at frame {at}, the obstacle at {before})",
                                     timings=result.timings), None, False
+            if at - k > cont.MAX_LATE:  # taken later, the two motions have parted: plan again from there
+                self.get_logger().info(f"plan ready {at - k} frames too late to take over the motion being played: "
+                                       f"planning again from where the body is")
+                return MotionResult(Status.TIMEOUT, f"the plan was ready {at - k} frames too late to take over the "
+                                                    f"motion being played", timings=result.timings), None, True
             try:
                 spliced = cont.splice(playing, k, result, at)
             except ValueError:
                 return MotionResult(Status.TIMEOUT, f"the plan was ready too late to take over the motion being "
                                                     f"played (made for its frame {k}, which has played)",
                                     timings=result.timings), None, True
+            blocked = self._motion_blocked(spliced, sdf)
+            if blocked is not None:  # the fade onto the new plan passes an obstacle: not published
+                return MotionResult(Status.NO_VALID_PLAN, f"the join onto the new plan touches an obstacle at its "
+                                                          f"frame {blocked}", timings=result.timings), None, True
             late = f", {at - k} frames later than planned" if at > k else ""
-            spliced.message += f"; takes over the motion being played at its frame {at}{late}"
-            result, start_time = spliced, playing.time_of(at)
+            spliced.message += f"; goes on from the last frame of the motion before it" if at == last else \
+                f"; takes over the motion being played at its frame {at}{late}"
+            result, start_time = spliced, max(playing.time_of(at), self._now() if at == last else 0.0)
         if not result.ok:
             return result, None, False
         stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
         prior = (playing, at) if at is not None else None
         return result, self._publish(result, req, frame, stop, start_time, prior), False
+
+    def _motion_blocked(self, result: MotionResult, sdf, start: int = 0) -> Optional[int]:
+        """The first frame from ``start`` of ``result`` that ``sdf`` blocks by the plan's own rule
+        (a motion being played on a newer map; a spliced one, whose fade the planner never saw),
+        or None."""
+        settings = getattr(self._planner, "settings", None)
+        if sdf is None or settings is None:
+            return None
+        sel = settings.selection
+        return cont.first_blocked_frame(result, sdf, sel.collision_margin,
+                                        sel.body_margin if sel.whole_body else -float("inf"), start)
 
     def _shortest_duration(self) -> float:
         limits = getattr(getattr(self._planner, "settings", None), "limits", None)
@@ -556,15 +581,29 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
-        jobs: list = []
+        with self._lock:  # one goal job waits at a time, and plans the newest goal when it runs
+            waiting, self._next_goal = self._next_goal is not None, req
+        if waiting:
+            self.get_logger().info("goal_pose: replaces the goal still waiting to be planned")
+            return
+        try:
+            self._worker.submit(self._run_goal_pose)
+        except Busy as exc:
+            with self._lock:
+                self._next_goal = None
+            self.get_logger().error(f"goal_pose: BUSY: {exc}")
+
+    def _run_goal_pose(self, job: Job) -> None:
+        """On the worker: the newest goal_pose; nobody waits on it, so the outcome is logged."""
         with self._lock:
-            previous, self._goal_job = self._goal_job, jobs
-        if previous and not previous[0].started.is_set():  # a newer goal replaces one still waiting
-            previous[0].cancel()
-        result, _plan = self._submit_and_wait(req, job_box=jobs, continue_motion=True, route_duration=True)
-        if result.status == Status.CANCELED and result.message == NOT_STARTED:
-            self.get_logger().info("goal_pose: replaced by a newer goal before it was planned")
-        elif not result.ok:
+            req, self._next_goal = self._next_goal, None
+        try:
+            result, _plan = self._run_plan(req, job, continue_motion=True, route_duration=True)
+        except PlanningError as exc:
+            result = MotionResult(exc.status, exc.message)
+        except Exception as exc:  # noqa: BLE001 -- logged, never lost
+            result = MotionResult(Status.UNKNOWN, f"internal error: {type(exc).__name__}: {exc}")
+        if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
     # -- Nav2 ---------------------------------------------------------------------------------------
@@ -626,9 +665,7 @@ class GmdPlannerNode(Node):
         if now is None or settings is None or not now[0].moving(self._now()):
             return None
         playing, frame = now
-        sel = settings.selection
-        return cont.first_blocked_frame(playing.result, sdf, sel.collision_margin,
-                                        sel.body_margin if sel.whole_body else -float("inf"), frame)
+        return self._motion_blocked(playing.result, sdf, frame)
 
     def _on_replan_timer(self) -> None:
         """A periodic replan, when the planner is idle and the motion being played has more than
@@ -666,8 +703,7 @@ class GmdPlannerNode(Node):
 
     def _attempt(self, req: MotionRequest, job: Job, before: Optional[int]) -> MotionResult:
         try:
-            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before,
-                                  worst=before is not None)[0]
+            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before)[0]
         except PlanningError as exc:
             return MotionResult(exc.status, exc.message)
 
@@ -675,7 +711,7 @@ class GmdPlannerNode(Node):
         with self._lock:
             sdf, playing = self._sdf, self._schedule.newest()
         blocked = self._blocked_frame(sdf)
-        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates, blocked is not None))
+        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
         if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
             result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
         else:
@@ -692,7 +728,7 @@ class GmdPlannerNode(Node):
         with self._lock:
             playing = self._schedule.newest()
         # a stop is one candidate: the quickest plan there is
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1, True))
+        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
         stop = cont.stop_goal(playing, blocked, first) if first is not None else None
         if stop is not None:
             stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job, blocked)
