@@ -126,74 +126,82 @@ def test_a_goal_pose_while_the_body_moves_continues_its_motion(ros_context):
         h.close()
 
 
-def test_a_map_that_blocks_the_motion_makes_the_node_replan_around_it(ros_context):
-    from nav_msgs.msg import OccupancyGrid
-    from std_msgs.msg import String
+class MapWalk:
+    """A node with a free 12 m map and a client recording its plans and replan statuses;
+    :meth:`walk` plans a 6 s walk from (-3, 0) to (3, 0), :meth:`publish` sends a map."""
 
+    def __init__(self, ctx):
+        from nav_msgs.msg import OccupancyGrid
+        from std_msgs.msg import String
+
+        from gmd_ros.ros.node import LATCHED
+
+        self.h = Harness(ctx, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
+                                               "start_x": -3.0})
+        self.plans, self.status = Plans(self.h), []
+        self.h.client.create_subscription(String, "gmd/replan_status", lambda m: self.status.append(m.data), 10)
+        self.map_pub = self.h.client.create_publisher(OccupancyGrid, "map", LATCHED)
+        self.free = _free_grid_msg()
+        self.publish(self.free)
+        assert self.h.wait_for(lambda: self.h.node._sdf is not None)
+
+    def publish(self, msg):
+        self.map_pub.publish(msg)
+
+    def walk(self):
+        res = self.h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
+        assert res.success, res.error_msg
+        return res
+
+    def said(self, text, timeout=30.0) -> bool:
+        return self.h.wait_for(lambda: any(text in s for s in self.status), timeout)
+
+    def newest_after(self, plan):
+        """The newest plan once one newer than ``plan`` is published."""
+        assert self.h.wait_for(lambda: _seconds(self.plans.msgs[-1].header.stamp) > _seconds(plan.header.stamp), 30.0)
+        return self.plans.msgs[-1]
+
+
+def _clear_on(grid_msg, xy) -> bool:
     from gmd_ros.maps import sdf_from_grid
     from gmd_ros.ros import convert
-    from gmd_ros.ros.node import LATCHED
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
-                                              "start_x": -3.0})
+    return bool((sdf_from_grid(convert.grid_from_msg(grid_msg)).query_np(xy) > 0).all())
+
+
+def test_a_map_that_blocks_the_motion_makes_the_node_replan_around_it(ros_context):
+    w = MapWalk(ros_context)
     try:
-        plans, status = Plans(h), []
-        h.client.create_subscription(String, "gmd/replan_status", lambda m: status.append(m.data), 10)
-        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
-        free = _free_grid_msg()
-        map_pub.publish(free)
-        assert h.wait_for(lambda: h.node._sdf is not None)
-        first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
-        assert first.success, first.error_msg
-        blocked = _grid_with(free, 0.5, 1.0, -0.6, 0.6)  # a box on the path, 3.5 m ahead
-        map_pub.publish(blocked)
-        assert h.wait_for(lambda: any("blocks the motion being played" in s for s in status), 30.0), status
-        assert h.wait_for(lambda: len(plans.msgs) >= 2, 30.0), status
-        new = plans.msgs[-1]
-        assert any("replanned" in s for s in status), status
+        first = w.walk()
+        blocked = _grid_with(w.free, 0.5, 1.0, -0.6, 0.6)  # a box on the path, 3.5 m ahead
+        w.publish(blocked)
+        assert w.said("blocks the motion being played"), w.status
+        new = w.newest_after(first.plan)
+        assert w.said("replanned", 1.0), w.status
         _check_switch(first.plan, new)
-        sdf = sdf_from_grid(convert.grid_from_msg(blocked))
-        assert (sdf.query_np(path_xy(new.path)) > 0).all(), f"the new motion collides: {status}"
+        assert _clear_on(blocked, path_xy(new.path)), f"the new motion collides: {w.status}"
     finally:
-        h.close()
+        w.h.close()
 
 
 def test_with_no_way_round_the_body_stops_before_the_obstacle(ros_context):
-    from nav_msgs.msg import OccupancyGrid
-    from std_msgs.msg import String
-
-    from gmd_ros.maps import sdf_from_grid
-    from gmd_ros.ros import convert
-    from gmd_ros.ros.node import LATCHED
-
-    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
-                                              "start_x": -3.0})
+    w = MapWalk(ros_context)
     try:
-        plans, status = Plans(h), []
-        h.client.create_subscription(String, "gmd/replan_status", lambda m: status.append(m.data), 10)
-        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
-        free = _free_grid_msg()
-        map_pub.publish(free)
-        assert h.wait_for(lambda: h.node._sdf is not None)
-        box = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
-        assert box.success, box.error_msg
-        map_pub.publish(_grid_with(free, 0.5, 1.0, -0.6, 0.6))  # first a box it walks round (logged as info)
-        assert h.wait_for(lambda: any("replanned" in s for s in status), 30.0), status
-        map_pub.publish(free)
-        first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
-        assert first.success, first.error_msg
-        wall = _grid_with(free, 1.0, 1.3, -6.0, 6.0)  # a wall across the whole map (logged as an error)
-        map_pub.publish(wall)
-        assert h.wait_for(lambda: any("no way on" in s for s in status), 30.0), status
-        assert h.wait_for(lambda: _seconds(plans.msgs[-1].header.stamp) > _seconds(first.plan.header.stamp), 30.0)
-        new = plans.msgs[-1]
-        assert any("the body stops" in s for s in status), status
+        w.walk()
+        w.publish(_grid_with(w.free, 0.5, 1.0, -0.6, 0.6))  # first a box it walks round (logged as info)
+        assert w.said("replanned"), w.status
+        w.publish(w.free)
+        first = w.walk()
+        wall = _grid_with(w.free, 1.0, 1.3, -6.0, 6.0)  # a wall across the whole map (logged as an error)
+        w.publish(wall)
+        assert w.said("no way on"), w.status
+        new = w.newest_after(first.plan)
+        assert w.said("the body stops", 1.0), w.status
         _check_switch(first.plan, new)
         xy = path_xy(new.path)
-        sdf = sdf_from_grid(convert.grid_from_msg(wall))
-        assert (sdf.query_np(xy) > 0).all() and xy[:, 0].max() < 1.0  # stops before the wall
+        assert _clear_on(wall, xy) and xy[:, 0].max() < 1.0  # stops before the wall
     finally:
-        h.close()
+        w.h.close()
 
 
 def test_replan_rate_replans_toward_the_goal_while_the_body_moves(ros_context):
@@ -264,43 +272,26 @@ def test_a_robot_continues_from_its_configuration_at_the_switch(ros_context):
 
 
 def test_an_obstacle_nearer_than_a_plan_takes_slows_the_motion_to_a_stop_before_it(ros_context):
-    from nav_msgs.msg import OccupancyGrid
-    from std_msgs.msg import String
-
-    from gmd_ros.maps import sdf_from_grid
-    from gmd_ros.ros import convert
-    from gmd_ros.ros.node import LATCHED
-
-    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
-                                              "start_x": -3.0})
+    w = MapWalk(ros_context)
     try:
-        plans, status = Plans(h), []
-        h.client.create_subscription(String, "gmd/replan_status", lambda m: status.append(m.data), 10)
-        map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
-        free = _free_grid_msg()
-        map_pub.publish(free)
-        assert h.wait_for(lambda: h.node._sdf is not None)
-        first = h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
-        assert first.success, first.error_msg
+        first = w.walk()
         time.sleep(0.5)
-        h.node._plan_times.first = 30.0  # every plan is expected to take longer than the walk to the wall
-        h.node._plan_times._times.clear()
-        now = h.node.get_clock().now().nanoseconds * 1e-9
+        node = w.h.node
+        node._plan_times.first = 30.0  # every plan is expected to take longer than the walk to the wall
+        node._plan_times._times.clear()
+        now = node.get_clock().now().nanoseconds * 1e-9
         xy = path_xy(first.plan.path)
-        k = min(int((now - _seconds(first.plan.header.stamp)) * 20) + 25, len(xy) - 1)
-        x = float(xy[k, 0])
-        wall = _grid_with(free, x, x + 0.3, -6.0, 6.0)
-        map_pub.publish(wall)
-        assert h.wait_for(lambda: any("slows down along its path" in s for s in status), 30.0), status
-        assert h.wait_for(lambda: len(plans.msgs) >= 2, 30.0)
-        new = plans.msgs[-1]
+        x = float(xy[min(int((now - _seconds(first.plan.header.stamp)) * 20) + 25, len(xy) - 1), 0])
+        wall = _grid_with(w.free, x, x + 0.3, -6.0, 6.0)
+        w.publish(wall)
+        assert w.said("slows down along its path"), w.status
+        new = w.newest_after(first.plan)
         _check_switch(first.plan, new)
         xy = path_xy(new.path)
-        sdf = sdf_from_grid(convert.grid_from_msg(wall))
         speed = np.linalg.norm(np.diff(xy, axis=0), axis=-1) * 20
-        assert (sdf.query_np(xy) > 0).all() and speed[-1] < 0.2 * max(speed[0], 1e-3)  # stopped before it
+        assert _clear_on(wall, xy) and speed[-1] < 0.2 * max(speed[0], 1e-3)  # stopped before it
     finally:
-        h.close()
+        w.h.close()
 
 
 class _Slow:
