@@ -294,6 +294,7 @@ class SignedDistanceField:
         self.unknown_cells: Optional[np.ndarray] = None  # (height, width) bool: unknown cells counted as obstacles
         self.obstacles: Optional[np.ndarray] = None  # (height, width) bool: the obstacle cells (from a grid)
         self._rule: Optional[tuple] = None  # (occupied_threshold, unknown) it was made with
+        self._cells: Optional[np.ndarray] = None  # (height, width) the grid values it was made from
         self.changed_cells: Optional[int] = None  # cells changed since the field it was updated from
         self.previous = None  # weakref to that field (None: converted whole)
         self.changed_window: Optional[tuple] = None  # (r0, r1, c0, c1) the cells whose values it recomputed
@@ -315,7 +316,7 @@ class SignedDistanceField:
 
     def _set_cells(self, grid: OccupancyGrid, occ: np.ndarray, occupied_threshold: int, unknown: str) -> None:
         self.obstacles, self._rule = occ, (occupied_threshold, unknown)
-        a = grid.as_array()
+        a = self._cells = grid.as_array()  # the values it was made from (an update compares against them)
         self.unknown_cells = a < 0 if unknown == "obstacle" and bool((a < 0).any()) else None
 
     def updated(self, grid: OccupancyGrid) -> "SignedDistanceField":
@@ -328,24 +329,34 @@ class SignedDistanceField:
             (self.width, self.height, self.resolution, self.origin, self.frame_id)
         if not same:
             return SignedDistanceField.from_grid(grid, *self._rule, inflation=self.inflation, outside=self.outside)
-        occ = _obstacles(grid, *self._rule)
-        changed = np.argwhere(occ != self.obstacles)
-        values = self.values.copy()
-        window = (0, 0, 0, 0)
-        if len(changed):
-            m = int(math.ceil(SDF_RANGE / self.resolution)) + 2  # cells a distance can reach, and a margin
-            (r0, c0), (r1, c1) = changed.min(0), changed.max(0) + 1
+        a = grid.as_array()
+        diff = a != self._cells  # the raw values that changed (a superset of the obstacle changes)
+        rows, cols = np.flatnonzero(diff.any(1)), np.flatnonzero(diff.any(0))
+        occ, values, unknown, window, changed = self.obstacles, self.values, self.unknown_cells, (0, 0, 0, 0), 0
+        m = int(math.ceil(SDF_RANGE / self.resolution)) + 2  # cells a distance can reach, and a margin
+        if len(rows):
+            (r0, r1), (c0, c1) = (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)
+            box = (slice(r0, r1), slice(c0, c1))
+            occ = occ.copy()
+            occ[box] = _obstacle_cells(a[box], *self._rule)
+            changed = int((occ[box] != self.obstacles[box]).sum())
+            if self._rule[1] == "obstacle":
+                unknown = np.zeros(a.shape, bool) if unknown is None else unknown.copy()
+                unknown[box] = a[box] < 0
+                unknown = unknown if unknown.any() else None
+        if changed:
             w = (slice(max(r0 - m, 0), min(r1 + m, self.height)), slice(max(c0 - m, 0), min(c1 + m, self.width)))
             crop = (slice(max(r0 - 2 * m, 0), min(r1 + 2 * m, self.height)),
                     slice(max(c0 - 2 * m, 0), min(c1 + 2 * m, self.width)))
             local = _signed_distance(occ[crop], self.resolution) - np.float32(self.inflation)
-            inner = tuple(slice(a.start - b.start, a.stop - b.start) for a, b in zip(w, crop))
+            inner = tuple(slice(x.start - y.start, x.stop - y.start) for x, y in zip(w, crop))
+            values = values.copy()
             values[w] = local[inner]
             window = (w[0].start, w[0].stop, w[1].start, w[1].stop)
         field = SignedDistanceField(values, self.resolution, self.origin, inflation=self.inflation,
                                     outside=self.outside, frame_id=self.frame_id)
-        field._set_cells(grid, occ, *self._rule)
-        field.changed_cells = int(len(changed))
+        field.obstacles, field._rule, field._cells, field.unknown_cells = occ, self._rule, a, unknown
+        field.changed_cells = changed
         field.previous, field.changed_window = weakref.ref(self), window
         return field
 
@@ -439,7 +450,10 @@ def _obstacles(grid: OccupancyGrid, occupied_threshold: int, unknown: str) -> np
         raise MapError(f"unknown policy must be 'obstacle' or 'free', got {unknown!r}")
     if not 0 <= occupied_threshold <= 100:
         raise MapError(f"occupied_threshold must be in 0..100, got {occupied_threshold!r}")
-    a = grid.as_array()
+    return _obstacle_cells(grid.as_array(), occupied_threshold, unknown)
+
+
+def _obstacle_cells(a: np.ndarray, occupied_threshold: int, unknown: str) -> np.ndarray:
     occ = a >= occupied_threshold
     if unknown == "obstacle":
         occ |= a < 0

@@ -104,8 +104,12 @@ class RouteGraph:
     def updated(self, sdf: DistanceMap, window: tuple) -> "RouteGraph":
         """The graph of ``sdf``, a newer field of the same map whose values changed only within
         ``window`` (r0, r1, c0, c1 full-resolution cells): a copy with those cells' weights set again."""
+        from scipy.sparse import csr_matrix
+
         g = copy.copy(self)
-        g.sdf, g.graph, g._pen, g._labels = sdf, self.graph.copy(), self._pen.copy(), None
+        old = self.graph  # the steps stay: a copy of the weights on the same structure
+        g.sdf, g._pen, g._labels = sdf, self._pen.copy(), None
+        g.graph = csr_matrix((old.data.copy(), old.indices, old.indptr), shape=old.shape)
         g._weights = g.graph.data.reshape(self._weights.shape)
         r0, r1, c0, c1 = (int(x) for x in window)
         s = self.step
