@@ -217,7 +217,8 @@ def test_replan_rate_replans_toward_the_goal_while_the_body_moves(ros_context):
             _check_switch(old, new)
             assert np.linalg.norm(path_xy(new.path)[-1] - [4.0, 0.0]) < 0.5  # the same goal
         h.node.set_parameters([Parameter("replan_rate", value=0.0)])
-        time.sleep(0.3)
+        assert h.wait_for(h.node._worker.idle, 30.0)  # a replan already running may still publish
+        time.sleep(0.2)
         n = len(plans.msgs)
         time.sleep(1.0)
         assert len(plans.msgs) == n  # off
