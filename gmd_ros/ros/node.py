@@ -30,6 +30,7 @@ the node exits.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import signal
 import threading
 import time
@@ -131,6 +132,7 @@ class GmdPlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._warm_up()  # before the interfaces appear: a client never waits on the warm-up
+        gc.freeze()  # what start-up built (models, modules) is never scanned again: no long collector pauses
         self._create_interfaces()
         self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
 
