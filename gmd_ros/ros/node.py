@@ -132,7 +132,6 @@ class GmdPlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._warm_up()  # before the interfaces appear: a client never waits on the warm-up
-        gc.freeze()  # what start-up built (models, modules) is never scanned again: no long collector pauses
         self._create_interfaces()
         self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
 
@@ -855,6 +854,7 @@ def main(args=None) -> int:
         rclpy.logging.get_logger("gmd_planner").fatal(f"failed to start: {exc}")
         rclpy.try_shutdown()
         return 1
+    gc.freeze()  # what start-up built (models, modules) is never scanned again: no long collector pauses
     executor = MultiThreadedExecutor(num_threads=int(node.p("max_queue")) + 4)
     executor.add_node(node)
     try:
