@@ -1,4 +1,4 @@
-"""Faults (issue 8): bad checkpoints, a map replaced mid-plan, a client that vanishes mid-call,
+"""Faults: bad checkpoints, a map replaced mid-plan, a client that vanishes mid-call,
 SIGINT during a plan, and the limits exposed as parameters."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Property/fuzz tests: malformed /generate_motion requests and map messages (issue 8).
+"""Property/fuzz tests: malformed /generate_motion requests and map messages.
 
 Every malformed input must get its *specific* error code and message; the node stays up and no
 exception escapes a ROS callback (RecordingNode wraps each callback and records escapes).  Map

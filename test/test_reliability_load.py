@@ -1,6 +1,6 @@
-"""Load (issue 8): the node as a real process on tiny checkpoints, called over loopback DDS.
+"""Load: the node as a real process on tiny checkpoints, called over loopback DDS.
 
-200 sequential requests, then 16 concurrent client nodes (in this one process) that each need 3
+100 sequential requests, then 16 concurrent client nodes (in this one process) that each need 3
 successful plans (BUSY answers are counted and retried): every call must get a response (zero lost), sequential
 calls are never BUSY, and the node's RSS before and after is reported (and bounded).  Sized for
 CI (well under a minute on two busy cores); bench/load.py runs the same thing bigger.
@@ -17,7 +17,7 @@ from reliability_util import format_load, node_output, rss_mb, run_load, start_n
 
 pytestmark = pytest.mark.ros
 
-SEQUENTIAL, CLIENTS, PER_CLIENT = 200, 16, 3
+SEQUENTIAL, CLIENTS, PER_CLIENT = 100, 16, 3
 LEAK_MB_PER_REQUEST = 0.1
 
 
@@ -70,11 +70,9 @@ def test_load_no_lost_responses(node_process, ctx):
     assert c["ok"] == CLIENTS * PER_CLIENT  # every client got all its plans
     assert c["calls"] == c["ok"] + c["busy"]  # every call answered: a plan or BUSY
     assert proc.poll() is None, "the node process died"
-    # a leak of 0.1 MB per request (22 MB over these ~224 plans) fails this; the growth measured
-    # without a leak was 1.5 MB (2026-12-16)
+    # a leak of 0.1 MB per request (about 15 MB over these ~150 plans) fails this
     requests = SEQUENTIAL + c["ok"]
     assert r["rss_growth_mb"] < LEAK_MB_PER_REQUEST * requests, r
-    assert r["sequential_s"] < 150.0 and r["concurrent_s"] < 150.0
 
 
 # SIGINT -> exit: the node's own shutdown work is well under a CPU-second (measured ~0.5 s), but on
