@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Load benchmark for the gmd_planner node: a bigger run of test/test_reliability_load.py.
 
-Starts ``python -m gmd_ros.ros.node`` on tiny random checkpoints (or --trajectory/--motion files),
+Starts ``python -m gmd_ros.ros.lifecycle`` on tiny random checkpoints (or --trajectory/--motion files),
 sends ``--sequential`` requests from one client, then ``--clients`` concurrent client nodes that
 each need ``--per-client`` successful plans (BUSY answers counted and retried), and prints the
 counts (ok / busy / other / lost), latencies, the node's RSS before and after, and the lost calls.

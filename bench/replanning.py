@@ -2,7 +2,7 @@
 """Live replanning, measured from outside the node: a moving goal, an obstacle dropped on the path
 (on a 25 m map and a 200 m x 200 m one), no way round, and periodic replanning sustained.
 
-Runs ``python -m gmd_ros.ros.node`` (the shipped models, node defaults, 2 torch threads) and talks
+Runs ``python -m gmd_ros.ros.lifecycle`` (the shipped models, node defaults, 2 torch threads) and talks
 to it over ROS like a user: maps on ``map``, goals on ``goal_pose`` and ``generate_motion``.  The
 motion as played is rebuilt from the ``gmd/plan`` messages (each plan plays from its stamp until
 the next one's), and every switch is measured on it with
@@ -65,7 +65,7 @@ class Client:
         from visualization_msgs.msg import MarkerArray
 
         from gmd_ros.msg import MotionPlan
-        from gmd_ros.ros.node import LATCHED
+        from gmd_ros.ros.outputs import LATCHED
         from gmd_ros.srv import GenerateMotion
 
         self.ctx = rclpy.Context()
@@ -151,7 +151,7 @@ class Client:
 def start_node(ns: str, **params):
     p = {"require_map": True, "playback": True, "publish_sdf": False, "torch_threads": 2}
     p.update(params)
-    cmd = [sys.executable, "-m", "gmd_ros.ros.node", "--ros-args", "-r", f"__ns:={ns}"]
+    cmd = [sys.executable, "-m", "gmd_ros.ros.lifecycle", "--ros-args", "-r", f"__ns:={ns}"]
     for k, v in p.items():
         cmd += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
     log = tempfile.NamedTemporaryFile("w+", prefix="gmd_replan_", suffix=".log", delete=False)

@@ -40,7 +40,7 @@ CORE_GLOBS=(
   'gmd_ros.maps.x_sdf_from_grid__*' 'gmd_ros.maps.xǁSignedDistanceFieldǁcontains__*'
 )
 NODE_GLOBS=(
-  'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_submit_and_wait__*'
+  'gmd_ros.ros.node.xǁGmdPlannerNodeǁsubmit_and_wait__*'
   'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_fill_response__*'
 )
 TESTS="test/test_gates.py test/test_core_known.py test/test_goals.py test/test_sampling.py test/test_maps.py"

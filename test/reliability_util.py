@@ -163,7 +163,7 @@ class NodeHarness:
         """Publish on 'map' and wait until the node's map callback has run for it."""
         from nav_msgs.msg import OccupancyGrid
 
-        from gmd_ros.ros.node import LATCHED
+        from gmd_ros.ros.outputs import LATCHED
 
         if self._map_pub is None:
             self._map_pub = self.client.create_publisher(OccupancyGrid, "map", LATCHED)
@@ -288,7 +288,7 @@ def node_command(traj, motion, settings=None, **params):
             yaml.safe_dump({"planner": unflatten({**FAST, **(settings or {})})}, f)
         p.update(trajectory_model=traj, motion_model=motion, planner_config=config)
     p.update(params)
-    args = [sys.executable, "-m", "gmd_ros.ros.node", "--ros-args"]
+    args = [sys.executable, "-m", "gmd_ros.ros.lifecycle", "--ros-args"]
     for k, v in p.items():
         if isinstance(v, bool):
             v = "true" if v else "false"

@@ -89,6 +89,27 @@ def test_a_late_switch_takes_the_new_plan_from_the_same_instant():
         cont.splice(p, 30, new, at=29)  # before the frame it was made for
 
 
+def test_take_over_switches_after_the_playback_or_says_why_not():
+    old = walking(80)
+    p = cont.Playing(old, t0=0.0, request=MotionRequest())
+    k = 30
+    new = walking(60, x0=float(old.root[k, 0]))
+    now = 20 / FPS  # frame 20 plays: a plan for frame 30 switches there, on time
+    taken = cont.take_over(p, k, new, now)
+    assert taken.frame == k and not taken.again and taken.result.ok
+    assert taken.start_time == pytest.approx(p.time_of(k)) and "at its frame 30" in taken.result.message
+    late = cont.take_over(p, k, new, (k + 4) / FPS)  # ready late: 4 + SWITCH_SLACK frames after k
+    assert late.frame == k + 4 + cont.SWITCH_SLACK and late.result.costs["switch.late_frames"] == 6
+    too_late = cont.take_over(p, k, new, (k + cont.MAX_LATE + 1) / FPS)
+    assert too_late.frame is None and too_late.again and too_late.result.status == Status.TIMEOUT
+    obstacle = cont.take_over(p, k, new, now, before=k)  # the switch would come at the obstacle
+    assert obstacle.frame is None and not obstacle.again and obstacle.result.status == Status.TIMEOUT
+    blocked = cont.take_over(p, k, new, now, blocked=lambda m: 3)  # the join passes an obstacle
+    assert blocked.frame is None and blocked.again and blocked.result.status == Status.NO_VALID_PLAN
+    ended = cont.take_over(p, 79, walking(40, x0=float(old.root[79, 0])), 10.0)  # the motion has ended
+    assert ended.frame == 79 and ended.start_time == 10.0 and "last frame" in ended.result.message
+
+
 def test_switch_figures_see_a_sliding_stance_foot_and_a_step_in_the_root():
     old = walking(40, speed=0.0)  # standing: both feet on the floor
     after = old.joints[20:].astype(np.float64).copy()

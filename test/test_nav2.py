@@ -56,7 +56,7 @@ def test_without_nav2_msgs_the_action_is_not_served(ros_context):
     try:
         from rclpy.action import get_action_names_and_types
 
-        assert h.node._nav2 is None
+        assert h.node._nav2.server is None
         assert h.wait_for(lambda: any(n.endswith("plan_motion") for n, _ in get_action_names_and_types(h.node)), 10.0)
         assert not any(n.endswith("compute_path_to_pose") for n, _ in get_action_names_and_types(h.node))
     finally:
@@ -67,18 +67,18 @@ def test_without_nav2_msgs_the_action_is_not_served(ros_context):
 def test_compute_path_to_pose_plans_to_the_goal_and_maps_the_errors(ros_context, result_type):
     h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
     try:
-        h.node._nav2_type = type("ComputePathToPose", (), {"Result": result_type})
+        h.node._nav2.action_type = type("ComputePathToPose", (), {"Result": result_type})
         handle = _Handle(_Goal(pose(1.5, 0.5, 0.3), start=pose(-0.5, 0.0)))
-        res = h.node._on_nav2_goal(handle)
+        res = h.node._nav2.execute(handle)
         assert handle.outcome == "succeeded" and res.error_code == result_type.NONE
         xy = path_xy(res.path)
         assert np.allclose(xy[0], [-0.5, 0.0], atol=1e-4) and np.linalg.norm(xy[-1] - [1.5, 0.5]) < 0.2
         assert res.planning_time.sec + res.planning_time.nanosec > 0
         bad = _Handle(_Goal(pose(1.5, 0.5), start=pose(0.0, 0.0, frame="nowhere")))
-        res = h.node._on_nav2_goal(bad)
+        res = h.node._nav2.execute(bad)
         assert bad.outcome == "aborted" and res.error_code == result_type.UNKNOWN
         other = _Handle(_Goal(pose(1.5, 0.5), planner_id="GridBased"))
-        res = h.node._on_nav2_goal(other)
+        res = h.node._nav2.execute(other)
         assert other.outcome == "aborted"
         if hasattr(res, "error_msg"):
             assert "planner_id 'GridBased'" in res.error_msg
@@ -105,7 +105,7 @@ def test_a_nav2_client_gets_a_path_from_compute_path_to_pose(ros_context):
 
     h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
     try:
-        assert h.node._nav2 is not None
+        assert h.node._nav2.server is not None
         client = ActionClient(h.client, ComputePathToPose, "compute_path_to_pose")
         assert client.wait_for_server(timeout_sec=10.0)
         for goal, start, planner_id, ok in ((pose(1.5, 0.5), pose(-0.5, 0.0), "", True),

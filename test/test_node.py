@@ -117,7 +117,7 @@ def test_map_and_goal_pose_publish_path_and_joints(ros_context):
     from nav_msgs.msg import OccupancyGrid, Path
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from gmd_ros.ros.node import LATCHED
+    from gmd_ros.ros.outputs import LATCHED
 
     h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": False,
                                               "start_x": -1.0, "start_y": -1.0})
@@ -317,7 +317,7 @@ def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context)
     from gmd_ros.msg import MotionPlan
     from gmd_ros.models.loading import ModelSettings
     from gmd_ros.planner import Planner, PlannerSettings
-    from gmd_ros.ros.node import LATCHED
+    from gmd_ros.ros.outputs import LATCHED
 
     model_dir = ModelSettings().dir
     if not os.path.isfile(os.path.join(model_dir, "motion.safetensors")):

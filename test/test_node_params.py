@@ -197,7 +197,7 @@ def test_a_params_file_with_a_yaml_error_ends_the_node_process_with_a_fatal_line
 
     bad = tmp_path / "gmd.yaml"
     bad.write_text("gmd_planner:\n  ros__parameters:\n    device: [cpu\n")
-    r = subprocess.run([sys.executable, "-m", "gmd_ros.ros.node", "--ros-args", "--params-file", str(bad)],
+    r = subprocess.run([sys.executable, "-m", "gmd_ros.ros.lifecycle", "--ros-args", "--params-file", str(bad)],
                        capture_output=True, text=True, timeout=120)
     err = r.stdout + r.stderr
     assert r.returncode == 1, err
@@ -206,7 +206,7 @@ def test_a_params_file_with_a_yaml_error_ends_the_node_process_with_a_fatal_line
 
 
 def test_main_logs_a_bad_parameter_and_exits_1(capfd):
-    from gmd_ros.ros.node import main
+    from gmd_ros.ros.lifecycle import main
 
     rc = main(["gmd_planner", "--ros-args", "-p", "unknown_policy:=maybe", "-p", "require_map:=false"])
     err = capfd.readouterr().err

@@ -47,7 +47,7 @@ class Plans:
 
     def __init__(self, h):
         from gmd_ros.msg import MotionPlan
-        from gmd_ros.ros.node import LATCHED
+        from gmd_ros.ros.outputs import LATCHED
 
         self.msgs = []
         h.client.create_subscription(MotionPlan, "gmd/plan", self.msgs.append, LATCHED)
@@ -134,7 +134,7 @@ class MapWalk:
         from nav_msgs.msg import OccupancyGrid
         from std_msgs.msg import String
 
-        from gmd_ros.ros.node import LATCHED
+        from gmd_ros.ros.outputs import LATCHED
 
         self.h = Harness(ctx, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
                                                "start_x": -3.0})
@@ -250,7 +250,7 @@ def test_a_motion_that_ends_stays_on_its_last_frame(ros_context):
 def test_a_robot_continues_from_its_configuration_at_the_switch(ros_context):
     from trajectory_msgs.msg import JointTrajectory
 
-    from gmd_ros.ros.node import LATCHED
+    from gmd_ros.ros.outputs import LATCHED
 
     h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "robot": "g1"})
     try:

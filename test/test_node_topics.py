@@ -51,7 +51,7 @@ def test_plan_markers_and_playback_carry_the_served_plan(ros_context):
     from visualization_msgs.msg import Marker, MarkerArray
 
     from gmd_ros.msg import MotionPlan
-    from gmd_ros.ros.node import LATCHED
+    from gmd_ros.ros.outputs import LATCHED
 
     h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
     try:

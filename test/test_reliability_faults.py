@@ -123,7 +123,7 @@ def test_good_checkpoints_load_with_the_limit_parameters(ros_context, models, tm
 
 @pytest.mark.parametrize("kind", ["missing", "truncated"])
 def test_main_logs_a_start_up_error_naming_the_file(models, tmp_path, capfd, kind):
-    from gmd_ros.ros.node import main
+    from gmd_ros.ros.lifecycle import main
 
     _d, traj, motion = models
     bad = _damage(motion, tmp_path / "motion_bad.safetensors", kind)

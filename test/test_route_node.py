@@ -14,7 +14,7 @@ pytestmark = pytest.mark.ros
 def test_failed_request_publishes_nothing_on_path(ros_context):
     from nav_msgs.msg import Path
 
-    from gmd_ros.ros.node import LATCHED
+    from gmd_ros.ros.outputs import LATCHED
 
     a = np.zeros((80, 80), np.int8)   # 8 x 8 m at 0.1 m, origin (-4, -4)
     a[:, 50:52] = 100                 # a wall across the map at x = 1: the right part is walled off

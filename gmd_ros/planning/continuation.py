@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 import torch
@@ -29,8 +29,8 @@ from ..motion.body import JOIN_FRAMES, LEGS, blend_join, fade_weights, planted, 
 from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .best_of import global_rotations
 
-__all__ = ["Playing", "Schedule", "PlanTimes", "switch_frame", "continued_request", "splice", "switch_figures", "first_blocked_frame",
-           "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
+__all__ = ["Playing", "Schedule", "PlanTimes", "TakeOver", "switch_frame", "start_frame", "continued_request", "splice",
+           "take_over", "switch_figures", "first_blocked_frame", "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
 MAX_LATE = 20  # frames a plan may switch after the frame it was made for (more: plan again)
@@ -77,6 +77,13 @@ def switch_frame(playing: Playing, ready: float) -> Optional[int]:
     return k if k < playing.frames - 1 else None
 
 
+def start_frame(playing: Playing, ready: float) -> int:
+    """The frame of ``playing`` a plan ready at time ``ready`` starts on: :func:`switch_frame`, or
+    the motion's last frame when it ends before (the body stays there)."""
+    k = switch_frame(playing, ready)
+    return playing.frames - 1 if k is None else k
+
+
 def continued_request(request: MotionRequest, playing: Playing, k: int) -> MotionRequest:
     """``request`` starting at frame ``k`` of ``playing``: its root pose, and its whole body and
     velocity there (``lead_in``: frames k-1 and k)."""
@@ -118,6 +125,52 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
     out.costs.update({f"switch.{n}": v for n, v in switch_figures(before, joints).items()})
     out.costs["switch.late_frames"] = float(skip)
     return out
+
+
+@dataclass(frozen=True)
+class TakeOver:
+    """What became of a plan made to take over a motion being played (:func:`take_over`)."""
+
+    result: MotionResult  # the motion from the switch on, or why there is none
+    frame: Optional[int]  # the frame of the played motion the new one starts at; None: not taken
+    start_time: float  # when the result's first frame plays
+    again: bool  # whether to plan once more, from where the body is by then
+
+
+def take_over(playing: Playing, k: int, new: MotionResult, now: float, before: Optional[int] = None,
+              blocked: Optional[Callable[[MotionResult], Optional[int]]] = None) -> TakeOver:
+    """Switch from ``playing`` to ``new``, planned at time ``now`` for its frame ``k``
+    (:func:`start_frame`).  It switches :data:`SWITCH_SLACK` frames after the frame playing now,
+    and not before ``k`` (at the motion's last frame when ``k`` is that frame).  Not taken, and
+    answered TIMEOUT: a switch at or after ``before`` (an obstacle is there); one more than
+    :data:`MAX_LATE` frames late, or made for a frame that has played (``again``).  A spliced
+    motion that ``blocked`` finds a blocked frame in is NO_VALID_PLAN (``again``)."""
+    last = playing.frames - 1
+    at = last if k == last else max(k, playing.frame_at(now) + SWITCH_SLACK)
+
+    def refused(status: Status, message: str, again: bool) -> TakeOver:
+        return TakeOver(MotionResult(status, message, timings=new.timings), None, now, again)
+
+    if before is not None and at >= before:
+        return refused(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle (at frame {at}, "
+                                       f"the obstacle at {before})", False)
+    if at - k > MAX_LATE:  # taken later, the two motions have parted
+        return refused(Status.TIMEOUT, f"the plan was ready {at - k} frames too late to take over the motion being "
+                                       f"played", True)
+    try:
+        spliced = splice(playing, k, new, at)
+    except ValueError:
+        return refused(Status.TIMEOUT, f"the plan was ready too late to take over the motion being played (made for "
+                                       f"its frame {k}, which has played)", True)
+    hit = blocked(spliced) if blocked is not None else None
+    if hit is not None:  # the fade onto the new plan passes an obstacle
+        return refused(Status.NO_VALID_PLAN, f"the join onto the new plan touches an obstacle at its frame {hit}", True)
+    if at == last:
+        spliced.message += "; goes on from the last frame of the motion before it"
+    else:
+        late = f", {at - k} frames later than planned" if at > k else ""
+        spliced.message += f"; takes over the motion being played at its frame {at}{late}"
+    return TakeOver(spliced, at, max(playing.time_of(at), now if at == last else 0.0), False)
 
 
 def blend_frames(gap: float) -> int:

@@ -23,49 +23,38 @@ clear, else stops the body before the obstacle.
 
 Planning runs on one worker thread; at most ``max_queue`` requests wait behind the running one,
 and any beyond that are answered BUSY at once (an action goal is rejected). Parameters
-(gmd_ros.ros.params) are validated on every set; accepted changes are applied on the worker
-thread between plans. SIGINT/SIGTERM cancel the running plan and answer every request before
-the node exits.
+(:mod:`gmd_ros.ros.configuration`) are validated on every set; accepted changes are applied on the
+worker thread between plans. Outputs are :mod:`gmd_ros.ros.outputs`; the process (start-up,
+SIGINT/SIGTERM: the running plan is cancelled and every request answered before it exits) is
+:mod:`gmd_ros.ros.lifecycle`.
 """
 from __future__ import annotations
 
-import dataclasses
-import gc
-import signal
 import threading
 import time
 from dataclasses import replace
 from typing import Optional
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
-from nav_msgs.msg import Path
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
-from std_msgs.msg import String
-from trajectory_msgs.msg import MultiDOFJointTrajectory
-from visualization_msgs.msg import MarkerArray
 
 from gmd_ros.action import GenerateMotion as GenerateMotionAction
-from gmd_ros.maps import MapSettings, SignedDistanceField, sdf_from_grid
+from gmd_ros.maps import SignedDistanceField, sdf_from_grid
 from gmd_ros.msg import MotionPlan
 from gmd_ros.planning import continuation as cont
-from gmd_ros.ros import convert, params
-from gmd_ros.ros.params import NODE_PARAMETERS, PREFIX, ParameterError
-from gmd_ros.ros.joint_output import JointOutput
+from gmd_ros.ros import convert
+from gmd_ros.ros.configuration import Applied, NodeParameters
+from gmd_ros.ros.nav2 import Nav2Planner
+from gmd_ros.ros.outputs import LATCHED, PlanOutputs
+from gmd_ros.ros.replanning import Replanner
 from gmd_ros.ros.worker import Busy, Job, JobSlot, PlanWorker
 from gmd_ros.srv import GenerateMotion
 from gmd_ros.types import FPS, MotionRequest, MotionResult, PlanningError, Pose2D, Status
-
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
 
 # Service QoS: keep every request and reply until it is taken. With the default (keep last 10) a
 # burst of more than 10 unread samples drops the oldest without an error. Clients that share one
@@ -74,19 +63,8 @@ SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 
 SHUTDOWN_MESSAGE = "the planner node is shutting down"
-PERIODIC_MIN_LEFT = 1.5  # s of motion a periodic replan must leave to the new plan
 MAX_TEXT_LENGTH = 1000  # characters; a longer text is refused
 MAX_KEYFRAMES = 32  # a request with more keyframes is refused
-
-
-@dataclasses.dataclass(frozen=True)
-class Applied:
-    """What a parameter set changes in the running node; applied on the worker between plans."""
-
-    planner: object
-    resolver: convert.FrameResolver
-    map_settings: MapSettings  # how a map becomes the SDF
-    torch_threads: int
 
 
 class GmdPlannerNode(Node):
@@ -97,16 +75,9 @@ class GmdPlannerNode(Node):
         super().__init__(node_name, **kwargs)
         self._worker = None
         try:
-            template = self._declare_parameters(planner)
-            values = self._values()
-            changed = [n for n, v in values.items() if v != self._defaults[n]]
-            settings, _ = params.check(values, template, changed)
-            if planner is None:
-                planner = self._load_planner(settings)
-            # a planner without settings (a test double) keeps its own; sets of planner.* are refused
-            rebuild = hasattr(planner, "settings") and planner.settings != settings
-            applied = self._prepare(values, changed, planner, rebuild)
-            self._joint_output = JointOutput(self, self.p("robot"), applied.resolver.map_frame)
+            self._config = NodeParameters(self, planner)
+            applied = self._config.initial
+            self.outputs = PlanOutputs(self, self.p("robot"), applied.resolver.map_frame)
         except BaseException:
             # A half-built node stays registered with its context, whose shutdown would call
             # destroy_node() on it: release it now (bad checkpoint / parameter at start-up).
@@ -129,12 +100,10 @@ class GmdPlannerNode(Node):
         self._shutting_down = threading.Event()
         self._active = 0  # service/action callbacks running (answered before a shutdown ends)
         self._worker = PlanWorker(max_queue=int(self.p("max_queue")))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._config.listen(self._on_parameters_set)
         self._warm_up()  # before the interfaces appear: a client never waits on the warm-up
         self._create_interfaces()
         self.get_logger().info("gmd_planner ready: service 'generate_motion', action 'plan_motion'")
-
 
     def _warm_up(self) -> None:
         """Load the text encoders and run one small plan before saying ready, so that the first
@@ -149,15 +118,10 @@ class GmdPlannerNode(Node):
             self.get_logger().info(f"warm-up plan took {time.perf_counter() - t0:.2f} s")
         except PlanningError as e:
             self.get_logger().warning(f"warm-up plan failed ({e.status.name}): {e.message}")
+
     def _create_interfaces(self) -> None:
         self._serve_group = ReentrantCallbackGroup()
         self._topic_group = MutuallyExclusiveCallbackGroup()
-        self.pub_path = self.create_publisher(Path, "gmd/path", LATCHED)
-        self.pub_joints = self.create_publisher(MultiDOFJointTrajectory, "gmd/joints", LATCHED)
-        self.pub_plan = self.create_publisher(MotionPlan, "gmd/plan", LATCHED)
-        self.pub_markers = self.create_publisher(MarkerArray, "gmd/markers", LATCHED)
-        self.pub_sdf = self.create_publisher(OccupancyGridMsg, "gmd/sdf", LATCHED)
-        self.pub_playback = self.create_publisher(MarkerArray, "gmd/playback", 10)
         self.create_subscription(OccupancyGridMsg, "map", self._on_map, LATCHED,
                                  callback_group=self._topic_group)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, 10,
@@ -170,97 +134,32 @@ class GmdPlannerNode(Node):
                                     goal_callback=self._on_goal_request,
                                     cancel_callback=self._on_cancel,
                                     callback_group=self._serve_group)
-        self.pub_replan = self.create_publisher(String, "gmd/replan_status", 10)
-        self._nav2 = self._serve_nav2()
+        self._nav2 = Nav2Planner(self, self._serve_group)
         self._playback_timer = None
         if self.p("playback"):
             # its own group: a long map conversion never holds the playback up
             self._playback_timer = self.create_timer(1.0 / FPS, self._on_playback,
                                                      callback_group=MutuallyExclusiveCallbackGroup())
-        self._replan_timer = None
-        self._set_replan_rate(float(self.p("replan_rate")))
+        self._replanner = Replanner(self, self._topic_group)
+        self._replanner.set_rate(float(self.p("replan_rate")))
 
     # -- parameters ------------------------------------------------------------------------------
     def p(self, name: str):
         return self.get_parameter(name).value
 
-    def _declare_parameters(self, planner):
-        """Declare the node's and the planner's parameters; returns the PlannerSettings whose
-        values are the planner parameters' defaults: the given planner's own settings, else the
-        planner_config file."""
-        self._defaults = {}
-        for name, param in NODE_PARAMETERS.items():
-            self._defaults[name] = param.default
-            self.declare_parameter(name, param.default, params.descriptor(name, param))
-        template = getattr(planner, "settings", None) if planner is not None else None
-        if template is None:  # the node loads the planner: the planner_config file on the device parameter
-            template = params.file_settings(self.p("planner_config"), self.p("device"))
-        self._template = template
-        for name, param in params.planner_parameters(template).items():
-            self._defaults[name] = param.default
-            self.declare_parameter(name, param.default, params.descriptor(name, param))
-        return template
-
-    def _values(self) -> dict:
-        return {name: self.p(name) for name in self._defaults}
-
     def planner_settings(self):
         """The PlannerSettings the current parameter values describe."""
-        return params.check(self._values(), self._template, [])[0]
+        return self._config.planner_settings()
 
-    def _load_planner(self, settings):
-        from gmd_ros.planner import Planner
-
-        return Planner.from_files(self.p("trajectory_model") or None, self.p("motion_model") or None,
-                                  settings=settings)
-
-    def _prepare(self, values: dict, names, planner, rebuild: bool) -> Applied:
-        """The node state ``values`` describe; raises ParameterError naming the parameter (one of
-        ``names``, those being set, where the planner refuses the combination)."""
-        settings, static = params.check(values, self._template, names)
-        if rebuild:
-            try:  # the same models with other settings (schedules respaced, spaces rebuilt)
-                planner = type(planner)(planner.traj_model, planner.motion_model, settings)
-            except (AttributeError, TypeError, ValueError) as exc:
-                named = [n for n in names if n.startswith(PREFIX + ".")]
-                raise ParameterError(named or [PREFIX], f"the planner cannot take these settings: {exc}") from None
-        map_settings = MapSettings(int(values["occupied_threshold"]), values["unknown_policy"],
-                                   float(values["body_radius"]))
-        return Applied(planner=planner, resolver=convert.FrameResolver(values["map_frame"], static),
-                       map_settings=map_settings,
-                       torch_threads=int(values["torch_threads"]))
-
-    def _on_set_parameters(self, changes) -> SetParametersResult:
-        """Validate a ``ros2 param set``: the whole candidate configuration, refused with a reason
-        naming the parameter. Accepted changes reach the planner between plans."""
-        values = self._values()
-        for prm in changes:
-            values[prm.name] = prm.value
-        names = [prm.name for prm in changes]
-        try:
-            rebuild = any(n.startswith(PREFIX + ".") for n in names)
-            self._pending = self._prepare(values, names, self._applied.planner, rebuild)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _on_parameters_set(self, changes) -> None:
-        applied = self._pending
+    def _on_parameters_set(self, applied: Applied, changes) -> None:
         try:
             self._worker.run_between(lambda _job: self._apply(applied))
         except Busy:  # shutting down: nothing left to apply to
             pass
         for prm in changes:
             if prm.name == "replan_rate":
-                self._set_replan_rate(float(prm.value))
+                self._replanner.set_rate(float(prm.value))
         self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value!r}" for p in changes))
-
-    def _set_replan_rate(self, rate: float) -> None:
-        if self._replan_timer is not None:
-            self.destroy_timer(self._replan_timer)
-            self._replan_timer = None
-        if rate > 0:
-            self._replan_timer = self.create_timer(1.0 / rate, self._on_replan_timer, callback_group=self._topic_group)
 
     def _apply(self, applied: Applied) -> None:
         """On the worker thread, between plans."""
@@ -316,11 +215,9 @@ class GmdPlannerNode(Node):
         how = "SDF" if sdf.previous is None else f"SDF updated around {sdf.changed_cells} changed cells"
         self.get_logger().info(f"map {grid.width}x{grid.height} @ {grid.resolution:.4g} m -> {how} in "
                                f"{dt * 1e3:.0f} ms")
-        blocked = self._blocked_frame(sdf)
-        if blocked is not None:
-            self._replan(f"the new map blocks the motion being played at its frame {blocked}")
+        self._replanner.on_new_map(sdf)
         if self.p("publish_sdf"):
-            self.pub_sdf.publish(convert.grid_to_msg(sdf.to_grid(), self.get_clock().now().to_msg()))
+            self.outputs.publish_sdf(sdf, self.get_clock().now().to_msg())
 
     def _map_rejected(self, exc: Exception) -> None:
         message = exc.message if isinstance(exc, PlanningError) else f"{type(exc).__name__}: {exc}"
@@ -341,7 +238,7 @@ class GmdPlannerNode(Node):
             self._schedule.clear()  # the body stands there now: nothing to continue
         self.get_logger().info(f"start set to ({pose.x:.2f}, {pose.y:.2f}, {pose.yaw:.2f})")
 
-    # -- planning ----------------------------------------------------------------------------------
+    # -- requests ----------------------------------------------------------------------------------
     def _defaults_for_requests(self) -> dict:
         return {"text": self.p("default_text"), "duration": self.p("default_duration"),
                 "num_candidates": self.p("default_candidates")}
@@ -364,10 +261,52 @@ class GmdPlannerNode(Node):
         self._check_limits(req)
         return req
 
-    def _now(self) -> float:
+    def goal_request(self, goal: Pose2D, start: Optional[Pose2D] = None) -> MotionRequest:
+        """A request to ``goal`` and its heading with the default text, duration and candidates,
+        from ``start`` (default: the current start)."""
+        if start is None:
+            with self._lock:
+                start = self._start
+        return MotionRequest(text=self.p("default_text"), start=start, goal=goal,
+                             duration=float(self.p("default_duration")),
+                             num_candidates=int(self.p("default_candidates")), use_goal_heading=True)
+
+    def to_map_pose(self, stamped, what: str) -> Pose2D:
+        """A geometry_msgs/PoseStamped as a pose in the map frame (PlanningError naming ``what``)."""
+        return self._resolver.to_map(stamped.header.frame_id, convert.pose_to_2d(stamped.pose, what), what)
+
+    # -- state the planning parts share (replanning, Nav2) ------------------------------------------
+    def now_s(self) -> float:
+        """The node clock's time, in seconds."""
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _run_plan(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
+    def current_sdf(self) -> Optional[SignedDistanceField]:
+        with self._lock:
+            return self._sdf
+
+    def playing_at(self, t: float) -> Optional[tuple]:
+        """``(playing, frame)`` of the motion playing at time ``t``, or None."""
+        with self._lock:
+            return self._schedule.at(t)
+
+    def newest_playing(self) -> Optional[cont.Playing]:
+        """The motion a plan that continues the body would continue, or None."""
+        with self._lock:
+            return self._schedule.newest()
+
+    def expected_plan_time(self, num_candidates: int) -> float:
+        return self._plan_times.expect(num_candidates)
+
+    def worker_idle(self) -> bool:
+        return self._worker.idle()
+
+    def submit_job(self, fn) -> Job:
+        """Queue ``fn(job)`` on the planning thread (Busy when the queue is full)."""
+        return self._worker.submit(fn)
+
+    # -- planning ---------------------------------------------------------------------------------
+
+    def plan_on_worker(self, req: MotionRequest, job: Job, progress=None, continue_motion: bool = False,
                   route_duration: bool = False, before: Optional[int] = None):
         """On the worker thread: ``(result, plan message or None)``; the SDF and the planner are
         the ones current when the plan starts.  ``continue_motion``: start on the motion being
@@ -392,61 +331,37 @@ class GmdPlannerNode(Node):
         return result, plan
 
     def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, expected=None):
-        """One plan of :meth:`_run_plan`: ``(result, plan message or None, whether to try again)``;
+        """One plan of :meth:`plan_on_worker`: ``(result, plan message or None, whether to try again)``;
         ``expected``: the seconds it will take (default: :class:`~gmd_ros.planning.continuation.PlanTimes`)."""
         with self._lock:
             playing = self._schedule.newest() if continue_motion else None
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
-        k = None
         if playing is not None:
-            last = playing.frames - 1
             if expected is None:
                 expected = self._plan_times.expect(req.num_candidates)
-            k = cont.switch_frame(playing, self._now() + expected)
-            if k is None:  # the motion ends before the plan is ready: it goes on from its last frame
-                k = last
+            k = cont.start_frame(playing, self.now_s() + expected)
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
                 req = replace(req, duration=self._shortest_duration())
         result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
         result.timings.setdefault("total", time.perf_counter() - t0)
-        start_time = self._now()
         if result.ok:  # per segment: a replan is mostly one
             self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
-        at = None
-        if result.ok and k is not None:
-            at = last if k == last else max(k, playing.frame_at(self._now()) + cont.SWITCH_SLACK)
-            if before is not None and at >= before:
-                return MotionResult(Status.TIMEOUT, f"the plan was ready too late to switch before the obstacle "
-                                                    f"(at frame {at}, the obstacle at {before})",
-                                    timings=result.timings), None, False
-            if at - k > cont.MAX_LATE:  # taken later, the two motions have parted: plan again from there
-                self.get_logger().info(f"plan ready {at - k} frames too late to take over the motion being played: "
-                                       f"planning again from where the body is")
-                return MotionResult(Status.TIMEOUT, f"the plan was ready {at - k} frames too late to take over the "
-                                                    f"motion being played", timings=result.timings), None, True
-            try:
-                spliced = cont.splice(playing, k, result, at)
-            except ValueError:
-                return MotionResult(Status.TIMEOUT, f"the plan was ready too late to take over the motion being "
-                                                    f"played (made for its frame {k}, which has played)",
-                                    timings=result.timings), None, True
-            blocked = self._motion_blocked(spliced, sdf)
-            if blocked is not None:  # the fade onto the new plan passes an obstacle: not published
-                return MotionResult(Status.NO_VALID_PLAN, f"the join onto the new plan touches an obstacle at its "
-                                                          f"frame {blocked}", timings=result.timings), None, True
-            late = f", {at - k} frames later than planned" if at > k else ""
-            spliced.message += f"; goes on from the last frame of the motion before it" if at == last else \
-                f"; takes over the motion being played at its frame {at}{late}"
-            result, start_time = spliced, max(playing.time_of(at), self._now() if at == last else 0.0)
+        start_time, prior = self.now_s(), None
+        if result.ok and playing is not None:
+            taken = cont.take_over(playing, k, result, self.now_s(), before, lambda m: self.motion_blocked(m, sdf))
+            if taken.frame is None:
+                if taken.again:
+                    self.get_logger().info(f"{taken.result.message}: planning again from where the body is")
+                return taken.result, None, taken.again
+            result, start_time, prior = taken.result, taken.start_time, (playing, taken.frame)
         if not result.ok:
             return result, None, False
         stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
-        prior = (playing, at) if at is not None else None
-        return result, self._publish(result, req, frame, stop, start_time, prior), False
+        return result, self.publish(result, req, stop, start_time, prior, frame), False
 
-    def _motion_blocked(self, result: MotionResult, sdf, start: int = 0) -> Optional[int]:
+    def motion_blocked(self, result: MotionResult, sdf, start: int = 0) -> Optional[int]:
         """The first frame from ``start`` of ``result`` that ``sdf`` blocks by the plan's own rule
         (a motion being played on a newer map; a spliced one, whose fade the planner never saw),
         or None."""
@@ -462,12 +377,12 @@ class GmdPlannerNode(Node):
         return limits.min_frames / FPS if limits is not None and limits.long_goals != "reject" \
             else float(self.p("default_duration"))
 
-    def _submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None,
+    def submit_and_wait(self, req: MotionRequest, progress=None, job_box: Optional[list] = None,
                          continue_motion: bool = False, route_duration: bool = False):
         """Plan on the worker: ``(result, plan message or None)``; errors become a status."""
         t0 = time.perf_counter()
         try:
-            job = self._worker.submit(lambda j: self._run_plan(req, j, progress, continue_motion, route_duration))
+            job = self._worker.submit(lambda j: self.plan_on_worker(req, j, progress, continue_motion, route_duration))
             if job_box is not None:
                 job_box.append(job)
             try:
@@ -495,7 +410,7 @@ class GmdPlannerNode(Node):
         except PlanningError as exc:
             return MotionResult(exc.status, exc.message, timings={"total": time.perf_counter() - t0}), None
         else:
-            result, plan = self._submit_and_wait(req, on_progress, job_box, bool(msg.continue_motion))
+            result, plan = self.submit_and_wait(req, on_progress, job_box, bool(msg.continue_motion))
             if self._shutting_down.is_set() and not result.ok:
                 result.message = f"{SHUTDOWN_MESSAGE}: {result.message}"
             return result, plan
@@ -573,12 +488,7 @@ class GmdPlannerNode(Node):
         the motion being played while the body moves (as long as the route needs), else from the
         current start; the result is published."""
         try:
-            goal = self._resolver.to_map(msg.header.frame_id, convert.pose_to_2d(msg.pose, "goal_pose"), "goal_pose")
-            with self._lock:
-                start = self._start
-            req = MotionRequest(text=self.p("default_text"), start=start, goal=goal,
-                                duration=float(self.p("default_duration")),
-                                num_candidates=int(self.p("default_candidates")), use_goal_heading=True)
+            req = self.goal_request(self.to_map_pose(msg, "goal_pose"))
         except PlanningError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc.message}")
             return
@@ -599,7 +509,7 @@ class GmdPlannerNode(Node):
         with self._lock:
             req, self._next_goal = self._next_goal, None
         try:
-            result, _plan = self._run_plan(req, job, continue_motion=True, route_duration=True)
+            result, _plan = self.plan_on_worker(req, job, continue_motion=True, route_duration=True)
         except PlanningError as exc:
             result = MotionResult(exc.status, exc.message)
         except Exception as exc:  # noqa: BLE001 -- logged, never lost
@@ -607,195 +517,38 @@ class GmdPlannerNode(Node):
         if not result.ok:
             self.get_logger().error(f"goal_pose: {result.status.name}: {result.message}")
 
-    # -- Nav2 ---------------------------------------------------------------------------------------
-    def _serve_nav2(self):
-        """``compute_path_to_pose`` (nav2_msgs/action/ComputePathToPose) where nav2_msgs is
-        installed, so a Nav2 behaviour tree can use this planner; None (and a log line) where not."""
-        try:
-            from nav2_msgs.action import ComputePathToPose
-        except ImportError:
-            self.get_logger().info("nav2_msgs is not installed: compute_path_to_pose (Nav2's ComputePathToPose) "
-                                   "is not served")
-            return None
-        self._nav2_type = ComputePathToPose
-        return ActionServer(self, ComputePathToPose, "compute_path_to_pose", execute_callback=self._on_nav2_goal,
-                            goal_callback=self._on_goal_request, cancel_callback=lambda _h: CancelResponse.ACCEPT,
-                            callback_group=self._serve_group)
-
-    def _on_nav2_goal(self, goal_handle):
-        """Nav2's ComputePathToPose: a plan to ``goal`` with the default text, from ``start`` when
-        ``use_start``, else from the motion being played (or the current start); the result is the
-        pelvis path, and the whole plan is published as for any request.  ``planner_id`` must be
-        empty or "gmd"."""
-        g = goal_handle.request
-        result_msg = self._nav2_type.Result()
-        try:
-            if g.planner_id not in ("", "gmd"):
-                raise PlanningError(Status.INVALID_REQUEST, f"planner_id {g.planner_id!r}: this server has "
-                                                            f"only the planner 'gmd'")
-            if len(getattr(g, "viapoints", ())):  # newer nav2_msgs only
-                raise PlanningError(Status.INVALID_REQUEST, "viapoints are not supported (send them as "
-                                                            "keyframes to generate_motion)")
-            with self._lock:
-                start = self._start
-            if g.use_start:
-                start = self._resolver.to_map(g.start.header.frame_id, convert.pose_to_2d(g.start.pose, "start"), "start")
-            goal = self._resolver.to_map(g.goal.header.frame_id, convert.pose_to_2d(g.goal.pose, "goal"), "goal")
-            req = MotionRequest(text=self.p("default_text"), start=start, goal=goal,
-                                duration=float(self.p("default_duration")),
-                                num_candidates=int(self.p("default_candidates")), use_goal_heading=True)
-        except PlanningError as exc:
-            result, plan = MotionResult(exc.status, exc.message), None
-        else:
-            result, plan = self._submit_and_wait(req, continue_motion=not g.use_start, route_duration=not g.use_start)
-        convert.fill_nav2_result(result_msg, result, plan)
-        if result.ok:
-            goal_handle.succeed()
-        else:
-            self.get_logger().warning(f"compute_path_to_pose failed: {result.status.name}: {result.message}")
-            goal_handle.abort()
-        return result_msg
-
-    # -- replanning --------------------------------------------------------------------------------
-    def _blocked_frame(self, sdf) -> Optional[int]:
-        """The first frame of the motion being played, from the one playing now, that ``sdf``
-        blocks by the plan's own collision rule; None when clear (or nothing moves)."""
-        with self._lock:
-            now = self._schedule.at(self._now())
-        settings = getattr(self._planner, "settings", None)
-        if now is None or settings is None or not now[0].moving(self._now()):
-            return None
-        playing, frame = now
-        return self._motion_blocked(playing.result, sdf, frame)
-
-    def _on_replan_timer(self) -> None:
-        """A periodic replan, when the planner is idle and the motion being played has more than
-        :data:`PERIODIC_MIN_LEFT` s left after the frame a plan would switch at (a walk about to
-        arrive is not planned again)."""
-        with self._lock:
-            playing = self._schedule.newest()
-        if playing is None or not self._worker.idle():
-            return
-        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(playing.request.num_candidates))
-        if k is not None and (playing.frames - 1 - k) / FPS > PERIODIC_MIN_LEFT:
-            self._replan("periodic replan (replan_rate)", quiet=True)
-
-    def _replan(self, reason: str, quiet: bool = False) -> None:
-        """Queue a replan toward the goal of the motion being played (nothing without one)."""
-        with self._lock:
-            playing = self._schedule.newest()
-        if playing is None or playing.request.goal is None or not playing.moving(self._now()) \
-                or self._shutting_down.is_set():
-            return
-        req = replace(playing.request, keyframes=(), lead_in=None, seed=None)
-        try:
-            self._worker.submit(lambda job: self._run_replan(req, job, reason, quiet))
-        except Busy as exc:
-            self._replan_status(f"{reason}: not replanned ({exc})", error=True)
-
-    def _run_replan(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
-        """On the worker: the replan, else keep the motion if it is still clear, else stop before
-        the obstacle, else hold the body at the last clear frame.  Nobody waits on this job:
-        whatever goes wrong is logged here."""
-        try:
-            self._replan_steps(req, job, reason, quiet)
-        except Exception as exc:  # noqa: BLE001 -- logged, never lost
-            self._replan_status(f"{reason}: replan failed: internal error: {type(exc).__name__}: {exc}", error=True)
-
-    def _attempt(self, req: MotionRequest, job: Job, before: Optional[int]) -> MotionResult:
-        try:
-            return self._run_plan(req, job, continue_motion=True, route_duration=True, before=before)[0]
-        except PlanningError as exc:
-            return MotionResult(exc.status, exc.message)
-
-    def _replan_steps(self, req: MotionRequest, job: Job, reason: str, quiet: bool) -> None:
-        with self._lock:
-            sdf, playing = self._sdf, self._schedule.newest()
-        blocked = self._blocked_frame(sdf)
-        k = cont.switch_frame(playing, self._now() + self._plan_times.expect(req.num_candidates))
-        if blocked is not None and (k is None or k >= blocked):  # a new route would start past the obstacle
-            result = MotionResult(Status.NO_VALID_PLAN, "the obstacle is nearer than a plan takes")
-        else:
-            result = self._attempt(req, job, blocked)
-        if result.ok:
-            if not quiet:
-                self._replan_status(f"{reason}: replanned ({result.message})")
-            return
-        blocked = self._blocked_frame(sdf)
-        if blocked is None:
-            self._replan_status(f"{reason}: replan failed ({result.status.name}: {result.message}); "
-                                f"the motion being played is clear and goes on", error=not quiet)
-            return
-        with self._lock:
-            playing = self._schedule.newest()
-        # a stop is one candidate: the quickest plan there is
-        first = cont.switch_frame(playing, self._now() + self._plan_times.expect(1))
-        stop = cont.stop_goal(playing, blocked, first) if first is not None else None
-        if stop is not None:
-            stopped = self._attempt(replace(req, goal=stop, use_goal_heading=True, num_candidates=1), job, blocked)
-            if stopped.ok:
-                self._replan_status(f"{reason}: no way on ({result.message}); the body stops "
-                                    f"{cont.STOP_DISTANCE:g} m before the obstacle", error=True)
-                return
-        at = playing.frame_at(self._now()) + cont.SWITCH_SLACK
-        last = max(blocked - 1, at + 1)
-        slowed = cont.brake(playing, at, last)
-        self._publish(slowed, playing.request, self._resolver.map_frame, None, playing.time_of(at), (playing, at))
-        self._replan_status(f"{reason}: no way on ({result.message}) and no time to plan a stop; the "
-                            f"motion slows down along its path to a stop at its frame {last}, before the obstacle",
-                            error=True)
-
-    def _replan_status(self, text: str, error: bool = False) -> None:
-        # one call site per severity: rclpy refuses a call site whose severity changes
-        if error:
-            self.get_logger().error(text)
-        else:
-            self.get_logger().info(text)
-        if not self._shutting_down.is_set():
-            self.pub_replan.publish(String(data=text))
-
     # -- output ------------------------------------------------------------------------------------
-    def _publish(self, result: MotionResult, req: MotionRequest, frame: str, should_cancel=None,
-                 start_time: Optional[float] = None, prior=None) -> MotionPlan:
+    def publish(self, result: MotionResult, req: MotionRequest, should_cancel=None,
+                start_time: Optional[float] = None, prior=None, frame: Optional[str] = None) -> MotionPlan:
         """Publish a plan on every output topic, stamped with ``start_time`` (when its first frame
         plays; default now), and play it from then on; returns its MotionPlan (built once per
         plan).  ``prior``: ``(playing, frame)`` when it takes over ``playing`` at that frame.  The
         joint output runs first, so its figures are in the plan's costs; where it fails (or is
         cancelled by ``should_cancel``) the result's message says why."""
-        start_time = self._now() if start_time is None else start_time
+        start_time = self.now_s() if start_time is None else start_time
+        frame = self._resolver.map_frame if frame is None else frame
         stamp = _time_msg(start_time)
         prior_seq = (prior[0].joint_sequence, prior[1]) if prior is not None else None
-        seq, failed = self._joint_output.publish_plan(result, stamp, should_cancel, prior_seq)
+        plan, seq, failed = self.outputs.publish_plan(result, req, frame, stamp, should_cancel, prior_seq)
         if failed:
             if self._shutting_down.is_set():
                 failed = f"{failed} ({SHUTDOWN_MESSAGE})"
             result.message = f"{result.message}; {failed}"
-        plan = MotionPlan()
-        convert.fill_plan(plan, result, frame, stamp, req)
-        self.pub_path.publish(plan.path)
-        self.pub_joints.publish(plan.joints)
-        self.pub_plan.publish(plan)
-        self.pub_markers.publish(convert.ghost_markers(result, frame, stamp))
         end = result.root[-1]
         with self._lock:
             self._start = Pose2D(float(end[0]), float(end[1]), float(end[2]))
-            self._schedule.add(cont.Playing(result, start_time, req, seq), self._now())
+            self._schedule.add(cont.Playing(result, start_time, req, seq), self.now_s())
         return plan
 
     def _on_playback(self) -> None:
         """The frame playing now, stamped with the time it plays (now, once the motion is over)."""
-        now = self._now()
-        with self._lock:
-            current = self._schedule.at(now)
+        now = self.now_s()
+        current = self.playing_at(now)
         if current is None:
             return
         playing, i = current
         stamp = _time_msg(min(playing.time_of(i), now) if playing.moving(now) else now)
-        arr = MarkerArray()
-        arr.markers.append(convert.skeleton_marker(playing.result.joints[i], self._resolver.map_frame,
-                                                   stamp, "gmd_playback", 0))
-        self.pub_playback.publish(arr)
-        self._joint_output.publish_state(playing.joint_sequence, i, stamp)
+        self.outputs.publish_frame(playing.result, playing.joint_sequence, i, self._resolver.map_frame, stamp)
 
     # -- shutdown ----------------------------------------------------------------------------------
     def begin_shutdown(self) -> None:
@@ -824,64 +577,3 @@ class GmdPlannerNode(Node):
 
 def _time_msg(seconds: float):
     return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
-
-
-def _spin_until_signal(node: GmdPlannerNode, executor) -> None:
-    """Spin until SIGINT/SIGTERM, then answer the running requests before the context goes."""
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_a: stop.set())
-    while not stop.is_set() and rclpy.ok(context=executor.context):
-        executor.spin_once(timeout_sec=0.1)
-    node.get_logger().info("shutting down")
-    node.begin_shutdown()
-    end = time.monotonic() + 3.0  # the cancelled plan's response or action result goes out
-    while time.monotonic() < end and node.active_requests():
-        executor.spin_once(timeout_sec=0.05)
-    end = min(end, time.monotonic() + 0.3)  # an action result waits for the client's get_result
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.05)
-
-
-def main(args=None) -> int:
-    # The node handles SIGINT itself: rclpy's handler would shut the context down at once, and a
-    # running action could then neither publish nor report its result.
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # parses --params-file
-        node = GmdPlannerNode()
-    except Exception as exc:  # a bad params file, checkpoint or parameter: a [FATAL] line, exit code 1
-        rclpy.logging.get_logger("gmd_planner").fatal(f"failed to start: {exc}")
-        rclpy.try_shutdown()
-        return 1
-    gc.freeze()  # what start-up built (models, modules) is never scanned again: no long collector pauses
-    executor = MultiThreadedExecutor(num_threads=int(node.p("max_queue")) + 4)
-    executor.add_node(node)
-    try:
-        _spin_until_signal(node, executor)
-    except ExternalShutdownException:
-        pass
-    finally:
-        node.begin_shutdown()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def exit_process(code: int) -> None:
-    """End the process with ``code`` once the exit handlers have run (rclpy's logging among them),
-    without the interpreter's teardown: freeing the models' memory object by object takes seconds on
-    a busy machine, which launch would answer with SIGTERM."""
-    import atexit
-    import os
-    import sys
-
-    atexit._run_exitfuncs()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
-
-
-if __name__ == "__main__":
-    exit_process(main())
