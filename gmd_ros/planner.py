@@ -149,7 +149,7 @@ class Planner:
                 lead_in = continued_features(request.lead_in, request.start)
                 # a walk taken over keeps its pace (no start ramp) and curves onto its new route,
                 # unless that route turns back (beyond TURN_BACK): then it slows and turns first
-                if in_motion(request.lead_in) and \
+                if in_motion(request.lead_in[:2]) and \
                         route_turns(parts[0].request, parts[0].route)[0] <= turn_seconds(TURN_BACK):
                     parts[0] = replace(parts[0], ramps=(False, parts[0].ramps[1]))
             if len(parts) > 1:

@@ -14,6 +14,7 @@ from typing import Optional
 import numpy as np
 
 FPS = 20  # HumanML3D frame rate; every time in seconds becomes a frame index once, here.
+MAX_OVERLAP = 10  # frames of a motion being continued that a plan may keep (MotionRequest.lead_in)
 
 
 class Status(IntEnum):
@@ -98,8 +99,10 @@ class MotionRequest:
     seed: Optional[int] = None
     use_goal_heading: bool = True
     # The motion this plan continues (a plan taking over a motion being played, or the next segment
-    # of a long goal): the joints (2, 22, 3), map frame, of its last two frames, the second one at
-    # ``start``.  The plan's first frame takes that whole body and its velocity; None starts at rest.
+    # of a long goal): its joints (n, 22, 3), n >= 2, map frame, from the frame before the plan's
+    # first one: lead_in[1] is at ``start`` and lead_in[1 + i] is what that motion plays i frames
+    # later (an overlap, at most MAX_OVERLAP frames).  The plan's first n - 1 frames take those whole
+    # bodies and their velocities; None starts at rest.
     lead_in: Optional[np.ndarray] = field(default=None, compare=False, repr=False)
 
     @property
@@ -130,8 +133,12 @@ class MotionRequest:
             prev = kf.t
         if self.lead_in is not None:
             j = np.asarray(self.lead_in)
-            if j.shape != (2, 22, 3) or not np.isfinite(j).all():
-                raise bad(f"lead_in must be two finite frames of 22 joints (2, 22, 3), got shape {j.shape}")
+            if j.ndim != 3 or not 2 <= len(j) <= MAX_OVERLAP + 2 or j.shape[1:] != (22, 3) \
+                    or not np.isfinite(j).all():
+                raise bad(f"lead_in must be 2 to {MAX_OVERLAP + 2} finite frames of 22 joints (n, 22, 3), "
+                          f"got shape {j.shape}")
+            if len(j) - 1 > self.num_frames:
+                raise bad(f"lead_in overlaps {len(j) - 1} frames, more than the plan's {self.num_frames}")
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Golden outputs of the planner: 19 fixed-seed requests -> root, joints, status, costs.
+"""Golden outputs of the planner: 21 fixed-seed requests -> root, joints, status, costs.
 
 ``record`` writes them to an ``.npz``; ``compare`` plans the same requests again and reports the
 largest absolute difference per case (and any status that changed).  ``--models tiny`` uses the
@@ -39,7 +39,8 @@ class Case:
     request: MotionRequest
     use_map: bool = False
     settings: dict = field(default_factory=dict)  # load_settings overrides (grouped)
-    model: str = "default"  # "noproj": a motion model trained without the emphasis projection
+    model: str = "default"  # "noproj": a motion model trained without the emphasis projection; "body":
+    # (tiny) a motion model whose joints stay where a body has them, planned with the whole-body check
 
 
 def _req(**kw) -> MotionRequest:
@@ -80,8 +81,12 @@ CASES = [
     Case("few_steps_map", _req(start=Pose2D(-0.5, 1.0, 0.0), goal=Pose2D(2.6, -0.9, 0.0), duration=4.0,
                                num_candidates=3, seed=21), use_map=True,
          settings={"stage1": {"steps": 5}, "stage2": {"steps": 4}}),
+    Case("goal_map_body", _req(start=Pose2D(-0.5, 0.0, 0.0), goal=Pose2D(3.0, 0.3, 0.0), duration=4.0, seed=22),
+         use_map=True, model="body"),
+    Case("keyframes_map_body", _req(start=Pose2D(0.0, -1.5, 0.0), keyframes=(Keyframe(2.0, 2.0, -1.3),),
+                                    goal=Pose2D(2.8, 0.9, 1.0), duration=4.0, seed=23), use_map=True, model="body"),
 ]
-assert len(CASES) == 19
+assert len(CASES) == 21
 
 
 def golden_map():
@@ -98,13 +103,15 @@ def model_source(kind: str):
         from gmd_ros.models.tiny import tiny_motion_model, tiny_trajectory_model
 
         def make(variant, settings):
-            # random tiny models put joints anywhere: on a map their plans are checked at the root only
+            if variant == "body":
+                return Planner(tiny_trajectory_model(0), tiny_motion_model(1, body=True), settings)
+            # the other tiny models put joints anywhere: on a map their plans are checked at the root only
             settings = settings.updated({"selection.whole_body": False})
             return Planner(tiny_trajectory_model(0), tiny_motion_model(1, projection=variant != "noproj"), settings)
         return make
     if kind == "shipped":
         def make(variant, settings):
-            if variant != "default":
+            if variant not in ("default", "body"):
                 return None
             return Planner.from_default(settings)
         return make

@@ -127,11 +127,23 @@ def test_blend_join_removes_a_one_metre_jump():
 
 def test_lead_in_features_reproduce_the_last_pose():
     clean, _ = _walk(30)
-    f = lead_in_features(clean)
+    f = lead_in_features(clean[-2:])
+    assert f.shape == (1, 263)
+    f = f[0]
     start = clean[-1, 0] * [1, 0, 1]
     pose = features_to_joints(np.stack([f, f]))[0]
     np.testing.assert_allclose(pose, clean[-1] - start, atol=1e-6)
     assert f[0] == 0.0 and np.all(f[1:3] == 0.0)
+
+
+def test_lead_in_features_of_an_overlap_reproduce_its_frames():
+    """A lead-in of the frame before the start, the start and 6 frames after it: the features of
+    the 7 frames from the start, whose joints are those frames in the start's frame."""
+    clean, _ = _walk(30)  # walking along +z: frame 10's canonical frame is a shift
+    lead = clean[9:17] - clean[10, 0] * [1, 0, 1]
+    f = lead_in_features(lead)
+    assert f.shape == (7, 263)
+    np.testing.assert_allclose(features_to_joints(f), lead[1:], atol=1e-5)
 
 
 # ---------------------------------------------------------------------------- the planner's delivered body
@@ -205,7 +217,7 @@ def test_a_plan_continues_the_whole_body_it_is_given():
     from gmd_ros.planning.stages import MotionStage, TrajectoryStage
 
     clean, _ = _walk(30)
-    lead = lead_in_features(clean)
+    lead = lead_in_features(clean[-8:])  # the start and 6 frames after it
     s = PlannerSettings().updated(FAST)
     traj, motion = tiny_trajectory_model(), tiny_motion_model()
     req = MotionRequest(text="a person walks", goal=Pose2D(1.0, 0.0, 0.0), duration=2.0, num_candidates=2, seed=5)
@@ -215,9 +227,9 @@ def test_a_plan_continues_the_whole_body_it_is_given():
         stage = MotionStage(motion, s, "cpu")
         feats = stage.space.features(stage.run(prob, path)).numpy()
         if lead_in is None:
-            assert np.abs(feats[:, 0, 4:] - lead[4:]).max() > 0.1
+            assert np.abs(feats[:, :7, 4:] - lead[:, 4:]).max() > 0.1
         else:
-            np.testing.assert_allclose(feats[:, 0, 4:], np.broadcast_to(lead[4:], feats[:, 0, 4:].shape), atol=1e-3)
+            np.testing.assert_allclose(feats[:, :7, 4:], np.broadcast_to(lead[:, 4:], feats[:, :7, 4:].shape), atol=1e-3)
 
 
 def test_segments_are_merged_without_a_jump():

@@ -57,8 +57,17 @@ def test_continued_request_starts_on_the_played_frame_with_its_body():
     p = cont.Playing(r, 0.0, MotionRequest())
     req = cont.continued_request(MotionRequest(goal=Pose2D(5, 0, 0)), p, 12)
     assert req.start == p.pose(12)
-    assert np.array_equal(req.lead_in, r.joints[11:13]) and in_motion(req.lead_in)
-    req.validate(type("L", (), {"max_duration": 10, "min_frames": 8, "max_candidates": 4})())
+    assert np.array_equal(req.lead_in, r.joints[11:13 + cont.OVERLAP]) and in_motion(req.lead_in[:2])
+    end = cont.continued_request(MotionRequest(goal=Pose2D(5, 0, 0)), p, 39)  # the last frame: no overlap
+    assert np.array_equal(end.lead_in, r.joints[38:40])
+    limits = type("L", (), {"max_duration": 10, "min_frames": 8, "max_candidates": 4})()
+    req.validate(limits)
+    from gmd_ros.types import MAX_OVERLAP, PlanningError
+    with pytest.raises(PlanningError, match="lead_in must be 2 to"):
+        MotionRequest(lead_in=r.joints[:MAX_OVERLAP + 3]).validate(limits)  # too long an overlap
+    with pytest.raises(PlanningError, match="more than the plan's"):
+        short = type("L", (), {"max_duration": 10, "min_frames": 4, "max_candidates": 4})()
+        MotionRequest(duration=0.25, lead_in=r.joints[:8]).validate(short)  # longer than the plan
     assert not in_motion(np.repeat(r.joints[:1], 2, 0))
 
 
@@ -171,7 +180,10 @@ def test_a_plan_that_continues_a_motion_takes_its_body_and_keeps_its_pace():
     planner._plan_one = lambda piece, *a, **kw: pieces.append(piece) or real(piece, *a, **kw)
     out = planner.plan(req)
     assert out.ok, out.message
-    assert np.allclose(out.features[0], continued_features(req.lead_in, req.start), atol=1e-4)  # imputed
+    lead = continued_features(req.lead_in, req.start)
+    assert len(req.lead_in) == 2 + cont.OVERLAP and len(lead) == 1 + cont.OVERLAP
+    assert np.allclose(out.features[0], lead[0], atol=1e-4)  # imputed: the start's whole body
+    assert np.allclose(out.features[1:len(lead), 4:], lead[1:, 4:], atol=1e-4)  # and the body over the overlap
     assert np.allclose(out.root[0], first.root[30], atol=1e-5)
     moving = cont.continued_request(MotionRequest(goal=Pose2D(3.0, 0.5, 0.0), duration=3.0, seed=2),
                                     cont.Playing(walking(40), 0.0, MotionRequest()), 20)

@@ -5,7 +5,7 @@ import torch
 
 from gmd_ros.motion.gait import cadence, duty
 from gmd_ros.planner import Planner
-from gmd_ros.planning.footsteps import toe_stances
+from gmd_ros.planning.footsteps import leading_foot, toe_stances
 from gmd_ros.planning.settings import PlannerSettings, fixed_steps
 from gmd_ros.types import FPS, MotionRequest, Pose2D
 from tiny_models import record_stage2, tiny_motion_model, tiny_trajectory_model
@@ -18,6 +18,28 @@ def _swings(col):
 def test_standing_keeps_both_toes_on_the_floor():
     st = toe_stances(np.zeros((120, 2)), np.zeros(120))
     assert st.shape == (120, 2) and st.all()
+
+
+def test_the_leading_foot_continues_the_step_of_the_motion_being_continued():
+    """A plan that continues a walk steps first with the foot that is off the floor there (its
+    swing goes on), or, with both feet down, the one further behind."""
+    from gmd_ros.motion import skeleton as sk
+    from gmd_ros.motion.body import lead_in_features
+
+    rest = np.asarray(sk.rest_pose(), np.float64)
+    rest[:, 1] -= rest[:, 1].min()  # soles on the floor (HumanML3D: y up), facing +z
+    v, T = 1.2, 120
+    xz = np.stack([np.zeros(T), np.arange(T) * v / FPS], -1)
+    for swinging in (10, 11):
+        j = np.repeat(rest[None], 2, 0)
+        j[:, [7, swinging], 1] += 0.12  # that foot is lifted ...
+        j[1, [7, swinging], 2] += 0.1  # ... and moves forward at 2 m/s
+        lead = leading_foot(lead_in_features(j)[0])
+        assert lead == (0 if swinging == 10 else 1)
+        assert not toe_stances(xz, np.zeros(T), lead=lead)[2:6, lead].any()  # it swings from the start
+    both = np.repeat(rest[None], 2, 0)
+    both[:, 11, 2] -= 0.2  # the right toe is behind
+    assert leading_foot(lead_in_features(both)[0]) == 1
 
 
 def test_a_walk_alternates_its_feet_at_the_gait_laws_cadence_and_duty():

@@ -1,5 +1,6 @@
-"""The planner's outputs do not drift: 19 fixed-seed requests with the tiny models give the root,
-joints, status and costs recorded in ``test/data/golden_tiny.npz`` (``scripts/golden.py record``).
+"""The planner's outputs do not drift: 21 fixed-seed requests with the tiny models give the root,
+joints, status and costs recorded in ``test/data/golden_tiny.npz`` (``scripts/golden.py record``);
+the two ``*_body`` cases plan on the map with the whole-body check on.
 
 A change that alters behaviour on purpose re-records the file and says so in its commit."""
 import importlib.util
@@ -22,7 +23,7 @@ def golden():
 
 def test_golden_requests_give_the_recorded_outputs(golden):
     before = golden.load(golden.TINY_FILE)
-    assert len(before) == 19
+    assert len(before) == 21
     rows = golden.compare(before, golden.run_cases("tiny"))
     changed = [(name, sb, sa) for name, sb, sa, _ in rows if sb != sa]
     assert not changed, changed
@@ -36,5 +37,7 @@ def test_golden_cases_cover_the_planner(golden):
     statuses = {name: int(r["status"]) for name, r in before.items()}
     assert sum(s == 0 for s in statuses.values()) >= 12
     assert statuses["start_occupied"] == 6 and statuses["single_stage"] == 8
+    assert statuses["goal_map_body"] == 0 and statuses["keyframes_map_body"] == 0  # whole body clear
+    assert "min_body_clearance" in set(before["goal_map_body"]["cost_keys"])
     # segments share their join frames; the map goal's duration comes from its route and its turn at the goal
     assert len(before["long_goal_segments"]["root"]) == 154 and len(before["goal_map"]["root"]) == 110

@@ -23,6 +23,24 @@ def stats():
     return mean, std
 
 
+def body_stats():
+    """Mean/std (263,) around a person standing: the mean is the rest pose's features, the pose
+    dims vary by a few centimetres, so a tiny random motion model puts the joints where a body has
+    them (the root as :func:`stats`)."""
+    from ..motion import skeleton
+    from ..motion.representation import feature_slices, joints_to_features
+
+    rest = torch.as_tensor(skeleton.rest_pose(), dtype=torch.float64)
+    rest[:, 1] -= rest[:, 1].min()
+    mean = torch.as_tensor(joints_to_features(torch.stack([rest, rest])), dtype=torch.float32)[0]
+    std = torch.full((263,), 0.03)
+    base_mean, base_std = stats()
+    root = slice(0, 4)
+    mean[root], std[root] = base_mean[root], base_std[root]
+    std[feature_slices()["contact"]] = 0.5
+    return mean, std
+
+
 def _randomise(model, seed: int, scale: float = 0.2):
     g = torch.Generator().manual_seed(seed)
     with torch.no_grad():
@@ -42,7 +60,8 @@ def tiny_trajectory_model(seed: int = 0):
 
 
 def tiny_motion_model(seed: int = 1, projection: bool = True, trajectory_condition: bool = False,
-                      contact_condition: bool = False):
+                      contact_condition: bool = False, body: bool = False):
+    """``body``: :func:`body_stats` (joints where a body has them), else :func:`stats`."""
     from .trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS
 
     torch.manual_seed(seed)
@@ -52,7 +71,7 @@ def tiny_motion_model(seed: int = 1, projection: bool = True, trajectory_conditi
     cfg = ModelConfig.motion(unet=unet, text_encoder=TEXT_ENCODER, seed=seed)
     if not projection:
         cfg.projection = None
-    mean, std = stats()
+    mean, std = body_stats() if body else stats()
     return _randomise(build_model(cfg, mean, std), seed + 100)
 
 

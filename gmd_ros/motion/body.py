@@ -129,30 +129,31 @@ def rigid_projection(joints, lengths: np.ndarray = BONE_LENGTHS) -> np.ndarray:
 
 
 def lead_in_features(joints: np.ndarray) -> np.ndarray:
-    """(263,) the features of the last frame of ``joints`` (T >= 2, 22, 3), given in the canonical
-    frame of a plan that starts there (its root on the ground origin, facing +z): heading 0, root
-    at (0, y, 0), the pose relative to the root and the last frame's velocity.  A plan that continues
-    a motion imputes them into its first frame."""
+    """(T - 1, 263) the features of frames 1.. of ``joints`` (T >= 2, 22, 3), given in the canonical
+    frame of a plan that starts on frame 1 (its root on the ground origin, facing +z): there heading
+    0, root at (0, y, 0), the pose relative to the root and the velocity; the frames after it as the
+    representation has them in that frame (the last one's velocity kept on).  A plan that continues
+    a motion imputes them into its first frames."""
     from .representation import feature_slices, joints_to_features
 
     j = np.asarray(joints, np.float64)
     sk.check_array("joints", j, (None, sk.NUM_JOINTS, 3))
     if len(j) < 2:
-        raise ValueError("a lead-in needs the last two frames of the motion")
-    three = np.concatenate([j[-2:], 2 * j[-1:] - j[-2:-1]])  # the last velocity kept one frame on
-    f = np.asarray(joints_to_features(three, absolute=True, canonicalize=False), np.float64)[1]
+        raise ValueError("a lead-in needs the frame before the plan's first one and that one")
+    ext = np.concatenate([j, 2 * j[-1:] - j[-2:-1]])  # the last velocity kept one frame on
+    f = np.asarray(joints_to_features(ext, absolute=True, canonicalize=False), np.float64)[1:]
     sl = feature_slices()
-    ground = np.array([j[-1, 0, 0], 0.0, j[-1, 0, 2]])
-    f[sl["heading"]], f[sl["root_xz"]] = 0.0, 0.0
-    f[sl["ric"]] = (j[-1, 1:] - ground).reshape(-1)
-    f[sl["vel"]] = (j[-1] - j[-2]).reshape(-1)
+    ground = np.array([j[1, 0, 0], 0.0, j[1, 0, 2]])
+    f[0, sl["heading"]], f[0, sl["root_xz"]] = 0.0, 0.0
+    f[0, sl["ric"]] = (j[1, 1:] - ground).reshape(-1)
+    f[0, sl["vel"]] = (j[2] - j[1] if len(j) > 2 else j[1] - j[0]).reshape(-1)
     return f
 
 
 def continued_features(joints_map, start) -> np.ndarray:
-    """:func:`lead_in_features` of the last two frames of ``joints_map`` (map frame, ROS axes), for
-    a plan that starts at ``start`` (a Pose2D) on the last of them."""
-    return lead_in_features(frames.map_points_to_canonical(np.asarray(joints_map, np.float64)[-2:], start))
+    """:func:`lead_in_features` of ``joints_map`` (n, 22, 3), map frame (ROS axes), for a plan that
+    starts at ``start`` (a Pose2D) on its second frame."""
+    return lead_in_features(frames.map_points_to_canonical(np.asarray(joints_map, np.float64), start))
 
 
 def in_motion(joints, fps: float = FPS) -> bool:

@@ -41,11 +41,12 @@ def duty(speed):
 
 
 def plan_steps(xz, psi, speed, yr, half_width: float, rng, toe_fwd: float = 0.07, step_jitter: float = 0.0,
-               jump=None):
+               jump=None, lead=None):
     """Alternating footsteps on the root path ``xz`` (T, 2) with yaw ``psi``, ground ``speed`` and
     yaw rate ``yr`` per frame: footholds ``half_width`` to the side of the root and ``toe_fwd``
     ahead of it, with Gaussian noise of ``step_jitter`` metres while moving (drawn from ``rng``,
-    which also picks the leading foot); ``jump``: ``{takeoff, land}`` seconds (both feet together).
+    which also picks the leading foot unless ``lead`` (0 left, 1 right) does); ``jump``:
+    ``{takeoff, land}`` seconds (both feet together).
     Returns per-foot lists of swings (lift_time, land_time, from_xz, to_xz, from_yaw, to_yaw) in
     seconds, and the initial footholds."""
     T = len(xz)
@@ -82,6 +83,8 @@ def plan_steps(xz, psi, speed, yr, half_width: float, rng, toe_fwd: float = 0.07
     eff = np.maximum(speed, np.abs(yr) * 0.45)  # turning in place also needs steps
     # first foot: lead with the foot on the side of lateral motion / turn, else random
     nxt = int(rng.integers(2))
+    if lead is not None:
+        nxt = int(lead)
     t = 0.0
     jitter = step_jitter
     while t < t_end:

@@ -37,6 +37,7 @@ MAX_LATE = 20  # frames a plan may switch after the frame it was made for (more:
 BLEND_SPEED = 0.5  # m/s: the most a join's fade adds to the pelvis speed
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
 WINDOW = 20  # frames on each side of a switch that switch_figures looks at
+OVERLAP = 6  # frames after the switch a continued plan keeps of the motion it takes over (its step phase)
 
 
 @dataclass(frozen=True)
@@ -86,9 +87,11 @@ def start_frame(playing: Playing, ready: float) -> int:
 
 def continued_request(request: MotionRequest, playing: Playing, k: int) -> MotionRequest:
     """``request`` starting at frame ``k`` of ``playing``: its root pose, and its whole body and
-    velocity there (``lead_in``: frames k-1 and k)."""
+    velocity there and over the :data:`OVERLAP` frames after it (``lead_in``: frames k-1 to
+    k + OVERLAP, fewer at the motion's end), so the new plan starts in the step the body is in."""
     j = np.asarray(playing.result.joints, np.float64)
-    return replace(request, start=playing.pose(k), lead_in=j[max(k - 1, 0):k + 1] if k > 0 else j[[0, 0]])
+    before = j[k - 1:k] if k > 0 else j[:1]
+    return replace(request, start=playing.pose(k), lead_in=np.concatenate([before, j[k:k + 1 + OVERLAP]]))
 
 
 def _unwrap_onto(yaw: np.ndarray, ref: float) -> np.ndarray:

@@ -42,7 +42,7 @@ class PlanProblem:
     ramps: tuple = (True, True)
     follow_route: bool = False  # impute the reference at every step (the repair of a colliding batch)
     coast: Optional[float] = None  # after the last keyframe: None stands there; else metres it may coast on
-    lead_in: Optional[np.ndarray] = None  # (263,) canonical features of the motion this plan continues, at frame 0
+    lead_in: Optional[np.ndarray] = None  # (n, 263) canonical features of the motion this plan continues, frames 0..n-1
     holds: tuple = (0, 0)  # frames the reference stands to turn on the spot at its start and end (planning.turns)
 
     @classmethod

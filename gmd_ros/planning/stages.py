@@ -21,7 +21,7 @@ from ..motion.cleanup import smooth_path, snap_to_keyframes
 from ..maps import DistanceMap
 from ..route import retime
 from .facing import FacingImputer, FacingSettings
-from .footsteps import toe_stances
+from .footsteps import leading_foot, toe_stances
 from .problem import PlanProblem
 from .settings import PlannerSettings, Stage1Settings, Stage2Settings
 
@@ -180,7 +180,7 @@ class MotionStage(_Stage):
         target = self._trajectory_target(problem, trajectory)
         cond = None
         if self.model.takes_trajectory:  # the path also goes in clean (models/trajectory_condition.py)
-            stances = self._footsteps(trajectory) if self.model.takes_contacts else None
+            stances = self._footsteps(trajectory, problem.lead_in) if self.model.takes_contacts else None
             cond = trajectory_condition(self.model, target.xz.to(self.device), target.mask.to(self.device),
                                         None if stances is None else stances.to(self.device))
         # the heading at every frame, through the start and the requested headings
@@ -191,10 +191,12 @@ class MotionStage(_Stage):
         return self._sample(problem, goal, imputer, callback, cond)  # the path at every step
 
     @staticmethod
-    def _footsteps(trajectory: Trajectory) -> torch.Tensor:
-        """(B, T, 2) the toes' stance frames of footsteps planned on each stage-1 path."""
+    def _footsteps(trajectory: Trajectory, lead_in=None) -> torch.Tensor:
+        """(B, T, 2) the toes' stance frames of footsteps planned on each stage-1 path; a plan that
+        continues a motion (``lead_in``) steps first with the foot that motion would move next."""
         xz, heading = trajectory.xz.cpu().numpy(), trajectory.heading.cpu().numpy()
-        return torch.as_tensor(np.stack([toe_stances(p, h) for p, h in zip(xz, heading)]))
+        lead = leading_foot(np.asarray(lead_in)[0]) if lead_in is not None else None
+        return torch.as_tensor(np.stack([toe_stances(p, h, lead=lead) for p, h in zip(xz, heading)]))
 
     def _trajectory_target(self, problem: PlanProblem, trajectory: Trajectory) -> Imputation:
         """Eq. 6's ``P_z^x z*``: the stage-1 ground path at every frame and the start heading (the
@@ -205,9 +207,10 @@ class MotionStage(_Stage):
         if self.settings.imputation.start:
             hmask[:, 0] = True
         pose = pose_mask = None
-        if problem.lead_in is not None:  # the whole body of the motion this plan continues, at frame 0
-            pose = torch.zeros(T, len(problem.lead_in))
-            pose[0] = torch.as_tensor(problem.lead_in, dtype=torch.float32)
+        if problem.lead_in is not None:  # the whole body of the motion this plan continues, its first frames
+            lead = torch.as_tensor(np.asarray(problem.lead_in)[:T], dtype=torch.float32)
+            pose = torch.zeros(T, lead.shape[1])
+            pose[:len(lead)] = lead
             pose_mask = torch.zeros(T, dtype=torch.bool)
-            pose_mask[0] = True
+            pose_mask[:len(lead)] = True
         return Imputation(trajectory.xz, torch.ones(B, T, dtype=torch.bool), hval, hmask, pose, pose_mask)
