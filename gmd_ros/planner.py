@@ -216,12 +216,23 @@ class Planner:
 
     def _plan_one(self, piece: PlanPiece, sdf: Optional[DistanceMap], progress: Progress, should_cancel: ShouldCancel,
                   t0: float, lead_in=None) -> MotionResult:
-        """One plan; when every candidate collides, one repair: a new batch of twice the candidates
-        whose trajectory follows the route's reference at every denoising step (imputed down to
-        t = 0 instead of tau)."""
+        """One plan.  When every candidate collides: the same batch once more without the stages'
+        shortcuts for speed (:attr:`PlanProblem.quick`: a path per candidate, guidance at every
+        step), if it took any; then one repair: a new batch of twice the candidates whose
+        trajectory follows the route's reference at every denoising step (imputed down to t = 0
+        instead of tau)."""
         coast = self._coast(piece, sdf)
         problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps, coast, lead_in)
         result = self._algorithm1(problem, sdf, progress, should_cancel, t0)
+        if result.status == Status.NO_VALID_PLAN and sdf is not None and self._took_shortcuts(problem):
+            again = PlanProblem.from_request(piece.request, piece.route, piece.ramps, coast, lead_in)
+            again.careful = True
+            first = result.timings.get("total", 0.0)
+            result = self._algorithm1(again, sdf, progress, should_cancel, t0)
+            result.timings["first_try"] = first
+            if result.ok:
+                result.message += " (planned again: every candidate on its own path)"
+                return result
         if result.status == Status.NO_VALID_PLAN and problem.route is not None and sdf is not None \
                 and self.settings.ablation.p2p_imputation and self.settings.imputation.tau > 0:
             seed = None if piece.request.seed is None else piece.request.seed + 7919
@@ -230,11 +241,18 @@ class Planner:
                                              piece.route, piece.ramps, coast, lead_in)
             retry.follow_route = True
             repaired = self._algorithm1(retry, sdf, progress, should_cancel, t0)
-            repaired.timings["first_try"] = result.timings.get("total", 0.0)
+            repaired.timings["first_try"] = result.timings.get("first_try", 0.0) + result.timings.get("total", 0.0)
             if repaired.ok:
                 repaired.message += " (repaired: the trajectory follows the route)"
             return repaired
         return result
+
+    def _took_shortcuts(self, problem: PlanProblem) -> bool:
+        """Whether Algorithm 1 on ``problem`` took a shortcut for speed that a second try leaves out."""
+        s = self.settings
+        stage1 = self.trajectory_stage
+        shared = s.stage1.shared_route and problem.num_candidates > 1 and stage1 is not None and stage1.route_led(problem)
+        return bool(shared or s.stage2.cfg_min_t)
 
     def _coast(self, piece: PlanPiece, sdf: Optional[DistanceMap]) -> Optional[float]:
         """Metres a walk may coast on past its last keyframe: as far as the map is free beyond

@@ -324,3 +324,44 @@ def test_a_route_led_goal_samples_one_stage1_path_for_all_candidates(models):
     n1 = min(FAST["stage1.steps"], ROUTE_STEPS)
     assert rows[:n1] == [2] * n1  # one path: the two classifier-free halves of one row
     assert rows[n1:] and set(rows[n1:]) == {6}
+
+
+def test_a_batch_that_collides_with_the_shortcuts_is_planned_again_without_them(models, sdf, monkeypatch):
+    """A route-led goal samples one stage-1 path for its candidates and stage 2 has guidance only
+    at high noise; when that batch collides, the same batch is planned again without those
+    shortcuts (a path per candidate, guidance at every step) before the route-following repair."""
+    from gmd_ros.planning import stages
+    from gmd_ros.types import MotionResult
+
+    body = tiny_motion_model(1, body=True)  # its joints stay where a body has them: the whole-body check passes
+    p = Planner(models[0], body, fast())
+    tried = []
+    real = p._algorithm1
+    seen = {"shared": [], "cfg_min_t": []}
+    real_sample = stages._Stage._sample
+
+    def algorithm1(problem, *a, **kw):
+        tried.append("quick" if problem.quick else ("repair" if problem.follow_route else "careful"))
+        if problem.quick:  # the quick batch collides
+            return MotionResult(Status.NO_VALID_PLAN, "no valid candidate out of 2: the best collides")
+        return real(problem, *a, **kw)
+
+    def sample(self, problem, goal, imputer, callback, traj_cond=None):
+        if isinstance(self, stages.MotionStage):
+            seen["cfg_min_t"].append(self.stage.cfg_min_t if problem.quick else 0)
+        seen["shared"].append(problem.num_candidates)
+        return real_sample(self, problem, goal, imputer, callback, traj_cond)
+
+    monkeypatch.setattr(p, "_algorithm1", algorithm1)
+    monkeypatch.setattr(stages._Stage, "_sample", sample)
+    req = MotionRequest(text="a person walks", goal=Pose2D(1.5, 0.5, 0.0), duration=2.0, num_candidates=2, seed=3)
+    r = p.plan(req, sdf=sdf)
+    assert tried == ["quick", "careful"] and r.ok, (tried, r.message)
+    assert "planned again: every candidate on its own path" in r.message
+    assert seen["shared"][0] == 2 and seen["cfg_min_t"] == [0]  # both paths sampled; guidance at every step
+    tried.clear()
+    none = Planner(models[0], body, fast())  # no shortcut taken: no second try
+    none.settings.stage1.shared_route, none.settings.stage2.cfg_min_t = False, 0
+    monkeypatch.setattr(none, "_algorithm1", algorithm1)
+    r = none.plan(req, sdf=sdf)
+    assert tried[0] == "quick" and "careful" not in tried

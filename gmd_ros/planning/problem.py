@@ -41,6 +41,14 @@ class PlanProblem:
     route: Optional[Route] = None
     ramps: tuple = (True, True)
     follow_route: bool = False  # impute the reference at every step (the repair of a colliding batch)
+    # without the shortcuts for speed: each candidate samples its own stage-1 path, and stage 2 has
+    # classifier-free guidance at every step (a batch tried again after the quick one collided)
+    careful: bool = False
+
+    @property
+    def quick(self) -> bool:
+        """Whether the stages may take their shortcuts for speed (not a second try or a repair)."""
+        return not (self.careful or self.follow_route)
     coast: Optional[float] = None  # after the last keyframe: None stands there; else metres it may coast on
     lead_in: Optional[np.ndarray] = None  # (n, 263) canonical features of the motion this plan continues, frames 0..n-1
     holds: tuple = (0, 0)  # frames the reference stands to turn on the spot at its start and end (planning.turns)

@@ -93,7 +93,8 @@ class _Stage:
         x_T = torch.randn(shape, generator=problem.generator).to(self.device)
         guidance = self.stage.guidance_for(bool(problem.request.keyframes))
         chain = self.chain(problem)
-        denoiser = Denoiser(self.space, emb, self.stage.cfg, traj_cond, self.stage.cfg_min_t)
+        cfg_min_t = self.stage.cfg_min_t if problem.quick else 0
+        denoiser = Denoiser(self.space, emb, self.stage.cfg, traj_cond, cfg_min_t)
         return guided_sample(denoiser, x_T, chain, goal=goal,
                              guidance=guidance, imputer=imputer, callback=callback,
                              generator=problem.generator, averaging=self.stage.averaging)
@@ -137,7 +138,7 @@ class TrajectoryStage(_Stage):
 
     def run(self, problem: PlanProblem, sdf: Optional[DistanceMap] = None, callback: Callback = None) -> Trajectory:
         B = problem.num_candidates
-        if self.stage.shared_route and B > 1 and self.route_led(problem) and not problem.follow_route:
+        if self.stage.shared_route and B > 1 and self.route_led(problem) and problem.quick:
             # one path for every candidate: the route leads it; stage 2 draws the candidates apart
             one = self.run(replace(problem, num_candidates=1), sdf, callback)
             return Trajectory(one.xz.expand(B, -1, -1).contiguous(), one.heading.expand(B, -1).contiguous(),

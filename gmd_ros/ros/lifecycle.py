@@ -3,9 +3,14 @@ until SIGINT/SIGTERM, a shutdown that answers every running request, and a quick
 from __future__ import annotations
 
 import gc
+import os
 import signal
 import threading
 import time
+
+# oneDNN keeps a compiled primitive per layer and tensor shape; plans come in many lengths, and
+# its default of 1024 lets the node's memory grow with each new one (set before torch loads)
+os.environ.setdefault("ONEDNN_PRIMITIVE_CACHE_CAPACITY", "64")
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor

@@ -6,9 +6,20 @@ result, or the exception it raised, is delivered to whoever waits on it.
 """
 from __future__ import annotations
 
+import ctypes
 import queue
 import threading
 from typing import Any, Callable, Optional
+
+# glibc's malloc_trim, where the process has it (Linux); None elsewhere
+_MALLOC_TRIM = getattr(ctypes.CDLL(None), "malloc_trim", None)
+
+
+def release_freed_memory() -> None:
+    """Hand the heap memory a finished plan freed back to the system (``malloc_trim``): without
+    it the heap keeps the peak of every plan shape seen so far.  Nothing where there is none."""
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
 
 
 class Busy(Exception):
@@ -140,6 +151,8 @@ class PlanWorker:
                 self._current = None
                 if job.holds_slot:
                     self._slots.release()
+            if job.holds_slot:  # after a plan, before the next: its freed memory goes back
+                release_freed_memory()
 
     def shutdown(self, timeout: float = 5.0, cancel_running: bool = True) -> None:
         """Stop after the running job; jobs still queued are answered with Busy.
