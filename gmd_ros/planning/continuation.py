@@ -30,7 +30,7 @@ from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .best_of import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "TakeOver", "switch_frame", "start_frame", "continued_request", "splice",
-           "take_over", "switch_figures", "first_blocked_frame", "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
+           "take_over", "too_late", "switch_figures", "first_blocked_frame", "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
 MAX_LATE = 20  # frames a plan may switch after the frame it was made for (more: plan again)
@@ -130,6 +130,20 @@ def splice(playing: Playing, k: int, new: MotionResult, at: Optional[int] = None
     return out
 
 
+def _switch_at(playing: Playing, k: int, now: float) -> int:
+    """The frame a plan made for frame ``k`` of ``playing`` and ready at ``now`` switches at."""
+    last = playing.frames - 1
+    return last if k == last else max(k, playing.frame_at(now) + SWITCH_SLACK)
+
+
+def too_late(playing: Playing, k: int, now: float, before: Optional[int] = None) -> bool:
+    """Whether a plan made for frame ``k`` of ``playing`` can no longer take it over if it were
+    ready at ``now``: it would switch at or after ``before`` or more than :data:`MAX_LATE`
+    frames late (:func:`take_over` refuses it then).  A plan being made can stop there."""
+    at = _switch_at(playing, k, now)
+    return (before is not None and at >= before) or at - k > MAX_LATE
+
+
 @dataclass(frozen=True)
 class TakeOver:
     """What became of a plan made to take over a motion being played (:func:`take_over`)."""
@@ -149,7 +163,7 @@ def take_over(playing: Playing, k: int, new: MotionResult, now: float, before: O
     :data:`MAX_LATE` frames late, or made for a frame that has played (``again``).  A spliced
     motion that ``blocked`` finds a blocked frame in is NO_VALID_PLAN (``again``)."""
     last = playing.frames - 1
-    at = last if k == last else max(k, playing.frame_at(now) + SWITCH_SLACK)
+    at = _switch_at(playing, k, now)
 
     def refused(status: Status, message: str, again: bool) -> TakeOver:
         return TakeOver(MotionResult(status, message, timings=new.timings), None, now, again)

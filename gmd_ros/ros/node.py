@@ -344,12 +344,17 @@ class GmdPlannerNode(Node):
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
                 req = replace(req, duration=self._shortest_duration())
-        result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=job.cancel_requested.is_set)
+        should_cancel = job.cancel_requested.is_set
+        if playing is not None:  # a plan that can no longer take over in time stops at once
+            should_cancel = lambda: job.cancel_requested.is_set() or cont.too_late(  # noqa: E731
+                playing, k, self.now_s(), before)
+        result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=should_cancel)
         result.timings.setdefault("total", time.perf_counter() - t0)
         if result.ok:  # per segment: a replan is mostly one
             self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
         start_time, prior = self.now_s(), None
-        if result.ok and playing is not None:
+        stopped_late = result.status == Status.CANCELED and not job.cancel_requested.is_set()
+        if playing is not None and (result.ok or stopped_late):  # take_over says why a late one is not taken
             taken = cont.take_over(playing, k, result, self.now_s(), before, lambda m: self.motion_blocked(m, sdf))
             if taken.frame is None:
                 if taken.again:
