@@ -11,12 +11,12 @@ planner:
       scale: 100.0          # ROS parameter planner.stage1.guidance.scale
       dense: true           # Eq. 7: gradient through the denoiser, for keyframe requests (Table 3 switch)
       min_t: 20             # no guidance below t = 20 (published)
-    step_caps: true         # a goal its route leads: at most 6 steps, one path for all candidates; keyframes: 5 above tau, 0/20/22 below
+    step_caps: true         # a goal its route leads: at most 6 steps; keyframes: 5 above tau, 0/20/22 below
                             # (false: `steps` evenly spaced for every request, the published schedule)
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
     steps: 7                # ROS parameter planner.stage2.steps; below t = 600 x0 is the mean of 2 predictions
-    cfg: 2.5                # applied at t >= 600; below it the conditional prediction alone
+    cfg: 2.5                # applied at t >= 600 (a batch planned again: every step); below it the conditional prediction alone
     guidance:
       scale: 100.0          # ROS parameter planner.stage2.guidance.scale
       dense: false          # w.r.t. x0: the root is imputed every step; the body goal moves the limbs in x0

@@ -1,4 +1,4 @@
-# GMD motion model (x0 prediction, 263 channels, emphasis-projected).  python -m gmd_ros.train --config config/train_motion.yaml
+# GMD motion model (v prediction, 263 channels, emphasis-projected).  python -m gmd_ros.train --config config/train_motion.yaml
 # Sizes chosen for CPU training and planning on 2 cores.
 # prediction v: x0 = sqrt(abar) x_t - sqrt(1-abar) v (the published model predicts x0 directly).
 kind: motion

@@ -217,10 +217,10 @@ class Planner:
     def _plan_one(self, piece: PlanPiece, sdf: Optional[DistanceMap], progress: Progress, should_cancel: ShouldCancel,
                   t0: float, lead_in=None) -> MotionResult:
         """One plan.  When every candidate collides: the same batch once more without the stages'
-        shortcuts for speed (:attr:`PlanProblem.quick`: a path per candidate, guidance at every
-        step), if it took any; then one repair: a new batch of twice the candidates whose
-        trajectory follows the route's reference at every denoising step (imputed down to t = 0
-        instead of tau)."""
+        shortcuts for speed (:attr:`PlanProblem.quick`: a path per candidate, classifier-free
+        guidance at every step), if it took any; then one repair: a new batch of twice the
+        candidates whose trajectory follows the route's reference at every denoising step (imputed
+        down to t = 0 instead of tau)."""
         coast = self._coast(piece, sdf)
         problem = PlanProblem.from_request(piece.request, piece.route, piece.ramps, coast, lead_in)
         result = self._algorithm1(problem, sdf, progress, should_cancel, t0)

@@ -116,16 +116,19 @@ LINE_BELOW = (20, 22)
 # Stage 2's x0 below t = 600 is the mean of two predictions (gmd_ros.diffusion.sampling.X0Averaging).
 STAGE2_X0_AVERAGE = X0Averaging(copies=2, below_t=600)
 # Stage 2's classifier-free guidance runs at original t >= 600 only; below it the conditional
-# prediction alone (one half of the rows; sampling.Denoiser's cfg_min_t).
+# prediction alone (one half of the rows; sampling.Denoiser's cfg_min_t).  A batch planned again
+# (PlanProblem.quick false) has it at every step.
 STAGE2_CFG_MIN_T = 600
 # A goal its route leads: stage 1 samples one path for all candidates (the route is imputed while
-# t >= imputation.tau); stage 2 draws the candidates apart on it.
+# t >= imputation.tau); stage 2 draws the candidates apart on it.  A batch planned again samples
+# one path per candidate.
 SHARED_ROUTE = True
 
 
 @dataclass
 class Guidance:
-    """Classifier guidance of one stage (Eq. 2): :meth:`sampler` gives the sampler's settings."""
+    """Classifier guidance of one stage (Eq. 2): :meth:`sampler` gives the sampler's settings
+    (the step clip is ``GuidanceSettings.max_step``'s default)."""
 
     scale: float = setting(100.0, "classifier-guidance scale s of Eq. 2 (0 = none)", lo=0.0, hi=1e9)
     dense: bool = setting(True, "Eq. 7: the gradient through the denoiser (false: w.r.t. x0)")

@@ -2,8 +2,8 @@
 
 Stage 1 (lines 1-11): the trajectory model samples the root with guidance toward the goal (Eq. 2;
 dense, Eq. 7, for keyframe requests) and keyframe imputation on the sample (Eq. 3), the p2p route while t >= tau (Sec. 5.2);
-the path is then smoothed and snapped to the keyframes.  Stage 2 (lines 12-25): the motion model
-imputes that trajectory into its x0 prediction (Eq. 6) with masked guidance (Eq. 9-10).  Without
+the path is then smoothed, walked at its route's pace and snapped to the keyframes.  Stage 2 (lines 12-25): the
+motion model imputes that trajectory into its x0 prediction (Eq. 6) with masked guidance (Eq. 9-10).  Without
 stage 1 (the single-stage ablation) the motion model imputes the keyframes and the p2p route into
 its x0 prediction itself.
 """
@@ -131,7 +131,8 @@ class _Stage:
 
 
 class TrajectoryStage(_Stage):
-    """Algorithm 1, lines 1-11, plus the path post-processes of ``settings.post``."""
+    """Algorithm 1, lines 1-11, plus the path post-processes: smoothing (PATH_SMOOTHING), the route's
+    pace (``route.retime``) and ``post.keyframe_snap`` (SNAP_SIGMA)."""
 
     def __init__(self, model, settings: PlannerSettings, device):
         super().__init__(model, settings.stage1, settings, device)
