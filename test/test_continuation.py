@@ -117,6 +117,10 @@ def test_take_over_switches_after_the_playback_or_says_why_not():
     assert blocked.frame is None and blocked.again and blocked.result.status == Status.NO_VALID_PLAN
     ended = cont.take_over(p, 79, walking(40, x0=float(old.root[79, 0])), 10.0)  # the motion has ended
     assert ended.frame == 79 and ended.start_time == 10.0 and "last frame" in ended.result.message
+    # what take_over refuses, a plan being made can be stopped at
+    assert not cont.too_late(p, k, now) and not cont.too_late(p, k, (k + cont.MAX_LATE - cont.SWITCH_SLACK) / FPS)
+    assert cont.too_late(p, k, (k + cont.MAX_LATE + 1) / FPS) and cont.too_late(p, k, now, before=k)
+    assert not cont.too_late(p, 79, 10.0)  # continuing from the last frame is never late
 
 
 def test_switch_figures_see_a_sliding_stance_foot_and_a_step_in_the_root():

@@ -88,6 +88,41 @@ def test_a_request_that_continues_the_motion_switches_at_a_frame_still_to_come(r
         h.close()
 
 
+def test_a_plan_too_late_to_take_over_stops_and_is_made_again(ros_context):
+    """A continuing plan still running when it could no longer switch within MAX_LATE frames is
+    stopped there (not run to its end) and made again from where the body is by then."""
+    from gmd_ros.planning import continuation as cont
+    from gmd_ros.types import MotionResult, Status
+
+    planner = tiny_planner()
+    real, slow = planner.plan, []
+
+    def plan(req, sdf=None, progress=None, should_cancel=None):
+        if req.lead_in is not None and not slow:  # the first continuing try takes far too long ...
+            t0 = time.monotonic()
+            while not should_cancel() and time.monotonic() - t0 < 30.0:
+                time.sleep(0.01)
+            slow.append(time.monotonic() - t0)  # ... until it is told it is too late
+            return MotionResult(Status.CANCELED, "the plan was cancelled")
+        return real(req, sdf=sdf, progress=progress, should_cancel=should_cancel)
+
+    planner.plan = plan
+    h = Harness(ros_context, planner, {"require_map": False, "playback": True})
+    try:
+        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        assert first.success, first.error_msg
+        req = motion_request(goal=(2.5, 1.0), duration=3.0)
+        req.use_start, req.continue_motion = False, True
+        res = h.call(req)
+        assert res.success and "takes over the motion being played" in res.error_msg, res.error_msg
+        assert len(slow) == 1 and slow[0] < 10.0  # stopped once too late, not after its 30 s
+        assert slow[0] >= cont.MAX_LATE / 20.0 - 0.2  # and not before
+        k = _check_switch(first.plan, res.plan)
+        assert k > cont.MAX_LATE  # made again from where the body had got to
+    finally:
+        h.close()
+
+
 def test_continue_motion_with_nothing_playing_plans_from_the_start_and_excludes_use_start(ros_context):
     h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True,
                                               "start_x": -1.0, "start_y": 0.5})
