@@ -341,6 +341,9 @@ class GmdPlannerNode(Node):
             if expected is None:
                 expected = self._plan_times.expect(req.num_candidates)
             k = cont.start_frame(playing, self.now_s() + expected)
+            if before is not None and k >= before:  # it would start at the obstacle, or past it
+                return MotionResult(Status.TIMEOUT, f"no time left to plan a switch before the obstacle (at frame "
+                                                    f"{before}; a plan now would start at frame {k})"), None, False
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
                 req = replace(req, duration=self._shortest_duration())
