@@ -49,7 +49,7 @@ def main() -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import rclpy
 
-    from reliability_util import format_load, run_load, start_node_process, write_tiny_models
+    from harness import format_load, run_load, start_node_process, write_tiny_models
 
     tmp = tempfile.mkdtemp(prefix="gmd_load_")
     traj, motion = (args.trajectory, args.motion) if args.trajectory and args.motion else write_tiny_models(tmp)
@@ -59,7 +59,7 @@ def main() -> int:
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        from reliability_util import Caller, cheap_request
+        from harness import Caller, cheap_request
 
         warm = Caller(ctx, "bench_warm", f"{ns}/generate_motion")
         if not warm.wait(120.0, proc):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from harness import node_planner
 
 from gmd_ros import frames
 from gmd_ros.maps import OccupancyGrid, sdf_from_grid
@@ -137,11 +138,9 @@ def test_plan_times_expect_the_quickest_recent_plan():
 
 
 def test_a_plan_that_continues_a_motion_takes_its_body_and_keeps_its_pace():
-    from test_node import tiny_planner
-
     from gmd_ros.motion.body import continued_features
 
-    planner = tiny_planner()
+    planner = node_planner()
     first = planner.plan(MotionRequest(goal=Pose2D(2.0, 0.0, 0.0), duration=4.0, seed=1))
     p = cont.Playing(first, 0.0, MotionRequest())
     req = cont.continued_request(MotionRequest(goal=Pose2D(2.0, 1.0, 0.0), duration=3.0, seed=2), p, 30)

@@ -6,18 +6,15 @@ direction convention on real procedural walks).
 """
 import csv
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from tiny_models import tiny_motion_model, tiny_trajectory_model
 
-sys.path.insert(0, str(Path(__file__).parent))
-from tiny_models import tiny_motion_model, tiny_trajectory_model  # noqa: E402
-
-from gmd_ros import evaluate as ev  # noqa: E402
-from gmd_ros.planner import Planner, PlannerSettings  # noqa: E402
+from gmd_ros import evaluate as ev
+from gmd_ros.planner import Planner, PlannerSettings
 
 torch.set_num_threads(1)
 FAST = {"stage1.steps": 3, "stage2.steps": 2}

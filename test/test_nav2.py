@@ -7,9 +7,7 @@ import importlib.util
 
 import numpy as np
 import pytest
-from reliability_util import pose
-from test_node import Harness, tiny_planner
-from test_node_topics import path_xy
+from harness import NodeHarness, node_planner, path_xy, pose
 
 pytestmark = pytest.mark.ros
 
@@ -52,7 +50,7 @@ class _Handle:
 
 @pytest.mark.skipif(importlib.util.find_spec("nav2_msgs") is not None, reason="nav2_msgs installed here")
 def test_without_nav2_msgs_the_action_is_not_served(ros_context):
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False})
     try:
         from rclpy.action import get_action_names_and_types
 
@@ -65,7 +63,7 @@ def test_without_nav2_msgs_the_action_is_not_served(ros_context):
 
 @pytest.mark.parametrize("result_type", [_Result, _ResultWithMessage])
 def test_compute_path_to_pose_plans_to_the_goal_and_maps_the_errors(ros_context, result_type):
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False})
     try:
         h.node._nav2_type = type("ComputePathToPose", (), {"Result": result_type})
         handle = _Handle(_Goal(pose(1.5, 0.5, 0.3), start=pose(-0.5, 0.0)))
@@ -103,7 +101,7 @@ def test_a_nav2_client_gets_a_path_from_compute_path_to_pose(ros_context):
     from nav2_msgs.action import ComputePathToPose
     from rclpy.action import ActionClient
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False})
     try:
         assert h.node._nav2 is not None
         client = ActionClient(h.client, ComputePathToPose, "compute_path_to_pose")

@@ -4,112 +4,22 @@ from __future__ import annotations
 import math
 import os
 import threading
-import time
 
 import numpy as np
 import pytest
 import yaml
-from reliability_util import action_goal, pose
+from harness import TOP, NodeHarness, action_goal, box_map, grid_msg, node_planner, pose, walk_request
 
 from gmd_ros.planning.settings import fixed_steps
 
 pytestmark = pytest.mark.ros
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-TOP = os.path.dirname(HERE)
-
-
-def tiny_planner(overrides=None):
-    """A tiny-model planner; ``overrides`` by dotted setting name."""
-    from gmd_ros.planner import Planner, PlannerSettings
-    from tiny_models import tiny_motion_model, tiny_trajectory_model
-
-    # random tiny models put joints anywhere: the node's plumbing is tested with the root-only check
-    settings = {"stage1.steps": 6, "stage2.steps": 4, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
-                "selection.whole_body": False}
-    settings.update(overrides or {})
-    return Planner(tiny_trajectory_model(), tiny_motion_model(), PlannerSettings().updated(settings))
-
-
-def open_grid_msg(size_m=8.0, res=0.1, frame="map"):
-    """An 8 x 8 m free map centred on the origin with a 1 m box obstacle at (2, 2)."""
-    from nav_msgs.msg import OccupancyGrid
-
-    n = int(size_m / res)
-    a = np.zeros((n, n), np.int8)
-    a[:, :] = 0
-    i0 = int((2.0 + size_m / 2 - 0.5) / res)
-    a[i0:i0 + 10, i0:i0 + 10] = 100
-    msg = OccupancyGrid()
-    msg.header.frame_id = frame
-    msg.info.width = msg.info.height = n
-    msg.info.resolution = res
-    msg.info.origin.position.x = msg.info.origin.position.y = -size_m / 2
-    msg.info.origin.orientation.w = 1.0
-    msg.data = a.reshape(-1).tolist()
-    return msg
-
-
-class Harness:
-    """The planner node and a client node spinning on a MultiThreadedExecutor in a thread."""
-
-    def __init__(self, ctx, planner, params=None):
-        import rclpy
-        from rclpy.executors import MultiThreadedExecutor
-        from rclpy.parameter import Parameter
-
-        from gmd_ros.ros.node import GmdPlannerNode
-
-        overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
-        self.node = GmdPlannerNode(planner=planner, context=ctx, parameter_overrides=overrides)
-        self.client = rclpy.create_node("gmd_test_client", context=ctx)
-        self.executor = MultiThreadedExecutor(num_threads=6, context=ctx)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.client)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def wait_for(self, predicate, timeout=30.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            time.sleep(0.02)
-        return False
-
-    def call(self, request, timeout=60.0):
-        from gmd_ros.srv import GenerateMotion
-
-        cli = getattr(self, "_cli", None) or self.client.create_client(GenerateMotion, "generate_motion")
-        self._cli = cli
-        assert cli.wait_for_service(timeout_sec=10.0)
-        fut = cli.call_async(request)
-        assert self.wait_for(fut.done, timeout), "no response from generate_motion"
-        return fut.result()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.client.destroy_node()
-
 
 @pytest.fixture
-def harness(ros_context):
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+def served(ros_context):
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False})
     yield h
     h.close()
-
-
-def motion_request(goal=(1.5, 0.5), keyframes=(), start=(0.0, 0.0), duration=4.0, seed=3, text="a person walks"):
-    from gmd_ros.msg import Keyframe
-    from gmd_ros.srv import GenerateMotion
-
-    req = GenerateMotion.Request(text=text, duration=duration, num_candidates=2, seed=seed)
-    req.use_start, req.start = True, pose(*start)
-    if goal is not None:
-        req.use_goal, req.goal = True, pose(*goal)
-    req.keyframes = [Keyframe(time_from_start=t, x=x, y=y) for t, x, y in keyframes]
-    return req
 
 
 def test_map_and_goal_pose_publish_path_and_joints(ros_context):
@@ -119,7 +29,7 @@ def test_map_and_goal_pose_publish_path_and_joints(ros_context):
 
     from gmd_ros.ros.node import LATCHED
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": False,
+    h = NodeHarness(ros_context, node_planner(), {"require_map": True, "playback": False,
                                               "start_x": -1.0, "start_y": -1.0})
     try:
         got = {}
@@ -128,7 +38,7 @@ def test_map_and_goal_pose_publish_path_and_joints(ros_context):
                                      LATCHED)
         h.client.create_subscription(OccupancyGrid, "gmd/sdf", lambda m: got.setdefault("sdf", m), LATCHED)
         map_pub = h.client.create_publisher(OccupancyGrid, "map", LATCHED)
-        map_pub.publish(open_grid_msg())
+        map_pub.publish(grid_msg(box_map()))
         assert h.wait_for(lambda: h.node._sdf is not None), "the node never converted the map"
         assert h.wait_for(lambda: "sdf" in got), "no SDF grid published"
         goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
@@ -153,8 +63,8 @@ def test_map_and_goal_pose_publish_path_and_joints(ros_context):
         h.close()
 
 
-def test_generate_motion_with_keyframes_succeeds(harness):
-    res = harness.call(motion_request(goal=(1.5, 0.5), keyframes=[(2.0, 0.8, 0.2)]))
+def test_generate_motion_with_keyframes_succeeds(served):
+    res = served.call(walk_request(goal=(1.5, 0.5), keyframes=[(2.0, 0.8, 0.2)]))
     assert res.success, res.error_msg
     assert res.error_code == 0
     plan = res.plan
@@ -166,50 +76,50 @@ def test_generate_motion_with_keyframes_succeeds(harness):
     assert np.all(np.isfinite(xy)) and np.allclose(xy[0], [0.0, 0.0], atol=1e-3)
 
 
-def test_response_says_a_far_goal_overruled_a_stand_text(harness):
-    res = harness.call(motion_request(goal=(5.0, 0.0), text="a person stands still"))
+def test_response_says_a_far_goal_overruled_a_stand_text(served):
+    res = served.call(walk_request(goal=(5.0, 0.0), text="a person stands still"))
     assert res.success, res.error_msg
     assert "the text asks to stay in place, overruled by the goal 5.00 m away" in res.error_msg
     assert len(res.plan.path.poses) > 0  # the plan itself is delivered as for any goal request
-    res = harness.call(motion_request(goal=(5.0, 0.0), text="a person walks"))
+    res = served.call(walk_request(goal=(5.0, 0.0), text="a person walks"))
     assert res.success and "overruled" not in res.error_msg
 
 
-def test_malformed_requests_get_codes_and_node_keeps_serving(harness):
+def test_malformed_requests_get_codes_and_node_keeps_serving(served):
     from gmd_ros.types import Status
 
-    bad = motion_request()
+    bad = walk_request()
     bad.goal.pose.position.x = float("nan")
-    res = harness.call(bad)
+    res = served.call(bad)
     assert (res.success, res.error_code) == (False, Status.INVALID_REQUEST)
     assert "goal" in res.error_msg and "finite" in res.error_msg
 
-    bad = motion_request()
+    bad = walk_request()
     bad.goal.pose.orientation.z = bad.goal.pose.orientation.w = 0.0  # zero quaternion
-    assert harness.call(bad).error_code == Status.INVALID_REQUEST
+    assert served.call(bad).error_code == Status.INVALID_REQUEST
 
-    bad = motion_request(keyframes=[(3.0, 1.0, 0.0), (1.0, 0.5, 0.0)])  # out of order
-    res = harness.call(bad)
+    bad = walk_request(keyframes=[(3.0, 1.0, 0.0), (1.0, 0.5, 0.0)])  # out of order
+    res = served.call(bad)
     assert res.error_code == Status.INVALID_REQUEST and "order" in res.error_msg
 
-    bad = motion_request()
+    bad = walk_request()
     bad.goal.header.frame_id = "odom"  # no transform known
-    res = harness.call(bad)
+    res = served.call(bad)
     assert res.error_code == Status.INVALID_REQUEST and "odom" in res.error_msg
 
-    bad = motion_request(duration=-1.0)
-    assert harness.call(bad).error_code == Status.INVALID_REQUEST
+    bad = walk_request(duration=-1.0)
+    assert served.call(bad).error_code == Status.INVALID_REQUEST
 
-    res = harness.call(motion_request())
+    res = served.call(walk_request())
     assert res.success, res.error_msg
 
 
 def test_no_map_is_an_error_when_a_map_is_required(ros_context):
     from gmd_ros.types import Status
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": True, "playback": False})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": True, "playback": False})
     try:
-        res = h.call(motion_request())
+        res = h.call(walk_request())
         assert (res.success, res.error_code) == (False, Status.NO_MAP)
         assert "no map" in res.error_msg
     finally:
@@ -222,14 +132,14 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
     from gmd_ros.types import Status
 
-    h = Harness(ros_context, tiny_planner(fixed_steps(40, 40)), {"require_map": False, "playback": False})
+    h = NodeHarness(ros_context, node_planner(fixed_steps(40, 40)), {"require_map": False, "playback": False})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
         assert client.wait_for_server(timeout_sec=10.0)
 
         # 1. runs to the end with feedback
         feedback, stages = [], []
-        fut = client.send_goal_async(action_goal(motion_request()), feedback_callback=lambda m: (
+        fut = client.send_goal_async(action_goal(walk_request()), feedback_callback=lambda m: (
             feedback.append(m.feedback.progress), stages.append(m.feedback.stage)))
         assert h.wait_for(fut.done, 10.0)
         handle = fut.result()
@@ -248,7 +158,7 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
 
         # 2. cancelled after the first feedback
         seen = threading.Event()
-        fut = client.send_goal_async(action_goal(motion_request(seed=4)), feedback_callback=lambda m: seen.set())
+        fut = client.send_goal_async(action_goal(walk_request(seed=4)), feedback_callback=lambda m: seen.set())
         assert h.wait_for(fut.done, 10.0)
         handle = fut.result()
         assert h.wait_for(seen.is_set, 30.0)
@@ -259,24 +169,24 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
         result = res_fut.result().result
         assert (result.success, result.error_code) == (False, Status.CANCELED)
         # still serving afterwards
-        assert h.call(motion_request(seed=5)).success
+        assert h.call(walk_request(seed=5)).success
     finally:
         h.close()
 
 
-def test_failed_and_slim_responses(harness):
+def test_failed_and_slim_responses(served):
     from rclpy.serialization import serialize_message
 
     from gmd_ros.types import Status
 
-    bad = motion_request(keyframes=[(3.0, 1.0, 0.0), (1.0, 0.5, 0.0)])  # refused by the planner
-    res = harness.call(bad)
+    bad = walk_request(keyframes=[(3.0, 1.0, 0.0), (1.0, 0.5, 0.0)])  # refused by the planner
+    res = served.call(bad)
     assert res.error_code == Status.INVALID_REQUEST
     assert res.plan.planning_time.sec > 0 or res.plan.planning_time.nanosec > 0  # the real time, not 0
-    full = harness.call(motion_request(seed=7))
-    slim_req = motion_request(seed=7)
+    full = served.call(walk_request(seed=7))
+    slim_req = walk_request(seed=7)
     slim_req.omit_joints = True
-    slim = harness.call(slim_req)
+    slim = served.call(slim_req)
     assert full.success and slim.success, (full.error_msg, slim.error_msg)
     assert len(full.plan.joints.points) == 80 and len(slim.plan.joints.points) == 0
     assert slim.plan.joints.joint_names == full.plan.joints.joint_names
@@ -290,7 +200,7 @@ def test_action_goal_is_rejected_when_the_queue_is_full(ros_context):
 
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
 
-    h = Harness(ros_context, tiny_planner(fixed_steps(200, 200)),
+    h = NodeHarness(ros_context, node_planner(fixed_steps(200, 200)),
                 {"require_map": False, "playback": False, "max_queue": 0})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
@@ -323,7 +233,7 @@ def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context)
     if not os.path.isfile(os.path.join(model_dir, "motion.safetensors")):
         pytest.skip(f"no embedded default models in {model_dir}")
     planner = Planner.from_default(PlannerSettings())
-    h = Harness(ros_context, planner, {"require_map": False, "playback": False, "default_duration": 5.0,
+    h = NodeHarness(ros_context, planner, {"require_map": False, "playback": False, "default_duration": 5.0,
                                        "default_candidates": 2, "start_x": 0.5, "start_y": -0.5})
     try:
         got = []
@@ -349,7 +259,7 @@ def test_config_yaml_matches_declared_parameters(ros_context, tmp_path):
     """config/gmd.yaml lists every parameter the node declares (typos would be ignored by ROS), and
     a node that loads its planner takes the planner parameters' defaults from planner_config."""
     from rclpy.parameter import Parameter
-    from reliability_util import write_tiny_models
+    from harness import write_tiny_models
 
     from gmd_ros.ros.node import GmdPlannerNode
 

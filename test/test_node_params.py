@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reliability_util import action_goal, grid_msg, motion_request, serving, tiny_planner
+from harness import action_goal, grid_msg, motion_request, serving, tiny_planner
 
 pytestmark = pytest.mark.ros
 
@@ -163,7 +163,7 @@ def test_start_up_errors_name_the_parameter(ros_context):
 def test_planner_config_gives_the_planner_parameters_their_defaults(ros_context, tmp_path):
     """planner_config: the planner.* defaults of a node that loads its planner; a bad file names it."""
     from rclpy.parameter import Parameter
-    from reliability_util import write_tiny_models
+    from harness import write_tiny_models
 
     from gmd_ros.ros.node import GmdPlannerNode
     from gmd_ros.ros.params import ParameterError

@@ -9,8 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from test_node import Harness, motion_request, open_grid_msg, tiny_planner
-from test_node_topics import frame_of, path_xy
+from harness import NodeHarness, frame_of, grid_msg, node_planner, path_xy, pose, walk_request
 
 pytestmark = pytest.mark.ros
 
@@ -22,12 +21,6 @@ def _seconds(stamp) -> float:
 def _joints(plan) -> np.ndarray:
     return np.array([[[t.translation.x, t.translation.y, t.translation.z] for t in pt.transforms]
                      for pt in plan.joints.points])
-
-
-def _free_grid_msg():
-    msg = open_grid_msg(size_m=12.0)
-    msg.data = [0] * len(msg.data)
-    return msg
 
 
 def _grid_with(msg, x0, x1, y0, y1):
@@ -66,12 +59,12 @@ def _check_switch(old, new):
 
 
 def test_a_request_that_continues_the_motion_switches_at_a_frame_still_to_come(ros_context):
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True})
     try:
-        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        first = h.call(walk_request(goal=(3.0, 0.0), duration=4.0))
         assert first.success, first.error_msg
         time.sleep(0.3)
-        req = motion_request(goal=(2.5, 1.0), duration=3.0)
+        req = walk_request(goal=(2.5, 1.0), duration=3.0)
         req.use_start, req.continue_motion = False, True
         sent = h.node.get_clock().now().nanoseconds * 1e-9
         res = h.call(req)
@@ -89,15 +82,15 @@ def test_a_request_that_continues_the_motion_switches_at_a_frame_still_to_come(r
 
 
 def test_continue_motion_with_nothing_playing_plans_from_the_start_and_excludes_use_start(ros_context):
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True,
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True,
                                               "start_x": -1.0, "start_y": 0.5})
     try:
-        req = motion_request(goal=(1.0, 0.0))
+        req = walk_request(goal=(1.0, 0.0))
         req.use_start, req.continue_motion = False, True
         res = h.call(req)
         assert res.success and "takes over" not in res.error_msg
         assert np.allclose(path_xy(res.plan.path)[0], [-1.0, 0.5], atol=1e-4)
-        both = motion_request(goal=(1.0, 0.0))
+        both = walk_request(goal=(1.0, 0.0))
         both.continue_motion = True  # use_start stays true
         res = h.call(both)
         assert not res.success and res.error_code == 2 and "use_start and continue_motion" in res.error_msg
@@ -107,12 +100,11 @@ def test_continue_motion_with_nothing_playing_plans_from_the_start_and_excludes_
 
 def test_a_goal_pose_while_the_body_moves_continues_its_motion(ros_context):
     from geometry_msgs.msg import PoseStamped
-    from reliability_util import pose
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True})
     try:
         plans = Plans(h)
-        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        first = h.call(walk_request(goal=(3.0, 0.0), duration=4.0))
         assert first.success
         assert h.wait_for(lambda: len(plans.msgs) == 1)
         goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
@@ -136,12 +128,12 @@ class MapWalk:
 
         from gmd_ros.ros.node import LATCHED
 
-        self.h = Harness(ctx, tiny_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
+        self.h = NodeHarness(ctx, node_planner(), {"require_map": True, "playback": True, "publish_sdf": False,
                                                "start_x": -3.0})
         self.plans, self.status = Plans(self.h), []
         self.h.client.create_subscription(String, "gmd/replan_status", lambda m: self.status.append(m.data), 10)
         self.map_pub = self.h.client.create_publisher(OccupancyGrid, "map", LATCHED)
-        self.free = _free_grid_msg()
+        self.free = grid_msg(np.zeros((120, 120), np.int8), origin=(-6.0, -6.0))  # 12 x 12 m, free
         self.publish(self.free)
         assert self.h.wait_for(lambda: self.h.node._sdf is not None)
 
@@ -149,7 +141,7 @@ class MapWalk:
         self.map_pub.publish(msg)
 
     def walk(self):
-        res = self.h.call(motion_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
+        res = self.h.call(walk_request(goal=(3.0, 0.0), start=(-3.0, 0.0), duration=6.0))
         assert res.success, res.error_msg
         return res
 
@@ -207,10 +199,10 @@ def test_with_no_way_round_the_body_stops_before_the_obstacle(ros_context):
 def test_replan_rate_replans_toward_the_goal_while_the_body_moves(ros_context):
     from rclpy.parameter import Parameter
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "replan_rate": 4.0})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True, "replan_rate": 4.0})
     try:
         plans = Plans(h)
-        first = h.call(motion_request(goal=(4.0, 0.0), duration=6.0))
+        first = h.call(walk_request(goal=(4.0, 0.0), duration=6.0))
         assert first.success
         assert h.wait_for(lambda: len(plans.msgs) >= 3, 10.0), "no periodic replans"
         for old, new in zip(plans.msgs[:2], plans.msgs[1:3]):
@@ -230,11 +222,11 @@ def test_replan_rate_replans_toward_the_goal_while_the_body_moves(ros_context):
 def test_a_motion_that_ends_stays_on_its_last_frame(ros_context):
     from visualization_msgs.msg import MarkerArray
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True})
     try:
         played = []
         h.client.create_subscription(MarkerArray, "gmd/playback", played.append, 10)
-        res = h.call(motion_request(goal=(0.5, 0.0), duration=1.0))
+        res = h.call(walk_request(goal=(0.5, 0.0), duration=1.0))
         assert res.success
         joints = _joints(res.plan)
         end = _seconds(res.plan.header.stamp) + len(joints) / 20.0
@@ -252,14 +244,14 @@ def test_a_robot_continues_from_its_configuration_at_the_switch(ros_context):
 
     from gmd_ros.ros.node import LATCHED
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "robot": "g1"})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True, "robot": "g1"})
     try:
         trajs = []
         h.client.create_subscription(JointTrajectory, "gmd/joint_trajectory", trajs.append, LATCHED)
-        first = h.call(motion_request(goal=(3.0, 0.0), duration=4.0))
+        first = h.call(walk_request(goal=(3.0, 0.0), duration=4.0))
         assert first.success, first.error_msg
         assert h.wait_for(lambda: len(trajs) == 1, 30.0)
-        req = motion_request(goal=(2.5, 1.0), duration=3.0)
+        req = walk_request(goal=(2.5, 1.0), duration=3.0)
         req.use_start, req.continue_motion = False, True
         res = h.call(req)
         assert res.success, res.error_msg
@@ -308,9 +300,8 @@ class _Slow:
 
 def test_a_newer_goal_pose_replaces_one_still_waiting(ros_context):
     from geometry_msgs.msg import PoseStamped
-    from reliability_util import pose
 
-    h = Harness(ros_context, _Slow(tiny_planner(), 0.6), {"require_map": False, "playback": True})
+    h = NodeHarness(ros_context, _Slow(node_planner(), 0.6), {"require_map": False, "playback": True})
     try:
         plans = Plans(h)
         goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)

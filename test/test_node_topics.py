@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from test_node import Harness, motion_request, tiny_planner
+from harness import NodeHarness, frame_of, node_planner, path_xy, path_yaw, walk_request
 
 pytestmark = pytest.mark.ros
 
@@ -31,35 +31,19 @@ class HeldPlanner:
         return self.planner.plan(request, sdf=sdf, progress=progress, should_cancel=should_cancel)
 
 
-def path_xy(path) -> np.ndarray:
-    return np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
-
-
-def path_yaw(path) -> np.ndarray:
-    return np.array([2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in path.poses])
-
-
-def frame_of(points: np.ndarray, joints: np.ndarray):
-    """The frame of ``joints`` (T, 22, 3) whose joints are all of ``points`` (bone end points), or None."""
-    for i, frame in enumerate(joints):
-        if np.abs(points[:, None] - frame[None]).max(-1).min(-1).max() < 1e-4:
-            return i
-    return None
-
-
 def test_plan_markers_and_playback_carry_the_served_plan(ros_context):
     from visualization_msgs.msg import Marker, MarkerArray
 
     from gmd_ros.msg import MotionPlan
     from gmd_ros.ros.node import LATCHED
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True})
     try:
         got: dict = {"playback": []}
         h.client.create_subscription(MotionPlan, "gmd/plan", lambda m: got.__setitem__("plan", m), LATCHED)
         h.client.create_subscription(MarkerArray, "gmd/markers", lambda m: got.__setitem__("markers", m), LATCHED)
         h.client.create_subscription(MarkerArray, "gmd/playback", got["playback"].append, 10)
-        res = h.call(motion_request(goal=(1.5, 0.5)))
+        res = h.call(walk_request(goal=(1.5, 0.5)))
         assert res.success, res.error_msg
         assert h.wait_for(lambda: "plan" in got and "markers" in got), "gmd/plan or gmd/markers not published"
         plan, served = got["plan"], res.plan
@@ -99,7 +83,7 @@ def test_plan_markers_and_playback_carry_the_served_plan(ros_context):
 def test_initialpose_sets_the_next_start(ros_context):
     from geometry_msgs.msg import PoseWithCovarianceStamped
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False})
     try:
         pub = h.client.create_publisher(PoseWithCovarianceStamped, "initialpose", 10)
         assert h.wait_for(lambda: pub.get_subscription_count() > 0)
@@ -112,7 +96,7 @@ def test_initialpose_sets_the_next_start(ros_context):
             pub.publish(msg)
 
         def plan_from_default_start():
-            req = motion_request(goal=(2.0, -0.5))
+            req = walk_request(goal=(2.0, -0.5))
             req.use_start = False
             res = h.call(req)
             assert res.success, res.error_msg
@@ -131,11 +115,11 @@ def test_initialpose_sets_the_next_start(ros_context):
 def test_a_plan_past_plan_timeout_is_timeout_and_canceled(ros_context):
     from gmd_ros.types import Status
 
-    held = HeldPlanner(tiny_planner())
-    h = Harness(ros_context, held, {"require_map": False, "playback": False, "plan_timeout": 5.0})
+    held = HeldPlanner(node_planner())
+    h = NodeHarness(ros_context, held, {"require_map": False, "playback": False, "plan_timeout": 5.0})
     try:
         t0 = time.monotonic()
-        res = h.call(motion_request(), timeout=30.0)
+        res = h.call(walk_request(), timeout=30.0)
         assert (res.success, res.error_code) == (False, Status.TIMEOUT)
         assert "plan_timeout" in res.error_msg
         assert time.monotonic() - t0 < 30.0
@@ -143,7 +127,7 @@ def test_a_plan_past_plan_timeout_is_timeout_and_canceled(ros_context):
         held.gate.set()
         from rclpy.parameter import Parameter
         assert h.node.set_parameters([Parameter("plan_timeout", value=120.0)])[0].successful  # not load-bound
-        res = h.call(motion_request(seed=4), timeout=150.0)
+        res = h.call(walk_request(seed=4), timeout=150.0)
         assert res.success, res.error_msg  # the worker is free again
     finally:
         held.gate.set()
@@ -154,14 +138,14 @@ def test_requests_beyond_the_queue_are_busy_at_once(ros_context):
     from gmd_ros.srv import GenerateMotion
     from gmd_ros.types import Status
 
-    held = HeldPlanner(tiny_planner())
-    h = Harness(ros_context, held, {"require_map": False, "playback": False, "max_queue": 1})
+    held = HeldPlanner(node_planner())
+    h = NodeHarness(ros_context, held, {"require_map": False, "playback": False, "max_queue": 1})
     try:
         cli = h.client.create_client(GenerateMotion, "generate_motion")
         assert cli.wait_for_service(timeout_sec=10.0)
-        first = cli.call_async(motion_request(seed=1))
+        first = cli.call_async(walk_request(seed=1))
         assert held.started.wait(30.0)
-        later = [cli.call_async(motion_request(seed=s)) for s in (2, 3)]
+        later = [cli.call_async(walk_request(seed=s)) for s in (2, 3)]
         # one waits in the queue, the other is answered BUSY while the first still runs
         assert h.wait_for(lambda: any(f.done() for f in later), 30.0), "no BUSY answer"
         assert not first.done()

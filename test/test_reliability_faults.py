@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from reliability_util import (Caller, NodeHarness, action_goal, grid_msg, motion_request, node_output, room_map,
+from harness import (Caller, NodeHarness, action_goal, grid_msg, motion_request, node_output, room_map,
                               start_node_process,
                               tiny_planner, write_tiny_models)
 

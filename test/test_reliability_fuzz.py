@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reliability_util import NodeHarness, grid_msg, motion_request, room_map, tiny_planner
+from harness import NodeHarness, grid_msg, motion_request, room_map, tiny_planner
 
 pytestmark = pytest.mark.ros
 

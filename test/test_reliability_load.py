@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from reliability_util import format_load, node_output, rss_mb, run_load, start_node_process, write_tiny_models
+from harness import format_load, node_output, rss_mb, run_load, start_node_process, write_tiny_models
 
 pytestmark = pytest.mark.ros
 
@@ -47,13 +47,13 @@ def ctx():
 
 
 def test_load_no_lost_responses(node_process, ctx):
-    from reliability_util import Caller
+    from harness import Caller
 
     proc, ns = node_process
     warm = Caller(ctx, f"load_warm_{os.getpid()}", f"{ns}/generate_motion")
     try:
         assert warm.wait(90.0, proc), "the node process never served generate_motion"
-        from reliability_util import cheap_request
+        from harness import cheap_request
 
         for i in range(3):  # first plans (allocator, caches) before the RSS baseline
             res = warm.call(cheap_request(i), 60.0)

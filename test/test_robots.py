@@ -6,24 +6,7 @@ import os
 
 import numpy as np
 import pytest
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-PLAN = os.path.join(HERE, "data", "plan_walk_40.npz")
-
-
-def synth_joints(index=0, frames=40):
-    """A clean procedural walk (map frame, z up)."""
-    from gmd_ros.data.synth import generate_motion
-    from gmd_ros.frames import hml_to_ros
-
-    joints, _, _ = generate_motion(0, index)
-    return np.asarray(hml_to_ros(joints))[:frames]
-
-
-def plan_joints():
-    """40 frames of a plan of the shipped models (its bone lengths vary, as the model makes them)."""
-    with np.load(PLAN) as z:
-        return z["joints"].astype(np.float64), z["root"].astype(np.float64)
+from harness import plan_joints, synth_joints, traj_urdf
 
 
 def parsed_avatar():
@@ -139,12 +122,6 @@ def test_retarget_clean_walk_respects_limits_and_keeps_stance_feet(robot):
     assert traj.positions.shape == traj.velocities.shape == (40, len(traj.joint_names))
     # the base follows the planned pelvis path (the feet, held harder, may pull it a few cm)
     assert np.linalg.norm(traj.base_position[:, :2] - joints[:, 0, :2], axis=-1).mean() < 0.1
-
-
-def traj_urdf(robot):
-    from gmd_ros.robots.config import load_robot_config
-
-    return load_robot_config(robot).urdf
 
 
 def test_retarget_plan_slice_with_the_planners_yaw():

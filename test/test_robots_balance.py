@@ -4,7 +4,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from test_robots import plan_joints
+from harness import plan_joints
 
 
 def balance_of(robot):

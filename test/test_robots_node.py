@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from test_node import Harness, motion_request, tiny_planner
+from harness import NodeHarness, node_planner, walk_request
 
 pytestmark = pytest.mark.ros
 
@@ -33,7 +33,7 @@ def test_plan_publishes_joint_trajectory_states_and_latched_description(ros_cont
 
     from gmd_ros.ros.joint_output import LATCHED
 
-    h = Harness(ros_context, tiny_planner(), {"require_map": False, "playback": True, "robot": robot})
+    h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": True, "robot": robot})
     try:
         time.sleep(0.2)  # the description was published at start-up: a late subscriber must still get it
         got = {"states": []}
@@ -44,7 +44,7 @@ def test_plan_publishes_joint_trajectory_states_and_latched_description(ros_cont
         h.client.create_subscription(Path, "gmd/base_path", lambda m: got.setdefault("base", m), LATCHED)
         assert h.wait_for(lambda: "desc" in got, 10.0), "robot_description is not latched"
         assert got["desc"].data.lstrip().startswith("<") and "<robot" in got["desc"].data
-        res = h.call(motion_request(duration=2.0))
+        res = h.call(walk_request(duration=2.0))
         assert res.success, res.error_msg
         assert "no joint output" not in res.error_msg
         costs = dict(zip(res.plan.cost_names, res.plan.cost_values))
@@ -98,12 +98,12 @@ def test_a_plan_the_robot_cannot_take_is_answered_with_the_reason(ros_context):
         result.joints[3, 7] = np.nan  # one joint of one frame undefined: no robot pose fits it
         return result
 
-    h = Harness(ros_context, _Wrapped(tiny_planner(), broken), {"require_map": False, "playback": False,
+    h = NodeHarness(ros_context, _Wrapped(node_planner(), broken), {"require_map": False, "playback": False,
                                                                  "robot": "h1"})
     try:
         got = []
         h.client.create_subscription(JointTrajectory, "gmd/joint_trajectory", got.append, LATCHED)
-        res = h.call(motion_request(duration=2.0))
+        res = h.call(walk_request(duration=2.0))
         assert res.success, res.error_msg  # the plan itself stands
         assert "no joint output (h1): ValueError" in res.error_msg and "NaN" in res.error_msg, res.error_msg
         time.sleep(0.3)
@@ -126,11 +126,11 @@ def test_a_call_in_flight_at_shutdown_is_answered(ros_context):
             time.sleep(0.01)
         return result
 
-    h = Harness(ros_context, _Wrapped(tiny_planner(), shut_down), {"require_map": False, "playback": False,
+    h = NodeHarness(ros_context, _Wrapped(node_planner(), shut_down), {"require_map": False, "playback": False,
                                                                     "robot": "g1"})
     holder["node"] = h.node
     try:
-        res = h.call(motion_request(duration=2.0), timeout=20.0)
+        res = h.call(walk_request(duration=2.0), timeout=20.0)
         assert res.success, res.error_msg
         assert "no joint output (g1): Cancelled" in res.error_msg and "shutting down" in res.error_msg
     finally:
@@ -139,4 +139,4 @@ def test_a_call_in_flight_at_shutdown_is_answered(ros_context):
 
 def test_bad_robot_parameter_fails_at_start_naming_it(ros_context):
     with pytest.raises(ValueError, match="robot='r2d2'"):
-        Harness(ros_context, tiny_planner(), {"require_map": False, "playback": False, "robot": "r2d2"})
+        NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False, "robot": "r2d2"})

@@ -7,13 +7,11 @@ from pathlib import Path
 
 import pytest
 import torch
+from tiny_models import dataset_class_spec, make_dataset, write_tiny_hml3d
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_train_tinydata import dataset_class_spec, make_dataset, write_tiny_hml3d  # noqa: E402
-
-from gmd_ros.models.checkpoint import load_model  # noqa: E402
-from gmd_ros.models.projection import EmphasisProjection  # noqa: E402
-from gmd_ros.train import TrainConfig, load_config, train  # noqa: E402
+from gmd_ros.models.checkpoint import load_model
+from gmd_ros.models.projection import EmphasisProjection
+from gmd_ros.train import TrainConfig, load_config, train
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]

@@ -1,23 +1,17 @@
 """Training objective beyond the plain MSE: Min-SNR weighting, MDM geometric losses, init_from,
 precomputed caption embeddings."""
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
+from tiny_models import tiny_motion_model, write_tiny_hml3d
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_train_tinydata import write_tiny_hml3d  # noqa: E402
-from tiny_models import tiny_motion_model  # noqa: E402
-
-from gmd_ros.data.humanml3d import HumanML3DDataset  # noqa: E402
-from gmd_ros.models.checkpoint import load_model  # noqa: E402
-from gmd_ros.models.text import get_text_encoder  # noqa: E402
-from gmd_ros.motion.representation import features_to_joints, joints_to_features  # noqa: E402
-from gmd_ros.motion.skeleton import rest_pose  # noqa: E402
-from gmd_ros.models.trajectory_condition import stances_given, trajectory_condition  # noqa: E402
-from gmd_ros.train import (LossConfig, TrainConfig, diffusion_loss, geometric_losses,  # noqa: E402
+from gmd_ros.data.humanml3d import HumanML3DDataset
+from gmd_ros.models.checkpoint import load_model
+from gmd_ros.models.text import get_text_encoder
+from gmd_ros.motion.representation import features_to_joints, joints_to_features
+from gmd_ros.motion.skeleton import rest_pose
+from gmd_ros.models.trajectory_condition import stances_given, trajectory_condition
+from gmd_ros.train import (LossConfig, TrainConfig, diffusion_loss, geometric_losses,
                            min_snr_weight, model_to_features, train)
 
 torch.set_num_threads(1)

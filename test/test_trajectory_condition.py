@@ -1,21 +1,15 @@
 """The trajectory condition: the ground path as clean input channels of the motion model."""
-import sys
-from pathlib import Path
-
 import pytest
 import torch
+from tiny_models import record_stage2, tiny_motion_model, tiny_trajectory_model, write_tiny_hml3d
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_train_tinydata import write_tiny_hml3d  # noqa: E402
-from tiny_models import record_stage2, tiny_motion_model, tiny_trajectory_model  # noqa: E402
-
-from gmd_ros.models.checkpoint import ModelConfig, load_model, save_model  # noqa: E402
-from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, trajectory_condition  # noqa: E402
-from gmd_ros.models.unet import UNetConfig  # noqa: E402
-from gmd_ros.planner import Planner  # noqa: E402
-from gmd_ros.planning.settings import STAGE2_CFG_MIN_T, STAGE2_X0_AVERAGE, PlannerSettings, fixed_steps  # noqa: E402
-from gmd_ros.train import TrainConfig, data_trajectory_condition, model_to_features, train  # noqa: E402
-from gmd_ros.types import FPS, MotionRequest, Pose2D  # noqa: E402
+from gmd_ros.models.checkpoint import ModelConfig, load_model, save_model
+from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, trajectory_condition
+from gmd_ros.models.unet import UNetConfig
+from gmd_ros.planner import Planner
+from gmd_ros.planning.settings import STAGE2_CFG_MIN_T, STAGE2_X0_AVERAGE, PlannerSettings, fixed_steps
+from gmd_ros.train import TrainConfig, data_trajectory_condition, model_to_features, train
+from gmd_ros.types import FPS, MotionRequest, Pose2D
 
 torch.set_num_threads(1)
 

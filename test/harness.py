@@ -1,10 +1,16 @@
-"""Shared pieces of the reliability tests (test_reliability_*.py) and bench/load.py.
+"""The shared test harness: what the tests under test/ share (test/README.md).
 
 * :class:`RecordingNode`: the real GmdPlannerNode whose ROS callbacks are wrapped so that an
   exception escaping one is recorded (and re-raised) -- the tests assert the list stays empty.
-* :class:`NodeHarness`: that node plus client nodes on one MultiThreadedExecutor in a thread.
+* :class:`NodeHarness`: that node plus client nodes on one MultiThreadedExecutor in a thread;
+  :func:`tiny_planner` / :func:`node_planner` the tiny-model planners it serves.
+* messages (:func:`pose`, :func:`motion_request`, :func:`walk_request`, :func:`grid_msg`, ...) and
+  what a test reads back from them (:func:`path_xy`, :func:`frame_of`, ...).
+* maps (:func:`room_map`, :func:`box_map`, ...) and motions (:func:`walk_joints`, ...) several test
+  files build.
 * :func:`write_tiny_models` / :func:`start_node_process`: the node as a real process
-  (``python -m gmd_ros.ros.node``) on tiny random checkpoints, for load and signal tests.
+  (``python -m gmd_ros.ros.node``) on tiny random checkpoints, for load and signal tests; the load
+  run itself (:func:`run_load`) is also bench/load.py's.
 """
 from __future__ import annotations
 
@@ -20,8 +26,9 @@ import traceback
 
 import numpy as np
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-TOP = os.path.dirname(HERE)
+HERE = os.path.dirname(os.path.abspath(__file__))  # test/
+TOP = os.path.dirname(HERE)                         # the checkout
+DATA = os.path.join(HERE, "data")                   # fixture data
 
 # Cheap tiny-model planner settings: a plan of 0.4-1.5 s with 1-2 candidates takes ~10-30 ms on an
 # idle core (~80 ms on the 2 shared, busy cores these tests were sized on).
@@ -29,17 +36,25 @@ TOP = os.path.dirname(HERE)
 FAST = {"stage1.steps": 2, "stage2.steps": 1, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
         "stage1.guidance.dense": False, "stage2.guidance.dense": False, "stage1.cfg": 1.0, "stage2.cfg": 1.0,
         "selection.whole_body": False}
+# The node tests' planner (test/ros/): a few more steps than FAST, the guidance of the defaults.
+NODE = {"stage1.steps": 6, "stage2.steps": 4, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
+        "selection.whole_body": False}
 CALLBACKS = ("_on_map", "_on_service", "_on_action", "_on_goal_pose", "_on_initial_pose", "_on_playback")
 
 
-def tiny_planner(overrides=None):
-    """A tiny-model planner with the FAST settings and ``overrides`` (dotted names)."""
+def tiny_planner(overrides=None, base=FAST):
+    """A tiny-model planner with the ``base`` settings (FAST) and ``overrides`` (dotted names)."""
     from tiny_models import tiny_motion_model, tiny_trajectory_model
 
     from gmd_ros.planner import Planner, PlannerSettings
 
-    settings = PlannerSettings().updated({**FAST, **(overrides or {})})
+    settings = PlannerSettings().updated({**base, **(overrides or {})})
     return Planner(tiny_trajectory_model(), tiny_motion_model(), settings)
+
+
+def node_planner(overrides=None):
+    """The node tests' tiny-model planner: the NODE settings and ``overrides`` (dotted names)."""
+    return tiny_planner(overrides, NODE)
 
 
 def make_recording_node_class():
@@ -219,6 +234,11 @@ def motion_request(goal=(1.0, 0.3), keyframes=(), start=(0.0, 0.0), duration=1.5
     return req
 
 
+def walk_request(goal=(1.5, 0.5), duration=4.0, candidates=2, **kw):
+    """:func:`motion_request` at the node tests' defaults: a 4 s walk to (1.5, 0.5), the best of 2."""
+    return motion_request(goal=goal, duration=duration, candidates=candidates, **kw)
+
+
 def action_goal(req):
     """The plan_motion goal with the fields of a GenerateMotion service request."""
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
@@ -251,14 +271,65 @@ def grid_msg(array2d=None, res=0.1, origin=(-4.0, -4.0), frame="map", width=None
     return msg
 
 
+def box_map(n=80):
+    """8 x 8 m free map (0.1 m cells, for ``grid_msg``'s origin (-4, -4)) with a 1 m box obstacle
+    at (2, 2) (cells 55..64)."""
+    a = np.zeros((n, n), np.int8)
+    a[55:65, 55:65] = 100                     # box: x, y in [1.5, 2.5)
+    return a
+
+
 def room_map(n=80, res=0.1):
     """8 x 8 m free map centred on the origin; a 1 m box obstacle at (2, 2) (cells 55..64);
     a walled pocket around (-2, 2): 1.2 m thick walls enclosing a 0.8 m free square."""
-    a = np.zeros((n, n), np.int8)
-    a[55:65, 55:65] = 100                     # box: x, y in [1.5, 2.5)
+    a = box_map(n)
     a[48:72, 8:32] = 100                      # pocket walls: x in [-3.2, -0.8), y in [0.8, 3.2)
     a[56:64, 16:24] = 0                       # the free pocket: x in [-2.4, -1.6), y in [1.6, 2.4)
     return a
+
+
+def path_xy(path) -> np.ndarray:
+    """(T, 2) the positions of a nav_msgs/Path."""
+    return np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
+
+
+def path_yaw(path) -> np.ndarray:
+    """(T,) the yaws of a nav_msgs/Path (its orientations turn about z)."""
+    return np.array([2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in path.poses])
+
+
+def frame_of(points: np.ndarray, joints: np.ndarray):
+    """The frame of ``joints`` (T, 22, 3) whose joints are all of ``points`` (bone end points), or None."""
+    for i, frame in enumerate(joints):
+        if np.abs(points[:, None] - frame[None]).max(-1).min(-1).max() < 1e-4:
+            return i
+    return None
+
+
+# ------------------------------------------------------------------------------------ motions
+PLAN = os.path.join(DATA, "plan_walk_40.npz")
+
+
+def synth_joints(index=0, frames=40):
+    """A clean procedural walk (map frame, z up)."""
+    from gmd_ros.data.synth import generate_motion
+    from gmd_ros.frames import hml_to_ros
+
+    joints, _, _ = generate_motion(0, index)
+    return np.asarray(hml_to_ros(joints))[:frames]
+
+
+def plan_joints():
+    """40 frames of a plan of the shipped models (its bone lengths vary, as the model makes them)."""
+    with np.load(PLAN) as z:
+        return z["joints"].astype(np.float64), z["root"].astype(np.float64)
+
+
+def traj_urdf(robot):
+    """The URDF file of a robot config (g1, h1)."""
+    from gmd_ros.robots.config import load_robot_config
+
+    return load_robot_config(robot).urdf
 
 
 # ------------------------------------------------------------------------------------ processes
