@@ -16,13 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from harness import DATA
 
 from gmd_ros.diffusion.schedule import cfg_combine, cfg_forward, space_timesteps
 from gmd_ros.models.checkpoint import CheckpointError, load_model
 from gmd_ros.models.import_gmd import ImportGMDError, import_published, main
 from gmd_ros.models.unet import TemporalUNet, UNetConfig, autocast_denoiser
 
-FIX = Path(__file__).parent / "data" / "gmd_fixture"
+FIX = Path(DATA) / "gmd_fixture"
 TOL = 1e-5
 
 
@@ -363,7 +364,7 @@ def test_published_sizes_give_the_released_key_list(kind):
         net = TemporalUNet(cfg.unet)
     ours = {k: tuple(v.shape) for k, v in net.state_dict().items()}
     ours.update({k: (5000, 1, 512) for k in PE_KEYS})
-    lines = (Path(__file__).parent / "data" / "gmd-checkpoint-keys" / f"{kind}.txt").read_text().split("\n")
+    lines = (Path(DATA) / "gmd-checkpoint-keys" / f"{kind}.txt").read_text().split("\n")
     released = {k: tuple(int(n) for n in shape.split("x")) for k, shape, _ in
                 (line.split() for line in lines if line.strip())}
     assert ours == released and len(ours) == {"trajectory": 156, "motion": 198}[kind]

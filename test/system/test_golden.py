@@ -7,8 +7,8 @@ import os
 import sys
 
 import pytest
+from harness import TOP
 
-TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.fixture(scope="module")

@@ -90,7 +90,7 @@ def test_package_xml_lists_every_runtime_import():
     import os
     import xml.etree.ElementTree as ET
 
-    top = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    top = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     root = ET.parse(os.path.join(top, "package.xml")).getroot()
     listed = {e.text.strip() for e in root if e.tag in ("depend", "exec_depend")}
     files = [p for p in glob.glob(os.path.join(top, "gmd_ros", "**", "*.py"), recursive=True)] + \

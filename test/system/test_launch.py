@@ -14,7 +14,7 @@ import pytest
 pytestmark = pytest.mark.ros
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-TOP = os.path.dirname(HERE)
+TOP = os.path.dirname(os.path.dirname(HERE))
 LAUNCH_FILE = os.path.join(TOP, "launch", "bringup.launch.py")
 
 # The launch file run by launch's own LaunchService (what `ros2 launch` does), arguments from argv.

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 PKG = ROOT / "gmd_ros"
 
 # Lower layers never import higher ones (docs/ARCHITECTURE.md, "Layers").

@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pytest
 import torch
+from harness import TOP
 
 from gmd_ros import frames
 from gmd_ros.maps import load_map, sdf_from_grid
@@ -17,7 +18,6 @@ from gmd_ros.models.loading import ModelSettings
 from gmd_ros.planner import Planner, PlannerSettings
 from gmd_ros.types import Keyframe, MotionRequest, Pose2D, Status
 
-TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 pytestmark = pytest.mark.slow
 
 

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from harness import DATA
 
 from gmd_ros.models.checkpoint import CheckpointError, GMDModel, ModelConfig, build_model, load_model, save_model
 from gmd_ros.models.projection import EmphasisProjection
@@ -12,7 +13,7 @@ from gmd_ros.models.text import HashingTextEncoder, TextEncoderError, get_text_e
 from gmd_ros.models.unet import TemporalUNet, UNetConfig, sinusoidal_embedding
 
 torch.set_num_threads(1)
-KEYS = Path(__file__).parent / "data" / "gmd-checkpoint-keys"  # key lists of the published checkpoints
+KEYS = Path(DATA) / "gmd-checkpoint-keys"  # key lists of the published checkpoints
 
 
 def _published(name):

@@ -102,8 +102,8 @@ def test_end_points_cover_all_directions():
 # split into sections): every 4th frame of the joints, the captions and the metadata of jumps,
 # goto, zigzag, turning in place, running, a random action and each upper-body style.  The data
 # set's content is part of the trained models' provenance, so a refactor must reproduce it.
-# Regenerate only when the data is meant to change: python test/test_data_synth.py --write-golden
-GOLDEN = os.path.join(os.path.dirname(__file__), "data", "synth_golden.npz")
+# Regenerate only when the data is meant to change: python test/dataset/test_synth.py --write-golden
+GOLDEN = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "synth_golden.npz")
 
 
 def _golden_cases():
