@@ -3,6 +3,9 @@
 ROS tests need the built interfaces (scripts/setup.sh, then `. ./env.sh`). Under `make test`
 (GMD_ROS_REQUIRE_ROS=1) a missing build is an error; elsewhere those tests skip with the reason,
 so the core library can be tested in a pure-Python environment.
+
+Fixtures several test files use: ``ros_context`` and ``box_sdf``; the shared helpers are in
+harness.py and tiny_models.py (test/README.md).
 """
 import os
 import random
@@ -51,3 +54,11 @@ def ros_context():
     rclpy.init(context=ctx)
     yield ctx
     ctx.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def box_sdf():
+    """A 6 x 6 m map (origin (-3, -3)) with a 1 m box at x 0.5..1.5, y -0.5..0.5, inflated 0.25 m."""
+    from harness import box_field
+
+    return box_field()

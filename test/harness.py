@@ -39,6 +39,15 @@ FAST = {"stage1.steps": 2, "stage2.steps": 1, "imputation.min_t": 0, "selection.
 # The node tests' planner (test/ros/): a few more steps than FAST, the guidance of the defaults.
 NODE = {"stage1.steps": 6, "stage2.steps": 4, "imputation.min_t": 0, "selection.goal_tolerance": 50.0,
         "selection.whole_body": False}
+# The 30 parameters the node declares (ros/test_node_params.py checks the node's, ros/test_params.py the
+# rule table's).
+PARAMETERS = {
+    "trajectory_model", "motion_model", "device", "torch_threads", "robot", "map_frame", "static_frames",
+    "require_map", "occupied_threshold", "unknown_policy", "body_radius", "planner_config", "default_text",
+    "default_duration", "default_candidates", "start_x", "start_y", "start_yaw", "max_queue", "plan_timeout",
+    "max_map_cells", "publish_sdf", "playback", "replan_rate",
+    "planner.stage1.steps", "planner.stage2.steps", "planner.stage1.guidance.scale", "planner.stage2.guidance.scale",
+    "planner.limits.max_candidates", "planner.limits.long_goals"}
 CALLBACKS = ("_on_map", "_on_service", "_on_action", "_on_goal_pose", "_on_initial_pose", "_on_playback")
 
 
@@ -249,6 +258,28 @@ def action_goal(req):
     return goal
 
 
+class Nav2Result:
+    """A stand-in for nav2_msgs' ComputePathToPose.Result (nav2_msgs has no PyPI wheel): its fields and
+    constants in the releases whose result has no ``error_msg``."""
+    NONE, UNKNOWN, START_OUTSIDE_MAP, GOAL_OUTSIDE_MAP, START_OCCUPIED, GOAL_OCCUPIED, TIMEOUT, NO_VALID_PATH = \
+        0, 1, 3, 4, 5, 6, 7, 8
+
+    def __init__(self):
+        from builtin_interfaces.msg import Duration
+        from nav_msgs.msg import Path
+
+        self.path, self.planning_time, self.error_code = Path(), Duration(), 0
+
+
+class Nav2ResultWithMessage(Nav2Result):
+    """:class:`Nav2Result` of the releases with ``error_msg``."""
+    INVALID_PLANNER = 301
+
+    def __init__(self):
+        super().__init__()
+        self.error_msg = ""
+
+
 def grid_msg(array2d=None, res=0.1, origin=(-4.0, -4.0), frame="map", width=None, height=None, data=None):
     """An OccupancyGrid message; ``data`` (bytes / array.array) overrides ``array2d`` (no copy to lists)."""
     from nav_msgs.msg import OccupancyGrid
@@ -306,6 +337,52 @@ def frame_of(points: np.ndarray, joints: np.ndarray):
     return None
 
 
+# ------------------------------------------------------------------------------------ maps (no ROS)
+def box_field():
+    """6 x 6 m (origin (-3, -3), 5 cm cells) with a 1 m box at x 0.5..1.5, y -0.5..0.5, inflated 0.25 m."""
+    from gmd_ros.maps import OccupancyGrid, SignedDistanceField
+    from gmd_ros.types import Pose2D
+
+    a = np.zeros((120, 120), np.int8)
+    a[50:70, 70:90] = 100
+    return SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D(-3, -3, 0)), inflation=0.25)
+
+
+def grid_from_boxes(w_m, h_m, boxes, res=0.05):
+    """A walled hall w x h metres (origin 0, 0) with occupied boxes (x0, y0, x1, y1): an OccupancyGrid."""
+    from gmd_ros.maps import OccupancyGrid
+    from gmd_ros.types import Pose2D
+
+    a = np.zeros((int(h_m / res), int(w_m / res)), np.int8)
+    a[:2], a[-2:], a[:, :2], a[:, -2:] = 100, 100, 100, 100
+    for x0, y0, x1, y1 in boxes:
+        a[int(y0 / res):int(y1 / res), int(x0 / res):int(x1 / res)] = 100
+    return OccupancyGrid.from_array(a, res, Pose2D(0.0, 0.0, 0.0))
+
+
+def rack_hall():
+    """An 8 x 5 m hall with a rack from the left wall to x = 5.5 at y = 2.1 .. 2.9 (inflated 0.25 m)."""
+    from gmd_ros.maps import SignedDistanceField
+
+    return SignedDistanceField.from_grid(grid_from_boxes(8.0, 5.0, [(0.0, 2.1, 5.5, 2.9)]), inflation=0.25)
+
+
+def walled_hall():
+    """A 10 x 6 m hall with a closed room (walls all round) in its right part (inflated 0.25 m)."""
+    from gmd_ros.maps import SignedDistanceField
+
+    boxes = [(6.0, 0.0, 6.15, 6.0)]  # a wall from floor to ceiling: the right part has no door
+    return SignedDistanceField.from_grid(grid_from_boxes(10.0, 6.0, boxes), inflation=0.25)
+
+
+def grid_4x2(value=0):
+    """A 4 m x 2 m grid (8 x 4 cells of 0.5 m) at the origin."""
+    from gmd_ros.maps import OccupancyGrid
+    from gmd_ros.types import Pose2D
+
+    return OccupancyGrid.from_array(np.full((4, 8), value, np.int8), 0.5, Pose2D(0.0, 0.0, 0.0))
+
+
 # ------------------------------------------------------------------------------------ motions
 PLAN = os.path.join(DATA, "plan_walk_40.npz")
 
@@ -323,6 +400,35 @@ def plan_joints():
     """40 frames of a plan of the shipped models (its bone lengths vary, as the model makes them)."""
     with np.load(PLAN) as z:
         return z["joints"].astype(np.float64), z["root"].astype(np.float64)
+
+
+def procedural_motion(action, segments=None, side=None, style=None, seed=0):
+    """A procedural motion of ``action`` (its program's segments replaced by ``segments``), canonical."""
+    from gmd_ros.data import synth
+
+    rng = synth.motion_seed(99, seed)
+    prog = synth.make_program(rng, action)
+    if segments is not None:
+        prog.segments = segments
+    if style is not None:
+        prog.style = style
+    j, _ = synth.synthesize(prog, rng)
+    return synth.canonicalize(j)
+
+
+def walk_joints(**kw) -> np.ndarray:
+    """(T, 22, 3) the joints of skeleton.example_walk (HumanML3D frame); ``kw`` as example_walk takes them."""
+    from gmd_ros.motion import skeleton as sk
+
+    root, rot = sk.example_walk(**kw)
+    return sk.forward_kinematics(root, rot)
+
+
+def stretched_walk(T=60, seed=0):
+    """(T, 22, 3) an example walk (HumanML3D frame), and the same walk with its bones stretched by noise."""
+    j = np.asarray(walk_joints(frames=T), np.float64)
+    rng = np.random.default_rng(seed)
+    return j, j + rng.normal(0.0, 0.02, j.shape)
 
 
 def traj_urdf(robot):

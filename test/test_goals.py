@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from harness import grid_4x2
 
 from gmd_ros import frames
 from gmd_ros.goals import (HeadingGoal, KeyframeGoal, ObstacleGoal, TrajectoryGoal, WeightedSum,
@@ -114,3 +115,35 @@ def test_point_to_point():
     assert p.shape == (30, 2)
     assert torch.allclose(p[0], torch.zeros(2)) and torch.allclose(p[5], torch.tensor([0.5, 0.0]))
     assert torch.allclose(p[15], torch.tensor([1.0, 0.5])) and torch.allclose(p[29], torch.tensor([1.0, 1.0]))
+
+
+def test_obstacle_goal_frame_mask_counts_only_its_frames():
+    sdf = SignedDistanceField.from_grid(grid_4x2(), inflation=0.0)  # free: SDF = distance to the edge
+    start = Pose2D(2.0, 1.0, 0.0)  # the map's centre: 1 m from the nearest edge
+    xz = torch.zeros(2, 5, 2)
+    full = ObstacleGoal(sdf, start, safe_distance=1.5)
+    per_frame = torch.relu(1.5 - full.sdf_values(xz))  # (2, 5), 0.5 each
+    assert full(xz).tolist() == pytest.approx(per_frame.sum(-1).tolist())
+    mask = [True, False, False, True, False]
+    masked = ObstacleGoal(sdf, start, safe_distance=1.5, frames_mask=mask)
+    assert masked(xz).tolist() == pytest.approx((per_frame[:, [0, 3]].sum(-1)).tolist())
+    assert masked(xz).dtype == xz.dtype and masked(xz).shape == (2,)
+
+
+def test_heading_goal_without_a_heading_says_so():
+    from gmd_ros.goals import HeadingGoal
+
+    with pytest.raises(ValueError, match=r"^HeadingGoal needs the heading \(B, T\)$"):
+        HeadingGoal(0.5)(torch.zeros(1, 4, 2))
+
+
+@pytest.mark.parametrize("p,want", [(1.0, 7.0), (2.0, 5.0), (3.0, (27 + 64) ** (1 / 3))])
+def test_keyframe_goal_norms(p, want):
+    from gmd_ros.goals import KeyframeGoal
+
+    xz = torch.zeros(2, 4, 2)
+    g = KeyframeGoal([1, 3], [[3.0, 4.0], [0.0, 0.0]], p=p)
+    assert g.per_keyframe(xz)[:, 0].tolist() == pytest.approx([want, want], abs=1e-3)
+    assert g(xz).tolist() == pytest.approx([want, want], abs=0.01)  # the second is met (eps^(1/p) left)
+    with pytest.raises(ValueError, match=r"^keyframe frame 4 past trajectory length 4$"):
+        KeyframeGoal([4], [[0.0, 0.0]], p=p)(xz)

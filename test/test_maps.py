@@ -5,9 +5,11 @@ import os
 import numpy as np
 import pytest
 import torch
+from harness import grid_4x2
 
 from gmd_ros import frames
-from gmd_ros.maps import MapError, OccupancyGrid, SignedDistanceField, image_to_occupancy, load_map
+from gmd_ros.maps import (MapError, MapSettings, OccupancyGrid, SignedDistanceField, image_to_occupancy, load_map,
+                          sdf_from_grid)
 from gmd_ros.types import PlanningError, Pose2D, Status
 
 SHARED_MAP = os.path.join(os.path.dirname(__file__), "..", "maps", "tb3_sandbox.yaml")  # shipped copy
@@ -193,28 +195,6 @@ def test_large_map_sdf_matches_the_geometry():
     assert np.abs(d - truth).max() < 0.05 + 1e-6       # within one cell everywhere
 
 
-def test_route_goes_around_a_wall_and_reports_unreachable():
-    from gmd_ros.maps import OccupancyGrid, SignedDistanceField
-    from gmd_ros.route import plan_route
-    from gmd_ros.types import PlanningError, Pose2D
-
-    a = np.zeros((60, 60), np.int8)  # 6 x 6 m at 0.1 m, origin (-3, -3)
-    a[:, 29:31] = 100  # a wall along x = 0 ...
-    a[50:, 29:31] = 0  # ... with a gap for y > 2
-    grid = OccupancyGrid.from_array(a, 0.1, Pose2D(-3.0, -3.0, 0.0))
-    sdf = SignedDistanceField.from_grid(grid, inflation=0.2)
-    path = plan_route(sdf, [(-2.0, -2.0), (2.0, -2.0)]).points
-    assert np.allclose(path[0], [-2.0, -2.0]) and np.allclose(path[-1], [2.0, -2.0])
-    assert sdf.query_np(path).min() > 0.0  # collision-free for the inflated body
-    assert path[:, 1].max() > 2.0  # through the gap
-    length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
-    assert 2 * np.hypot(2.0, 4.2) < length < 1.3 * 2 * np.hypot(2.0, 4.2)  # near the shortest detour
-    a[50:, 29:31] = 100  # close the gap
-    closed = SignedDistanceField.from_grid(OccupancyGrid.from_array(a, 0.1, Pose2D(-3.0, -3.0, 0.0)), inflation=0.2)
-    with pytest.raises(PlanningError, match="not connected to the start"):
-        plan_route(closed, [(-2.0, -2.0), (2.0, -2.0)])
-
-
 def test_the_sdf_offers_what_the_planner_reads_of_a_map_and_a_bare_callable_does_not():
     from gmd_ros.maps import DistanceMap, least_clearance, obstacle_distance
 
@@ -265,3 +245,29 @@ def test_an_updated_field_equals_the_whole_conversion_of_the_new_map(unknown):
     assert sdf_from_grid(moved, settings, previous=field).previous is None
     other = MapSettings(65, unknown, 0.4)  # other settings: converted whole
     assert sdf_from_grid(OccupancyGrid.from_array(a, 0.05, Pose2D(1.0, -2.0, 0.4)), other, previous=field).previous is None
+
+
+def test_contains_is_the_half_open_rectangle_of_a_non_square_map():
+    sdf = SignedDistanceField.from_grid(grid_4x2(), inflation=0.0)
+    pts = [(0.0, 0.0), (3.99, 1.99), (4.0, 1.0), (1.0, 2.0), (-0.01, 1.0), (1.0, -0.01), (3.0, 1.5), (2.5, 3.0)]
+    assert sdf.contains(np.array(pts)).tolist() == [True, True, False, False, False, False, True, False]
+    assert bool(sdf.contains([0.0, 0.0])) and not bool(sdf.contains([4.5, 0.5]))
+
+
+def test_sdf_from_grid_applies_every_map_setting():
+    a = np.zeros((4, 8), np.int8)
+    a[1, 1] = 50   # occupied only under a threshold <= 50
+    a[2, 6] = -1   # unknown
+    grid = OccupancyGrid.from_array(a, 0.5, Pose2D(0.0, 0.0, 0.0))
+    for settings in (MapSettings(), MapSettings(40, "free", 0.1), MapSettings(90, "obstacle", 0.4)):
+        got = sdf_from_grid(grid, settings)
+        want = SignedDistanceField.from_grid(grid, occupied_threshold=settings.occupied_threshold,
+                                             unknown=settings.unknown, inflation=settings.body_radius)
+        assert np.array_equal(got.values, want.values)
+    assert np.array_equal(sdf_from_grid(grid).values, sdf_from_grid(grid, MapSettings()).values)
+    low, high = sdf_from_grid(grid, MapSettings(40, "free", 0.1)), sdf_from_grid(grid, MapSettings(90, "free", 0.1))
+    cell = np.array([[0.75, 0.75]])  # the 50 cell
+    assert low.query_np(cell)[0] < 0 < high.query_np(cell)[0]
+    unknown = np.array([[3.25, 1.25]])
+    assert sdf_from_grid(grid, MapSettings(unknown="obstacle")).query_np(unknown)[0] < 0
+    assert sdf_from_grid(grid, MapSettings(unknown="free")).query_np(unknown)[0] > 0

@@ -1,25 +1,16 @@
-"""Planner.plan (Algorithm 1) with tiny random models: well-formed results, statuses, switches."""
-from dataclasses import replace
-
-import re
-
+"""Planner.plan (Algorithm 1) with tiny random models: well-formed results, statuses, switches, long
+goals in segments, a walled-off goal, a stand text overruled by a far goal."""
 import numpy as np
-
 import pytest
 import torch
+from harness import walled_hall
+from tiny_models import FEW_STEPS, fast, tiny_motion_model, tiny_trajectory_model
 
+from gmd_ros import plan_checks
 from gmd_ros.maps import OccupancyGrid, SignedDistanceField
-from gmd_ros.planner import Planner, PlannerSettings, load_settings
-from gmd_ros.planning.settings import flatten, settings_from_dict
+from gmd_ros.planner import Planner, PlannerSettings, text_overruled_note
+from gmd_ros.planning.long_goals import split_request
 from gmd_ros.types import Keyframe, MotionRequest, PlanningError, Pose2D, Status
-from tiny_models import tiny_motion_model, tiny_trajectory_model
-
-FAST = {"stage1.steps": 4, "stage2.steps": 3}
-
-
-def fast(**changes):
-    """FAST settings with ``changes`` (dotted names, ``__`` for the dot)."""
-    return PlannerSettings().updated({**FAST, **{k.replace("__", "."): v for k, v in changes.items()}})
 
 
 @pytest.fixture(scope="module")
@@ -183,61 +174,6 @@ def test_keyframe_snap_makes_keyframes_exact(models):
     assert snapped.costs["goal_error_sampled"] == pytest.approx(raw.costs["goal_error_sampled"], abs=1e-9)
 
 
-def test_settings_yaml_and_from_default(tmp_path):
-    import os
-    cfg = os.path.join(os.path.dirname(__file__), "..", "config", "planner.yaml")
-    s = load_settings(cfg)
-    assert s == PlannerSettings()  # the file documents the defaults
-    assert s.stage1.steps == 20 and s.imputation.tau == 100
-    assert load_settings(cfg, stage1={"steps": 3}).stage1 == replace(s.stage1, steps=3)
-    assert s.updated({"stage2.guidance.scale": 5.0}).stage2.guidance.scale == 5.0
-    assert s.updated({"stage2.guidance.scale": 5.0}).stage1 == s.stage1
-    with pytest.raises(ValueError, match="'no_such_key'"):
-        load_settings(None, no_such_key=1)
-    with pytest.raises(ValueError, match="'stage1.stepz'"):
-        load_settings(None, stage1={"stepz": 1})
-    with pytest.raises(ValueError, match="'steps_stage1'"):  # the flat names of before are unknown
-        s.updated({"steps_stage1": 4})
-    with pytest.raises(ValueError, match="limits.long_goals"):
-        s.updated({"limits.long_goals": "teleport"})
-    for name, bad, rule in [("stage1.steps", 0, "out of range [1, 10000]"), ("stage1.steps", 2.5, "not an integer"),
-                            ("stage2.guidance.scale", float("nan"), "not a finite number"),
-                            ("limits.max_duration", 0.0, "must be > 0"), ("ablation.two_stage", 1, "true or false"),
-                            ("selection.heading_tolerance_deg", 181.0, "out of range [0, 180]")]:
-        with pytest.raises(ValueError, match=rf"{name}: .*{re.escape(rule)}"):
-            s.updated({name: bad})
-    for gone in ("stage2.spacing", "stage1.route_steps", "imputation.heading", "post.foot_cleanup_method"):
-        with pytest.raises(ValueError, match="unknown planner setting"):
-            s.updated({gone: None})
-    flat = flatten(s)
-    assert flat["stage1.guidance.scale"] == 100.0 and flat["post.foot_cleanup"] is True
-    assert isinstance(load_settings(None, stage2={"guidance": {"scale": 50}}).stage2.guidance.scale, float)
-    assert settings_from_dict(flat) == s
-    with pytest.raises(PlanningError) as e:
-        Planner.from_default(model_dir=str(tmp_path))
-    assert e.value.status == Status.MODEL_ERROR
-
-
-def test_cli_end_to_end(tmp_path, models):
-    import json
-    from gmd_ros import cli
-    from gmd_ros.models.checkpoint import save_model
-    save_model(tmp_path / "m" / "trajectory.safetensors", models[0])
-    save_model(tmp_path / "m" / "motion.safetensors", models[1])
-    out = tmp_path / "out"
-    import os
-    map_yaml = os.path.join(os.path.dirname(__file__), "..", "maps", "tb3_sandbox.yaml")  # shipped copy
-    rc = cli.main(["--map", map_yaml, "--start", "-0.5", "-0.5", "0", "--goal", "30", "0", "0",
-                   "--model-dir", str(tmp_path / "m"), "--steps", "2", "2", "--out", str(out)])
-    assert rc == int(Status.GOAL_OUTSIDE_MAP)
-    assert json.loads((out / "result.json").read_text())["status_name"] == "GOAL_OUTSIDE_MAP"
-    rc = cli.main(["--start", "0", "0", "0", "--goal", "1", "0.5", "0", "--model-dir", str(tmp_path / "m"),
-                   "--steps", "2", "2", "--duration", "1.5", "--candidates", "1", "--out", str(out)])
-    res = json.loads((out / "result.json").read_text())
-    assert rc == res["status"] and res["frames"] == 30 and (out / "motion.npz").exists()
-    assert np.loadtxt(out / "root.csv", delimiter=",", skiprows=1).shape == (30, 3)
-
-
 def test_result_carries_global_rotations_in_the_map_frame(planner):
     """result.rotations (T, 22, 4) wxyz, map frame: a joint's global rotation turns each child's
     rest bone (ROS axes) onto the planned bone (checked where the parent has one child: the IK
@@ -262,34 +198,6 @@ def test_result_carries_global_rotations_in_the_map_frame(planner):
         assert cos.min() > 0.99, (j, cos.min())
         checked += 1
     assert checked >= 15
-
-
-def test_split_request_keeps_extends_or_segments():
-    """The route decides: kept when the duration suffices at a walk (1.3 m/s plus the ramps),
-    extended when not, cut into pieces along the route beyond one window."""
-    from gmd_ros.planning.long_goals import split_request
-    from gmd_ros.planning.settings import LimitSettings
-
-    lim = LimitSettings()
-    near = MotionRequest(goal=Pose2D(2.0, 0.0, 0.0), duration=3.0, seed=1)
-    (p,) = split_request(near, lim)
-    assert p.request == near and p.route.length == pytest.approx(2.0) and p.ramps == (True, True)
-    far = MotionRequest(goal=Pose2D(8.0, 0.0, 0.0), duration=3.0, seed=1)  # 8 / 1.3 + 0.6 = 6.75 s
-    (ext,) = split_request(far, lim)
-    assert ext.request.duration == 7.0 and ext.request.goal == far.goal
-    run = replace(far, text="a person runs forward")  # 8 / 3.0 + 0.6 = 3.27 s
-    assert split_request(run, lim)[0].request.duration == 3.5
-    very_far = MotionRequest(goal=Pose2D(30.0, 0.0, 0.0), duration=3.0, seed=1)
-    segs = split_request(very_far, lim)
-    assert len(segs) == 3 and segs[-1].request.goal == very_far.goal
-    assert [s.request.seed for s in segs] == [2, 3, 4]
-    assert [s.ramps for s in segs] == [(True, False), (False, False), (False, True)]
-    # inner goals lie on the route, facing along it, and each piece starts where the last one ends
-    assert segs[0].request.goal.x == pytest.approx(10.0, abs=0.1) and segs[0].request.goal.yaw == pytest.approx(0.0)
-    assert all(s.request.use_goal_heading for s in segs)
-    assert np.allclose(segs[1].route.points[0], segs[0].route.points[-1])
-    with pytest.raises(PlanningError, match="reach"):
-        split_request(far, replace(lim, long_goals="reject"))
 
 
 def test_warmup_encodes_the_text_and_plans(models):
@@ -321,6 +229,73 @@ def test_a_route_led_goal_samples_one_stage1_path_for_all_candidates(models):
     shared, own = paths
     assert shared.xz.shape[0] == 3 and all(torch.equal(shared.xz[0], shared.xz[b]) for b in (1, 2))
     assert not torch.equal(own.xz[0], own.xz[1])  # keyframes of its own: a path per candidate
-    n1 = min(FAST["stage1.steps"], ROUTE_STEPS)
+    n1 = min(FEW_STEPS["stage1.steps"], ROUTE_STEPS)
     assert rows[:n1] == [2] * n1  # one path: the two classifier-free halves of one row
     assert rows[n1:] and set(rows[n1:]) == {6}
+
+
+def test_long_goal_plans_in_continuous_segments(models_far):
+    req = MotionRequest(goal=Pose2D(25.0, 0.0, 0.0), duration=6.0, seed=3)
+    pieces = split_request(req, models_far.settings.limits, models_far.reach)
+    assert len(pieces) >= 3
+    r = models_far.plan(req)
+    assert r.ok, r.message
+    v = plan_checks.root_speeds(r.root)
+    assert np.abs(np.diff(v)).max() <= 0.5                     # no change of speed above 0.5 m/s per frame
+    assert np.linalg.norm(r.root[-1, :2] - [25.0, 0.0]) < 0.05
+    step = models_far.frame_step  # each piece rounded up to the models' frame step
+    assert len(r.root) == sum(-(-p.request.num_frames // step) * step for p in pieces) - (len(pieces) - 1)
+
+
+@pytest.fixture(scope="module")
+def models_far(planner):
+    """The tiny models reach about 3.6 m: allow the segments a 25 m goal needs."""
+    return Planner(planner.trajectory_stage.model, planner.motion_stage.model,
+                   planner.settings.updated({"limits.max_segments": 10}))
+
+
+@pytest.fixture(scope="module")
+def walled_room():
+    return walled_hall()
+
+
+def test_walled_off_goal_plan_fails_without_a_trajectory(planner, walled_room):
+    r = planner.plan(MotionRequest(start=Pose2D(2.0, 3.0, 0.0), goal=Pose2D(8.0, 3.0, 0.0), seed=0),
+                     sdf=walled_room)
+    assert r.status == Status.NO_VALID_PLAN and "the goal (8.00, 3.00)" in r.message
+    assert r.root.shape[0] == 0 and r.joints.shape[0] == 0
+
+
+@pytest.fixture(scope="module")
+def lenient():
+    """A tiny-model planner that takes any end as the goal (goal tolerance 50 m)."""
+    return Planner(tiny_trajectory_model(), tiny_motion_model(),
+                   PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3, "selection.goal_tolerance": 50.0}))
+
+
+def test_a_far_goal_overrules_a_stand_text_and_the_message_says_so(lenient):
+    far = MotionRequest(text="a person stands still", start=Pose2D(1.0, -1.0, 0.4), goal=Pose2D(6.0, -1.0, 0.0),
+                        duration=4.0, num_candidates=2, seed=5)
+    r = lenient.plan(far)
+    assert r.status == Status.OK, r.message
+    assert "the text asks to stay in place, overruled by the goal 5.00 m away" in r.message
+    assert r.message.startswith("planned ")  # the plan's own message, then the note
+    # planned as any goal request: the selection held it to the goal
+    assert r.costs["goal_error"] <= lenient.settings.selection.goal_tolerance
+    walk = lenient.plan(MotionRequest(text="a person walks forward", start=far.start, goal=far.goal,
+                                      duration=4.0, num_candidates=2, seed=5))
+    assert walk.ok and "overruled" not in walk.message
+    near = lenient.plan(MotionRequest(text="a person stands still", start=far.start, goal=Pose2D(1.2, -1.1, 0.0),
+                                      duration=4.0, num_candidates=2, seed=5))
+    assert near.ok and "overruled" not in near.message
+    text_only = lenient.plan(MotionRequest(text="a person stands still", duration=4.0, num_candidates=2, seed=5))
+    assert text_only.ok and "overruled" not in text_only.message
+
+
+def test_the_note_names_the_farthest_target():
+    req = MotionRequest(text="someone stays in place without moving", start=Pose2D(0.0, 0.0, 0.0),
+                        keyframes=(Keyframe(1.0, 0.1, 0.0), Keyframe(3.0, 2.0, 0.0)), duration=4.0)
+    assert text_overruled_note(req) == "; the text asks to stay in place, overruled by keyframe 1 2.00 m away (the plan goes there)"
+    assert text_overruled_note(MotionRequest(text="someone stays in place without moving",
+                                             goal=Pose2D(0.2, 0.1, 0.0))) == ""
+    assert text_overruled_note(MotionRequest(text="a person jogs forward", goal=Pose2D(5.0, 0.0, 0.0))) == ""

@@ -1,14 +1,12 @@
-"""Training objective beyond the plain MSE: Min-SNR weighting, MDM geometric losses, init_from,
-precomputed caption embeddings."""
+"""Training objective beyond the plain MSE (gmd_ros.train): Min-SNR weighting, MDM geometric losses,
+init_from."""
 import numpy as np
 import pytest
 import torch
 from tiny_models import tiny_motion_model, write_tiny_hml3d
 
-from gmd_ros.data.humanml3d import HumanML3DDataset
 from gmd_ros.models.checkpoint import load_model
-from gmd_ros.models.text import get_text_encoder
-from gmd_ros.motion.representation import features_to_joints, joints_to_features
+from gmd_ros.motion.representation import joints_to_features
 from gmd_ros.motion.skeleton import rest_pose
 from gmd_ros.models.trajectory_condition import stances_given, trajectory_condition
 from gmd_ros.train import (LossConfig, TrainConfig, diffusion_loss, geometric_losses,
@@ -87,30 +85,6 @@ def test_diffusion_loss_reports_terms_and_rejects_geometry_for_trajectory():
         TrainConfig.from_dict({"kind": "trajectory", "loss": {"joints": 1.0}})
     with pytest.raises(ValueError, match="min_snr_gamma"):
         TrainConfig.from_dict({"kind": "motion", "loss": {"min_snr_gamma": 0}})
-
-
-class CountingEncoder:
-    def __init__(self):
-        self.inner, self.seen = get_text_encoder("hashing-16"), []
-
-    def encode(self, texts):
-        self.seen.extend(texts)
-        return self.inner.encode(texts)
-
-
-def test_caption_embeddings_are_computed_once_and_stored(tmp_path):
-    root = write_tiny_hml3d(tmp_path / "data", n=4, frames=48)
-    ds = HumanML3DDataset(str(root), "train", window=32, min_len=16)
-    enc = CountingEncoder()
-    table = ds.caption_embeddings(enc, "hashing-16")
-    assert sorted(table) == sorted(ds.captions()) and len(enc.seen) == len(ds.captions())
-    assert (root / "text_embeddings" / "hashing-16.npz").is_file()
-    again = CountingEncoder()
-    table2 = ds.caption_embeddings(again, "hashing-16")
-    assert again.seen == []
-    for c in table:
-        assert np.array_equal(table[c], table2[c])
-        assert np.allclose(table[c], enc.inner.encode([c])[0].numpy())
 
 
 def _cfg(root, out, steps, **kw):

@@ -16,6 +16,16 @@ import torch
 from gmd_ros.models.tiny import (TEXT_DIM, TEXT_ENCODER, GaussianDenoiser, stats,  # noqa: F401
                                  tiny_motion_model, tiny_trajectory_model)
 
+# Few sampling steps: a tiny-model plan in a fraction of a second.
+FEW_STEPS = {"stage1.steps": 4, "stage2.steps": 3}
+
+
+def fast(**changes):
+    """PlannerSettings of FEW_STEPS with ``changes`` (dotted names, ``__`` for the dot)."""
+    from gmd_ros.planner import PlannerSettings
+
+    return PlannerSettings().updated({**FEW_STEPS, **{k.replace("__", "."): v for k, v in changes.items()}})
+
 
 def record_stage2(planner, motion):
     """Hook ``planner``'s stage 2 and ``motion``'s network: returns ``(seen, paths)``, filled as the
@@ -27,6 +37,16 @@ def record_stage2(planner, motion):
     run = planner.motion_stage.run
     planner.motion_stage.run = lambda problem, trajectory, *a, **k: (paths.append(trajectory), run(problem, trajectory, *a, **k))[1]
     return seen, paths
+
+
+def perturb(m, s=0.1):
+    """``m`` with ``s`` times standard normal noise (seed 0) added to every parameter (a zero-initialised
+    network made to compute something)."""
+    torch.manual_seed(0)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.add_(s * torch.randn_like(p))
+    return m
 
 
 # ------------------------------------------------------------------ tiny HumanML3D-layout data

@@ -1,12 +1,14 @@
-"""The HumanML3D layout writer and the Dataset that reads it."""
+"""The HumanML3D layout writer and the Dataset that reads it, with the caption embeddings it stores."""
 import os
 
 import numpy as np
 import pytest
 import torch
+from tiny_models import write_tiny_hml3d
 
 from gmd_ros.data import synth
 from gmd_ros.data.humanml3d import HumanML3DDataset, read_split, read_texts
+from gmd_ros.models.text import get_text_encoder
 
 N = 24
 
@@ -136,3 +138,27 @@ def test_relative_folder_is_converted(root, tmp_path):
     f_abs = np.load(os.path.join(root, "new_joint_vecs", names[0] + ".npy"))
     got = ds._load(0)
     assert np.abs(got[:, :4] - f_abs[:, :4]).max() < 1e-3  # heading, root x/z, y recovered
+
+
+class CountingEncoder:
+    def __init__(self):
+        self.inner, self.seen = get_text_encoder("hashing-16"), []
+
+    def encode(self, texts):
+        self.seen.extend(texts)
+        return self.inner.encode(texts)
+
+
+def test_caption_embeddings_are_computed_once_and_stored(tmp_path):
+    root = write_tiny_hml3d(tmp_path / "data", n=4, frames=48)
+    ds = HumanML3DDataset(str(root), "train", window=32, min_len=16)
+    enc = CountingEncoder()
+    table = ds.caption_embeddings(enc, "hashing-16")
+    assert sorted(table) == sorted(ds.captions()) and len(enc.seen) == len(ds.captions())
+    assert (root / "text_embeddings" / "hashing-16.npz").is_file()
+    again = CountingEncoder()
+    table2 = ds.caption_embeddings(again, "hashing-16")
+    assert again.seen == []
+    for c in table:
+        assert np.array_equal(table[c], table2[c])
+        assert np.allclose(table[c], enc.inner.encode([c])[0].numpy())

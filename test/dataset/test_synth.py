@@ -145,6 +145,22 @@ def test_unknown_action_and_missing_body_params_are_errors():
         synth.synthesize(prog, np.random.default_rng(0))
 
 
+def test_mirror_joints_swaps_sides_and_is_an_involution():
+    from harness import procedural_motion  # here: this file also runs as a script (--write-golden)
+
+    from gmd_ros import text_checks as tc
+
+    S = synth.Segment
+    j = procedural_motion("walk_style", [S(2.0, 1.0)], style="wave_l")
+    m = synth.mirror_joints(j)
+    assert np.allclose(synth.mirror_joints(m), j)
+    assert np.allclose(m[:, 20, 0], -j[:, 21, 0]) and np.allclose(m[:, 20, 1], j[:, 21, 1])
+    child_of_mirror = synth.MIRROR_JOINTS[1:] - 1  # bone k (child k + 1) <-> its mirror bone
+    assert np.allclose(synth.bone_lengths(m), synth.bone_lengths(j)[:, child_of_mirror], atol=1e-5)
+    # the mirror of a left sidestep steps right
+    assert tc.check("sidestep_right", synth.mirror_joints(procedural_motion("sidestep", [S(4.0, 0.0, 0.5, 0.0)]))).ok
+
+
 if __name__ == "__main__":
     import sys
     if sys.argv[1:] == ["--write-golden"]:

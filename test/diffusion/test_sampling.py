@@ -364,3 +364,116 @@ def test_classifier_free_guidance_only_at_and_above_cfg_min_t(traj):
         for t in (600, 999):
             tb = torch.full((2,), t)
             assert torch.equal(gated(x, tb), always(x, tb))
+
+
+def test_masked_guidance_scales_and_clips_only_the_free_entries():
+    mu = torch.zeros(1, 2, 4)
+    grad = torch.ones(1, 2, 4)
+    mask = torch.zeros(1, 2, 4, dtype=torch.bool)
+    mask[:, 0] = True
+    out = masked_guidance(mu, grad, mask, 0.5, 3.0)  # shift s * Sigma * grad = 1.5 where free
+    assert out[:, 0].abs().max() == 0 and torch.allclose(out[:, 1], torch.full((1, 4), -1.5))
+    clipped = masked_guidance(mu, grad, mask, 0.5, 3.0, max_step=0.3)  # RMS 1.5 / sqrt(2) -> 0.3
+    assert clipped[:, 0].abs().max() == 0
+    assert torch.allclose(clipped[:, 1], torch.full((1, 4), -0.3 * 2 ** 0.5))
+
+
+def imputation_targets(space, T=8):
+    B = 2
+    mask = torch.zeros(B, T, dtype=torch.bool)
+    mask[:, :3] = True
+    imp = Imputation(torch.randn(B, T, 2, generator=torch.Generator().manual_seed(0)), mask)
+    return space.imputation_values(imp, T, torch.device("cpu"), torch.float32)
+
+
+@pytest.mark.parametrize("model", ["trajectory", "motion"])
+def test_x0_imputer_guides_only_where_nothing_is_imputed(model):
+    m = tiny_trajectory_model() if model == "trajectory" else tiny_motion_model()
+    space = ModelSpace(m)
+    T = 8
+    g = torch.Generator().manual_seed(1)
+    mu, grad = torch.randn(2, space.C, T, generator=g), torch.randn(2, space.C, T, generator=g)
+    guidance = GuidanceSettings(scale=3.0, max_step=None)
+    imputer = X0Imputer(space)
+    free = imputer.guide(mu, grad, 0.5, guidance, None)
+    assert torch.allclose(free, classifier_guidance(mu, grad, 0.5, 3.0))
+    targets = imputation_targets(space, T)
+    _, mask = targets
+    out = imputer.guide(mu, grad, 0.5, guidance, targets)
+    if space.projection is None:
+        assert torch.allclose(out, masked_guidance(mu, grad, mask, 0.5, 3.0))
+        assert torch.equal(out[mask], mu[mask])  # imputed entries: no guidance
+        assert torch.allclose(out[~mask], (mu - 1.5 * grad)[~mask])
+    else:
+        want = masked_guidance_projected(mu, grad, mask, space.projection, 0.5, 3.0)
+        assert torch.allclose(out, want)
+        shift = space.projection.unproject(out - mu, channel_dim=1)
+        assert shift[mask].abs().max() < 1e-4 and shift[~mask].abs().max() > 1e-2
+    clipped = imputer.guide(mu, grad, 0.5, GuidanceSettings(scale=3.0, max_step=0.05), targets)
+    rms = (clipped - mu).flatten(1).pow(2).mean(1).sqrt()
+    assert torch.all(rms <= 0.05 * 1.001) and not torch.allclose(clipped, out)
+
+
+@pytest.mark.parametrize("i", [1, 3])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_impute_sample_draws_its_noise_from_the_generator(i, dtype):
+    """Eq. 3's y_{t-1}: q_sample(y, i - 1) with noise from the given generator in y's dtype (also
+    at i = 1, the level of the last step's output, which is not y itself)."""
+    from gmd_ros.diffusion.sampling import impute_sample
+
+    chain = tiny_trajectory_model().schedule.respace(4)
+    y = torch.full((2, 4, 6), 1.5, dtype=dtype)
+    mask = torch.ones_like(y, dtype=torch.bool)
+    out = impute_sample(torch.zeros_like(y), y, mask, chain, i, torch.Generator().manual_seed(3))
+    noise = torch.randn(y.shape, generator=torch.Generator().manual_seed(3), dtype=dtype)
+    assert out.dtype == dtype
+    assert torch.equal(out, chain.q_sample(y, i - 1, noise=noise))
+    assert not torch.equal(out, y)
+
+
+def test_impute_sample_and_x0_under_a_projection_work_in_unprojected_space():
+    from gmd_ros.diffusion.sampling import SampleImputer, impute_sample, impute_x0_projected
+
+    space = ModelSpace(tiny_motion_model())
+    proj = space.projection
+    T = 8
+    g = torch.Generator().manual_seed(2)
+    x = torch.randn(2, space.C, T, generator=g)
+    y, mask = imputation_targets(space, T)
+    chain = tiny_motion_model().schedule.respace(4)
+    out = proj.unproject(impute_sample(x, y, mask, chain, 0, None, proj), channel_dim=1)
+    assert torch.allclose(out[mask], y[mask], atol=1e-4)
+    assert torch.allclose(out[~mask], proj.unproject(x, channel_dim=1)[~mask], rtol=1e-3, atol=1e-3)
+    via = SampleImputer(space).impute_sample(x, (y, mask), chain, 0, None)
+    assert torch.allclose(via, impute_sample(x, y, mask, chain, 0, None, proj))
+    a = SampleImputer(space).impute_sample(x, (y, mask), chain, 2, torch.Generator().manual_seed(5))
+    b = impute_sample(x, y, mask, chain, 2, torch.Generator().manual_seed(5), proj)
+    assert torch.equal(a, b)  # the imputer passes its generator on
+    # without a projection, Eq. 5 itself
+    assert torch.equal(impute_x0_projected(x, y, mask, None), torch.where(mask, y, x))
+
+
+def test_normalize_gradient_only_shrinks():
+    from gmd_ros.diffusion.sampling import normalize_gradient
+
+    shift = torch.full((2, 3, 4), 0.01)
+    assert torch.equal(normalize_gradient(shift, 1.0), shift)  # below max_step: untouched
+    assert torch.allclose(normalize_gradient(shift * 100, 0.5), torch.full((2, 3, 4), 0.5))
+    assert torch.equal(normalize_gradient(shift, None), shift)
+
+
+def test_dense_goal_gradient_is_dense_by_default():
+    from gmd_ros.diffusion.sampling import dense_goal_gradient
+
+    w = torch.randn(3, 3, generator=torch.Generator().manual_seed(0))
+
+    def predict(x):
+        return torch.einsum("ij,bjt->bit", w, x)
+
+    def goal(x0):
+        return (x0[:, 0] ** 2).sum(-1)
+
+    x = torch.randn(2, 3, 5, generator=torch.Generator().manual_seed(1))
+    default = dense_goal_gradient(predict, x, goal)[2]
+    assert torch.allclose(default, dense_goal_gradient(predict, x, goal, dense=True)[2])
+    assert not torch.allclose(default, dense_goal_gradient(predict, x, goal, dense=False)[2])

@@ -4,7 +4,7 @@
 authors' own classes (korrawe/guided-motion-diffusion) at reduced widths, with fixed inputs and
 the outputs their code gave (see its README.md).  Imported, they must reproduce those outputs to
 1e-5.  CLIP weights cannot be downloaded here, so the text features are the fixture's fixed
-512-d vectors and CLIP's token-length rule is tested on token ids alone.
+512-d vectors (CLIP's token-length rule is tested on token ids alone, in models/test_text.py).
 """
 from __future__ import annotations
 
@@ -264,40 +264,6 @@ def test_load_model_refusal_names_the_real_command(tmp_path):
     torch.save(torch.load(pub, weights_only=True)["model_avg"], bare)
     with pytest.raises(CheckpointError, match="import_gmd"):
         load_model(bare)
-
-
-def test_pad_to_setting():
-    net = TemporalUNet(UNetConfig(in_channels=4, widths=[8, 16], emb_dim=16, time_mlp_dim=32,
-                                  text_dim=8, pad_to=24))
-    assert net.pad_frames(5) == 24 and net.pad(torch.zeros(1, 4, 5)).shape == (1, 4, 24)
-    with pytest.raises(ValueError, match="pad_to=24"):
-        net.pad_frames(25)
-    with pytest.raises(ValueError, match="exactly 24"):
-        net(torch.zeros(1, 4, 12), torch.zeros(1, dtype=torch.long))
-    with pytest.raises(ValueError, match="multiple of 2"):
-        UNetConfig(widths=[8, 16], pad_to=23).validate()
-    default = TemporalUNet(UNetConfig(in_channels=4, widths=[8, 16, 16], emb_dim=16, time_mlp_dim=32, text_dim=8))
-    assert default.pad_frames(121) == 124 and default.pad_frames(120) == 120
-
-
-def test_clip_context_is_22_tokens_zero_padded_to_77():
-    """Token-id logic only: CLIP's tokenizer and weights are not installed here."""
-    from gmd_ros.models.text import CLIP_CONTEXT_LENGTH, clip_context_tokens, get_text_encoder, TextEncoderError
-
-    SOT, EOT = 49406, 49407
-    short = [SOT, 320, 2533, 3941, EOT]
-    exact = [SOT] + list(range(1000, 1020)) + [EOT]  # 20 text tokens fit
-    long = [SOT] + list(range(2000, 2030)) + [EOT]   # 30 text tokens: cut to 20
-    rows = torch.zeros(3, 77, dtype=torch.long)
-    for r, toks in enumerate((short, exact, long)):
-        rows[r, :len(toks)] = torch.tensor(toks)
-    out = clip_context_tokens(rows)
-    assert CLIP_CONTEXT_LENGTH == 22 and out.shape == (3, 77)
-    assert out[0, :5].tolist() == short and not out[0, 5:].any()
-    assert out[1, :22].tolist() == exact and not out[1, 22:].any()
-    assert out[2, :22].tolist() == long[:21] + [EOT] and not out[2, 22:].any()
-    with pytest.raises(TextEncoderError, match="CLIP setting"):
-        get_text_encoder("hashing-16", context_length=22)
 
 
 def test_fp16_autocast_wrapper(imported):

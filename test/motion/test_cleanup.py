@@ -1,4 +1,5 @@
-"""Foot clean-up (gmd_ros.motion.cleanup): grounding, contact locking with two-bone IK, planner wiring."""
+"""Foot clean-up (gmd_ros.motion.cleanup): grounding, contact locking with two-bone IK, planting,
+path smoothing and the keyframe snap."""
 import numpy as np
 import pytest
 
@@ -265,26 +266,6 @@ def test_a_clamped_leg_tilts_its_toe_up_not_under_the_floor():
     assert abs(tip[0, 1]) < 1e-9 and tip[0, 2] > 0  # on the floor, still pointing forward
     assert np.allclose(np.linalg.norm(out, axis=-1), 1.0)
     assert np.allclose(out[1], d[1])  # a foot high enough is left alone
-
-
-def test_planner_records_raw_and_cleaned_skating():
-    from tiny_models import tiny_motion_model, tiny_trajectory_model
-
-    from gmd_ros.planner import Planner, PlannerSettings
-    from gmd_ros.types import MotionRequest, Pose2D
-
-    traj, motion = tiny_trajectory_model(), tiny_motion_model()
-    req = MotionRequest(text="a person walks forward", start=Pose2D(0, 0, 0), goal=Pose2D(1.5, 0.5, 0),
-                        duration=2.0, num_candidates=2, seed=0)
-    on = Planner(traj, motion, PlannerSettings().updated({"stage1.steps": 3, "stage2.steps": 2})).plan(req)
-    assert on.ok, on.message
-    assert {"foot_skating_raw", "foot_skating"} <= set(on.costs)
-    assert 0 <= on.costs["foot_skating"] <= 1 and 0 <= on.costs["foot_skating_raw"] <= 1
-    off = Planner(traj, motion, PlannerSettings().updated(
-        {"stage1.steps": 3, "stage2.steps": 2, "post.foot_cleanup": False})).plan(req)
-    assert off.costs["foot_skating_raw"] == on.costs["foot_skating_raw"]  # the model's own feet, either way
-    assert np.allclose(on.features, off.features)  # features stay raw
-    assert np.allclose(on.root, off.root)
 
 
 def test_smooth_path_removes_jitter_and_keeps_ends_and_kept_frames():

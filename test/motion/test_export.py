@@ -1,6 +1,8 @@
-"""BVH / npz / preview export (gmd_ros.motion.export)."""
+"""BVH / npz / preview export (gmd_ros.motion.export), and the joint CSV / npz files of a robot
+trajectory."""
 import numpy as np
 import pytest
+from harness import synth_joints, walk_joints
 from PIL import Image
 
 from gmd_ros import frames
@@ -11,11 +13,6 @@ from gmd_ros.maps import OccupancyGrid, SignedDistanceField
 from gmd_ros.types import Pose2D
 
 import bvhio  # noqa: E402  (the independent BVH parser, in requirements.txt)
-
-
-def walk(frames_n=20, **kw):
-    root, rot = sk.example_walk(frames=frames_n, **kw)
-    return sk.forward_kinematics(root, rot)
 
 
 def bvh_positions(path, T):
@@ -30,7 +27,7 @@ def bvh_positions(path, T):
 
 
 def test_bvh_parsed_by_bvhio_matches_joints(tmp_path):
-    j = walk(20, turn_rate=0.5, yaw=0.4, start_xz=(1.0, 2.0))
+    j = walk_joints(frames=20, turn_rate=0.5, yaw=0.4, start_xz=(1.0, 2.0))
     path = tmp_path / "walk.bvh"
     ex.write_bvh(path, j)
     text = path.read_text()
@@ -42,7 +39,7 @@ def test_bvh_parsed_by_bvhio_matches_joints(tmp_path):
 
 
 def test_bvh_from_features_and_scale(tmp_path):
-    j = walk(15, turn_rate=-0.4)
+    j = walk_joints(frames=15, turn_rate=-0.4)
     f = rep.joints_to_features(j)
     path = tmp_path / "feat.bvh"
     ex.write_bvh(path, f, scale=100.0)  # centimetres
@@ -51,7 +48,7 @@ def test_bvh_from_features_and_scale(tmp_path):
 
 
 def test_npz_round_trip(tmp_path):
-    j = walk(10)
+    j = walk_joints(frames=10)
     f = rep.joints_to_features(j)
     path = tmp_path / "m.npz"
     ex.write_npz(path, j, f, text="a person walks", fps=20)
@@ -62,7 +59,7 @@ def test_npz_round_trip(tmp_path):
 
 
 def test_previews_png_and_gif(tmp_path):
-    j_hml = walk(24, turn_rate=0.5)
+    j_hml = walk_joints(frames=24, turn_rate=0.5)
     start = Pose2D(1.0, -2.0, 0.7)
     j_map = frames.canonical_points_to_map(rep.canonicalize_joints(j_hml), start)
 
@@ -87,7 +84,7 @@ def test_previews_png_and_gif(tmp_path):
 def test_export_validation(tmp_path):
     with pytest.raises(ValueError, match=r"joints must have shape \(N, 22, 3\), got \(10, 21, 3\)"):
         ex.write_bvh(tmp_path / "x.bvh", np.zeros((10, 21, 3)))
-    j = walk(5)
+    j = walk_joints(frames=5)
     j[1, 2, 0] = np.nan
     with pytest.raises(ValueError, match="joints contains NaN"):
         ex.write_bvh(tmp_path / "x.bvh", j)
@@ -97,4 +94,27 @@ def test_export_validation(tmp_path):
     with pytest.raises(ValueError, match="joints_map_frame contains inf"):
         ex.render_preview(tmp_path / "x.png", j)
     with pytest.raises(ValueError, match=r"features must have shape"):
-        ex.write_npz(tmp_path / "x.npz", walk(5), np.zeros((4, 200)))
+        ex.write_npz(tmp_path / "x.npz", walk_joints(frames=5), np.zeros((4, 200)))
+
+
+def test_joint_csv_npz_and_robot_motion_csv_round_trip(tmp_path):
+    from gmd_ros.motion.export import read_joint_csv, write_joint_csv, write_joint_npz, write_robot_motion_csv
+    from gmd_ros.robots.output import RobotOutput
+
+    seq = RobotOutput("h1").joint_sequence(synth_joints(frames=8))
+    write_joint_csv(tmp_path / "j.csv", seq.trajectory_names, seq.trajectory_positions, seq.trajectory_velocities,
+                    20, seq.base_position, seq.base_orientation)
+    cols = read_joint_csv(tmp_path / "j.csv")
+    assert np.allclose(cols["time"], np.arange(8) / 20)
+    assert np.allclose(cols["left_knee_joint"], seq.trajectory_positions[:, seq.trajectory_names.index("left_knee_joint")],
+                       atol=1e-6)
+    assert "left_knee_joint_vel" in cols and "base_qw" in cols
+    write_joint_npz(tmp_path / "j.npz", seq.trajectory_names, seq.trajectory_positions, seq.trajectory_velocities)
+    with np.load(tmp_path / "j.npz") as z:
+        assert list(z["joint_names"]) == seq.trajectory_names and z["positions"].shape == (8, 19)
+    write_robot_motion_csv(tmp_path / "m.csv", seq.base_position, seq.base_orientation, seq.trajectory_positions)
+    rows = np.loadtxt(tmp_path / "m.csv", delimiter=",")
+    assert rows.shape == (8, 7 + 19)
+    assert np.allclose(rows[:, 6], seq.base_orientation[:, 0], atol=1e-6)  # qw last
+    with pytest.raises(ValueError, match="joint names"):
+        write_joint_csv(tmp_path / "x.csv", ["a"], np.zeros((3, 2)))

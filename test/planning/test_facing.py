@@ -118,19 +118,3 @@ def test_the_facing_turns_into_a_goal_heading_at_a_human_rate():
     assert _wrap_deg(yaw[-1] - goal) == pytest.approx(0.0, abs=0.01) and abs(_wrap_deg(yaw[0])) < 0.01
     turning = np.flatnonzero(np.abs(np.diff(yaw)) > 1e-3)
     assert len(turning) >= int(goal / (MAX_TURN_RATE / 20)) - 1  # the turn takes the time the limit needs
-
-
-def test_stage_2_ends_on_the_goal_heading():
-    """Stage 2's facing turns the body to the goal heading by the walk's last frame (the goal's pin),
-    not the motion model's own way or along the path."""
-    from gmd_ros.models.tiny import tiny_trajectory_model
-    from gmd_ros.planner import Planner, PlannerSettings
-    from gmd_ros.types import MotionRequest, Pose2D
-
-    s = PlannerSettings().updated({"stage1.steps": 4, "stage2.steps": 3})
-    planner = Planner(tiny_trajectory_model(0), tiny_motion_model(1), s)
-    for seed, goal in ((5, Pose2D(1.5, 0.5, 2.0)), (6, Pose2D(1.0, -1.0, -2.5))):
-        req = MotionRequest(start=Pose2D(0.0, 0.0, 0.0), goal=goal, duration=3.0, num_candidates=2, seed=seed)
-        r = planner.plan(req)
-        assert r.ok, r.message
-        assert abs(_wrap_deg(np.degrees(r.root[-1, 2] - goal.yaw))) < 1.0

@@ -7,8 +7,7 @@ import threading
 
 import numpy as np
 import pytest
-import yaml
-from harness import TOP, NodeHarness, action_goal, box_map, grid_msg, node_planner, pose, walk_request
+from harness import NodeHarness, action_goal, box_map, grid_msg, node_planner, pose, walk_request
 
 from gmd_ros.planning.settings import fixed_steps
 
@@ -253,68 +252,3 @@ def test_goal_pose_uses_the_clicked_heading_with_the_default_models(ros_context)
         assert math.hypot(first.x - 0.5, first.y + 0.5) < 0.05  # the start parameter (see the issue's note)
     finally:
         h.close()
-
-
-def test_config_yaml_matches_declared_parameters(ros_context, tmp_path):
-    """config/gmd.yaml lists every parameter the node declares (typos would be ignored by ROS), and
-    a node that loads its planner takes the planner parameters' defaults from planner_config."""
-    from rclpy.parameter import Parameter
-    from harness import write_tiny_models
-
-    from gmd_ros.ros.node import GmdPlannerNode
-
-    with open(os.path.join(TOP, "config", "gmd.yaml")) as f:
-        params = yaml.safe_load(f)["gmd_planner"]["ros__parameters"]
-
-    def flat(d, prefix=""):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                yield from flat(v, f"{prefix}{k}.")
-            else:
-                yield f"{prefix}{k}", v
-
-    values = dict(flat(params))
-    traj, motion = write_tiny_models(str(tmp_path))  # the planner is loaded by the node, from files
-    overrides = {**values, "trajectory_model": traj, "motion_model": motion}
-    node = GmdPlannerNode(context=ros_context,
-                          parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-    try:
-        declared = set(node._parameters) - {"use_sim_time", "start_type_description_service"}
-        assert set(values) == declared, sorted(set(values) ^ declared)
-        from gmd_ros.planning.settings import load_settings
-
-        settings = node.planner_settings()  # planner_config '' = config/planner.yaml, device from the node
-        assert settings == load_settings(os.path.join(TOP, "config", "planner.yaml")).updated(
-            {"models.device": values["device"]})
-        assert node._planner.settings == settings
-        assert node.p("default_duration") == values["default_duration"]
-    finally:
-        node.destroy_node()
-
-
-def test_launch_file_is_importable():
-    try:
-        import launch  # noqa: F401
-        import launch_ros  # noqa: F401
-    except ImportError as exc:
-        pytest.skip(f"launch / launch_ros are not installed here ({exc}); no PyPI wheels exist")
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("bringup", os.path.join(TOP, "launch", "bringup.launch.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    assert hasattr(module, "generate_launch_description")
-
-
-def test_a_cancel_reaches_the_job_whether_it_comes_before_or_after_the_job_is_queued():
-    from gmd_ros.ros.worker import Job, JobSlot
-
-    early, job = JobSlot(), Job(lambda _j: None)
-    early.cancel()
-    early.append(job)
-    assert job.cancel_requested.is_set() and early.canceled
-    late, job = JobSlot(), Job(lambda _j: None)
-    late.append(job)
-    assert not job.cancel_requested.is_set()
-    late.cancel()
-    assert job.cancel_requested.is_set()

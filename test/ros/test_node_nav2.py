@@ -1,34 +1,16 @@
-"""The Nav2 entry point: ComputePathToPose served where nav2_msgs is installed.  nav2_msgs has no
-PyPI wheel, so here the action's types are stand-ins with its fields and constants (both the
-releases whose result has ``error_msg`` and those without); the handler runs in the real node."""
+"""The node's Nav2 entry point: ComputePathToPose served where nav2_msgs is installed.  nav2_msgs has
+no PyPI wheel, so here the action's types are stand-ins with its fields and constants (both the
+releases whose result has ``error_msg`` and those without, harness.Nav2Result); the handler runs in
+the real node."""
 from __future__ import annotations
 
 import importlib.util
 
 import numpy as np
 import pytest
-from harness import NodeHarness, node_planner, path_xy, pose
+from harness import Nav2Result, Nav2ResultWithMessage, NodeHarness, node_planner, path_xy, pose
 
 pytestmark = pytest.mark.ros
-
-
-class _Result:
-    NONE, UNKNOWN, START_OUTSIDE_MAP, GOAL_OUTSIDE_MAP, START_OCCUPIED, GOAL_OCCUPIED, TIMEOUT, NO_VALID_PATH = \
-        0, 1, 3, 4, 5, 6, 7, 8
-
-    def __init__(self):
-        from builtin_interfaces.msg import Duration
-        from nav_msgs.msg import Path
-
-        self.path, self.planning_time, self.error_code = Path(), Duration(), 0
-
-
-class _ResultWithMessage(_Result):
-    INVALID_PLANNER = 301
-
-    def __init__(self):
-        super().__init__()
-        self.error_msg = ""
 
 
 class _Goal:
@@ -61,7 +43,7 @@ def test_without_nav2_msgs_the_action_is_not_served(ros_context):
         h.close()
 
 
-@pytest.mark.parametrize("result_type", [_Result, _ResultWithMessage])
+@pytest.mark.parametrize("result_type", [Nav2Result, Nav2ResultWithMessage])
 def test_compute_path_to_pose_plans_to_the_goal_and_maps_the_errors(ros_context, result_type):
     h = NodeHarness(ros_context, node_planner(), {"require_map": False, "playback": False})
     try:
@@ -82,18 +64,6 @@ def test_compute_path_to_pose_plans_to_the_goal_and_maps_the_errors(ros_context,
             assert "planner_id 'GridBased'" in res.error_msg
     finally:
         h.close()
-
-
-def test_nav2_error_codes_follow_the_statuses():
-    from gmd_ros.ros.convert import NAV2_ERRORS, fill_nav2_result
-    from gmd_ros.types import MotionResult, Status
-
-    assert set(NAV2_ERRORS) == set(Status)
-    for status, name in ((Status.START_OCCUPIED, "START_OCCUPIED"), (Status.GOAL_OUTSIDE_MAP, "GOAL_OUTSIDE_MAP"),
-                         (Status.NO_VALID_PLAN, "NO_VALID_PATH"), (Status.TIMEOUT, "TIMEOUT")):
-        res = _ResultWithMessage()
-        fill_nav2_result(res, MotionResult(status, "why"), None)
-        assert res.error_code == getattr(_ResultWithMessage, name) and res.error_msg == "why"
 
 
 @pytest.mark.skipif(importlib.util.find_spec("nav2_msgs") is None, reason="nav2_msgs is not installed (no PyPI wheel)")

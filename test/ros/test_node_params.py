@@ -1,12 +1,14 @@
 """The node's parameters over real rclpy: descriptors, refused sets with their reason, accepted sets
-that change the next plan, start-up errors that name the parameter, and the one table of rules
-every parameter is checked and described by."""
+that change the next plan, start-up errors that name the parameter, config/gmd.yaml listing every
+parameter the node declares, and the 30 it declares (their rule table: ros/test_params.py)."""
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import pytest
-
-from harness import action_goal, grid_msg, motion_request, serving, tiny_planner
+import yaml
+from harness import PARAMETERS, TOP, action_goal, grid_msg, motion_request, serving, tiny_planner
 
 pytestmark = pytest.mark.ros
 
@@ -215,79 +217,43 @@ def test_main_logs_a_bad_parameter_and_exits_1(capfd):
     assert "Traceback" not in err
 
 
-PARAMETERS = {
-    "trajectory_model", "motion_model", "device", "torch_threads", "robot", "map_frame", "static_frames",
-    "require_map", "occupied_threshold", "unknown_policy", "body_radius", "planner_config", "default_text",
-    "default_duration", "default_candidates", "start_x", "start_y", "start_yaw", "max_queue", "plan_timeout",
-    "max_map_cells", "publish_sdf", "playback", "replan_rate",
-    "planner.stage1.steps", "planner.stage2.steps", "planner.stage1.guidance.scale", "planner.stage2.guidance.scale",
-    "planner.limits.max_candidates", "planner.limits.long_goals"}
-
-
 def test_the_node_declares_these_30_parameters(served):
     names = set(served.node._parameters) - {"use_sim_time", "start_type_description_service"}
     assert names == PARAMETERS and len(PARAMETERS) == 30
 
 
-def _all_defaults():
-    from gmd_ros.planning.settings import default_config_path, load_settings
-    from gmd_ros.ros import params
+def test_config_yaml_matches_declared_parameters(ros_context, tmp_path):
+    """config/gmd.yaml lists every parameter the node declares (typos would be ignored by ROS), and
+    a node that loads its planner takes the planner parameters' defaults from planner_config."""
+    from rclpy.parameter import Parameter
+    from harness import write_tiny_models
 
-    template = load_settings(default_config_path())
-    table = {**params.NODE_PARAMETERS, **params.planner_parameters(template)}
-    return template, table
+    from gmd_ros.ros.node import GmdPlannerNode
 
+    with open(os.path.join(TOP, "config", "gmd.yaml")) as f:
+        params = yaml.safe_load(f)["gmd_planner"]["ros__parameters"]
 
-def test_every_parameter_refuses_what_its_rule_refuses_naming_itself_and_the_rule():
-    """Walks every parameter: the defaults pass; every number refuses NaN, +inf and -inf, and a
-    value past each end of its range; every string with choices refuses another string; every value
-    refuses one of another type. Each refusal names the parameter and the rule."""
-    from gmd_ros.ros import params
-
-    template, table = _all_defaults()
-    defaults = {n: p.default for n, p in table.items()}
-    params.check(dict(defaults), template)
-    assert set(table) == PARAMETERS
-
-    def refused(name, value, rule):
-        with pytest.raises(params.ParameterError) as err:
-            params.check({**defaults, name: value}, template, [name])
-        assert f"parameter {name}: " in str(err.value) and rule in str(err.value), (name, value, str(err.value))
-
-    for name, (default, rule) in table.items():
-        if isinstance(default, bool):
-            refused(name, 1, "not true or false")
-        elif isinstance(default, (int, float)):
-            refused(name, "1", "is not")
-            if isinstance(default, float):
-                for bad in (float("nan"), float("inf"), float("-inf")):
-                    refused(name, bad, "not a finite number")
+    def flat(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
             else:
-                refused(name, 0.5, "not an integer")
-            assert rule.hi is not None, name  # every number has an upper bound
-            refused(name, type(default)(rule.hi + 1), "out of range")
-            if rule.lo is not None:
-                refused(name, type(default)(rule.lo - 1), "out of range")
-            else:
-                assert rule.above is not None, name
-                refused(name, type(default)(rule.above), f"must be > {rule.above:g}")
-        elif isinstance(default, str):
-            refused(name, 3, "not a string")
-            if rule.choices:
-                refused(name, "bogus", f"not one of {', '.join(rule.choices)}")
-        else:
-            refused(name, "odom 0 0 0", "not a list")
+                yield f"{prefix}{k}", v
 
+    values = dict(flat(params))
+    traj, motion = write_tiny_models(str(tmp_path))  # the planner is loaded by the node, from files
+    overrides = {**values, "trajectory_model": traj, "motion_model": motion}
+    node = GmdPlannerNode(context=ros_context,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    try:
+        declared = set(node._parameters) - {"use_sim_time", "start_type_description_service"}
+        assert set(values) == declared, sorted(set(values) ^ declared)
+        from gmd_ros.planning.settings import load_settings
 
-def test_the_ros_descriptors_come_from_the_same_rules():
-    from gmd_ros.ros import params
-
-    _template, table = _all_defaults()
-    for name, param in table.items():
-        d = params.descriptor(name, param)
-        assert d.description == param.rule.describe() and d.read_only == param.rule.read_only
-        ranges = list(d.integer_range) + list(d.floating_point_range)
-        if param.rule.lo is not None:
-            assert [(r.from_value, r.to_value) for r in ranges] == [(param.rule.lo, param.rule.hi)], name
-        else:
-            assert not ranges, name
+        settings = node.planner_settings()  # planner_config '' = config/planner.yaml, device from the node
+        assert settings == load_settings(os.path.join(TOP, "config", "planner.yaml")).updated(
+            {"models.device": values["device"]})
+        assert node._planner.settings == settings
+        assert node.p("default_duration") == values["default_duration"]
+    finally:
+        node.destroy_node()

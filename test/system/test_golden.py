@@ -10,7 +10,6 @@ import pytest
 from harness import TOP
 
 
-
 @pytest.fixture(scope="module")
 def golden():
     spec = importlib.util.spec_from_file_location("golden", os.path.join(TOP, "scripts", "golden.py"))

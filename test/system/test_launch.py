@@ -112,3 +112,17 @@ def test_rviz_without_rviz2_starts_nothing():
     assert r.returncode != 0
     assert "the rviz2 package is not installed" in out, out[-3000:]
     assert "process started" not in out, out[-3000:]  # no planner left behind
+
+
+def test_launch_file_is_importable():
+    try:
+        import launch  # noqa: F401
+        import launch_ros  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"launch / launch_ros are not installed here ({exc}); no PyPI wheels exist")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bringup", os.path.join(TOP, "launch", "bringup.launch.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert hasattr(module, "generate_launch_description")
