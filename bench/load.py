@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Load benchmark for the gmd_planner node: a bigger run of test/test_reliability_load.py.
+"""Load benchmark for the gmd_planner node: a bigger run of test/system/test_load.py.
 
 Starts ``python -m gmd_ros.ros.node`` on tiny random checkpoints (or --trajectory/--motion files),
 sends ``--sequential`` requests from one client, then ``--clients`` concurrent client nodes that

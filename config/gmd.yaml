@@ -1,5 +1,5 @@
 # gmd_planner node parameters (ros2 launch gmd_ros bringup.launch.py loads this file): every
-# parameter the node declares, with its default; test/test_node.py checks that. The planner.* keys
+# parameter the node declares, with its default; test/ros/test_node_params.py checks that. The planner.* keys
 # also set their defaults in the planner_config file, which holds every other planner setting.
 gmd_planner:
   ros__parameters:

@@ -2,7 +2,7 @@
 
 ``record`` writes them to an ``.npz``; ``compare`` plans the same requests again and reports the
 largest absolute difference per case (and any status that changed).  ``--models tiny`` uses the
-tiny deterministic models of :mod:`gmd_ros.models.tiny` (what ``test/test_golden.py`` checks
+tiny deterministic models of :mod:`gmd_ros.models.tiny` (what ``test/system/test_golden.py`` checks
 against ``test/data/golden_tiny.npz``); ``--models shipped`` the checkpoints in ``models/`` at the
 node's default settings.
 

@@ -43,12 +43,12 @@ NODE_GLOBS=(
   'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_submit_and_wait__*'
   'gmd_ros.ros.node.xǁGmdPlannerNodeǁ_fill_response__*'
 )
-TESTS="test/test_gates.py test/test_core_known.py test/test_goals.py test/test_sampling.py test/test_maps.py"
+TESTS="test/planning/test_best_of.py test/test_planner_gates.py test/test_planner_switches.py test/test_goals.py test/diffusion/test_sampling.py test/test_maps.py"
 NODE_FILE=""
 if [ "${MUTATION_NODE:-0}" = "1" ]; then
   NODE_FILE="gmd_ros/ros/node.py"
   CORE_GLOBS+=("${NODE_GLOBS[@]}")
-  TESTS="$TESTS test/test_node_topics.py"
+  TESTS="$TESTS test/ros/test_node_topics.py"
 fi
 if [ "$#" -gt 0 ]; then CORE_GLOBS=("$@"); fi
 

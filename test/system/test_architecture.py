@@ -1,5 +1,6 @@
 """The package's shape: the layering of its imports (no package cycle), the planner without the
-data generator, and docs/ARCHITECTURE.md listing every module and the ones that import ROS."""
+data generator, docs/ARCHITECTURE.md listing every module and the ones that import ROS, and the
+tests' layout that mirrors the package (test/README.md)."""
 import ast
 import pathlib
 import re
@@ -135,3 +136,46 @@ def test_the_readme_stays_a_usage_page_within_12_kb():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     assert len(text.encode()) <= 12_000
     assert not re.search(r"\bissue #?\d+", text, re.I)  # history lives in git, not in the docs
+
+
+# ---------------------------------------------------------------------------------------- the tests' layout
+TESTS = ROOT / "test"
+HELPERS = ("conftest.py", "harness.py", "tiny_models.py")  # in test/: the shared helpers, no tests
+FOLDERS = {"dataset": "data"}  # test/dataset/ tests gmd_ros/data/ (test/data/ holds the fixture data)
+
+
+def _tested_module(rel: pathlib.PurePath):
+    """The gmd_ros module the test file ``rel`` (relative to test/) is named after, or None:
+    <package>/test_<module>.py and <package>/test_<module>_<concern>.py name gmd_ros/<package>/<module>.py
+    (the longest module name that exists), test_<module>[_<concern>].py at the top gmd_ros/<module>.py."""
+    if len(rel.parts) > 2 or not rel.name.startswith("test_") or rel.suffix != ".py":
+        return None
+    package = PKG / FOLDERS.get(rel.parts[0], rel.parts[0]) if len(rel.parts) == 2 else PKG
+    words = rel.stem[len("test_"):].split("_")
+    for k in range(len(words), 0, -1):
+        module = package / ("_".join(words[:k]) + ".py")
+        if module.name != "__init__.py" and module.is_file():
+            return module
+    return None
+
+
+def test_every_test_file_is_a_system_test_or_named_after_the_module_it_tests():
+    """test/README.md's rule, on every .py file under test/ but the fixture data (test/data/): a
+    shared helper, a test of the whole product in system/, or a test file named after an existing
+    module at the mirrored path; and no two test files of one name (pytest imports them by name)."""
+    P = pathlib.PurePath
+    assert _tested_module(P("motion/test_body.py")) == PKG / "motion" / "body.py"
+    assert _tested_module(P("ros/test_node_replan.py")) == PKG / "ros" / "node.py"
+    assert _tested_module(P("dataset/test_synth.py")) == PKG / "data" / "synth.py"
+    assert _tested_module(P("test_text_checks_prompts.py")) == PKG / "text_checks.py"
+    for off in ("test_gates.py", "ros/test_nav2.py", "test_node.py", "motion/test_motion_body.py", "ros/node_test.py",
+                "planning/test___init__.py", "ros/deep/test_node.py"):
+        assert _tested_module(P(off)) is None, off
+    files = sorted(p.relative_to(TESTS) for p in TESTS.rglob("*.py") if p.relative_to(TESTS).parts[0] != "data")
+    wrong = [str(rel) for rel in files
+             if not (len(rel.parts) == 1 and rel.name in HELPERS)
+             and not (len(rel.parts) == 2 and rel.parts[0] == "system" and rel.name.startswith("test_"))
+             and _tested_module(rel) is None]
+    assert not wrong, "test files outside the rule of test/README.md:\n" + "\n".join(wrong)
+    names = [rel.name for rel in files]
+    assert len(names) == len(set(names)), sorted({n for n in names if names.count(n) > 1})

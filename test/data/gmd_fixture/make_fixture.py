@@ -2,7 +2,7 @@
 
 Run OUTSIDE gmd_ros, against a checkout of korrawe/guided-motion-diffusion (see README.md beside
 this file for the exact commands).  This script deliberately does not import gmd_ros: the
-outputs it stores are the authors' code's answers, which test/test_import_gmd.py then asks the
+outputs it stores are the authors' code's answers, which test/models/test_import_gmd.py then asks the
 importer + gmd_ros to reproduce.
 
 Only what their model classes need at import/construction time is replaced:
