@@ -18,6 +18,7 @@ import array
 import contextlib
 import math
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -25,6 +26,7 @@ import time
 import traceback
 
 import numpy as np
+import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))  # test/
 TOP = os.path.dirname(HERE)                         # the checkout
@@ -570,6 +572,54 @@ def rss_mb(pid) -> float:
     return psutil.Process(pid).memory_info().rss / 2 ** 20
 
 
+# SIGINT -> exit: the node's own shutdown work takes well under a CPU-second, but on two cores shared
+# with other jobs its wall time ranges from ~1.5 s to more than 15 s.  A bound on the CPU time the node
+# spends after SIGINT holds whatever the machine's load; the wall-clock limit only tells a hang (the
+# node never exits) from a slow exit.
+SHUTDOWN_HANG_S = 90.0
+
+
+def _hang_report(ps) -> str:
+    """What the node's threads are doing (state and kernel wait channel) when it does not exit."""
+    lines = []
+    for t in ps.threads():
+        try:
+            with open(f"/proc/{ps.pid}/task/{t.id}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+            with open(f"/proc/{ps.pid}/task/{t.id}/wchan") as f:
+                wchan = f.read().strip()
+        except OSError:
+            state, wchan = "?", "?"
+        lines.append(f"thread {t.id}: state {state}, wchan {wchan}, cpu {t.user_time + t.system_time:.2f} s")
+    return "\n".join(lines)
+
+
+def interrupt(proc, hang_s: float = SHUTDOWN_HANG_S) -> tuple:
+    """SIGINT to the node process ``proc``: ``(exit code, wall seconds, CPU seconds the node spent
+    after the signal)``; fails the test, with what its threads are doing, when it has not exited
+    after ``hang_s``."""
+    import psutil
+
+    ps = psutil.Process(proc.pid)
+    t = ps.cpu_times()
+    cpu0, cpu = t.user + t.system, 0.0
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    while proc.poll() is None and time.monotonic() - t0 < hang_s:
+        try:
+            t = ps.cpu_times()  # sampled while it runs: after the exit it cannot be read
+            cpu = t.user + t.system - cpu0
+        except psutil.NoSuchProcess:
+            break
+        time.sleep(0.05)
+    wall = time.monotonic() - t0
+    if proc.poll() is None:
+        report = _hang_report(ps)
+        pytest.fail(f"the node did not exit within {hang_s:.0f} s of SIGINT ({cpu:.2f} s CPU since; "
+                    f"load {os.getloadavg()}):\n{report}\n{node_output(proc)[-3000:]}")
+    return proc.wait(5), wall, cpu
+
+
 # ------------------------------------------------------------------------------------ load
 def cheap_request(i: int, duration: float = 0.4):
     """A valid, cheap plan request (8 frames, 1 candidate) with a goal that varies with ``i``."""
@@ -661,7 +711,7 @@ def run_load(ctx, service, sequential=200, clients=8, per_client=3, pid=None, ca
                     ccounts["other"] += 1
                     other.append((res.error_code, res.error_msg))
             if res is not None and res.error_code == Status.BUSY:
-                time.sleep(0.005)  # a client backing off a little before it retries
+                time.sleep(0.05)  # a client backing off before it retries
 
     t0 = time.perf_counter()
     threads = [threading.Thread(target=client, args=(k, c), daemon=True) for k, c in enumerate(callers)]

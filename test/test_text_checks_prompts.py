@@ -60,8 +60,11 @@ def test_data_phrasing_prompts_are_captions_the_v1_templates_make():
     for b, p in bench.read_prompts(bench.DATA_PHRASING):
         by.setdefault(b, []).append(p)
     for b, prompts in by.items():
-        made = _template_captions(DESCRIPTORS[b], 200000 if b == "stop_and_go" else 6000, "v1")  # 3 clauses: rarer
-        missing = [p for p in prompts if p not in made]
+        rng, missing = np.random.default_rng(0), set(prompts)
+        for _ in range(200000 if b == "stop_and_go" else 6000):  # 3 clauses: rarer; stops once all are made
+            missing -= {cap.make_caption(d, rng, "v1") for d in DESCRIPTORS[b]}
+            if not missing:
+                break
         assert not missing, (b, missing)
 
 

@@ -116,7 +116,7 @@ def test_a_plan_past_plan_timeout_is_timeout_and_canceled(ros_context):
     from gmd_ros.types import Status
 
     held = HeldPlanner(node_planner())
-    h = NodeHarness(ros_context, held, {"require_map": False, "playback": False, "plan_timeout": 5.0})
+    h = NodeHarness(ros_context, held, {"require_map": False, "playback": False, "plan_timeout": 1.0})  # held: never ready
     try:
         t0 = time.monotonic()
         res = h.call(walk_request(), timeout=30.0)

@@ -13,9 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from harness import (Caller, NodeHarness, action_goal, grid_msg, motion_request, node_output, room_map,
-                              start_node_process,
-                              tiny_planner, write_tiny_models)
+from harness import (Caller, NodeHarness, action_goal, grid_msg, interrupt, motion_request, node_output, room_map,
+                     start_node_process, tiny_planner, write_tiny_models)
 
 pytestmark = pytest.mark.ros
 
@@ -352,7 +351,8 @@ def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_con
 def test_sigint_during_a_default_plan_cancels_it_and_exits_0(ros_context):
     """The embedded models at the default settings: SIGINT while a plan_motion goal runs (its
     feedback seen) cancels the plan between denoising steps; the node logs the cancelled request
-    and exits with code 0 (the exit time is printed; the bound is generous)."""
+    and exits with code 0 within 2 s of its own CPU time (the wall time is printed: on a busy
+    machine it stretches with the load)."""
     from rclpy.action import ActionClient
 
     from gmd_ros.action import GenerateMotion as GenerateMotionAction
@@ -374,14 +374,12 @@ def test_sigint_during_a_default_plan_cancels_it_and_exits_0(ros_context):
         assert NodeHarness.wait_for(sent.done, 10.0) and sent.result().accepted
         result = sent.result().get_result_async()
         assert NodeHarness.wait_for(seen.is_set, 60.0), "no feedback from the running goal"
-        t0 = time.perf_counter()
-        proc.send_signal(signal.SIGINT)
-        rc = proc.wait(30)
-        took = time.perf_counter() - t0
+        rc, took, cpu = interrupt(proc, 30.0)
         out = node_output(proc)
-        print(f"\nSIGINT during a default plan: exit code {rc} after {took:.2f} s")
+        print(f"\nSIGINT during a default plan: exit code {rc} after {took:.2f} s wall, {cpu:.2f} s CPU "
+              f"(load {os.getloadavg()[0]:.1f})")
         assert rc == 0, out[-3000:]
-        assert took < 10.0, took
+        assert cpu < 2.0, f"{cpu:.2f} s of CPU from SIGINT to the exit ({took:.2f} s wall)"  # whatever the load
         assert "request failed: CANCELED" in out and "shutting down" in out, out[-3000:]
         assert "Traceback" not in out, out[-3000:]
         assert NodeHarness.wait_for(result.done, 5.0), "the goal got no result before the node exited"

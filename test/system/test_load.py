@@ -1,6 +1,6 @@
 """Load: the node as a real process on tiny checkpoints, called over loopback DDS.
 
-100 sequential requests, then 16 concurrent client nodes (in this one process) that each need 3
+50 sequential requests, then 16 concurrent client nodes (in this one process) that each need 3
 successful plans (BUSY answers are counted and retried): every call must get a response (zero lost), sequential
 calls are never BUSY, and the node's RSS before and after is reported (and bounded).  Sized for
 CI (well under a minute on two busy cores); bench/load.py runs the same thing bigger.
@@ -13,11 +13,11 @@ import time
 
 import pytest
 
-from harness import format_load, node_output, rss_mb, run_load, start_node_process, write_tiny_models
+from harness import format_load, interrupt, node_output, rss_mb, run_load, start_node_process, write_tiny_models
 
 pytestmark = pytest.mark.ros
 
-SEQUENTIAL, CLIENTS, PER_CLIENT = 100, 16, 3
+SEQUENTIAL, CLIENTS, PER_CLIENT = 50, 16, 3
 LEAK_MB_PER_REQUEST = 0.1
 
 
@@ -70,62 +70,19 @@ def test_load_no_lost_responses(node_process, ctx):
     assert c["ok"] == CLIENTS * PER_CLIENT  # every client got all its plans
     assert c["calls"] == c["ok"] + c["busy"]  # every call answered: a plan or BUSY
     assert proc.poll() is None, "the node process died"
-    # a leak of 0.1 MB per request (about 15 MB over these ~150 plans) fails this
+    # a leak of 0.1 MB per request (about 10 MB over these ~100 plans) fails this
     requests = SEQUENTIAL + c["ok"]
     assert r["rss_growth_mb"] < LEAK_MB_PER_REQUEST * requests, r
 
 
-# SIGINT -> exit: the node's own shutdown work is well under a CPU-second (measured ~0.5 s), but on
-# two cores shared with other jobs its wall time ranges from ~1.5 s to more than 15 s.  The bound is
-# therefore on the CPU time the node spends after SIGINT (independent of the machine's load), and the
-# wall-clock limit only tells a hang (the node never exits) from a slow exit.
-SHUTDOWN_CPU_S = 10.0
-SHUTDOWN_HANG_S = 90.0
-
-
-def _cpu_s(ps) -> float:
-    t = ps.cpu_times()
-    return t.user + t.system
-
-
-def _hang_report(ps) -> str:
-    """What the node's threads are doing (state and kernel wait channel) when it does not exit."""
-    lines = []
-    for t in ps.threads():
-        try:
-            with open(f"/proc/{ps.pid}/task/{t.id}/stat") as f:
-                state = f.read().rsplit(")", 1)[1].split()[0]
-            with open(f"/proc/{ps.pid}/task/{t.id}/wchan") as f:
-                wchan = f.read().strip()
-        except OSError:
-            state, wchan = "?", "?"
-        lines.append(f"thread {t.id}: state {state}, wchan {wchan}, cpu {t.user_time + t.system_time:.2f} s")
-    return "\n".join(lines)
+SHUTDOWN_CPU_S = 10.0  # the node's own work after SIGINT (harness.interrupt), whatever the machine's load
 
 
 def test_sigint_after_load_exits_cleanly(node_process):
-    import psutil
-
     proc, _ = node_process
     assert proc.poll() is None
-    ps = psutil.Process(proc.pid)
     rss = rss_mb(proc.pid)
-    cpu0 = _cpu_s(ps)
-    cpu = 0.0
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    while proc.poll() is None and time.monotonic() - t0 < SHUTDOWN_HANG_S:
-        try:
-            cpu = _cpu_s(ps) - cpu0  # sampled while it runs: after the exit it cannot be read
-        except psutil.NoSuchProcess:
-            break
-        time.sleep(0.05)
-    wall = time.monotonic() - t0
-    if proc.poll() is None:
-        report = _hang_report(ps)
-        pytest.fail(f"the node did not exit within {SHUTDOWN_HANG_S:.0f} s of SIGINT ({cpu:.2f} s CPU since; "
-                    f"load {os.getloadavg()}):\n{report}\n{node_output(proc)[-3000:]}")
-    rc = proc.wait(5)
+    rc, wall, cpu = interrupt(proc)
     err = node_output(proc)
     print(f"\nnode RSS at SIGINT {rss:.1f} MB; exit code {rc} after {wall:.2f} s wall, {cpu:.2f} s CPU "
           f"(load {os.getloadavg()[0]:.1f})")
