@@ -2,11 +2,13 @@
 
 A :class:`Playing` motion is a planned result and the time its first frame plays.  A plan that
 continues it starts at a frame the playback has not reached yet (:func:`switch_frame`: now plus
-the expected planning time), from that frame's root pose and whole body
-(:func:`continued_request`: ``MotionRequest.lead_in``, imputed into the new plan's first frame).
-When the plan is ready, :func:`splice` joins it on at that frame, or at most :data:`MAX_LATE`
-frames later when the plan came late (the new motion is then taken from the same instant on; the
-caller plans again when it is later still), fading the offset between the two bodies out over
+the expected planning time), from that frame's root pose and whole body, and the body over the
+:data:`OVERLAP` frames after it (:func:`continued_request`: ``MotionRequest.lead_in``, imputed
+into the new plan's first frames).  When the plan is ready, :func:`take_over` decides whether and
+where it switches (:func:`too_late` says when a plan being made no longer can): :func:`splice`
+joins it on at that frame, or at most :data:`MAX_LATE` frames later when the plan came late (the
+new motion is then taken from the same instant on; the caller plans again when it is later
+still), fading the offset between the two bodies out over
 :data:`~gmd_ros.motion.body.JOIN_FRAMES` frames, more for a large one (:func:`blend_frames`); :func:`switch_figures`
 measures the switch.  :func:`first_blocked_frame` finds where a motion meets an obstacle of a
 newer map, and :func:`stop_goal` a pose to stop at before it.
