@@ -33,15 +33,9 @@ import json
 import os
 import statistics
 import sys
-import time
 from dataclasses import replace
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-for _p in (ROOT, HERE):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-os.environ.setdefault("HF_HUB_OFFLINE", "1")
+import _paths  # noqa: E402,F401 -- sys.path and HF_HUB_OFFLINE before the imports below
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402

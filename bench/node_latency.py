@@ -26,12 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-for _p in (ROOT, HERE):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-os.environ.setdefault("HF_HUB_OFFLINE", "1")
+from _paths import HERE, ROOT  # noqa: E402,F401 -- sys.path and HF_HUB_OFFLINE before the imports below
 
 import torch  # noqa: E402
 

@@ -52,12 +52,7 @@ import time
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Optional
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-for _p in (ROOT, HERE):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-os.environ.setdefault("HF_HUB_OFFLINE", "1")
+from _paths import HERE, ROOT  # noqa: E402,F401 -- sys.path and HF_HUB_OFFLINE before the imports below
 from machine import cpu_model  # noqa: E402
 
 import numpy as np  # noqa: E402
