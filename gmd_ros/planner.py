@@ -249,10 +249,7 @@ class Planner:
 
     def _took_shortcuts(self, problem: PlanProblem) -> bool:
         """Whether Algorithm 1 on ``problem`` took a shortcut for speed that a second try leaves out."""
-        s = self.settings
-        stage1 = self.trajectory_stage
-        shared = s.stage1.shared_route and problem.num_candidates > 1 and stage1 is not None and stage1.route_led(problem)
-        return bool(shared or s.stage2.cfg_min_t)
+        return any(s is not None and s.takes_shortcuts(problem) for s in (self.trajectory_stage, self.motion_stage))
 
     def _coast(self, piece: PlanPiece, sdf: Optional[DistanceMap]) -> Optional[float]:
         """Metres a walk may coast on past its last keyframe: as far as the map is free beyond

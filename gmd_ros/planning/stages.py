@@ -68,6 +68,15 @@ class _Stage:
         (on the map, else the straight line) imputed as the p2p reference (Sec. 5.2)."""
         return problem.route_led and self.settings.ablation.p2p_imputation
 
+    def shares_path(self, problem: PlanProblem) -> bool:
+        """Whether this stage samples one path for all the problem's candidates (stage 1 only)."""
+        return False
+
+    def takes_shortcuts(self, problem: PlanProblem) -> bool:
+        """Whether this stage takes a shortcut for speed on the problem when it is
+        :attr:`~PlanProblem.quick`: guidance only at high noise, or one path for all candidates."""
+        return bool(self.stage.cfg_min_t) or self.shares_path(problem)
+
     def line_tau(self, problem: PlanProblem) -> Optional[int]:
         """The original t down to which this stage imputes the problem's p2p line (the route, or the
         line through its keyframes; Sec. 5.2), or None when it imputes none."""
@@ -137,9 +146,12 @@ class TrajectoryStage(_Stage):
     def __init__(self, model, settings: PlannerSettings, device):
         super().__init__(model, settings.stage1, settings, device)
 
+    def shares_path(self, problem: PlanProblem) -> bool:
+        return self.stage.shared_route and problem.num_candidates > 1 and self.route_led(problem)
+
     def run(self, problem: PlanProblem, sdf: Optional[DistanceMap] = None, callback: Callback = None) -> Trajectory:
         B = problem.num_candidates
-        if self.stage.shared_route and B > 1 and self.route_led(problem) and problem.quick:
+        if problem.quick and self.shares_path(problem):
             # one path for every candidate: the route leads it; stage 2 draws the candidates apart
             one = self.run(replace(problem, num_candidates=1), sdf, callback)
             return Trajectory(one.xz.expand(B, -1, -1).contiguous(), one.heading.expand(B, -1).contiguous(),
