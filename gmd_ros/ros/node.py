@@ -333,8 +333,7 @@ class GmdPlannerNode(Node):
     def _plan_once(self, req, job, sdf, progress, continue_motion, route_duration, before, expected=None):
         """One plan of :meth:`plan_on_worker`: ``(result, plan message or None, whether to try again)``;
         ``expected``: the seconds it will take (default: :class:`~gmd_ros.planning.continuation.PlanTimes`)."""
-        with self._lock:
-            playing = self._schedule.newest() if continue_motion else None
+        playing = self.newest_playing() if continue_motion else None
         planner, frame = self._planner, self._resolver.map_frame
         t0 = time.perf_counter()
         if playing is not None:
