@@ -21,6 +21,13 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 # compared to 1e-6 (scripts/golden.py sets the same when it records).
 os.environ.setdefault("ONEDNN_MAX_CPU_ISA", "AVX2")
 
+import torch  # noqa: E402  (after the oneDNN setting)
+
+# One intra-op thread: the 2 cores are shared with the node processes some tests start, and two
+# threads make the tiny models' small operations slower, not faster.
+TORCH_THREADS = 1
+torch.set_num_threads(TORCH_THREADS)
+
 
 def _ros_import_error():
     try:
@@ -43,6 +50,15 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "ros" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(autouse=True)
+def _torch_threads():
+    """Each test starts with TORCH_THREADS; a node built in the test process sets its own
+    ``threads`` parameter process-wide, and would otherwise leave it to every later test."""
+    torch.set_num_threads(TORCH_THREADS)
+    yield
+    torch.set_num_threads(TORCH_THREADS)
 
 
 @pytest.fixture

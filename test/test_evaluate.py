@@ -23,7 +23,6 @@ from gmd_ros import evaluate as ev
 from gmd_ros.planner import Planner, PlannerSettings
 from gmd_ros.types import MotionResult, Pose2D, Status
 
-torch.set_num_threads(1)
 FAST = {"stage1.steps": 3, "stage2.steps": 2}
 ACTIONS = ["walk", "walk_backward", "stand"]
 

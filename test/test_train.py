@@ -13,7 +13,6 @@ from gmd_ros.models.checkpoint import load_model
 from gmd_ros.models.projection import EmphasisProjection
 from gmd_ros.train import TrainConfig, load_config, train
 
-torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -8,8 +8,6 @@ from gmd_ros.models.checkpoint import load_model
 from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS
 from gmd_ros.train import TrainConfig, data_trajectory_condition, model_to_features, train
 
-torch.set_num_threads(1)
-
 
 def _cfg(root, out, steps, cond=True, contacts=False, **train):
     t = {"steps": steps, "batch_size": 4, "lr": 1e-3, "ema_decay": 0.9}

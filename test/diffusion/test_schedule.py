@@ -7,8 +7,6 @@ from gmd_ros.diffusion.schedule import (NoiseSchedule, cfg_combine, cfg_forward,
 from gmd_ros.models.checkpoint import ModelConfig, build_model
 from gmd_ros.models.unet import UNetConfig
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def sched():

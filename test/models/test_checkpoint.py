@@ -8,8 +8,6 @@ from gmd_ros.models.checkpoint import CheckpointError, GMDModel, ModelConfig, lo
 from gmd_ros.models.trajectory_condition import COND_CHANNELS
 from gmd_ros.models.unet import UNetConfig
 
-torch.set_num_threads(1)
-
 
 def _model(kind):
     torch.manual_seed(1)

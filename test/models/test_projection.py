@@ -6,8 +6,6 @@ import torch
 
 from gmd_ros.models.projection import EmphasisProjection
 
-torch.set_num_threads(1)
-
 
 def test_emphasis_projection():
     p = EmphasisProjection(263, c=10.0, seed=0)

@@ -7,8 +7,6 @@ import torch
 
 from gmd_ros.models.text import HashingTextEncoder, TextEncoderError, get_text_encoder
 
-torch.set_num_threads(1)
-
 
 def test_hashing_encoder_deterministic_and_cached():
     e = get_text_encoder("hashing-32")

@@ -7,8 +7,6 @@ from tiny_models import tiny_motion_model
 from gmd_ros.models.trajectory_condition import COND_CHANNELS, CONTACT_CHANNELS, trajectory_condition
 from gmd_ros.types import FPS
 
-torch.set_num_threads(1)
-
 
 def test_channels_are_mask_normalised_position_and_velocity():
     m = tiny_motion_model(trajectory_condition=True)

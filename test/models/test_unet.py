@@ -12,7 +12,6 @@ from gmd_ros.models.checkpoint import ModelConfig
 from gmd_ros.models.trajectory_condition import COND_CHANNELS
 from gmd_ros.models.unet import TemporalUNet, UNetConfig, sinusoidal_embedding
 
-torch.set_num_threads(1)
 KEYS = Path(DATA) / "gmd-checkpoint-keys"  # key lists of the published checkpoints
 
 

@@ -19,16 +19,6 @@ from harness import (Caller, NodeHarness, action_goal, grid_msg, interrupt, moti
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)  # 2 shared, busy cores: 2 intra-op threads make plans ~30x slower
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     d = tmp_path_factory.mktemp("ckpt")

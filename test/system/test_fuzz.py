@@ -42,15 +42,10 @@ def S():
 @pytest.fixture(scope="module")
 def ctx():
     import rclpy
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # 2 shared cores: one planning thread is the fastest
     c = rclpy.Context()
     rclpy.init(context=c)
     yield c
     c.try_shutdown()
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")
