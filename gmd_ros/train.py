@@ -90,6 +90,11 @@ class LossConfig:
     model only; squared metres, per frame): ``joints`` (positions), ``velocity`` (frame-to-frame
     joint displacement), ``accel`` (second differences), ``foot_contact`` (displacement of the
     foot joints 7, 10, 8, 11 in the frames the data's contact labels mark as contact).
+    ``v_weight_cap``: the loss weighted as a v-prediction model's (the x0-space weight SNR + 1,
+    expressed for the model's target: epsilon x (SNR + 1) / SNR = 1 / abar, x0 x (SNR + 1), v x 1),
+    each sample's weight capped at this value.  An epsilon model's own loss gives the high noise
+    levels, where a sample's coarse shape (the side a path goes to) is decided from the text
+    alone, the weight SNR ~ 0 in x0 space; this gives them about 1.  Not with ``min_snr_gamma``.
     ``t_focus``: ``[lo, hi, share]``, that share of every batch draws its t from ``[lo, hi)``
     instead of from all T steps (e.g. the noise levels where the motion model decides the feet).
     ``geometric_t_max``: the geometric terms count only the samples whose t is below it (None: all),
@@ -100,6 +105,7 @@ class LossConfig:
     mean over gait phases, which no still foot fits.
     """
     min_snr_gamma: Optional[float] = None
+    v_weight_cap: Optional[float] = None
     t_focus: Optional[list] = None
     joints: float = 0.0
     velocity: float = 0.0
@@ -169,6 +175,11 @@ class TrainConfig:
         g = cfg.loss.min_snr_gamma
         if g is not None and not g > 0:
             raise ValueError(f"loss.min_snr_gamma must be > 0 or null, got {g}")
+        vc = cfg.loss.v_weight_cap
+        if vc is not None and not (vc >= 1 and math.isfinite(vc)):
+            raise ValueError(f"loss.v_weight_cap must be a finite number >= 1 or null, got {vc}")
+        if vc is not None and g is not None:
+            raise ValueError("loss.v_weight_cap and loss.min_snr_gamma are two weightings over t: set one")
         tf = cfg.loss.t_focus
         if tf is not None and not (len(tf) == 3 and 0 <= tf[0] < tf[1] and 0 < tf[2] <= 1):
             raise ValueError(f"loss.t_focus must be [lo, hi, share] with 0 <= lo < hi and 0 < share <= 1, got {tf}")
@@ -270,8 +281,7 @@ def learning_rate(o: OptimConfig, step: int) -> float:
 
 def ema_update(ema: torch.nn.Module, net: torch.nn.Module, decay: float) -> None:
     """``ema = decay * ema + (1 - decay) * net`` (parameters; buffers copied)."""
-    for pe, p in zip(ema.parameters(), net.parameters()):
-        pe.lerp_(p.detach(), 1.0 - decay)
+    torch._foreach_lerp_(list(ema.parameters()), [p.detach() for p in net.parameters()], 1.0 - decay)
     for be, b in zip(ema.buffers(), net.buffers()):
         be.copy_(b)
 
@@ -284,6 +294,19 @@ def min_snr_weight(model: GMDModel, t: torch.Tensor, gamma: float) -> torch.Tens
     if model.prediction == "v":
         return w / (snr + 1.0)
     return w / snr.clamp(min=1e-12) if model.prediction == "epsilon" else w
+
+
+def v_weight(model: GMDModel, t: torch.Tensor, cap: float) -> torch.Tensor:
+    """Per-sample weight that makes the model's target loss the v-prediction loss (x0-space weight
+    SNR + 1), capped at ``cap``."""
+    ab = model.schedule.alphas_cumprod.to(t.device)[t].float()
+    if model.prediction == "epsilon":
+        w = 1.0 / ab.clamp(min=1e-12)
+    elif model.prediction == "x0":
+        w = 1.0 / (1.0 - ab).clamp(min=1e-12)
+    else:
+        w = torch.ones_like(ab)
+    return w.clamp(max=cap)
 
 
 def model_to_features(model: GMDModel, x: torch.Tensor) -> torch.Tensor:
@@ -368,6 +391,8 @@ def diffusion_loss(model: GMDModel, net, x0: torch.Tensor, mask: torch.Tensor,
     per_sample = ((out - target) ** 2 * m).sum(dim=(1, 2))
     if loss.min_snr_gamma is not None:
         per_sample = per_sample * min_snr_weight(model, t, loss.min_snr_gamma)
+    if loss.v_weight_cap is not None:
+        per_sample = per_sample * v_weight(model, t, loss.v_weight_cap)
     total = per_sample.sum() / (m.sum() * x0.shape[1]).clamp(min=1.0)
     if terms is not None:
         terms["diffusion"] = float(total.detach())
@@ -573,7 +598,7 @@ def train(cfg: TrainConfig, dataset=None, resume: bool = False, stop_at: Optiona
     net = model.net
     ema = copy.deepcopy(net).requires_grad_(False)
     train_net = torch.nn.parallel.DistributedDataParallel(net) if ddp else net
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay, foreach=True)
 
     step = 0
     state_path = out / "last.pt"

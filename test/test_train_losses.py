@@ -10,9 +10,7 @@ from gmd_ros.motion.representation import joints_to_features
 from gmd_ros.motion.skeleton import rest_pose
 from gmd_ros.models.trajectory_condition import stances_given, trajectory_condition
 from gmd_ros.train import (LossConfig, TrainConfig, diffusion_loss, geometric_losses,
-                           min_snr_weight, model_to_features, train)
-
-torch.set_num_threads(1)
+                           min_snr_weight, model_to_features, train, v_weight)
 
 
 def _standing_features(T=33):
@@ -85,6 +83,30 @@ def test_diffusion_loss_reports_terms_and_rejects_geometry_for_trajectory():
         TrainConfig.from_dict({"kind": "trajectory", "loss": {"joints": 1.0}})
     with pytest.raises(ValueError, match="min_snr_gamma"):
         TrainConfig.from_dict({"kind": "motion", "loss": {"min_snr_gamma": 0}})
+
+
+def test_v_weight_turns_each_target_loss_into_the_v_loss():
+    m = tiny_motion_model()
+    t = torch.tensor([5, 500, 990])
+    ab = m.schedule.alphas_cumprod[t].float()
+    x0, noise = torch.randn(3, 4, 8), torch.randn(3, 4, 8)
+    x_t = m.schedule.q_sample(x0, t, noise)
+    x0_hat = x0 + 0.1 * torch.randn(3, 4, 8)              # one prediction, read as each target
+    v_err = lambda: ((m.target(x0, noise, t) - m.x0_to_output(x_t, x0_hat, t)) ** 2).sum((1, 2))
+    m.config.prediction = "v"
+    v_loss = v_err()
+    assert torch.equal(v_weight(m, t, 50.0), torch.ones(3))
+    for kind in ("epsilon", "x0"):
+        m.config.prediction = kind
+        w = v_weight(m, t, 1e9)
+        assert torch.allclose(w * v_err(), v_loss, rtol=1e-3)
+    m.config.prediction = "epsilon"
+    assert torch.allclose(v_weight(m, t, 50.0), (1 / ab).clamp(max=50.0))
+    assert float(v_weight(m, t, 50.0)[2]) == 50.0      # abar(990) ~ 0: capped
+    with pytest.raises(ValueError, match="v_weight_cap"):
+        TrainConfig.from_dict({"kind": "trajectory", "loss": {"v_weight_cap": 0.5}})
+    with pytest.raises(ValueError, match="set one"):
+        TrainConfig.from_dict({"kind": "trajectory", "loss": {"v_weight_cap": 50, "min_snr_gamma": 5}})
 
 
 def _cfg(root, out, steps, **kw):
