@@ -14,8 +14,13 @@ Printed, for the models given (default: the shipped ones):
    and "stop" words, per behaviour);
 4. stage 1 alone (the trajectory model through the planner's trajectory stage, text-only 6 s
    requests, ``--side-samples`` candidates): the share of candidates whose path goes to the side
-   the words name (a sidestep's and a curve's lateral end, a turn's final heading), for each
-   mirrored pair; about 50 % for both captions of a pair means the side follows the noise.
+   the words name (a sidestep's lateral end, a turn's and a curve's net turn of the travel direction), for each
+   mirrored pair; about 50 % for both captions of a pair means the side follows the noise;
+5. the trajectory model's x0 error at high noise (t = 700, 900, 999) on windows of ``--data``'s
+   test split whose caption names a side, given the caption, its mirror (left <-> right) and no
+   text: the share of windows where the caption beats its mirror (0.5: the side is not used) and
+   ``(mirror - caption) / (no text - caption)`` (0: the side is worth nothing, 1: as much as the
+   rest of the caption).
 
 The classifier-free guidance weight's effect is measured by ``bench/text_following.py --cfg``.
 
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import math
 import os
 import re
 import sys
@@ -112,7 +118,8 @@ def main(argv=None) -> int:
     ap.add_argument("--trajectory")
     ap.add_argument("--data-num", type=int, default=2000)
     ap.add_argument("--side-samples", type=int, default=16, help="stage-1 candidates per caption in part 4")
-    ap.add_argument("--only-sides", action="store_true", help="part 4 only")
+    ap.add_argument("--only-sides", action="store_true", help="parts 4 and 5 only")
+    ap.add_argument("--data", default="data/synth_text", help="data set of part 5 (test split)")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     from gmd_ros.evaluate import load_model_file
@@ -125,6 +132,7 @@ def main(argv=None) -> int:
               "motion": load_model(a.motion or os.path.join(folder, "motion.safetensors"))}
     if a.only_sides:
         stage1_sides(models, a.side_samples)
+        side_at_high_noise(models["trajectory"], a.data)
         return 0
 
     print("1. text encoder cosines")
@@ -189,6 +197,7 @@ def main(argv=None) -> int:
     per = collections.Counter(b for _, bs in caps for b in bs)
     print("  captions per behaviour: " + ", ".join(f"{b} {per[b]}" for b in tc.BEHAVIOURS))
     stage1_sides(models, a.side_samples)
+    side_at_high_noise(models["trajectory"], a.data)
     return 0
 
 
@@ -213,12 +222,45 @@ def stage1_sides(models, n: int) -> None:
         tr = planner.trajectory_stage.run(PlanProblem.from_request(req, None, (True, True), None), None, None)
         if what == "lateral":
             val = tr.xz[:, -1, 0] - tr.xz[:, 0, 0]
-        else:  # final travel direction's yaw from the start heading (+z), + = left
-            d = tr.xz[:, -1] - tr.xz[:, -10]
-            val = torch.atan2(d[:, 0], d[:, 1])
+        else:  # the travel direction's net turn (unwrapped, steps of 10 frames) from the start heading (+z), + = left
+            d = tr.xz[:, 10::10] - tr.xz[:, :-10:10]
+            yaw = torch.atan2(d[..., 0], d[..., 1])
+            turn = torch.remainder(yaw.diff(dim=1) + math.pi, 2 * math.pi) - math.pi
+            val = yaw[:, 0] + turn.sum(dim=1)
         side = torch.sign(val) * (val.abs() > (0.5 if what == "lateral" else 0.3))
         print(f"  {float((side == want).float().mean()):5.0%} named side, {float((side == -want).float().mean()):5.0%} "
               f"other  {text!r}")
+
+
+
+@torch.no_grad()
+def side_at_high_noise(model, root: str, windows: int = 200, draws: int = 3) -> None:
+    """Part 5: does the caption's side lower the x0 error where only the text can tell it?"""
+    from gmd_ros.data.captions import mirror_caption
+    from gmd_ros.data.humanml3d import HumanML3DDataset
+    from gmd_ros.train import _batch_to_model, _collate
+    ds = HumanML3DDataset(root, "test", window=model.config.frames, min_len=40, absolute=True, seed=5)
+    items = [it for it in (ds[i] for i in range(0, len(ds), 3))
+             if re.search(r"\b(left|right)\b", it["text"]) and it["length"] >= 100][:windows]
+    batch = _collate(items)
+    x0, mask = _batch_to_model(batch, model, model.config.dims, "cpu")
+    enc = model.text_encoder()
+    cap, mir = enc.encode(batch["text"]), enc.encode([mirror_caption(c) for c in batch["text"]])
+    none = torch.zeros(len(items), dtype=torch.bool)
+    m = mask.float()[:, None]
+    g = torch.Generator().manual_seed(0)
+    print(f"\n5. trajectory model, x0 error at high noise, {len(items)} test windows of {root} naming a side")
+    for t0 in (700, 900, 999):
+        err = {"cap": 0.0, "mir": 0.0, "none": 0.0}
+        for _ in range(draws):
+            t = torch.full((len(items),), t0, dtype=torch.long)
+            x_t = model.schedule.q_sample(x0, t, torch.randn(x0.shape, generator=g))
+            for k, e, keep in (("cap", cap, None), ("mir", mir, None), ("none", cap, none)):
+                x0_hat = model.output_to_x0(x_t, model.net(x_t, t, e, keep), t)
+                err[k] = err[k] + ((x0_hat - x0) ** 2 * m).sum((1, 2)) / m.sum((1, 2))
+        beats = float((err["cap"] < err["mir"]).float().mean())
+        worth = float((err["mir"] - err["cap"]).mean() / (err["none"] - err["cap"]).mean().clamp(min=1e-9))
+        print(f"  t = {t0}: the caption beats its mirror in {beats:.0%}; (mirror - caption) / (no text - caption) {worth:.2f}")
 
 
 if __name__ == "__main__":

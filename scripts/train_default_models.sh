@@ -22,6 +22,13 @@ python -m gmd_ros.train --config config/train_motion_large_contacts_more.yaml --
 # the shipped trajectory model's second run: windows that start at the origin (models/README.md)
 python -m gmd_ros.train --config config/train_trajectory_canonical.yaml --data "$DATA" \
     --out runs/trajectory_canonical --init-from runs/trajectory/model.safetensors
-cp runs/trajectory_canonical/model.safetensors models/trajectory.safetensors
+# then its text-following run on a set with mirrored copies and the v2 caption phrasings
+# (config/train_trajectory_text.yaml; the set takes the motion model's mean/std)
+TEXT_DATA=${TEXT_DATA:-data/synth_text}
+[ -f "$TEXT_DATA/Mean.npy" ] || python -m gmd_ros.data.synth --out "$TEXT_DATA" --num 20000 --seed 0 \
+    --mirror --phrasing v2 --stats-from runs/motion_large_contacts_more/model.safetensors
+python -m gmd_ros.train --config config/train_trajectory_text.yaml --data "$TEXT_DATA" \
+    --out runs/trajectory_text --init-from runs/trajectory_canonical/model.safetensors
+cp runs/trajectory_text/model.safetensors models/trajectory.safetensors
 cp runs/motion_large_contacts_more/model.safetensors models/motion.safetensors  # its x0 head's low-pass is in its config
 python -m gmd_ros.evaluate --models models --data "$DATA"
