@@ -250,6 +250,16 @@ def walk_request(goal=(1.5, 0.5), duration=4.0, candidates=2, **kw):
     return motion_request(goal=goal, duration=duration, candidates=candidates, **kw)
 
 
+def action_server_ready(client, timeout: float = 10.0, settle: float = 0.3) -> bool:
+    """``client.wait_for_server``, then ``settle`` seconds: the client sees the server's request
+    readers before the server has matched the client's response readers, and a goal sent in that
+    gap can lose its acceptance."""
+    if not client.wait_for_server(timeout_sec=timeout):
+        return False
+    time.sleep(settle)
+    return True
+
+
 def action_goal(req):
     """The plan_motion goal with the fields of a GenerateMotion service request."""
     from gmd_ros.action import GenerateMotion as GenerateMotionAction

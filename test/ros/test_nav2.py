@@ -8,7 +8,7 @@ import importlib.util
 
 import numpy as np
 import pytest
-from harness import Nav2Result, Nav2ResultWithMessage, NodeHarness, node_planner, path_xy, pose
+from harness import Nav2Result, Nav2ResultWithMessage, NodeHarness, action_server_ready, node_planner, path_xy, pose
 
 pytestmark = pytest.mark.ros
 
@@ -75,7 +75,7 @@ def test_a_nav2_client_gets_a_path_from_compute_path_to_pose(ros_context):
     try:
         assert h.node._nav2.server is not None
         client = ActionClient(h.client, ComputePathToPose, "compute_path_to_pose")
-        assert client.wait_for_server(timeout_sec=10.0)
+        assert action_server_ready(client, 10.0)
         for goal, start, planner_id, ok in ((pose(1.5, 0.5), pose(-0.5, 0.0), "", True),
                                             (pose(1.5, 0.5), None, "GridBased", False)):
             g = ComputePathToPose.Goal(goal=goal, planner_id=planner_id, use_start=start is not None)

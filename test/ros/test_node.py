@@ -7,7 +7,7 @@ import threading
 
 import numpy as np
 import pytest
-from harness import NodeHarness, action_goal, box_map, grid_msg, node_planner, pose, walk_request
+from harness import NodeHarness, action_goal, action_server_ready, box_map, grid_msg, node_planner, pose, walk_request
 
 from gmd_ros.planning.settings import fixed_steps
 
@@ -134,7 +134,7 @@ def test_action_reports_progress_and_can_be_cancelled(ros_context):
     h = NodeHarness(ros_context, node_planner(fixed_steps(40, 40)), {"require_map": False, "playback": False})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
-        assert client.wait_for_server(timeout_sec=10.0)
+        assert action_server_ready(client, 10.0)
 
         # 1. runs to the end with feedback
         feedback, stages = [], []
@@ -203,7 +203,7 @@ def test_action_goal_is_rejected_when_the_queue_is_full(ros_context):
                 {"require_map": False, "playback": False, "max_queue": 0})
     try:
         client = ActionClient(h.client, GenerateMotionAction, "plan_motion")
-        assert client.wait_for_server(timeout_sec=30.0)
+        assert action_server_ready(client, 30.0)
         first = client.send_goal_async(GenerateMotionAction.Goal(use_goal=True, goal=pose(1.0, 0.0), duration=4.0,
                                                                  num_candidates=1, seed=1))
         assert h.wait_for(first.done, 10.0) and first.result().accepted

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 import yaml
-from harness import PARAMETERS, TOP, action_goal, grid_msg, motion_request, serving, tiny_planner
+from harness import PARAMETERS, TOP, action_goal, action_server_ready, grid_msg, motion_request, serving, tiny_planner
 
 pytestmark = pytest.mark.ros
 
@@ -44,7 +44,7 @@ def action_plan(h, req):
 
     client = getattr(h, "_action_client", None) or ActionClient(h.client, GenerateMotionAction, "plan_motion")
     h._action_client = client
-    assert client.wait_for_server(timeout_sec=10.0)
+    assert action_server_ready(client, 10.0)
     feedback = []
     fut = client.send_goal_async(action_goal(req), feedback_callback=lambda m: feedback.append(
         (m.feedback.progress, m.feedback.stage)))

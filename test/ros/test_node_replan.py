@@ -265,11 +265,11 @@ def test_a_motion_that_ends_stays_on_its_last_frame(ros_context):
         assert res.success
         joints = _joints(res.plan)
         end = _seconds(res.plan.header.stamp) + len(joints) / 20.0
-        assert h.wait_for(lambda: h.node.get_clock().now().nanoseconds * 1e-9 > end + 0.5, 10.0)
-        n = len(played)
-        assert h.wait_for(lambda: len(played) >= n + 4, 5.0)
-        tail = [frame_of(np.array([[p.x, p.y, p.z] for p in m.markers[0].points]), joints) for m in played[n:n + 4]]
-        assert tail == [len(joints) - 1] * 4
+        # the frames played after the motion's end (by their stamps: a message can arrive late)
+        after = lambda: [m for m in list(played) if _seconds(m.markers[0].header.stamp) > end + 0.2]
+        assert h.wait_for(lambda: len(after()) >= 4, 10.0)
+        tail = [frame_of(np.array([[p.x, p.y, p.z] for p in m.markers[0].points]), joints) for m in after()]
+        assert tail == [len(joints) - 1] * len(tail)
     finally:
         h.close()
 

@@ -13,8 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from harness import (Caller, NodeHarness, action_goal, grid_msg, interrupt, motion_request, node_output, room_map,
-                     start_node_process, tiny_planner, write_tiny_models)
+from harness import (Caller, NodeHarness, action_goal, action_server_ready, grid_msg, interrupt,
+                     motion_request, node_output, room_map, start_node_process, tiny_planner,
+                     write_tiny_models)
 
 pytestmark = pytest.mark.ros
 
@@ -246,7 +247,7 @@ def test_client_that_disappears_mid_call_leaves_the_node_unaffected(ros_context)
             gate.reset()
             c = Caller(ros_context, f"vanishing_act_{round_}", f"{ns}/generate_motion")
             ac = ActionClient(c.node, GenerateMotionAction, f"{ns}/plan_motion")
-            assert ac.wait_for_server(timeout_sec=10.0)
+            assert action_server_ready(ac, 10.0)
             goal = GenerateMotionAction.Goal()
             req = motion_request(seed=10 + round_)
             for name in GenerateMotionAction.Goal.get_fields_and_field_types():
@@ -319,7 +320,7 @@ def test_sigint_during_an_action_ends_it_with_a_shutdown_message(models, ros_con
 
     with long_plan_node(models, ros_context, "sigact") as (proc, ns, c):
         client = ActionClient(c.node, GenerateMotionAction, f"{ns}/plan_motion")
-        assert client.wait_for_server(timeout_sec=10.0)
+        assert action_server_ready(client, 10.0)
         goal = action_goal(motion_request(duration=6.0, candidates=4))
         seen = threading.Event()
         sent = client.send_goal_async(goal, feedback_callback=lambda _m: seen.set())
@@ -357,7 +358,7 @@ def test_sigint_during_a_default_plan_cancels_it_and_exits_0(ros_context):
     try:
         assert c.wait(180.0, proc), "the node never came up"
         client = ActionClient(c.node, GenerateMotionAction, f"{ns}/plan_motion")
-        assert client.wait_for_server(timeout_sec=10.0)
+        assert action_server_ready(client, 10.0)
         seen = threading.Event()
         goal = action_goal(motion_request(duration=6.0, candidates=4))
         sent = client.send_goal_async(goal, feedback_callback=lambda _m: seen.set())
