@@ -115,3 +115,23 @@ def test_a_duration_off_the_models_frame_step_is_planned_whole(planner, seconds)
     assert len(r.joints) % planner.frame_step == 0 and len(r.joints) >= round(seconds * 20)
     j = np.asarray(features_to_joints(r.features, absolute=True))
     assert np.linalg.norm(j - j[:, :1], axis=-1).max() < 1.3  # the model's own body stays a body
+
+
+SIDE_PROMPTS = [("sidestep_left", "a person sidesteps to the left"), ("sidestep_right", "a person sidesteps to the right"),
+                ("turn_left", "a person walks forward and turns left"), ("turn_right", "a person walks forward and turns right"),
+                ("curve_left", "a person walks in a curve to the left"), ("curve_right", "a person walks in a curve to the right")]
+
+
+def test_sidesteps_turns_and_curves_go_to_the_side_the_text_names(planner):
+    from gmd_ros import text_checks
+
+    sides = []
+    for behaviour, prompt in SIDE_PROMPTS:
+        named = text_checks.LEFT_RIGHT[behaviour]
+        for seed in (1, 2):
+            r = planner.plan(MotionRequest(text=prompt, duration=6.0, num_candidates=1, seed=seed))
+            assert r.ok, r.message
+            side = text_checks.check(behaviour, frames.ros_to_hml(np.asarray(r.joints, dtype=np.float64))).side
+            assert side != -named, (prompt, seed)  # never the other side
+            sides.append(side == named)
+    assert sum(sides) >= 2 * len(sides) / 3, sides
