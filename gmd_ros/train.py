@@ -286,27 +286,30 @@ def ema_update(ema: torch.nn.Module, net: torch.nn.Module, decay: float) -> None
         be.copy_(b)
 
 
+def _snr(model: GMDModel, t: torch.Tensor) -> torch.Tensor:
+    ab = model.schedule.alphas_cumprod.to(t.device)[t].float()
+    return ab / (1.0 - ab).clamp(min=1e-12)
+
+
+def _for_target(model: GMDModel, snr: torch.Tensor, x0_weight: torch.Tensor) -> torch.Tensor:
+    """An x0-space loss weight expressed for the model's target (x0: itself; v: divided by SNR + 1;
+    epsilon: divided by SNR)."""
+    if model.prediction == "v":
+        return x0_weight / (snr + 1.0)
+    return x0_weight / snr.clamp(min=1e-12) if model.prediction == "epsilon" else x0_weight
+
+
 def min_snr_weight(model: GMDModel, t: torch.Tensor, gamma: float) -> torch.Tensor:
     """Per-sample Min-SNR-gamma weight of the model's target loss at original timesteps ``t``."""
-    ab = model.schedule.alphas_cumprod.to(t.device)[t].float()
-    snr = ab / (1.0 - ab).clamp(min=1e-12)
-    w = snr.clamp(max=gamma)
-    if model.prediction == "v":
-        return w / (snr + 1.0)
-    return w / snr.clamp(min=1e-12) if model.prediction == "epsilon" else w
+    snr = _snr(model, t)
+    return _for_target(model, snr, snr.clamp(max=gamma))
 
 
 def v_weight(model: GMDModel, t: torch.Tensor, cap: float) -> torch.Tensor:
     """Per-sample weight that makes the model's target loss the v-prediction loss (x0-space weight
     SNR + 1), capped at ``cap``."""
-    ab = model.schedule.alphas_cumprod.to(t.device)[t].float()
-    if model.prediction == "epsilon":
-        w = 1.0 / ab.clamp(min=1e-12)
-    elif model.prediction == "x0":
-        w = 1.0 / (1.0 - ab).clamp(min=1e-12)
-    else:
-        w = torch.ones_like(ab)
-    return w.clamp(max=cap)
+    snr = _snr(model, t)
+    return _for_target(model, snr, snr + 1.0).clamp(max=cap)
 
 
 def model_to_features(model: GMDModel, x: torch.Tensor) -> torch.Tensor:

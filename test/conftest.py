@@ -57,8 +57,6 @@ def _torch_threads():
     """Each test starts with TORCH_THREADS; a node built in the test process sets its own
     ``threads`` parameter process-wide, and would otherwise leave it to every later test."""
     torch.set_num_threads(TORCH_THREADS)
-    yield
-    torch.set_num_threads(TORCH_THREADS)
 
 
 @pytest.fixture

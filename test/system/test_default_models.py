@@ -11,7 +11,7 @@ import pytest
 import torch
 from harness import TOP
 
-from gmd_ros import frames
+from gmd_ros import frames, text_checks
 from gmd_ros.maps import load_map, sdf_from_grid
 from gmd_ros.motion import metrics
 from gmd_ros.models.loading import ModelSettings
@@ -123,8 +123,6 @@ SIDE_PROMPTS = [("sidestep_left", "a person sidesteps to the left"), ("sidestep_
 
 
 def test_sidesteps_turns_and_curves_go_to_the_side_the_text_names(planner):
-    from gmd_ros import text_checks
-
     sides = []
     for behaviour, prompt in SIDE_PROMPTS:
         named = text_checks.LEFT_RIGHT[behaviour]
