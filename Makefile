@@ -10,8 +10,9 @@ setup:
 demo: setup
 	. ./env.sh && python scripts/demo.py $(DEMO_ARGS)
 
+# two pytest-xdist workers, a test file per worker at a time (a file's tests keep their order)
 test: setup
-	. ./env.sh && GMD_ROS_REQUIRE_ROS=1 python -m pytest -q $(PYTEST_ARGS)
+	. ./env.sh && GMD_ROS_REQUIRE_ROS=1 python -m pytest -q -n 2 --dist loadfile $(PYTEST_ARGS)
 
 clean:
 	rm -rf build install env.sh

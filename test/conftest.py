@@ -12,8 +12,11 @@ import random
 
 import pytest
 
-# Keep this test session's DDS traffic to itself and to this machine.
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
+# Keep this test session's DDS traffic to itself and to this machine: a domain of its own, and
+# under pytest-xdist (`make test` runs 2 workers) one per worker.
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+_RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID", str(os.getpid()))
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(_RUN).randint(1, 90) + int(_WORKER.lstrip("gw") or 0)))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 # Convolutions on the AVX2 kernels of oneDNN on every x86 CPU (set before torch loads them): its
