@@ -17,6 +17,11 @@ Names for :func:`get_text_encoder`:
   features' share of the embedding layer's output grows in a fine-tune.
   A sentence encoder puts mirrored captions ("... to the left" / "... to the right") at a cosine
   of about 0.97; these features tell the model the side outright.
+* ``"<name>+clauses"``: encoder ``<name>``'s embedding followed by the sentence encoder's (the
+  name before any ``+``) embeddings of the caption's first and last clause (:func:`clauses`).
+  A pooled sentence embedding keeps the order of events poorly: "walks and then halts" lies
+  nearer "walks, comes to a stop and walks on" than "walks and stops"; its last clause
+  ("halts") does not.
 
 Heavy imports (sentence-transformers, clip) happen on first use only.
 """
@@ -33,7 +38,8 @@ import torch
 
 __all__ = ["TextEncoder", "TextEncoderError", "HashingTextEncoder", "MiniLMTextEncoder",
            "ClipTextEncoder", "get_text_encoder", "clip_context_tokens", "DEFAULT_TEXT_ENCODER",
-           "CLIP_CONTEXT_LENGTH", "SideWordsEncoder", "side_features", "SIDE_DIM"]
+           "CLIP_CONTEXT_LENGTH", "SideWordsEncoder", "side_features", "SIDE_DIM", "ClausesEncoder",
+           "clauses"]
 
 DEFAULT_TEXT_ENCODER = "all-MiniLM-L6-v2"
 CLIP_CONTEXT_LENGTH = 22  # published GMD: start token + 20 text tokens + end token
@@ -62,26 +68,23 @@ class TextEncoder:
         if isinstance(texts, str):
             texts = [texts]
         texts = [str(t) for t in texts]
-        with self._lock:
-            missing = list(dict.fromkeys(t for t in texts if t not in self._cache))
+        with self._lock:  # the cached rows this call needs, taken before new entries evict any
+            have = {t: self._cache[t] for t in dict.fromkeys(texts) if t in self._cache}
+            for t in have:
+                self._cache.move_to_end(t)
+        missing = [t for t in dict.fromkeys(texts) if t not in have]
         if missing:
             embs = self._encode_uncached(missing).detach().to("cpu", torch.float32)
             with self._lock:
                 for t, e in zip(missing, embs):
-                    self._cache[t] = e.clone()
+                    have[t] = e.clone()
+                    self._cache[t] = have[t]
                     self._cache.move_to_end(t)
                 while len(self._cache) > self._cache_size:
                     self._cache.popitem(last=False)
-                out = [self._cache[t] if t in self._cache else embs[missing.index(t)] for t in texts]
-        else:
-            with self._lock:
-                out = []
-                for t in texts:
-                    self._cache.move_to_end(t)
-                    out.append(self._cache[t])
-        if not out:
+        if not texts:
             return torch.zeros(0, self.dim)
-        return torch.stack(out)
+        return torch.stack([have[t] for t in texts])
 
     def __call__(self, texts: Sequence[str]) -> torch.Tensor:
         return self.encode(texts)
@@ -188,7 +191,40 @@ class SideWordsEncoder(TextEncoder):
         return torch.cat([emb, self.scale * torch.stack([side_features(t) for t in texts])], dim=1)
 
 
+# where a caption joins its events: "and then", "then", "before (he|she|they)", "and", ";", ","
+_CLAUSE_JOINER = re.compile(r"(?:,\s*and then|\band then|,\s*then|\bthen|\bbefore(?: he| she| they| it)?|\band|;|,)\s+",
+                            re.IGNORECASE)
+
+
+def clauses(text: str) -> tuple:
+    """``(first, last)`` clause of a caption split where it joins its events (the whole text for
+    both when it has one clause): ``"a man walks and then halts"`` -> ``("a man walks", "halts")``."""
+    parts = [p.strip() for p in _CLAUSE_JOINER.split(text.strip().rstrip(".")) if p.strip()]
+    if not parts:
+        return text, text
+    return parts[0], parts[-1]
+
+
+class ClausesEncoder(TextEncoder):
+    """``base``'s embedding with ``sentence``'s embeddings of the first and the last clause
+    appended (``dim = base.dim + 2 * sentence.dim``)."""
+
+    def __init__(self, base: TextEncoder, sentence: TextEncoder, **kw):
+        super().__init__(**kw)
+        self.base, self.sentence = base, sentence
+        self.name = f"{base.name}+clauses"
+        self.dim = base.dim + 2 * sentence.dim
+
+    def _encode_uncached(self, texts: List[str]) -> torch.Tensor:
+        first, last = zip(*(clauses(t) for t in texts))
+        out = torch.cat([self.base.encode(texts), self.sentence.encode(list(first)),
+                         self.sentence.encode(list(last))], dim=1)
+        self.dim = out.shape[1]
+        return out
+
+
 _SIDES = re.compile(r"^(.*)\+sides(\d+(?:\.\d+)?)?$", re.IGNORECASE)
+_CLAUSES = re.compile(r"^(.*)\+clauses$", re.IGNORECASE)
 
 
 def _split_sides(name: str):
@@ -274,6 +310,15 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
     ``context_length``: CLIP's token context (default 22, as published); other encoders take none.
     """
     low = name.lower()
+    cl = _CLAUSES.match(name)
+    if cl is not None:
+        base = get_text_encoder(cl.group(1), device, context_length)
+        sentence = get_text_encoder(name.split("+", 1)[0], device, context_length)
+        key = f"{name}@{device}@{context_length}"
+        with _LOCK:
+            if key not in _ENCODERS:
+                _ENCODERS[key] = ClausesEncoder(base, sentence)
+            return _ENCODERS[key]
     sides = _split_sides(name)
     if sides is not None:
         base = get_text_encoder(sides[0], device, context_length)
@@ -310,6 +355,9 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
 def text_dim(name: str) -> int:
     """Feature size of encoder ``name`` without loading any weights."""
     low = name.lower()
+    cl = _CLAUSES.match(name)
+    if cl is not None:
+        return text_dim(cl.group(1)) + 2 * text_dim(name.split("+", 1)[0])
     sides = _split_sides(name)
     if sides is not None:
         return text_dim(sides[0]) + SIDE_DIM

@@ -1,5 +1,5 @@
-"""Text encoders (gmd_ros.models.text): hashing, MiniLM offline, unknown names, the side features,
-CLIP's token context."""
+"""Text encoders (gmd_ros.models.text): hashing, the cache, MiniLM offline, unknown names, the
+side features, the clauses, CLIP's token context."""
 import os
 
 import pytest
@@ -16,6 +16,34 @@ def test_hashing_encoder_deterministic_and_cached():
     assert torch.allclose(a.norm(dim=1), torch.ones(3))
     assert torch.equal(HashingTextEncoder(32).encode(["a person walks"])[0], a[0])
     assert "a person runs" in e._cache
+
+
+def test_a_call_with_more_new_texts_than_the_cache_holds_returns_every_row():
+    e = HashingTextEncoder(16, cache_size=2)
+    e.encode(["a", "b"])
+    texts = ["c", "d", "e", "a", "c"]  # "a" was cached; the new texts evict it during the call
+    assert torch.equal(e.encode(texts), HashingTextEncoder(16).encode(texts))
+    assert len(e._cache) == 2
+
+
+def test_clauses_split_a_caption_where_it_joins_its_events():
+    from gmd_ros.models.text import clauses
+    assert clauses("a man walks and then halts") == ("a man walks", "halts")
+    assert clauses("someone walks forward, then comes to a stop") == ("someone walks forward", "comes to a stop")
+    assert clauses("a woman jogs before she stops, and then walks on") == ("a woman jogs", "walks on")
+    assert clauses("a person walks forward.") == ("a person walks forward", "a person walks forward")
+
+
+def test_clauses_encoder_appends_the_first_and_last_clause_embeddings():
+    from gmd_ros.models.text import text_dim
+    e = get_text_encoder("hashing-16+sides10+clauses")
+    h = get_text_encoder("hashing-16")
+    assert e.name == "hashing-16+sides10+clauses" and text_dim(e.name) == 16 + 3 + 32
+    v = e.encode(["a person walks to the left and then stops"])[0]
+    assert v.shape == (51,)
+    assert torch.equal(v[:19], get_text_encoder("hashing-16+sides10").encode(["a person walks to the left and then stops"])[0])
+    assert torch.equal(v[19:35], h.encode(["a person walks to the left"])[0])
+    assert torch.equal(v[35:], h.encode(["stops"])[0])
 
 
 def test_unknown_and_missing_encoders_raise():
