@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Does the planned body move like a person?  The plan, the training data and the CMU clips, one code.
 
-    python bench/body_plausibility.py [--seed 1] [--threads 2] [--quick] [--json out.json] [--trajectory FILE]
+    python bench/body_plausibility.py [--seed 1] [--threads 2] [--quick] [--json out.json] [--trajectory FILE] [--motion FILE]
 
 Figures of :mod:`gmd_ros.motion.plausibility` (peak yaw rate of the hip line, fastest joint, bone-
 length spread, spine jitter; for plans also the hip line's heading against the published root yaw)
@@ -106,7 +106,7 @@ def _fmt(d: dict, keys) -> str:
                      for k in keys)
 
 
-def plan_rows(seed: int, quick: bool, threads: int, trajectory=None):
+def plan_rows(seed: int, quick: bool, threads: int, trajectory=None, motion=None):
     import torch
     from gmd_ros.maps import MapSettings, load_map, sdf_from_grid
     from gmd_ros.motion.representation import features_to_joints
@@ -114,7 +114,7 @@ def plan_rows(seed: int, quick: bool, threads: int, trajectory=None):
 
     torch.set_num_threads(threads)
     settings = load_settings(os.path.join(TOP, "config", "planner.yaml"))
-    planner = Planner.from_files(trajectory, None, settings) if trajectory else Planner.from_default(settings)
+    planner = Planner.from_files(trajectory, motion, settings) if trajectory or motion else Planner.from_default(settings)
     planner.warmup()
     grid = load_map(os.path.join(TOP, "bench", "maps", "warehouse.yaml"))
     sdf = sdf_from_grid(grid, MapSettings(body_radius=0.25))
@@ -146,6 +146,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer requests and data motions")
     ap.add_argument("--json", default=None, help="write every figure to this file")
     ap.add_argument("--trajectory", help="trajectory model file (default: the shipped one)")
+    ap.add_argument("--motion", help="motion model file (default: the shipped one)")
     a = ap.parse_args(argv)
     keys = P.FIGURE_NAMES
     gkeys = P.GAIT_NAMES
@@ -168,7 +169,7 @@ def main(argv=None) -> int:
         print(f"data {act:29s} {_fmt(mx, keys)} | {_fmt(med, gkeys)}")
     worst = {"alone": {k: 0.0 for k in keys}, "delivered": {k: 0.0 for k in keys}}
     walk_fast, run_fast, p90s, failed = 0.0, 0.0, [], 0
-    for kind, text, alone, delivered, extra in plan_rows(a.seed, a.quick, a.threads, a.trajectory):
+    for kind, text, alone, delivered, extra in plan_rows(a.seed, a.quick, a.threads, a.trajectory, a.motion):
         if delivered is None:
             failed += 1
             print(f"plan {kind:10s} {text[:22]:22s} FAILED {extra['status']}: {extra['message']}")

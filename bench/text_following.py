@@ -198,11 +198,13 @@ def main(argv=None) -> int:
             planner = Planner.from_default(settings)
         if a.zero_side_features:
             import torch as _t
-            from gmd_ros.models.text import SIDE_DIM
+            from gmd_ros.models.text import SIDE_DIM, text_dim
             for model in (planner.traj_model, planner.motion_model):
-                if model is not None and "+sides" in model.text_encoder_name:
+                name = model.text_encoder_name if model is not None else ""
+                if "+sides" in name.lower():
+                    i = text_dim(name[:name.lower().index("+sides")])  # the side features' first column
                     with _t.no_grad():
-                        model.net.embed_text.weight[:, -SIDE_DIM:] = 0.0
+                        model.net.embed_text.weight[:, i:i + SIDE_DIM] = 0.0
                     print(f"  {model.kind} model: side-feature weights zeroed", flush=True)
         print(f"models: trajectory {a.trajectory or 'shipped'}, motion {a.motion or 'shipped'}; cfg "
               f"{settings.stage1.cfg} / {settings.stage2.cfg}", flush=True)

@@ -611,6 +611,26 @@ def clean_motion(joints, contacts=None, ground_mode: str = "robust", quantile: f
     return plant_feet(g, **kwargs)
 
 
+def continue_tail(path, tail: int, fit: int):
+    """A root path with its last ``tail`` frames replaced by the least-squares quadratic through
+    the ``fit`` frames before them, continued (a curve keeps its curvature): ``path`` ``(..., T, D)``
+    torch tensor (returned as is when ``T < tail + fit``).  For a path whose end is free (no goal
+    there): a diffusion sample's last frames are its least reliable ones (the stage-1 sample's last
+    three frames stray from the path before them several times as far as its other frames do)."""
+    import torch
+    T = path.shape[-2]
+    if tail <= 0 or T < tail + fit:
+        return path
+    t = (torch.arange(fit + tail, dtype=torch.float64) - (fit - 1) / 2) / fit
+    V = torch.stack([torch.ones_like(t), t, t * t], 1)                  # (fit + tail, 3)
+    # (fit + tail, fit): the fitted quadratic's values at every frame from the fit frames' values
+    hat = V @ torch.linalg.pinv(V[:fit])
+    w = path[..., T - tail - fit:T - tail, :]
+    out = path.clone()
+    out[..., T - tail:, :] = hat[fit:].to(path.dtype) @ w
+    return out
+
+
 def smooth_path(path, sigma: float, keep=()):
     """Gaussian low-pass of a root path along time, with both end points (and ``keep``) kept exactly.
 

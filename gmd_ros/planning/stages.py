@@ -17,7 +17,7 @@ import torch
 
 from ..models.trajectory_condition import trajectory_condition
 from ..diffusion.sampling import Denoiser, Imputation, Imputer, ModelSpace, SampleImputer, X0Imputer, guided_sample
-from ..motion.cleanup import smooth_path, snap_to_keyframes
+from ..motion.cleanup import continue_tail, smooth_path, snap_to_keyframes
 from ..maps import DistanceMap
 from ..route import retime
 from .facing import FacingImputer, FacingSettings
@@ -33,6 +33,9 @@ Callback = Optional[Callable[[int, int], None]]
 # the keyframe snap's correction fades.
 PATH_SMOOTHING = 1.5
 SNAP_SIGMA = 6.0
+# A path whose end is free (no goal): its last FREE_END_TAIL frames continue the line through the
+# FREE_END_FIT frames before them (motion.cleanup.continue_tail).
+FREE_END_TAIL, FREE_END_FIT = 3, 8
 FACING = FacingSettings()  # stage 2's facing imputation (gmd_ros.planning.facing)
 
 
@@ -159,7 +162,10 @@ class TrajectoryStage(_Stage):
         goal = problem.goal(self.settings.goals, sdf)
         z_model = self._sample(problem, goal, self.keyframe_imputer(problem, sdf), callback)
         xz, heading = self.space.root(z_model)
-        xz = smooth_path(xz.detach(), PATH_SMOOTHING, keep=problem.kf_frames)
+        xz = xz.detach()
+        if problem.num_frames - 1 not in problem.kf_frames:
+            xz = continue_tail(xz, FREE_END_TAIL, FREE_END_FIT)
+        xz = smooth_path(xz, PATH_SMOOTHING, keep=problem.kf_frames)
         if problem.route is not None:  # the path's shape, the route's pace
             xz = retime(xz, problem.kf_frames, problem.ramps, problem.ramp_frames, problem.coast_frames(), problem.holds)
         err = problem.keyframe_error(xz) if problem.kf_frames else None  # the sampler's own miss

@@ -289,6 +289,20 @@ def test_smooth_path_removes_jitter_and_keeps_ends_and_kept_frames():
     assert smooth_path(noisy, 0.0) is noisy
 
 
+def test_continue_tail_replaces_the_last_frames_by_the_curve_before_them():
+    import torch
+    from gmd_ros.motion.cleanup import continue_tail
+    t = torch.arange(40, dtype=torch.float64)[:, None]
+    curve = torch.cat([0.05 * t, 0.002 * t ** 2], 1)                     # a quadratic path
+    bent = curve.clone()
+    bent[-3:] += torch.tensor([[0.05, -0.02], [0.1, 0.08], [-0.2, 0.3]], dtype=torch.float64)
+    out = continue_tail(bent[None].float(), 3, 8)[0].double()
+    torch.testing.assert_close(out, curve, atol=1e-4, rtol=0)             # the tail is the curve again
+    torch.testing.assert_close(out[:-3], bent[:-3], atol=1e-6, rtol=0)    # nothing before it moves
+    short = bent[:10]
+    assert continue_tail(short, 3, 8) is short
+
+
 def test_snap_to_keyframes_is_exact_smooth_and_local():
     import torch
     from gmd_ros.motion.cleanup import snap_to_keyframes

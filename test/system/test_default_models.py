@@ -133,3 +133,26 @@ def test_sidesteps_turns_and_curves_go_to_the_side_the_text_names(planner):
             assert side != -named, (prompt, seed)  # never the other side
             sides.append(side == named)
     assert sum(sides) >= 2 * len(sides) / 3, sides
+
+
+def _stray(path: np.ndarray, t: int) -> float:
+    """How far frame ``t`` of ``path`` (T, 2) lies from the quadratic through the 7 frames before it."""
+    idx = np.arange(t - 7, t)
+    c = np.polyfit(idx, path[idx], 2)
+    return float(np.linalg.norm(np.array([np.polyval(c[:, d], t) for d in range(2)]) - path[t]))
+
+
+def test_a_text_only_path_ends_as_smoothly_as_it_runs(planner):
+    """With no goal the end of the path is free: its last 3 frames stray from the path before them
+    no more than twice as far as its other frames do (the sample's own last frames: up to 6x,
+    3 of these 4 plans beyond 2x; 1 candidate)."""
+    worst = []
+    for text in ("a person walks forward and stops", "a person jogs in a circle"):
+        for seed in (1, 2):
+            res = planner.plan(MotionRequest(text=text, duration=6.0, num_candidates=1, seed=seed))
+            assert res.ok, res.message
+            xy = np.asarray(res.root, np.float64)[:, :2]
+            interior = max(_stray(xy, t) for t in range(20, len(xy) - 10))
+            end = max(_stray(xy, t) for t in range(len(xy) - 3, len(xy)))
+            worst.append((end, interior))
+    assert all(end <= 2.0 * interior for end, interior in worst), worst
