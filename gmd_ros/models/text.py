@@ -217,8 +217,10 @@ class ClausesEncoder(TextEncoder):
 
     def _encode_uncached(self, texts: List[str]) -> torch.Tensor:
         first, last = zip(*(clauses(t) for t in texts))
-        out = torch.cat([self.base.encode(texts), self.sentence.encode(list(first)),
-                         self.sentence.encode(list(last))], dim=1)
+        n = len(texts)
+        # one batch through the sentence encoder (its cache then serves the whole texts to base)
+        parts = self.sentence.encode(list(texts) + list(first) + list(last))
+        out = torch.cat([self.base.encode(texts), parts[n:2 * n], parts[2 * n:]], dim=1)
         self.dim = out.shape[1]
         return out
 
