@@ -46,6 +46,12 @@ class PlanProblem:
     careful: bool = False
 
     @property
+    def free_end(self) -> bool:
+        """Whether nothing holds the path's end: no goal, no route, no keyframe at the last frame."""
+        return (self.request.goal is None and self.route is None
+                and self.num_frames - 1 not in self.kf_frames)
+
+    @property
     def quick(self) -> bool:
         """Whether the stages may take their shortcuts for speed (not a second try or a repair)."""
         return not (self.careful or self.follow_route)

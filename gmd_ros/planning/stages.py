@@ -33,8 +33,8 @@ Callback = Optional[Callable[[int, int], None]]
 # the keyframe snap's correction fades.
 PATH_SMOOTHING = 1.5
 SNAP_SIGMA = 6.0
-# A path whose end is free (no goal): its last FREE_END_TAIL frames continue the line through the
-# FREE_END_FIT frames before them (motion.cleanup.continue_tail).
+# A path whose end is free (PlanProblem.free_end): its last FREE_END_TAIL frames continue the curve
+# through the FREE_END_FIT frames before them (motion.cleanup.continue_tail).
 FREE_END_TAIL, FREE_END_FIT = 3, 8
 FACING = FacingSettings()  # stage 2's facing imputation (gmd_ros.planning.facing)
 
@@ -163,7 +163,7 @@ class TrajectoryStage(_Stage):
         z_model = self._sample(problem, goal, self.keyframe_imputer(problem, sdf), callback)
         xz, heading = self.space.root(z_model)
         xz = xz.detach()
-        if problem.num_frames - 1 not in problem.kf_frames:
+        if problem.free_end:
             xz = continue_tail(xz, FREE_END_TAIL, FREE_END_FIT)
         xz = smooth_path(xz, PATH_SMOOTHING, keep=problem.kf_frames)
         if problem.route is not None:  # the path's shape, the route's pace

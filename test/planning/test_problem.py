@@ -1,5 +1,5 @@
 """The plan problem (gmd_ros.planning.problem): after the last keyframe the reference coasts to
-rest, short of an obstacle."""
+rest, short of an obstacle; which ends are free."""
 import math
 
 import numpy as np
@@ -59,3 +59,12 @@ def test_the_coast_stops_short_of_an_obstacle(planner, rack):
     assert p.coast_frames() < 39                                     # it comes to rest early
     assert float(rack.query_np(ref).min()) > planner.settings.goals.safe_distance - 1e-6
     assert np.allclose(ref[-10:], ref[-1], atol=1e-6)               # and stands there
+
+
+def test_only_a_plan_with_nothing_at_its_end_has_a_free_end(planner):
+    from gmd_ros.planning.problem import PlanProblem
+
+    text_only = MotionRequest(text="a person walks", duration=4.0, seed=0)
+    assert PlanProblem.from_request(text_only).free_end
+    assert not _keyframe_problem(planner).free_end                           # keyframes: a route leads
+    assert not _keyframe_problem(planner, goal=Pose2D(6.5, 4.0, 0.0)).free_end  # a goal ends it
