@@ -29,6 +29,12 @@ TEXT_DATA=${TEXT_DATA:-data/synth_text}
     --mirror --phrasing v2 --stats-from runs/motion_large_contacts_more/model.safetensors
 python -m gmd_ros.train --config config/train_trajectory_text.yaml --data "$TEXT_DATA" \
     --out runs/trajectory_text --init-from runs/trajectory_canonical/model.safetensors
-cp runs/trajectory_text/model.safetensors models/trajectory.safetensors
-cp runs/motion_large_contacts_more/model.safetensors models/motion.safetensors  # its x0 head's low-pass is in its config
+# and its run with the captions' first and last clause (config/train_trajectory_clauses.yaml)
+python -m gmd_ros.train --config config/train_trajectory_clauses.yaml --data "$TEXT_DATA" \
+    --out runs/trajectory_clauses --init-from runs/trajectory_text/model.safetensors
+# the motion model's text-following run on the same set (config/train_motion_text.yaml)
+python -m gmd_ros.train --config config/train_motion_text.yaml --data "$TEXT_DATA" \
+    --out runs/motion_text --init-from runs/motion_large_contacts_more/model.safetensors
+cp runs/trajectory_clauses/model.safetensors models/trajectory.safetensors
+cp runs/motion_text/model.safetensors models/motion.safetensors  # its x0 head's low-pass is in its config
 python -m gmd_ros.evaluate --models models --data "$DATA"

@@ -135,6 +135,40 @@ def test_sidesteps_turns_and_curves_go_to_the_side_the_text_names(planner):
     assert sum(sides) >= 2 * len(sides) / 3, sides
 
 
+def _hml_joints(r) -> np.ndarray:
+    return frames.ros_to_hml(np.asarray(r.joints, dtype=np.float64))
+
+
+def test_a_walk_that_stops_ends_standing(planner):
+    """"walks ... and stops": every plan slows below 0.5 m/s by its last half second and at least
+    half end below 0.15 m/s (the text check's stop); 2 prompts x seeds 1-2, 1 candidate."""
+    finals = []
+    for prompt in ("a person walks forward and stops", "someone walks, then comes to a stop"):
+        for seed in (1, 2):
+            r = planner.plan(MotionRequest(text=prompt, duration=6.0, num_candidates=1, seed=seed))
+            assert r.ok, r.message
+            m = text_checks.measure(_hml_joints(r))
+            assert m.max_speed >= 0.5, (prompt, seed, m.max_speed)  # it walked first
+            finals.append(m.final_speed)
+    assert max(finals) < 0.5 and sum(f < 0.15 for f in finals) >= len(finals) / 2, finals
+
+
+def test_a_wave_raises_the_hand_the_text_names(planner):
+    """"waves their left / right hand": the named wrist above its shoulder, the other one down
+    (the text check's wave) in at least 3 of 4 plans, and never the other hand alone; 1 candidate."""
+    ok = []
+    for behaviour, prompt in (("wave_left", "a person waves their left hand while standing"),
+                              ("wave_right", "a person waves their right hand while standing")):
+        for seed in (1, 2):
+            r = planner.plan(MotionRequest(text=prompt, duration=6.0, num_candidates=1, seed=seed))
+            assert r.ok, r.message
+            v = text_checks.check(behaviour, _hml_joints(r))
+            other = text_checks.MIRROR_OF[behaviour]
+            assert not text_checks.check(other, _hml_joints(r)).ok, (prompt, seed, "the other hand")
+            ok.append(v.ok)
+    assert sum(ok) >= 3, ok
+
+
 def _stray(path: np.ndarray, t: int) -> float:
     """How far frame ``t`` of ``path`` (T, 2) lies from the quadratic through the 7 frames before it."""
     idx = np.arange(t - 7, t)
