@@ -305,6 +305,19 @@ _ENCODERS: Dict[str, TextEncoder] = {}
 _LOCK = threading.Lock()
 
 
+def _shared(key: str, make) -> TextEncoder:
+    """The process-wide encoder under ``key``, made by ``make()`` on first use."""
+    with _LOCK:
+        if key not in _ENCODERS:
+            _ENCODERS[key] = make()
+        return _ENCODERS[key]
+
+
+def _sentence_name(name: str) -> str:
+    """The sentence encoder of a suffixed name: the part before its first ``+``."""
+    return name.split("+", 1)[0]
+
+
 def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
                      context_length: Optional[int] = None) -> TextEncoder:
     """A shared (process-wide) encoder by name; see the module docstring for the names.
@@ -315,20 +328,12 @@ def get_text_encoder(name: str = DEFAULT_TEXT_ENCODER, device: str = "cpu",
     cl = _CLAUSES.match(name)
     if cl is not None:
         base = get_text_encoder(cl.group(1), device, context_length)
-        sentence = get_text_encoder(name.split("+", 1)[0], device, context_length)
-        key = f"{name}@{device}@{context_length}"
-        with _LOCK:
-            if key not in _ENCODERS:
-                _ENCODERS[key] = ClausesEncoder(base, sentence)
-            return _ENCODERS[key]
+        sentence = get_text_encoder(_sentence_name(name), device, context_length)
+        return _shared(f"{name}@{device}@{context_length}", lambda: ClausesEncoder(base, sentence))
     sides = _split_sides(name)
     if sides is not None:
         base = get_text_encoder(sides[0], device, context_length)
-        key = f"{name}@{device}@{context_length}"
-        with _LOCK:
-            if key not in _ENCODERS:
-                _ENCODERS[key] = SideWordsEncoder(base, sides[1])
-            return _ENCODERS[key]
+        return _shared(f"{name}@{device}@{context_length}", lambda: SideWordsEncoder(base, sides[1]))
     is_clip = low in ("clip-vit-b/32", "clip", "clip-vit-b-32", "vit-b/32")
     if context_length is not None and not is_clip:
         raise TextEncoderError(f"a token context length is a CLIP setting; {name!r} takes none")
@@ -359,7 +364,7 @@ def text_dim(name: str) -> int:
     low = name.lower()
     cl = _CLAUSES.match(name)
     if cl is not None:
-        return text_dim(cl.group(1)) + 2 * text_dim(name.split("+", 1)[0])
+        return text_dim(cl.group(1)) + 2 * text_dim(_sentence_name(name))
     sides = _split_sides(name)
     if sides is not None:
         return text_dim(sides[0]) + SIDE_DIM
