@@ -2,6 +2,7 @@
 """Does the planned body move like a person?  The plan, the training data and the CMU clips, one code.
 
     python bench/body_plausibility.py [--seed 1] [--threads 2] [--quick] [--json out.json] [--trajectory FILE] [--motion FILE]
+                                      [--config planner.yaml]
 
 Figures of :mod:`gmd_ros.motion.plausibility` (peak yaw rate of the hip line, fastest joint, bone-
 length spread, spine jitter; for plans also the hip line's heading against the published root yaw)
@@ -106,14 +107,14 @@ def _fmt(d: dict, keys) -> str:
                      for k in keys)
 
 
-def plan_rows(seed: int, quick: bool, threads: int, trajectory=None, motion=None):
+def plan_rows(seed: int, quick: bool, threads: int, trajectory=None, motion=None, config=None):
     import torch
     from gmd_ros.maps import MapSettings, load_map, sdf_from_grid
     from gmd_ros.motion.representation import features_to_joints
     from gmd_ros.planner import Planner, load_settings
 
     torch.set_num_threads(threads)
-    settings = load_settings(os.path.join(TOP, "config", "planner.yaml"))
+    settings = load_settings(config or os.path.join(TOP, "config", "planner.yaml"))
     planner = Planner.from_files(trajectory, motion, settings) if trajectory or motion else Planner.from_default(settings)
     planner.warmup()
     grid = load_map(os.path.join(TOP, "bench", "maps", "warehouse.yaml"))
@@ -147,6 +148,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="write every figure to this file")
     ap.add_argument("--trajectory", help="trajectory model file (default: the shipped one)")
     ap.add_argument("--motion", help="motion model file (default: the shipped one)")
+    ap.add_argument("--config", help="planner YAML (default: config/planner.yaml)")
     a = ap.parse_args(argv)
     keys = P.FIGURE_NAMES
     gkeys = P.GAIT_NAMES
@@ -169,7 +171,7 @@ def main(argv=None) -> int:
         print(f"data {act:29s} {_fmt(mx, keys)} | {_fmt(med, gkeys)}")
     worst = {"alone": {k: 0.0 for k in keys}, "delivered": {k: 0.0 for k in keys}}
     walk_fast, run_fast, p90s, failed = 0.0, 0.0, [], 0
-    for kind, text, alone, delivered, extra in plan_rows(a.seed, a.quick, a.threads, a.trajectory, a.motion):
+    for kind, text, alone, delivered, extra in plan_rows(a.seed, a.quick, a.threads, a.trajectory, a.motion, a.config):
         if delivered is None:
             failed += 1
             print(f"plan {kind:10s} {text[:22]:22s} FAILED {extra['status']}: {extra['message']}")

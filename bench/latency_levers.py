@@ -82,6 +82,14 @@ LEVERS = {
                 _on_before(_attr("stage2", averaging=X0Averaging()))),
     "steps6": ("before + stage 2: 6 steps instead of 7", _on_before(_attr("stage2", steps=6))),
     "steps5": ("before + stage 2: 5 steps instead of 7", _on_before(_attr("stage2", steps=5))),
+    "s2_5": ("after + stage 2: 5 steps instead of 7", _attr("stage2", steps=5)),
+    "s2_4": ("after + stage 2: 4 steps instead of 7", _attr("stage2", steps=4)),
+    "s2_4_avg_off": ("after + stage 2: 4 steps, no averaged x0", _attr("stage2", steps=4, averaging=X0Averaging())),
+    "s1_4": ("after + stage 1: a goal its route leads at most 4 steps instead of 6", _attr("stage1", route_steps=4)),
+    "s1_4_s2_4": ("after + stage 1 route-led at most 4 steps, stage 2 4 steps",
+                  lambda s: _attr("stage2", steps=4)(_attr("stage1", route_steps=4)(s))),
+    "s1_3_s2_4": ("after + stage 1 route-led at most 3 steps, stage 2 4 steps",
+                  lambda s: _attr("stage2", steps=4)(_attr("stage1", route_steps=3)(s))),
 }
 BASE = "before"
 

@@ -155,6 +155,7 @@ def main(argv=None) -> int:
     ap.add_argument("--zero-side-features", action="store_true",
                     help="ablation: a '+sides' model's side-feature weights set to zero (the sentence embedding alone)")
     ap.add_argument("--duration", type=float, default=6.0)
+    ap.add_argument("--config", help="planner YAML (default: PlannerSettings() defaults)")
     ap.add_argument("--candidates", type=int, default=4)
     ap.add_argument("--json", help="write every plan's verdict and the summaries here")
     a = ap.parse_args(argv)
@@ -188,8 +189,8 @@ def main(argv=None) -> int:
         print(f"data: {a.data_num} motions of set {a.data_seed} checked in {time.perf_counter() - t0:.0f} s", flush=True)
     rows = {"data": [], "paraphrase": []}
     if a.only != "data":
-        from gmd_ros.planner import Planner, PlannerSettings
-        settings = PlannerSettings()
+        from gmd_ros.planner import Planner, PlannerSettings, load_settings
+        settings = load_settings(a.config) if a.config else PlannerSettings()
         if a.cfg:
             settings.stage1.cfg, settings.stage2.cfg = a.cfg[0], a.cfg[-1]
         if a.motion or a.trajectory:

@@ -163,24 +163,25 @@ def in_motion(joints, fps: float = FPS) -> bool:
     return float(np.linalg.norm(j[-1, 0, :2] - j[-2, 0, :2])) * fps > MOVING_SPEED
 
 
-def planted(joints, joint: int, fps: float = FPS) -> np.ndarray:
+def planted(joints, joint: int, fps: float = FPS, speed: float = CONTACT_SPEED) -> np.ndarray:
     """(T,) whether ``joint`` of ``joints`` (T, 22, 3), map frame (z up), stands on the floor: below
-    :data:`CONTACT_HEIGHT` over the motion's lowest point and slower than :data:`CONTACT_SPEED`
-    (:func:`gmd_ros.motion.metrics.foot_contact_shares`'s rule)."""
+    :data:`CONTACT_HEIGHT` over the motion's lowest point and slower than ``speed`` m/s (by default
+    :data:`CONTACT_SPEED`, :func:`gmd_ros.motion.metrics.foot_contact_shares`'s rule)."""
     j = np.asarray(joints, np.float64)
-    speed = np.zeros(len(j))
+    v = np.zeros(len(j))
     if len(j) > 1:
-        speed[1:] = np.linalg.norm(np.diff(j[:, joint], axis=0), axis=-1) * fps
-        speed[0] = speed[1]
-    return (j[:, joint, 2] - j[:, :, 2].min() < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+        v[1:] = np.linalg.norm(np.diff(j[:, joint], axis=0), axis=-1) * fps
+        v[0] = v[1]
+    return (j[:, joint, 2] - j[:, :, 2].min() < CONTACT_HEIGHT) & (v < speed)
 
 
 def blend_join(before: np.ndarray, after: np.ndarray, frames: int = JOIN_FRAMES) -> np.ndarray:
     """``after`` (T, 22, 3) moved onto the end of ``before`` (T', 22, 3), both map frame (z up):
     both hold the instant where they meet (``after[0]`` and ``before[-1]``); ``after`` is shifted by
     their difference at its first frame, fading out over ``frames`` (smoothstep), so the motion goes
-    on from where it was instead of jumping.  A foot that stands at the join stays where it stands
-    until ``after`` lifts it, and its offset fades out over its swing (the knee placed by
+    on from where it was instead of jumping.  A foot that stands at the join stays on the ground
+    point where it stands until ``after`` lifts it (also where ``after``'s own foot creeps over the
+    floor), and its offset fades out over its swing (the knee placed by
     :func:`~gmd_ros.motion.ik.two_bone_ik`); then the bones are set back to the skeleton's lengths
     (:func:`rigid_projection`)."""
     b, a = np.asarray(before, np.float64), np.asarray(after, np.float64)
@@ -195,8 +196,12 @@ def blend_join(before: np.ndarray, after: np.ndarray, frames: int = JOIN_FRAMES)
         wl = np.ones(len(a))
         wl[lift:] = fade_weights(len(a) - lift, frames)
         wl = np.maximum(wl, w)
+        creep = np.zeros((len(a), 2))  # how far after's foot moves over the floor before it lifts
+        creep[:lift] = a[:lift, foot, :2] - a[0, foot, :2]
+        creep[lift:] = creep[lift - 1] if lift > 0 else 0.0
         for k in (ankle, foot):
             out[:, k] = a[:, k] + wl[:, None] * off[k]
+            out[:, k, :2] -= wl[:, None] * creep
         across = out[:, HIPS[0]] - out[:, HIPS[1]]
         forward = np.stack([across[:, 1], -across[:, 0], np.zeros(len(a))], -1)
         out[:, knee], _ = two_bone_ik(out[:, hip], out[:, ankle], out[:, knee], BONE_LENGTHS[knee],

@@ -32,7 +32,7 @@ from ..types import FPS, MotionRequest, MotionResult, Pose2D, Status
 from .best_of import global_rotations
 
 __all__ = ["Playing", "Schedule", "PlanTimes", "TakeOver", "switch_frame", "start_frame", "continued_request", "splice",
-           "take_over", "too_late", "switch_figures", "first_blocked_frame", "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE"]
+           "take_over", "too_late", "switch_figures", "first_blocked_frame", "stop_goal", "brake", "blend_frames", "SWITCH_SLACK", "MAX_LATE", "BLEND_SPEED", "STOP_DISTANCE", "STANCE_SPEED"]
 
 SWITCH_SLACK = 2  # frames between a plan being ready and the frame it switches at (publishing, the tick)
 MAX_LATE = 20  # frames a plan may switch after the frame it was made for (more: plan again)
@@ -40,6 +40,8 @@ BLEND_SPEED = 0.5  # m/s: the most a join's fade adds to the pelvis speed
 STOP_DISTANCE = 0.5  # metres of route a stop before an obstacle keeps from the first blocked frame
 WINDOW = 20  # frames on each side of a switch that switch_figures looks at
 OVERLAP = 6  # frames after the switch a continued plan keeps of the motion it takes over (its step phase)
+STANCE_SPEED = 0.12  # m/s: a foot on the floor slower than this is at rest (switch_figures' stance; the fastest
+# at which every stance of the CMU clips in data_real/cmu stays within 2 cm, test_continuation)
 
 
 @dataclass(frozen=True)
@@ -204,7 +206,9 @@ def switch_figures(before, after, fps: float = FPS) -> dict:
     ``after`` (T2, 22, 3) the frames from it (``after[0]`` is ``before[-1]``), map frame.  Over
     :data:`WINDOW` frames each side: ``fastest_joint`` (m/s), ``peak_yaw_rate`` (rad/s, the hip
     line's, :mod:`gmd_ros.motion.plausibility`), ``foot_slide`` (m: how far the foot standing at
-    the switch moves while it stays on the floor) and ``root_jump`` (m: the largest pelvis ground
+    the switch moves while it stays on the floor slower than :data:`STANCE_SPEED`, a foot at rest, not
+    landing or rolling off: the stances of the CMU clips pass the plausible-body 2 cm at every frame
+    by this rule) and ``root_jump`` (m: the largest pelvis ground
     step less the median one, a step in the path)."""
     b, a = np.asarray(before, np.float64), np.asarray(after, np.float64)
     j = np.concatenate([b[-WINDOW - 1:], a[1:WINDOW + 1]])
@@ -222,7 +226,7 @@ def _stance_slide(j: np.ndarray, s: int, fps: float) -> float:
     there, over the frames around ``s`` it stays on the floor (0 when no foot is on the floor)."""
     slide = 0.0
     for *_leg, joint in LEGS:
-        on = planted(j, joint, fps)
+        on = planted(j, joint, fps, STANCE_SPEED)
         if not on[s]:
             continue
         lo, hi = s, s

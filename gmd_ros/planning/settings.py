@@ -157,6 +157,7 @@ class Stage1Settings:
     averaging = X0Averaging()  # the plain x0 prediction
     cfg_min_t = 0  # classifier-free guidance at every step (sampling.Denoiser)
     shared_route = SHARED_ROUTE
+    route_steps = ROUTE_STEPS
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
         """The original steps (ascending) of the chain for a request of a T-step model: with
@@ -165,7 +166,7 @@ class Stage1Settings:
         set to 0 and LINE_BELOW below it when its p2p line is imputed while t >= ``line_tau``
         (None: no line)."""
         if self.step_caps and route_led:
-            return space_timesteps(T, min(self.steps, ROUTE_STEPS))
+            return space_timesteps(T, min(self.steps, self.route_steps))
         kept = space_timesteps(T, self.steps)
         if self.step_caps and line_tau is not None:
             kept = set_below(thin_above(kept, line_tau, LINE_STEPS), line_tau, LINE_BELOW)

@@ -130,3 +130,23 @@ def test_a_join_keeps_a_standing_foot_where_it_stands_until_it_lifts():
     assert np.abs(out[swing:, foot] - after[swing:, foot]).max() < 1e-6  # its offset faded over the swing
     lengths = np.linalg.norm(out[:, 1:] - out[:, sk.PARENTS[1:]], axis=-1)
     assert np.allclose(lengths, lengths[0], atol=1e-9)  # bones kept
+
+
+def test_a_join_holds_a_standing_foot_where_the_next_motions_own_foot_creeps_over_the_floor():
+    from gmd_ros import frames
+    from gmd_ros.motion import skeleton as sk
+    from gmd_ros.motion.body import LEGS, blend_join, planted
+
+    rest = frames.hml_to_ros(np.asarray(sk.rest_pose(), np.float64))
+    rest[:, 2] -= rest[:, 2].min()
+    before = np.repeat(rest[None], 20, 0)
+    after = np.repeat(rest[None], 40, 0)
+    lift = 15
+    left = [LEGS[0][2], LEGS[0][3]]
+    after[:lift, left, 0] += np.linspace(0.0, 0.05, lift)[:, None]  # creeps 5 cm (0.07 m/s) before it lifts
+    after[lift:, left, 0] += 0.05
+    after[lift:, left, 2] += np.linspace(0.02, 0.3, 40 - lift)[:, None]
+    assert planted(after, LEGS[0][3])[:lift].all()  # the creep counts as standing
+    out = blend_join(before, after)
+    foot = LEGS[0][3]
+    assert np.abs(out[:lift, foot, :2] - before[-1, foot, :2]).max() < 1e-3

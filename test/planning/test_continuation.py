@@ -139,6 +139,37 @@ def test_switch_figures_see_a_sliding_stance_foot_and_a_step_in_the_root():
     assert f["foot_slide"] == 0.0 and f["root_jump"] == 0.0 and f["fastest_joint"] == 0.0
 
 
+def test_the_cmu_clips_stance_feet_pass_the_switch_slide_check_at_every_frame():
+    """A check real motion fails is a wrong check: the real walks' feet, each frame taken as a switch."""
+    import glob
+    import os
+
+    from gmd_ros.data.bvh_import import import_clip
+    from gmd_ros.motion.body import LEGS, planted
+
+    top = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    slides, loose = [], []
+    for amc in sorted(glob.glob(os.path.join(top, "data_real", "cmu", "*.amc"))):
+        asf = os.path.join(os.path.dirname(amc), os.path.basename(amc).split("_")[0] + ".asf")
+        j = frames.hml_to_ros(np.asarray(import_clip(amc, asf=asf), np.float64))
+        for s in range(1, len(j) - 1):
+            w = j[max(0, s - cont.WINDOW - 1):s + cont.WINDOW + 1]
+            c = min(s, cont.WINDOW + 1)
+            slides.append(cont.switch_figures(w[:c + 1], w[c:])["foot_slide"])
+            for *_, foot in LEGS:  # the same stance at the contact rule's 0.5 m/s: landing and roll-off too
+                on = planted(w, foot)
+                if on[c]:
+                    lo, hi = c, c
+                    while lo > 0 and on[lo - 1]:
+                        lo -= 1
+                    while hi < len(w) - 1 and on[hi + 1]:
+                        hi += 1
+                    loose.append(np.linalg.norm(w[lo:hi + 1, foot, :2] - w[c, foot, :2], axis=-1).max())
+    assert len(slides) > 200
+    assert max(slides) <= 0.0201  # the plausible-body limit at a switch
+    assert max(loose) > 0.03  # what the stance at 0.5 m/s would have called a slide
+
+
 def _box_map(x0, x1, y0=-0.5, y1=0.5):
     a = np.zeros((80, 160), np.int8)  # 16 x 8 m at 0.1 m, origin (-2, -4)
     res = 0.1
