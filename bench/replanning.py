@@ -186,9 +186,22 @@ def stop_node(proc):
 
 
 # ---------------------------------------------------------------------------------------- played
+def switch_messages(plans: list) -> list:
+    """The plans that switch: a plan with the stamp of the one before it is the rest of that one
+    (a plan in segments goes on past the segments it switched on), not a switch of its own."""
+    return [p for i, p in enumerate(plans) if i + 1 == len(plans) or plans[i + 1]["t0"] != p["t0"]]
+
+
+def switch_times(plans: list) -> list:
+    """The first message of each switch (its planning time is the time to the switch)."""
+    return [p for i, p in enumerate(plans) if i == 0 or plans[i - 1]["t0"] != p["t0"]]
+
+
 def played(plans: list):
-    """The motion as played: each plan from its stamp until the next one's.  Returns the frames
-    (N, 22, 3), their play times (N,) and the switches (index in the frames of each switch frame)."""
+    """The motion as played: each plan from its stamp until the next one's (of a plan sent in parts,
+    the last).  Returns the frames (N, 22, 3), their play times (N,) and the switches (index in the
+    frames of each switch frame)."""
+    plans = switch_messages(plans)
     joints, root, times, switches = [], [], [], []
     for i, p in enumerate(plans):
         t_next = plans[i + 1]["t0"] if i + 1 < len(plans) else math.inf
@@ -272,7 +285,8 @@ def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
             time.sleep(0.01)
         client.goal(g)
     last = goals[-1]
-    client.wait(lambda: len(client.plans) >= len(goals), 30.0)
+    client.wait(lambda: len(switch_times(client.plans)) >= len(goals), 30.0)
+    time.sleep(2.0)  # the rest of a plan in segments follows the segments it switched on
     end = client.plans[-1]["t0"] + len(client.plans[-1]["joints"]) / FPS
     client.wait(lambda: client.now() > end + 0.3 and len(client.plans) >= len(goals), 60.0)
     joints, root, times, switches = played(list(client.plans))
@@ -282,11 +296,11 @@ def moving_goal(client, grid, rng, seconds=20.0, every=2.0) -> dict:
     smooth = np.convolve(speed[moving], np.ones(win) / win, mode="valid") if moving.sum() > win else np.zeros(0)
     slow = float(smooth.min()) if len(smooth) else float("nan")
     slow_at = float(times[1:][moving][int(np.argmin(smooth))] - times[0]) if len(smooth) else float("nan")
-    out = {"goals": len(goals), "plans": len(client.plans), **switch_table(joints, switches),
+    out = {"goals": len(goals), "plans": len(switch_times(client.plans)), **switch_table(joints, switches),
            "slowest_half_second_m_s": slow, "slowest_at_s": slow_at,
            "half_seconds_below_0.3_m_s": int((smooth[::win] < 0.3).sum()), "collisions": collisions(joints, root, sdf),
            "end_to_last_goal_m": float(np.hypot(root[-1, 0] - last.x, root[-1, 1] - last.y)),
-           "planning_time_p90": float(np.percentile([p["planning_time"] for p in client.plans], 90))}
+           "planning_time_p90": float(np.percentile([p["planning_time"] for p in switch_times(client.plans)], 90))}
     return out
 
 
@@ -389,15 +403,17 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
     base = t_rss[t_rss[:, 0] >= t_rss[0, 0] + 60.0] if (t_rss[:, 0] >= t_rss[0, 0] + 60.0).any() else t_rss
     periodic = [s for _, s in client.status]
     log = node_log(proc)
-    return {"minutes": minutes, "plans": len(plans), "planning_time_p50": float(np.percentile([p["planning_time"] for p in plans], 50)),
-            "planning_time_p90": float(np.percentile([p["planning_time"] for p in plans], 90)),
+    first = switch_times(plans)
+    return {"minutes": minutes, "plans": len(first), "messages": len(plans),
+            "planning_time_p50": float(np.percentile([p["planning_time"] for p in first], 50)),
+            "planning_time_p90": float(np.percentile([p["planning_time"] for p in first], 90)),
             "playback_messages": int(len(pb)), "playback_frame_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
             "playback_frames_late": int((gaps > 2.0 / FPS + 1e-3).sum()),
             "playback_receive_lag_p99_s": float(np.percentile(pb[:, 0] - pb[:, 1], 99)) if len(pb) else float("nan"),
             "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
             "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
             "collisions": collisions(joints, root, sdf), "status_messages": len(periodic),
-            "late_switches": sum(p["costs"].get("switch.late_frames", 0) > 0 for p in plans),
+            "late_switches": sum(p["costs"].get("switch.late_frames", 0) > 0 for p in first),
             "planned_again_too_late": log.count("too late to take over")}
 
 

@@ -133,13 +133,16 @@ class Planner:
             check_on_map(request, sdf)
 
     def plan(self, request: MotionRequest, sdf: Optional[DistanceMap] = None, progress: Progress = None,
-             should_cancel: ShouldCancel = None) -> MotionResult:
+             should_cancel: ShouldCancel = None, on_segment: Optional[Callable[[MotionResult], None]] = None
+             ) -> MotionResult:
         """Plan a motion; never raises: the status says what went wrong (MODEL_ERROR for a model or
         checkpoint fault, UNKNOWN with the traceback logged for a bug in the planner itself).
 
         ``progress(fraction, stage)``: the share of denoising steps done and the running stage,
         "trajectory" or "motion". ``should_cancel()``: asked before every denoising step and before
-        the selection; True ends the plan CANCELED."""
+        the selection; True ends the plan CANCELED.  ``on_segment(motion)``: a request planned in
+        segments along its route hands over the motion of its segments so far after each but the
+        last; the whole motion, if it comes, begins with exactly those frames."""
         t0 = time.perf_counter()
         try:
             self.validate(request, sdf)
@@ -153,7 +156,7 @@ class Planner:
                         route_turns(parts[0].request, parts[0].route)[0] <= turn_seconds(TURN_BACK):
                     parts[0] = replace(parts[0], ramps=(False, parts[0].ramps[1]))
             if len(parts) > 1:
-                result = self._plan_segments(parts, sdf, progress, should_cancel, t0, lead_in)
+                result = self._plan_segments(parts, sdf, progress, should_cancel, t0, lead_in, on_segment)
             else:
                 result = self._plan_one(parts[0], sdf, progress, should_cancel, t0, lead_in)
             if result.ok:
@@ -182,10 +185,11 @@ class Planner:
         return replace(piece, request=replace(piece.request, duration=up / FPS))
 
     def _plan_segments(self, pieces, sdf: Optional[DistanceMap], progress: Progress, should_cancel: ShouldCancel, t0,
-                       lead_in=None) -> MotionResult:
+                       lead_in=None, on_segment=None) -> MotionResult:
         """The pieces one after the other, each starting where the last one ends and continuing its
         whole body there (its first frame imputed from the last one's delivered last frame; the
-        first piece's from ``lead_in``, the features of the motion the request continues)."""
+        first piece's from ``lead_in``, the features of the motion the request continues); after
+        each but the last, ``on_segment`` gets the pieces so far merged."""
         parts = []
         start = pieces[0].request.start
         for k, piece in enumerate(pieces):
@@ -199,6 +203,10 @@ class Planner:
             parts.append(r)
             start = Pose2D(float(r.root[-1, 0]), float(r.root[-1, 1]), float(r.root[-1, 2]))
             lead_in = continued_features(r.joints[-2:], start)
+            if on_segment is not None and k < len(pieces) - 1:
+                so_far = merge_segments(parts, pieces[0].request.text)
+                so_far.timings["total"] = time.perf_counter() - t0
+                on_segment(so_far)
         out = merge_segments(parts, pieces[0].request.text)
         out.timings["total"] = time.perf_counter() - t0
         return out

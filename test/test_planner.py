@@ -146,6 +146,22 @@ def test_long_goal_segments(models):
     assert rej.plan(MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0)).status == Status.INVALID_REQUEST
 
 
+def test_a_plan_in_segments_hands_over_its_first_segments_before_the_whole_motion(models):
+    p = Planner(*models, fast(limits__max_duration=2.0))
+    req = MotionRequest(goal=Pose2D(5.0, 0.0, 0.0), duration=2.0, seed=0)
+    so_far = []
+    r = p.plan(req, on_segment=so_far.append)
+    assert r.ok, r.message
+    n = int(r.costs["segments"])
+    assert n >= 2 and len(so_far) == n - 1  # after each segment but the last
+    lengths = [len(m.joints) for m in so_far] + [len(r.joints)]
+    assert all(a < b for a, b in zip(lengths, lengths[1:]))  # each hand-over longer, the whole longest
+    for m in so_far:  # the whole motion begins with exactly the frames handed over
+        assert m.ok and np.array_equal(m.joints, r.joints[:len(m.joints)])
+        assert np.array_equal(m.root, r.root[:len(m.root)])
+    assert np.array_equal(p.plan(req).joints, r.joints)  # the same motion as without the hand-over
+
+
 def test_ablation_switches(models):
     traj, motion = models
     req = MotionRequest(goal=Pose2D(1.0, 0.5, 0.0), duration=1.5, seed=0)

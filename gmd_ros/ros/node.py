@@ -346,14 +346,28 @@ class GmdPlannerNode(Node):
             req = cont.continued_request(req, playing, k)
             if route_duration:  # as short as the planner allows: it lengthens it to what the route needs
                 req = replace(req, duration=self._shortest_duration())
+        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
+        streamed = {}  # the switch made on the first segments of a plan in segments
         should_cancel = job.cancel_requested.is_set
+        on_segment = None
         if playing is not None:  # a plan that can no longer take over in time stops at once
-            should_cancel = lambda: job.cancel_requested.is_set() or cont.too_late(  # noqa: E731
-                playing, k, self.now_s(), before)
-        result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=should_cancel)
+            should_cancel = lambda: job.cancel_requested.is_set() or (not streamed and cont.too_late(  # noqa: E731
+                playing, k, self.now_s(), before))
+
+            def on_segment(so_far):  # the switch need not wait for the segments after the first
+                if streamed:
+                    return
+                taken = cont.take_over(playing, k, so_far, self.now_s(), before, lambda m: self.motion_blocked(m, sdf))
+                if taken.frame is not None:
+                    streamed.update(frame=taken.frame, start=taken.start_time)
+                    self.publish(taken.result, req, stop, taken.start_time, (playing, taken.frame), frame)
+        kwargs = {"on_segment": on_segment} if on_segment is not None else {}
+        result = planner.plan(req, sdf=sdf, progress=progress, should_cancel=should_cancel, **kwargs)
         result.timings.setdefault("total", time.perf_counter() - t0)
         if result.ok:  # per segment: a replan is mostly one
             self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
+        if streamed:
+            return (*self._after_streamed(result, req, playing, k, streamed, stop, frame), False)
         start_time, prior = self.now_s(), None
         stopped_late = result.status == Status.CANCELED and not job.cancel_requested.is_set()
         if playing is not None and (result.ok or stopped_late):  # take_over says why a late one is not taken
@@ -365,8 +379,23 @@ class GmdPlannerNode(Node):
             result, start_time, prior = taken.result, taken.start_time, (playing, taken.frame)
         if not result.ok:
             return result, None, False
-        stop = lambda: job.cancel_requested.is_set() or self._shutting_down.is_set()  # noqa: E731
         return result, self.publish(result, req, stop, start_time, prior, frame), False
+
+    def _after_streamed(self, result, req, playing, k, streamed, stop, frame):
+        """A plan in segments whose first segments already took over ``playing`` at ``streamed``'s
+        frame: the whole motion goes on from the same frame (its first frames are those already
+        playing); if the later segments failed, the body plays the segments it has and comes to a
+        stop at their end (:func:`~gmd_ros.planning.continuation.brake`).  ``(result, plan)``."""
+        if result.ok:
+            whole = cont.splice(playing, k, result, streamed["frame"])
+            return whole, self.publish(whole, req, stop, streamed["start"], (playing, streamed["frame"]), frame)
+        first = self.newest_playing()  # the first segments, playing
+        at = cont.start_frame(first, self.now_s())
+        if at < first.frames - 1:
+            self.publish(cont.brake(first, at, first.frames - 1), req, stop, first.time_of(at), (first, at), frame)
+        result.message += "; the segments planned before it play and stop at their end"
+        self.get_logger().warning(f"goal not reached: {result.message}")
+        return result, None
 
     def motion_blocked(self, result: MotionResult, sdf, start: int = 0) -> Optional[int]:
         """The first frame from ``start`` of ``result`` that ``sdf`` blocks by the plan's own rule

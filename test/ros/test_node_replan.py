@@ -90,7 +90,7 @@ def test_a_plan_too_late_to_take_over_stops_and_is_made_again(ros_context):
     planner = node_planner()
     real, slow = planner.plan, []
 
-    def plan(req, sdf=None, progress=None, should_cancel=None):
+    def plan(req, sdf=None, progress=None, should_cancel=None, on_segment=None):
         if req.lead_in is not None and not slow:  # the first continuing try takes far too long ...
             t0 = time.monotonic()
             while not should_cancel() and time.monotonic() - t0 < 30.0:
@@ -349,5 +349,87 @@ def test_a_newer_goal_pose_replaces_one_still_waiting(ros_context):
         assert len(plans.msgs) == 2
         assert np.linalg.norm(path_xy(plans.msgs[0].path)[-1] - [1.0, 0.0]) < 0.3
         assert np.linalg.norm(path_xy(plans.msgs[1].path)[-1] - [0.0, 1.5]) < 0.3
+    finally:
+        h.close()
+
+
+def _segmented_planner(fail_after_first=False):
+    """The tiny-model planner with 2 s segments; records when it hands over its first segments, and
+    with ``fail_after_first`` answers NO_VALID_PLAN after that (a later segment finds no plan)."""
+    from gmd_ros.types import MotionResult, Status
+
+    planner = node_planner({"limits.max_duration": 2.0})
+    real, seen = planner.plan, {"handed": [], "playing_then": []}
+
+    def plan(req, sdf=None, progress=None, should_cancel=None, on_segment=None):
+        class Failed(Exception):
+            pass
+
+        def hand_over(motion):
+            seen["handed"].append(motion)
+            on_segment(motion)
+            seen["playing_then"].append(h_node[0].newest_playing())
+            if fail_after_first:
+                raise Failed
+
+        try:
+            return real(req, sdf=sdf, progress=progress, should_cancel=should_cancel,
+                        on_segment=hand_over if on_segment is not None else None)
+        except Failed:
+            return MotionResult(Status.NO_VALID_PLAN, "segment 2/3: no valid candidate")
+
+    h_node = []
+    planner.plan = plan
+    return planner, seen, h_node
+
+
+def _continue_far(h):
+    first = h.call(walk_request(goal=(1.5, 0.0), duration=2.0))
+    assert first.success, first.error_msg
+    req = walk_request(goal=(4.0, 1.0), duration=2.0)  # 4 m on in 2 s segments
+    req.use_start, req.continue_motion = False, True
+    return first, h.call(req)
+
+
+def test_a_continuing_plan_in_segments_switches_on_its_first_segment_and_the_rest_follows_on(ros_context):
+    planner, seen, h_node = _segmented_planner()
+    h = NodeHarness(ros_context, planner, {"require_map": False, "playback": True})
+    h_node.append(h.node)
+    try:
+        plans = Plans(h)
+        first, res = _continue_far(h)
+        assert res.success, res.error_msg
+        assert seen["handed"], "not planned in segments"
+        # the switch was made on the first segment, while the rest was still being planned
+        assert seen["playing_then"][0].t0 > _seconds(first.plan.header.stamp)
+        assert h.wait_for(lambda: len(plans.msgs) >= 3)
+        part, whole = plans.msgs[1], plans.msgs[2]
+        k = _check_switch(first.plan, part)
+        assert _seconds(whole.header.stamp) == _seconds(part.header.stamp)  # the same switch, gone on
+        n = len(part.path.poses)
+        assert len(whole.path.poses) > n
+        assert np.allclose(_joints(whole)[:n], _joints(part), atol=1e-5)  # what plays stays as it was
+        assert np.linalg.norm(path_xy(whole.path)[-1] - [4.0, 1.0]) < 0.5
+        assert k >= 1
+    finally:
+        h.close()
+
+
+def test_when_a_later_segment_fails_the_first_segments_play_and_stop_at_their_end(ros_context):
+    planner, seen, h_node = _segmented_planner(fail_after_first=True)
+    h = NodeHarness(ros_context, planner, {"require_map": False, "playback": True})
+    h_node.append(h.node)
+    try:
+        plans = Plans(h)
+        first, res = _continue_far(h)
+        assert not res.success and "stop at their end" in res.error_msg, res.error_msg
+        assert h.wait_for(lambda: len(plans.msgs) >= 3)
+        part, stop = plans.msgs[1], plans.msgs[2]
+        _check_switch(part, stop)  # the brake takes over the first segments at a frame still to come
+        end = path_xy(part.path)[-1]
+        xy = path_xy(stop.path)
+        assert np.linalg.norm(xy[-1] - end) < 1e-3  # stops where the segments planned end ...
+        assert np.linalg.norm(xy[-1] - xy[-2]) * 20 < 0.05  # ... at rest
+        assert np.abs(np.diff(np.linalg.norm(np.diff(xy, axis=0), axis=-1))).max() * 20 < 0.5  # slowing, no jolt
     finally:
         h.close()
