@@ -60,7 +60,7 @@ class Client:
         import rclpy
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import OccupancyGrid
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import String
         from visualization_msgs.msg import MarkerArray
 
@@ -79,7 +79,7 @@ class Client:
         self.map_pub = self.node.create_publisher(OccupancyGrid, "map", LATCHED)
         self.goal_pub = self.node.create_publisher(PoseStamped, "goal_pose", 10)
         self.srv = self.node.create_client(GenerateMotion, "generate_motion")
-        self.executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)  # one thread: the bench's own load stays small
         self.executor.add_node(self.node)
         threading.Thread(target=self.executor.spin, daemon=True).start()
 
