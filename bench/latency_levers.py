@@ -62,6 +62,7 @@ def _before(settings):
     """The switches as they were before the CFG interval and the shared stage-1 path (the golden
     outputs of that code, exactly)."""
     settings.stage2.cfg_min_t, settings.stage1.shared_route = 0, False
+    settings.stage2.steps, settings.stage1.route_steps = 7, 6  # that code's chains, whatever the defaults now
     return settings
 
 
@@ -88,8 +89,6 @@ LEVERS = {
     "s1_4": ("after + stage 1: a goal its route leads at most 4 steps instead of 6", _attr("stage1", route_steps=4)),
     "s1_4_s2_4": ("after + stage 1 route-led at most 4 steps, stage 2 4 steps",
                   lambda s: _attr("stage2", steps=4)(_attr("stage1", route_steps=4)(s))),
-    "s1_3_s2_4": ("after + stage 1 route-led at most 3 steps, stage 2 4 steps",
-                  lambda s: _attr("stage2", steps=4)(_attr("stage1", route_steps=3)(s))),
 }
 BASE = "before"
 
