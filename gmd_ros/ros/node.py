@@ -367,7 +367,7 @@ class GmdPlannerNode(Node):
         if result.ok:  # per segment: a replan is mostly one
             self._plan_times.record(req.num_candidates, (time.perf_counter() - t0) / result.costs.get("segments", 1))
         if streamed:
-            return (*self._after_streamed(result, req, playing, k, streamed, stop, frame), False)
+            return (*self._after_streamed(result, req, playing, k, streamed, stop, frame, sdf), False)
         start_time, prior = self.now_s(), None
         stopped_late = result.status == Status.CANCELED and not job.cancel_requested.is_set()
         if playing is not None and (result.ok or stopped_late):  # take_over says why a late one is not taken
@@ -381,14 +381,19 @@ class GmdPlannerNode(Node):
             return result, None, False
         return result, self.publish(result, req, stop, start_time, prior, frame), False
 
-    def _after_streamed(self, result, req, playing, k, streamed, stop, frame):
+    def _after_streamed(self, result, req, playing, k, streamed, stop, frame, sdf):
         """A plan in segments whose first segments already took over ``playing`` at ``streamed``'s
         frame: the whole motion goes on from the same frame (its first frames are those already
-        playing); if the later segments failed, the body plays the segments it has and comes to a
-        stop at their end (:func:`~gmd_ros.planning.continuation.brake`).  ``(result, plan)``."""
+        playing); if the later segments failed (or a join between them meets an obstacle), the
+        body plays the segments it has and comes to a stop at their end
+        (:func:`~gmd_ros.planning.continuation.brake`).  ``(result, plan)``."""
         if result.ok:
             whole = cont.splice(playing, k, result, streamed["frame"])
-            return whole, self.publish(whole, req, stop, streamed["start"], (playing, streamed["frame"]), frame)
+            hit = self.motion_blocked(whole, sdf)
+            if hit is None:
+                return whole, self.publish(whole, req, stop, streamed["start"], (playing, streamed["frame"]), frame)
+            result = MotionResult(Status.NO_VALID_PLAN, f"the joins of the whole motion touch an obstacle at its frame "
+                                                        f"{hit}", timings=result.timings)
         first = self.newest_playing()  # the first segments, playing
         at = cont.start_frame(first, self.now_s())
         if at < first.frames - 1:

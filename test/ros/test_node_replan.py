@@ -433,3 +433,26 @@ def test_when_a_later_segment_fails_the_first_segments_play_and_stop_at_their_en
         assert np.abs(np.diff(np.linalg.norm(np.diff(xy, axis=0), axis=-1))).max() * 20 < 0.5  # slowing, no jolt
     finally:
         h.close()
+
+
+def test_when_the_whole_motion_meets_an_obstacle_at_a_later_join_the_first_segments_stop_at_their_end(ros_context):
+    planner, seen, h_node = _segmented_planner()
+    h = NodeHarness(ros_context, planner, {"require_map": False, "playback": True})
+    h_node.append(h.node)
+    checked = []
+
+    def blocked(result, sdf, start=0):  # the first segments are clear; the whole motion is not
+        checked.append(len(result.joints))
+        return 10 if len(result.joints) > checked[0] else None
+
+    h.node.motion_blocked = blocked
+    try:
+        plans = Plans(h)
+        first, res = _continue_far(h)
+        assert not res.success and "touch an obstacle" in res.error_msg and "stop at their end" in res.error_msg
+        assert h.wait_for(lambda: len(plans.msgs) >= 3)
+        part, stop = plans.msgs[1], plans.msgs[2]
+        assert len(stop.path.poses) < 2 * len(part.path.poses)  # the brake, not the whole motion
+        assert np.linalg.norm(path_xy(stop.path)[-1] - path_xy(part.path)[-1]) < 1e-3
+    finally:
+        h.close()
