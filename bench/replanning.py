@@ -186,22 +186,30 @@ def stop_node(proc):
 
 
 # ---------------------------------------------------------------------------------------- played
-def switch_messages(plans: list) -> list:
-    """The plans that switch: a plan with the stamp of the one before it is the rest of that one
-    (a plan in segments goes on past the segments it switched on), not a switch of its own."""
-    return [p for i, p in enumerate(plans) if i + 1 == len(plans) or plans[i + 1]["t0"] != p["t0"]]
+def switches_of(plans: list) -> list:
+    """The plan messages of each switch, in order: a message with the stamp of the one before it is
+    the rest of that plan (a plan in segments goes on past the segments it switched on), not a
+    switch of its own.  A switch's first message's planning time is the time to the switch; its
+    last message is the motion that plays."""
+    out = []
+    for p in plans:
+        if out and out[-1][-1]["t0"] == p["t0"]:
+            out[-1].append(p)
+        else:
+            out.append([p])
+    return out
 
 
 def switch_times(plans: list) -> list:
-    """The first message of each switch (its planning time is the time to the switch)."""
-    return [p for i, p in enumerate(plans) if i == 0 or plans[i - 1]["t0"] != p["t0"]]
+    """The first message of each switch."""
+    return [g[0] for g in switches_of(plans)]
 
 
 def played(plans: list):
     """The motion as played: each plan from its stamp until the next one's (of a plan sent in parts,
     the last).  Returns the frames (N, 22, 3), their play times (N,) and the switches (index in the
     frames of each switch frame)."""
-    plans = switch_messages(plans)
+    plans = [g[-1] for g in switches_of(plans)]
     joints, root, times, switches = [], [], [], []
     for i, p in enumerate(plans):
         t_next = plans[i + 1]["t0"] if i + 1 < len(plans) else math.inf

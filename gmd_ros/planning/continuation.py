@@ -221,12 +221,12 @@ def switch_figures(before, after, fps: float = FPS) -> dict:
             "root_jump": float(steps.max() - np.median(steps)) if len(steps) else 0.0}
 
 
-def _stance_slide(j: np.ndarray, s: int, fps: float) -> float:
-    """The largest ground distance a foot on the floor at frame ``s`` moves from where it stands
-    there, over the frames around ``s`` it stays on the floor (0 when no foot is on the floor)."""
+def _stance_slide(j: np.ndarray, s: int, fps: float, speed: float = STANCE_SPEED) -> float:
+    """The largest ground distance a foot on the floor at frame ``s`` (slower than ``speed``) moves
+    from where it stands there, over the frames around ``s`` it stays so (0 when no foot is)."""
     slide = 0.0
     for *_leg, joint in LEGS:
-        on = planted(j, joint, fps, STANCE_SPEED)
+        on = planted(j, joint, fps, speed)
         if not on[s]:
             continue
         lo, hi = s, s

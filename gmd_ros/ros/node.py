@@ -69,8 +69,9 @@ MAX_KEYFRAMES = 32  # a request with more keyframes is refused
 
 class GmdPlannerNode(Node):
     def __init__(self, planner=None, node_name: str = "gmd_planner", **kwargs):
-        """``planner``: a Planner (or an object with ``plan(request, sdf, progress, should_cancel)``
-        and ``settings``); by default it is loaded from the model parameters (a bad checkpoint
+        """``planner``: a Planner (or an object with ``plan(request, sdf, progress, should_cancel)``,
+        which also takes ``on_segment`` for a plan that continues the motion being played, and
+        ``settings``); by default it is loaded from the model parameters (a bad checkpoint
         fails here, naming the file). Bad parameter values fail here, naming the parameter."""
         super().__init__(node_name, **kwargs)
         self._worker = None

@@ -145,7 +145,7 @@ def test_the_cmu_clips_stance_feet_pass_the_switch_slide_check_at_every_frame():
     import os
 
     from gmd_ros.data.bvh_import import import_clip
-    from gmd_ros.motion.body import LEGS, planted
+    from gmd_ros.motion.body import CONTACT_SPEED
 
     top = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     slides, loose = [], []
@@ -156,15 +156,8 @@ def test_the_cmu_clips_stance_feet_pass_the_switch_slide_check_at_every_frame():
             w = j[max(0, s - cont.WINDOW - 1):s + cont.WINDOW + 1]
             c = min(s, cont.WINDOW + 1)
             slides.append(cont.switch_figures(w[:c + 1], w[c:])["foot_slide"])
-            for *_, foot in LEGS:  # the same stance at the contact rule's 0.5 m/s: landing and roll-off too
-                on = planted(w, foot)
-                if on[c]:
-                    lo, hi = c, c
-                    while lo > 0 and on[lo - 1]:
-                        lo -= 1
-                    while hi < len(w) - 1 and on[hi + 1]:
-                        hi += 1
-                    loose.append(np.linalg.norm(w[lo:hi + 1, foot, :2] - w[c, foot, :2], axis=-1).max())
+            # the same stance at the contact rule's 0.5 m/s: landing and roll-off too
+            loose.append(cont._stance_slide(w, c, FPS, CONTACT_SPEED))
     assert len(slides) > 200
     assert max(slides) <= 0.0201  # the plausible-body limit at a switch
     assert max(loose) > 0.03  # what the stance at 0.5 m/s would have called a slide
