@@ -63,6 +63,7 @@ def _before(settings):
     outputs of that code, exactly)."""
     settings.stage2.cfg_min_t, settings.stage1.shared_route = 0, False
     settings.stage2.steps, settings.stage1.route_steps = 7, 6  # that code's chains, whatever the defaults now
+    settings.stage2.spacing = "even"
     return settings
 
 
@@ -83,12 +84,13 @@ LEVERS = {
                 _on_before(_attr("stage2", averaging=X0Averaging()))),
     "steps6": ("before + stage 2: 6 steps instead of 7", _on_before(_attr("stage2", steps=6))),
     "steps5": ("before + stage 2: 5 steps instead of 7", _on_before(_attr("stage2", steps=5))),
-    "s2_5": ("after + stage 2: 5 steps instead of 7", _attr("stage2", steps=5)),
-    "s2_4": ("after + stage 2: 4 steps instead of 7", _attr("stage2", steps=4)),
-    "s2_4_avg_off": ("after + stage 2: 4 steps, no averaged x0", _attr("stage2", steps=4, averaging=X0Averaging())),
+    "s2_7_even": ("after + stage 2: 7 evenly spaced steps (the chain before the dense-at-high-noise one)",
+                  _attr("stage2", steps=7, spacing="even")),
+    "s2_4_even": ("after + stage 2: 4 evenly spaced steps", _attr("stage2", steps=4, spacing="even")),
+    "s2_4_rquad": ("after + stage 2: 4 steps dense at high noise", _attr("stage2", steps=4, spacing="rquad")),
+    "s2_3_rquad": ("after + stage 2: 3 steps dense at high noise", _attr("stage2", steps=3, spacing="rquad")),
+    "s2_avg_off": ("after + stage 2: no averaged x0", _attr("stage2", averaging=X0Averaging())),
     "s1_4": ("after + stage 1: a goal its route leads at most 4 steps instead of 6", _attr("stage1", route_steps=4)),
-    "s1_4_s2_4": ("after + stage 1 route-led at most 4 steps, stage 2 4 steps",
-                  lambda s: _attr("stage2", steps=4)(_attr("stage1", route_steps=4)(s))),
 }
 BASE = "before"
 

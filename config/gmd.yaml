@@ -33,7 +33,7 @@ gmd_planner:
         guidance:
           scale: 100.0
       stage2:
-        steps: 7
+        steps: 4
         guidance:
           scale: 100.0
       limits:

@@ -15,7 +15,8 @@ planner:
                             # (false: `steps` evenly spaced for every request, the published schedule)
   # Stage 2 (lines 12-25): the large x0 motion model; the trajectory is imputed (Eq. 6), fewer steps suffice
   stage2:
-    steps: 7                # ROS parameter planner.stage2.steps; below t = 600 x0 is the mean of 2 predictions
+    steps: 4                # ROS parameter planner.stage2.steps; spaced dense at high noise (4: t = 999, 888, 555, 0);
+                            # below t = 600 x0 is the mean of 2 predictions
     cfg: 2.5                # applied at t >= 600 (a batch planned again: every step); below it the conditional prediction alone
     guidance:
       scale: 100.0          # ROS parameter planner.stage2.guidance.scale

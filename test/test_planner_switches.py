@@ -88,8 +88,8 @@ def test_stage1_chain_per_request_with_and_without_step_caps(models, box_sdf, mo
     """With ``stage1.step_caps`` a bare goal (its route on the map, or the straight line without one,
     imputed above tau) takes ROUTE_STEPS (6) evenly spaced; a request with keyframes (their p2p line
     imputed above tau) keeps at most LINE_STEPS (5) of the steps at or above tau and 0, 20, 22 below
-    it; a text only takes all ``stage1.steps``; stage 2 always ``stage2.steps``.  Without the caps
-    every request takes ``stage1.steps``."""
+    it; a text only takes all ``stage1.steps``; stage 2 always ``stage2.steps``, dense at high noise
+    (evenly spaced with ``spacing = "even"``).  Without the caps every request takes ``stage1.steps``."""
     spy = SamplerSpy(monkeypatch)
     capped = Planner(*models, fast(stage1__steps=8, stage2__steps=4, imputation__tau=300))
     even = Planner(*models, fast(stage1__steps=8, stage1__step_caps=False, stage2__steps=4, imputation__tau=300))
@@ -107,11 +107,15 @@ def test_stage1_chain_per_request_with_and_without_step_caps(models, box_sdf, mo
         spy.calls.clear()
         planner.plan(request, sdf=sdf)
         kept = [c["timesteps"] for c in spy.calls]  # (stage 1, stage 2) per batch, a second try and a repair included
-        s2 = [0, 333, 666, 999]
+        s2 = [0, 555, 888, 999]  # rquad4
         assert kept[:2] == [first, s2], (request, kept)
         # a batch that collides is tried again on the same chains, then repaired
         assert kept[2:] in ([], [first, s2], [first, s2, repair, s2]), (request, kept)
         assert (spy.calls[0]["imputer"].line is not None) == (request.goal is not None)  # the route / p2p line
+    even.settings.stage2.spacing = "even"
+    spy.calls.clear()
+    even.plan(goal, sdf=box_sdf)
+    assert spy.calls[1]["timesteps"] == [0, 333, 666, 999]
 
 
 def test_p2p_switch_adds_or_removes_the_route(models, monkeypatch):

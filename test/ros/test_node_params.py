@@ -183,7 +183,7 @@ def test_planner_config_gives_the_planner_parameters_their_defaults(ros_context,
     node = build(good)
     try:
         assert (node.p("planner.stage1.steps"), node.p("planner.limits.long_goals")) == (3, "reject")
-        assert node.p("planner.stage2.steps") == 7  # a key the file leaves out keeps its default
+        assert node.p("planner.stage2.steps") == 4  # a key the file leaves out keeps its default
         assert node._planner.settings.stage1.steps == 3
     finally:
         node.destroy_node()
