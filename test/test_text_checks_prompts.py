@@ -1,6 +1,6 @@
 """The benchmark's prompt files (bench/text_following/) against the text checks' behaviours
 (gmd_ros.text_checks.BEHAVIOURS) and the caption templates: every behaviour has prompts, the
-data-phrasing prompts are captions the v1 templates make, the held-out paraphrases are none."""
+data-phrasing prompts are captions the v1 templates make, the held-out paraphrases are none (of v1, v2 or v3)."""
 import os
 import sys
 
@@ -70,14 +70,16 @@ def test_data_phrasing_prompts_are_captions_the_v1_templates_make():
 
 def test_held_out_paraphrases_are_no_caption_of_either_template_set():
     para = {p for _, p in bench.read_prompts(bench.PARAPHRASES)}
-    for phrasing in ("v1", "v2"):
+    for phrasing in ("v1", "v2", "v3"):
         made = set()
         for descs in DESCRIPTORS.values():
             made |= _template_captions(descs, 1500, phrasing, seed=1)
-        assert not (para & made), (phrasing, para & made)
+        leaked = para & made  # only the leaked prompts in a failure's message
+        assert not leaked, (phrasing, sorted(leaked))
     rng = np.random.default_rng(3)
     for i in range(300):  # and of the data set's own motions
         prog = synth.make_program(synth.motion_seed(0, i))
-        for phrasing in ("v1", "v2"):
+        for phrasing in ("v1", "v2", "v3"):
             caps = cap.make_captions(prog.desc, rng, 3, phrasing)
-            assert not (para & set(caps)) and not (para & {cap.mirror_caption(c) for c in caps})
+            leaked = para & (set(caps) | {cap.mirror_caption(c) for c in caps})
+            assert not leaked, (phrasing, sorted(leaked))

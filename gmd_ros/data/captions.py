@@ -5,9 +5,11 @@ A motion is described by a list of descriptors ``(kind, params)`` made by ``synt
 motion).  Words follow the motion: speed words from the actual speed category, "backwards" only for
 backward motion, left / right from the sign of the turn (+ = the person's left).
 
-Two phrasings: ``"v1"`` (the templates of the shipped models' data set, the default, pinned by
-the generator's golden test) and ``"v2"``, which half the time words a clause with one of
-:data:`EXTRA` instead (more ways to say each behaviour; a bare "stands still" for standing).
+Three phrasings: ``"v1"`` (the templates of the first data set, the default, pinned by the
+generator's golden test); ``"v2"``, which half the time words a clause with one of :data:`EXTRA`
+instead (more ways to say each behaviour; a bare "stands still" for standing); and ``"v3"``, which
+half the time words it with one of :data:`phrasings.EXTRA3` (about 20 per behaviour) and else as
+v2, with the subjects and joiners of :mod:`phrasings` beside the v1 ones.
 :func:`mirror_caption` swaps the sides' words for a mirrored motion.
 """
 from __future__ import annotations
@@ -15,6 +17,8 @@ from __future__ import annotations
 import re
 
 import numpy as np
+
+from gmd_ros.data import phrasings
 
 SUBJECTS = ["a person", "a person", "a person", "someone", "a man", "a woman", "the person", "a figure"]
 JOINERS = [" and then ", ", then ", " and ", " before he ", ", and then "]
@@ -81,8 +85,8 @@ def _extra(kind: str, p: dict, rng, phrasing: str):
     """A v2 phrasing of the clause, or None (v1; or the coin says keep the v1 templates)."""
     if phrasing == "v1":
         return None
-    if phrasing != "v2":
-        raise ValueError(f"unknown caption phrasing {phrasing!r} (v1 or v2)")
+    if phrasing not in ("v2", "v3"):
+        raise ValueError(f"unknown caption phrasing {phrasing!r} (v1, v2 or v3)")
     key = kind
     if kind in ("turn", "turn_place") and abs(float(p["angle"])) > np.deg2rad(150) and \
             abs(float(p["angle"])) <= np.deg2rad(300):
@@ -105,8 +109,51 @@ def _extra(kind: str, p: dict, rng, phrasing: str):
     return out
 
 
+def _key3(kind: str, p: dict):
+    """The :data:`phrasings.EXTRA3` key of a descriptor, or None (slight turns, a standing pose
+    style: the earlier templates word them)."""
+    cat = p.get("speed", "normal")
+    if kind == "walk":
+        return {"slow": "walk_slow", "fast": "walk_fast", "jog": "jog", "run": "run"}.get(cat, "walk_normal")
+    if kind in ("turn", "turn_place"):
+        a = abs(float(p["angle"]))
+        if a < np.deg2rad(50):
+            return None
+        return "spin" if a > np.deg2rad(300) else "turn_around" if a > np.deg2rad(150) else kind
+    if kind == "style":
+        st = p.get("style")
+        if st in ("wave_r", "wave_l"):
+            return "wave"
+        return None if cat == "none" else {"arms_up": "arms_up", "hands_hips": "hands_hips",
+                                             "arms_out": "arms_out"}.get(st)
+    return kind if kind in phrasings.EXTRA3 else None
+
+
+def _extra3(kind: str, p: dict, rng):
+    """A v3 phrasing of the clause, or None (the coin says word it as v2, or no key)."""
+    key = _key3(kind, p)
+    if key is None or rng.random() < 0.5:
+        return None
+    s = _side(p["side"]) if "side" in p else ""
+    hand = "right" if p.get("style") == "wave_r" else "left"
+    out = _pick(rng, phrasings.EXTRA3[key]).format(s=s, hand=hand)
+    cat = p.get("speed", "normal")
+    if key == "turn_around" and "side" in p and rng.random() < 0.5:
+        out += f" to the {s}"
+    elif key == "wave":
+        moving = cat != "none"
+        out = _pick(rng, [f"{out} while {'walking' if moving else 'standing'}",
+                          f"{'walks forward' if moving else 'stands'} and {out}"])
+    elif key in ("backward", "arc", "circle", "s_curve", "zigzag"):
+        out = _join(out, _adv(rng, cat))
+    return out
+
+
 def clause(kind: str, p: dict, rng, first: bool, phrasing: str = "v1") -> str:
     """A verb phrase (third person, no subject) for one descriptor."""
+    extra = _extra3(kind, p, rng) if phrasing == "v3" else None
+    if extra is not None:
+        return extra
     extra = _extra(kind, p, rng, phrasing)
     if extra is not None:
         return extra
@@ -204,11 +251,12 @@ def clause(kind: str, p: dict, rng, first: bool, phrasing: str = "v1") -> str:
 
 
 def make_caption(desc, rng, phrasing: str = "v1") -> str:
-    subj = _pick(rng, SUBJECTS)
+    v3 = phrasing == "v3"
+    subj = _pick(rng, SUBJECTS + phrasings.SUBJECTS3 if v3 else SUBJECTS)
     parts = [clause(k, p, rng, i == 0, phrasing) for i, (k, p) in enumerate(desc)]
     text = parts[0]
     for ph in parts[1:]:
-        j = _pick(rng, JOINERS)
+        j = _pick(rng, JOINERS + phrasings.JOINERS3 if v3 else JOINERS)
         if j == " before he ":
             j = " before " + ("she " if subj == "a woman" else "he " if subj == "a man" else "they ")
             ph = re.sub(r"^(\w+?)s\b", r"\1", ph) if j.endswith("they ") else ph

@@ -1048,6 +1048,41 @@ def write_dataset(out: str, num: int, seed: int = 0, workers: int = 2, progress:
     return {"num": num, "seconds": elapsed, "rate": num / max(elapsed, 1e-9), "splits": {k: len(v) for k, v in splits.items()}}
 
 
+def recaption(src: str, out: str, seed: int = 0, phrasing: str = "v3") -> int:
+    """A set at ``out`` with ``src``'s motions (its motion folders linked, its splits, statistics and
+    metadata copied) and new captions in ``phrasing``: three per motion from its program's
+    descriptors (motion ``index`` of set ``seed``, drawn with their own generator), and the mirrored
+    captions for its mirror image.  Returns the number of motions captioned."""
+    import shutil
+    from gmd_ros.data import captions as cap
+    if os.path.abspath(src) == os.path.abspath(out):
+        raise ValueError("recaption writes a new set: --out must differ from the source set")
+    os.makedirs(os.path.join(out, "texts"), exist_ok=True)
+    for d in ("new_joints", "new_joint_vecs"):
+        link = os.path.join(out, d)
+        if not os.path.lexists(link):
+            os.symlink(os.path.relpath(os.path.join(src, d), out), link)
+    for f in ("Mean.npy", "Std.npy", "train.txt", "val.txt", "test.txt", "meta.csv", "variant.txt"):
+        shutil.copyfile(os.path.join(src, f), os.path.join(out, f))
+    with open(os.path.join(src, "meta.csv"), newline="") as fh:
+        names = [row["name"] for row in csv.DictReader(fh)]
+    for name in names:
+        if name.startswith("M"):
+            continue
+        index = int(name)
+        desc = make_program(motion_seed(seed, index)).desc
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), index, 23]))
+        texts = cap.make_captions(desc, rng, n=3, phrasing=phrasing)
+        variants = {name: texts}
+        if "M" + name in names:
+            variants["M" + name] = [cap.mirror_caption(t) for t in texts]
+        for n, ts in variants.items():
+            with open(os.path.join(out, "texts", n + ".txt"), "w") as fh:
+                for t in ts:
+                    fh.write(cap.humanml3d_line(t) + "\n")
+    return len(names)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Generate procedural locomotion in the HumanML3D layout.")
     ap.add_argument("--out", default="data/synth")
@@ -1056,9 +1091,16 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--mirror", action="store_true", help="also write each motion's mirror image (M<name>)")
-    ap.add_argument("--phrasing", default="v1", choices=["v1", "v2"], help="caption templates (captions.py)")
+    ap.add_argument("--phrasing", default="v1", choices=["v1", "v2", "v3"], help="caption templates (captions.py)")
     ap.add_argument("--stats-from", help="model file whose mean/std the set takes (to fine-tune it)")
+    ap.add_argument("--recaption", metavar="SRC", help="instead: the set SRC's motions with new captions "
+                    "(--phrasing) into --out (its motion folders linked)")
     a = ap.parse_args(argv)
+    if a.recaption:
+        t0 = time.time()
+        n = recaption(a.recaption, a.out, a.seed, a.phrasing)
+        print(f"captioned {n} motions of {a.recaption} into {a.out} ({a.phrasing}) in {time.time() - t0:.1f} s")
+        return
     res = write_dataset(a.out, a.num, a.seed, a.workers, progress=not a.no_progress, mirror=a.mirror,
                         phrasing=a.phrasing, stats_from=a.stats_from)
     print(f"wrote {res['num']} motions to {a.out} in {res['seconds']:.1f} s ({res['rate']:.1f} motions/s); "

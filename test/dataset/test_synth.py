@@ -161,6 +161,28 @@ def test_mirror_joints_swaps_sides_and_is_an_involution():
     assert tc.check("sidestep_right", synth.mirror_joints(procedural_motion("sidestep", [S(4.0, 0.0, 0.5, 0.0)]))).ok
 
 
+def test_recaption_gives_a_sets_motions_new_captions_from_their_programs(tmp_path):
+    from gmd_ros.data import captions as cap
+    src, out = str(tmp_path / "src"), str(tmp_path / "v3")
+    synth.write_dataset(src, 4, seed=0, workers=1, progress=False, mirror=True)
+    assert synth.recaption(src, out, seed=0, phrasing="v3") == 8
+    for f in ("train.txt", "val.txt", "test.txt", "Mean.npy", "meta.csv"):
+        assert open(os.path.join(out, f), "rb").read() == open(os.path.join(src, f), "rb").read()
+    first = sorted(os.listdir(os.path.join(src, "new_joints")))[0]
+    assert np.array_equal(np.load(os.path.join(out, "new_joints", first)), np.load(os.path.join(src, "new_joints", first)))
+
+    def texts(root, name):
+        return [cap.parse_humanml3d_line(x)[0] for x in open(os.path.join(root, "texts", name + ".txt"))]
+    for i in range(4):
+        name = f"{i:06d}"
+        mine = texts(out, name)
+        rng = np.random.default_rng(np.random.SeedSequence([0, i, 23]))
+        assert mine == cap.make_captions(synth.make_program(synth.motion_seed(0, i)).desc, rng, 3, "v3")
+        assert texts(out, "M" + name) == [cap.mirror_caption(t) for t in mine]
+    with pytest.raises(ValueError, match="must differ"):
+        synth.recaption(src, src)
+
+
 if __name__ == "__main__":
     import sys
     if sys.argv[1:] == ["--write-golden"]:
