@@ -17,6 +17,7 @@ planner:
   stage2:
     steps: 4                # ROS parameter planner.stage2.steps; spaced dense at high noise (4: t = 999, 888, 555, 0);
                             # below t = 600 x0 is the mean of 2 predictions
+    spacing: rquad          # rquad: dense at high noise, where the gait and the text's side are decided | even
     cfg: 2.5                # applied at t >= 600 (a batch planned again: every step); below it the conditional prediction alone
     guidance:
       scale: 100.0          # ROS parameter planner.stage2.guidance.scale

@@ -112,9 +112,8 @@ def test_stage1_chain_per_request_with_and_without_step_caps(models, box_sdf, mo
         # a batch that collides is tried again on the same chains, then repaired
         assert kept[2:] in ([], [first, s2], [first, s2, repair, s2]), (request, kept)
         assert (spy.calls[0]["imputer"].line is not None) == (request.goal is not None)  # the route / p2p line
-    even.settings.stage2.spacing = "even"
     spy.calls.clear()
-    even.plan(goal, sdf=box_sdf)
+    Planner(*models, fast(stage1__steps=8, stage2__steps=4, stage2__spacing="even")).plan(goal, sdf=box_sdf)
     assert spy.calls[1]["timesteps"] == [0, 333, 666, 999]
 
 

@@ -119,10 +119,6 @@ STAGE2_X0_AVERAGE = X0Averaging(copies=2, below_t=600)
 # prediction alone (one half of the rows; sampling.Denoiser's cfg_min_t).  A batch planned again
 # (PlanProblem.quick false) has it at every step.
 STAGE2_CFG_MIN_T = 600
-# Stage 2's steps are spaced dense at high noise ("rquad": the quadratic spacing mirrored,
-# space_timesteps), where the motion model decides the gait and the side the text names; its 4
-# steps keep 999, 888 and 555 where 4 even steps keep 999 and 666.
-STAGE2_SPACING = "rquad"
 # A goal its route leads: stage 1 samples one path for all candidates (the route is imputed while
 # t >= imputation.tau); stage 2 draws the candidates apart on it.  A batch planned again samples
 # one path per candidate.
@@ -184,18 +180,21 @@ class Stage1Settings:
 
 @dataclass
 class Stage2Settings:
-    """Algorithm 1, lines 12-25 (the motion model): ``steps`` spaced dense at high noise
-    (STAGE2_SPACING; ``spacing = "even"``: evenly spaced), the x0 of the steps
+    """Algorithm 1, lines 12-25 (the motion model): ``steps`` spaced by ``spacing`` ("rquad", the
+    quadratic spacing mirrored: dense at high noise, where the motion model decides the gait and
+    the side the text names; its 4 steps keep 999, 888 and 555 where 4 even ones keep 999 and
+    666), the x0 of the steps
     below t = 600 averaged over two predictions (STAGE2_X0_AVERAGE) and made without
     classifier-free guidance (STAGE2_CFG_MIN_T, the conditional prediction alone); guided w.r.t. x0 by default
     (stage 1's root is imputed at every step, and the whole-body obstacle goal moves the limbs in x0)."""
 
     steps: int = setting(4, "respaced denoising steps of the motion stage", **_STEPS)
     cfg: float = setting(2.5, "classifier-free guidance weight of the motion stage", **_CFG)
+    spacing: str = setting("rquad", "how the motion stage's steps are spaced: rquad (dense at high noise) or even",
+                           choices=("rquad", "even"))
     guidance: Guidance = field(default_factory=lambda: Guidance(dense=False))
     averaging = STAGE2_X0_AVERAGE
     cfg_min_t = STAGE2_CFG_MIN_T
-    spacing = STAGE2_SPACING
     shared_route = False  # stage 1 only
 
     def timesteps(self, T: int, route_led: bool = False, line_tau: Optional[int] = None) -> list:
@@ -325,8 +324,9 @@ class PlannerSettings:
 # ----------------------------------------------------------------------------------------------
 def fixed_steps(stage1: int, stage2: int) -> dict:
     """The changes that sample every request with ``stage1`` + ``stage2`` evenly spaced respaced
-    steps (``stage1.step_caps`` off), e.g. the published 1000 + 1000."""
-    return {"stage1.steps": int(stage1), "stage1.step_caps": False, "stage2.steps": int(stage2)}
+    steps (``stage1.step_caps`` off, ``stage2.spacing`` even), e.g. the published 1000 + 1000."""
+    return {"stage1.steps": int(stage1), "stage1.step_caps": False, "stage2.steps": int(stage2),
+            "stage2.spacing": "even"}
 
 
 def unflatten(values: Mapping[str, Any]) -> dict:

@@ -40,7 +40,7 @@ def test_settings_yaml_and_from_default(tmp_path):
                             ("selection.heading_tolerance_deg", 181.0, "out of range [0, 180]")]:
         with pytest.raises(ValueError, match=rf"{name}: .*{re.escape(rule)}"):
             s.updated({name: bad})
-    for gone in ("stage2.spacing", "stage1.route_steps", "imputation.heading", "post.foot_cleanup_method"):
+    for gone in ("stage1.spacing", "stage1.route_steps", "imputation.heading", "post.foot_cleanup_method"):
         with pytest.raises(ValueError, match="unknown planner setting"):
             s.updated({gone: None})
     flat = flatten(s)
@@ -50,3 +50,15 @@ def test_settings_yaml_and_from_default(tmp_path):
     with pytest.raises(PlanningError) as e:
         Planner.from_default(model_dir=str(tmp_path))
     assert e.value.status == Status.MODEL_ERROR
+
+
+def test_stage2_spacing_is_dense_at_high_noise_by_default_and_even_on_request():
+    from gmd_ros.planning.settings import fixed_steps
+    s = PlannerSettings()
+    assert s.stage2.spacing == "rquad" and s.stage2.timesteps(1000) == [0, 555, 888, 999]
+    even = s.updated({"stage2.spacing": "even"})
+    assert even.stage2.timesteps(1000) == [0, 333, 666, 999]
+    assert s.updated(fixed_steps(10, 5)).stage2.timesteps(1000) == [0, 250, 500, 749, 999]
+    assert s.updated({"stage2.steps": 1}).stage2.timesteps(1000) == [999]
+    with pytest.raises(ValueError, match="stage2.spacing.*not one of rquad, even"):
+        s.updated({"stage2.spacing": "quadratic"})
