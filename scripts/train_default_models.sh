@@ -31,8 +31,12 @@ TEXT_DATA=${TEXT_DATA:-data/synth_text}
 finetune trajectory_text "$TEXT_DATA" trajectory_canonical
 # and its run with the captions' first and last clause (config/train_trajectory_clauses.yaml)
 finetune trajectory_clauses "$TEXT_DATA" trajectory_text
+# and its run on the same motions with the v3 captions (config/train_trajectory_v3.yaml)
+V3_DATA=${V3_DATA:-data/synth_text_v3}
+[ -d "$V3_DATA/texts" ] || python -m gmd_ros.data.synth --recaption "$TEXT_DATA" --out "$V3_DATA" --phrasing v3
+finetune trajectory_v3 "$V3_DATA" trajectory_clauses
 # the motion model's text-following run on the same set (config/train_motion_text.yaml)
 finetune motion_text "$TEXT_DATA" motion_large_contacts_more
-cp runs/trajectory_clauses/model.safetensors models/trajectory.safetensors
+cp runs/trajectory_v3/model.safetensors models/trajectory.safetensors
 cp runs/motion_text/model.safetensors models/motion.safetensors  # its x0 head's low-pass is in its config
 python -m gmd_ros.evaluate --models models --data "$DATA"

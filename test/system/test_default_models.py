@@ -141,10 +141,11 @@ def _hml_joints(r) -> np.ndarray:
 
 def test_a_walk_that_stops_ends_standing(planner):
     """"walks ... and stops": every plan slows below 0.5 m/s by its last half second and at least
-    half end below 0.15 m/s (the text check's stop); 2 prompts x seeds 1-2, 1 candidate."""
+    half end below 0.15 m/s (the text check's stop); 2 prompts x seeds 1-8, 1 candidate (the
+    plans end near 0.15 m/s: 4 of them cannot tell a half from a quarter)."""
     finals = []
     for prompt in ("a person walks forward and stops", "someone walks, then comes to a stop"):
-        for seed in (1, 2):
+        for seed in range(1, 9):
             r = planner.plan(MotionRequest(text=prompt, duration=6.0, num_candidates=1, seed=seed))
             assert r.ok, r.message
             m = text_checks.measure(_hml_joints(r))
