@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import weakref
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Protocol, Union, runtime_checkable
@@ -32,6 +33,7 @@ import numpy as np
 import torch
 
 from . import frames
+from .cow import Versioned
 from .types import PlanningError, Pose2D, Status
 
 UNKNOWN = -1
@@ -282,7 +284,7 @@ class SignedDistanceField:
             raise MapError(f"outside policy must be one of {self.OUTSIDE_POLICIES}, got {outside!r}")
         if not math.isfinite(inflation) or inflation < 0:
             raise MapError(f"inflation must be >= 0, got {inflation!r}")
-        self.values = np.ascontiguousarray(v)  # already inflated (sdf - inflation)
+        self.values = np.ascontiguousarray(v)  # already inflated (sdf - inflation); read-only made from a grid
         self.height, self.width = v.shape
         self.resolution = float(resolution)
         self.origin = origin
@@ -291,13 +293,41 @@ class SignedDistanceField:
         self.frame_id = frame_id
         self._tensor = torch.from_numpy(self.values)  # shares memory
         self._cache: dict = {}
-        self.unknown_cells: Optional[np.ndarray] = None  # (height, width) bool: unknown cells counted as obstacles
-        self.obstacles: Optional[np.ndarray] = None  # (height, width) bool: the obstacle cells (from a grid)
+        self._cache_lock = threading.Lock()
+        self._store: Optional[Versioned] = None  # the version of ``values`` a newer field derives its own from
+        self._unknown = self._obstacles = _UNSET  # unknown_cells / obstacles: from the grid's cells when asked
         self._rule: Optional[tuple] = None  # (occupied_threshold, unknown) it was made with
         self._cells: Optional[np.ndarray] = None  # (height, width) the grid values it was made from
+        self._vis: Optional[tuple] = None  # (max_distance, (height, width) int8): to_grid's cells
         self.changed_cells: Optional[int] = None  # cells changed since the field it was updated from
         self.previous = None  # weakref to that field (None: converted whole)
         self.changed_window: Optional[tuple] = None  # (r0, r1, c0, c1) the cells whose values it recomputed
+
+    @property
+    def unknown_cells(self) -> Optional[np.ndarray]:
+        """(height, width) bool: the unknown cells counted as obstacles; None when there are none
+        (or the rule counts them free).  Made from the grid's cells on first use."""
+        if self._unknown is _UNSET:
+            a = self._cells
+            unknown = a < 0 if a is not None and self._rule[1] == "obstacle" else None
+            self._unknown = unknown if unknown is not None and bool(unknown.any()) else None
+        return self._unknown
+
+    @unknown_cells.setter
+    def unknown_cells(self, cells: Optional[np.ndarray]) -> None:
+        self._unknown = cells
+
+    @property
+    def obstacles(self) -> Optional[np.ndarray]:
+        """(height, width) bool: the obstacle cells of the grid it was made from (None: not made
+        from a grid).  Made from the grid's cells on first use."""
+        if self._obstacles is _UNSET:
+            self._obstacles = None if self._cells is None else _obstacle_cells(self._cells, *self._rule)
+        return self._obstacles
+
+    @obstacles.setter
+    def obstacles(self, cells: Optional[np.ndarray]) -> None:
+        self._obstacles = cells
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
@@ -310,52 +340,59 @@ class SignedDistanceField:
         """
         occ = _obstacles(grid, occupied_threshold, unknown)
         sdf = _signed_distance(occ, grid.resolution) - np.float32(inflation)
-        field = cls(sdf, grid.resolution, grid.origin, inflation=inflation, outside=outside, frame_id=grid.frame_id)
-        field._set_cells(grid, occ, occupied_threshold, unknown)
+        store = Versioned.of(sdf)  # large: in a file whose later versions share its memory
+        field = cls(store.array, grid.resolution, grid.origin, inflation=inflation, outside=outside,
+                    frame_id=grid.frame_id)
+        field._store, field._rule, field._obstacles = store, (occupied_threshold, unknown), occ
+        field._cells = grid.as_array()  # the values it was made from (an update compares against them)
+        field._seal()
         return field
 
-    def _set_cells(self, grid: OccupancyGrid, occ: np.ndarray, occupied_threshold: int, unknown: str) -> None:
-        self.obstacles, self._rule = occ, (occupied_threshold, unknown)
-        a = self._cells = grid.as_array()  # the values it was made from (an update compares against them)
-        self.unknown_cells = a < 0 if unknown == "obstacle" and bool((a < 0).any()) else None
+    def _seal(self) -> None:
+        """``values`` a read-only view: newer versions share its memory (the store's array stays
+        writable, so a field made of it shares it without torch's warning about read-only memory)."""
+        self.values = self.values.view()
+        self.values.flags.writeable = False
 
     def updated(self, grid: OccupancyGrid) -> "SignedDistanceField":
         """The field of ``grid``, a newer version of the grid this one was made from (same size,
         resolution and origin; same rules): the distances are computed again only within
         :data:`SDF_RANGE` of the cells whose obstacle state changed (exactly what :meth:`from_grid`
         gives, since no distance reaches farther), so a small change on a large map costs little.
+        No pass over the whole map either: the changed cells are found 8 at a time, the obstacle
+        and unknown masks are made from the grid only when asked, and the new values are a new
+        version of this field's (:class:`~gmd_ros.cow.Versioned`): they share the unchanged
+        memory, and this field, which a plan in progress may be reading, keeps its own values.
         A grid of another shape or place is converted whole."""
         same = (grid.width, grid.height, grid.resolution, grid.origin, grid.frame_id) == \
             (self.width, self.height, self.resolution, self.origin, self.frame_id)
         if not same:
             return SignedDistanceField.from_grid(grid, *self._rule, inflation=self.inflation, outside=self.outside)
-        a = grid.as_array()
-        diff = a != self._cells  # the raw values that changed (a superset of the obstacle changes)
-        rows, cols = np.flatnonzero(diff.any(1)), np.flatnonzero(diff.any(0))
-        occ, values, unknown, window, changed = self.obstacles, self.values, self.unknown_cells, (0, 0, 0, 0), 0
+        a, old, rule = grid.as_array(), self._cells, self._rule
+        box = _changed_box(a, old)  # the raw values that changed (a superset of the obstacle changes)
+        store, window, changed = self._store, (0, 0, 0, 0), 0
+        values = store.array if store is not None else self.values  # (the same memory)
         m = int(math.ceil(SDF_RANGE / self.resolution)) + 2  # cells a distance can reach, and a margin
-        if len(rows):
-            (r0, r1), (c0, c1) = (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)
-            box = (slice(r0, r1), slice(c0, c1))
-            occ = occ.copy()
-            occ[box] = _obstacle_cells(a[box], *self._rule)
-            changed = int((occ[box] != self.obstacles[box]).sum())
-            if self._rule[1] == "obstacle":
-                unknown = np.zeros(a.shape, bool) if unknown is None else unknown.copy()
-                unknown[box] = a[box] < 0
-                unknown = unknown if unknown.any() else None
+        if box is not None:
+            r0, r1, c0, c1 = box
+            b = (slice(r0, r1), slice(c0, c1))
+            changed = int((_obstacle_cells(a[b], *rule) != _obstacle_cells(old[b], *rule)).sum())
         if changed:
             w = (slice(max(r0 - m, 0), min(r1 + m, self.height)), slice(max(c0 - m, 0), min(c1 + m, self.width)))
             crop = (slice(max(r0 - 2 * m, 0), min(r1 + 2 * m, self.height)),
                     slice(max(c0 - 2 * m, 0), min(c1 + 2 * m, self.width)))
-            local = _signed_distance(occ[crop], self.resolution) - np.float32(self.inflation)
+            local = _signed_distance(_obstacle_cells(a[crop], *rule), self.resolution) - np.float32(self.inflation)
             inner = tuple(slice(x.start - y.start, x.stop - y.start) for x, y in zip(w, crop))
-            values = values.copy()
-            values[w] = local[inner]
             window = (w[0].start, w[0].stop, w[1].start, w[1].stop)
+            # this field's values stay as they are (a plan may be reading them): the new version
+            # shares the unchanged memory with them and has its own copy of the window
+            store = (store if store is not None else Versioned(values)).derive(window)
+            store.array[w] = local[inner]
+            values = store.array
         field = SignedDistanceField(values, self.resolution, self.origin, inflation=self.inflation,
                                     outside=self.outside, frame_id=self.frame_id)
-        field.obstacles, field._rule, field._cells, field.unknown_cells = occ, self._rule, a, unknown
+        field._store, field._rule, field._cells = store, rule, a
+        field._seal()
         field.changed_cells = changed
         field.previous, field.changed_window = weakref.ref(self), window
         return field
@@ -365,13 +402,25 @@ class SignedDistanceField:
     def size_m(self) -> tuple[float, float]:
         return self.width * self.resolution, self.height * self.resolution
 
-    def _table(self, device, dtype):
+    def _table(self, device, dtype, g: Optional[torch.Tensor] = None):
+        """The values as a ``(height, width)`` tensor of ``dtype`` on ``device``: the field's own
+        memory for float32 on the CPU; another dtype on the CPU is converted only in the tiles
+        around the normalised query points ``g`` (``(..., 2)``, as ``grid_sample`` reads them;
+        None: all of it), so a first float64 query on a 16 M-cell map costs no whole conversion."""
+        device = torch.device(device)
+        if device.type == "cpu" and dtype == torch.float32:
+            return self._tensor
         key = (str(device), dtype)
-        t = self._cache.get(key)
-        if t is None:
-            t = self._tensor.to(device=device, dtype=dtype)
-            self._cache[key] = t
-        return t
+        with self._cache_lock:
+            t = self._cache.get(key)
+            if device.type != "cpu":
+                if t is None:
+                    t = self._cache[key] = self._tensor.to(device=device, dtype=dtype)
+                return t
+            if t is None:
+                t = self._cache[key] = _TileTable(self._tensor, dtype)
+            t.ensure(g)
+            return t.table
 
     def query(self, xy_map) -> torch.Tensor:
         """Bilinear SDF lookup at map-frame points ``(..., 2)`` -> ``(...)`` metres (differentiable).
@@ -384,12 +433,12 @@ class SignedDistanceField:
             xy_map = xy_map.float()
         if xy_map.shape[-1] != 2:
             raise ValueError(f"query points must have shape (..., 2), got {tuple(xy_map.shape)}")
-        table = self._table(xy_map.device, xy_map.dtype)
         local = frames.map_to_local(xy_map, self.origin.x, self.origin.y, self.origin.yaw)
         # bilinear between cell centres (centre of cell (i, j) at (i, j)), clamped at the border cells:
         # grid_sample with align_corners maps -1 / +1 to the first / last centre
         g = torch.stack([2.0 * (local[..., 0] / self.resolution - 0.5) / max(self.width - 1, 1) - 1.0,
                          2.0 * (local[..., 1] / self.resolution - 0.5) / max(self.height - 1, 1) - 1.0], -1)
+        table = self._table(xy_map.device, xy_map.dtype, g)
         val = torch.nn.functional.grid_sample(table[None, None], g.reshape(1, 1, -1, 2), mode="bilinear",
                                               padding_mode="border", align_corners=True).reshape(g.shape[:-1])
         if self.outside == "obstacle":
@@ -420,25 +469,125 @@ class SignedDistanceField:
     def on_unknown_cell(self, xy_map) -> np.ndarray:
         """Whether map-frame points (..., 2) lie on a cell the grid left unknown (-1), counted as an obstacle."""
         xy = np.asarray(xy_map, dtype=np.float64)
-        if self.unknown_cells is None:
+        from_cells = self._unknown is _UNSET and self._cells is not None  # read the cells, not a whole mask
+        none = self._rule[1] != "obstacle" if from_cells else self.unknown_cells is None
+        if none:
             return np.zeros(xy.shape[:-1], bool)
         local = frames.map_to_local(xy, self.origin.x, self.origin.y, self.origin.yaw)
         ij = np.floor(local / self.resolution).astype(np.int64)
         i = np.clip(ij[..., 0], 0, self.width - 1)
         j = np.clip(ij[..., 1], 0, self.height - 1)
-        return self.contains(xy) & self.unknown_cells[j, i]
+        return self.contains(xy) & (self._cells[j, i] < 0 if from_cells else self.unknown_cells[j, i])
 
     def is_free(self, xy_map, margin: float = 0.0) -> np.ndarray:
         """Inside the map and (inflated) distance > margin."""
         return self.contains(xy_map) & (self.query_np(xy_map) > margin)
 
     def to_grid(self, max_distance: float = 2.0) -> OccupancyGrid:
-        """An OccupancyGrid for rviz: 100 where the inflated SDF <= 0, fading to 0 at max_distance."""
+        """An OccupancyGrid for rviz: 100 where the inflated SDF <= 0, fading to 0 at max_distance.
+        Its cells are read-only: the field keeps them, and a field updated from it makes its own
+        from them (only the changed window again)."""
         if max_distance <= 0:
             raise ValueError(f"max_distance must be > 0, got {max_distance}")
-        d = np.clip(self.values / max_distance, 0.0, 1.0)
-        vis = np.where(self.values <= 0, 100, np.rint(99.0 * (1.0 - d))).astype(np.int8)
-        return OccupancyGrid.from_array(vis, self.resolution, self.origin, self.frame_id)
+        return OccupancyGrid.from_array(self._visual(float(max_distance)), self.resolution, self.origin, self.frame_id)
+
+    def _visual(self, max_distance: float) -> np.ndarray:
+        """to_grid's (height, width) int8 cells (read-only, kept): those of the field it was
+        updated from (while it lives and has them) with the changed window made again."""
+        vis = self._vis
+        if vis is not None and vis[0] == max_distance:
+            return vis[1]
+        prev = self.previous() if self.previous is not None else None
+        old = prev._vis if isinstance(prev, SignedDistanceField) else None
+        if old is not None and old[0] == max_distance:
+            r0, r1, c0, c1 = self.changed_window
+            cells = old[1]
+            if r0 < r1 and c0 < c1:
+                cells = cells.copy()
+                cells[r0:r1, c0:c1] = _visual_cells(self.values[r0:r1, c0:c1], max_distance)
+        else:
+            cells = _visual_cells(self.values, max_distance)
+        cells.flags.writeable = False
+        self._vis = (max_distance, cells)
+        return cells
+
+
+_UNSET = object()
+
+
+def _visual_cells(values: np.ndarray, max_distance: float) -> np.ndarray:
+    """100 where the inflated SDF <= 0, fading to 0 at max_distance (int8)."""
+    d = np.clip(values / max_distance, 0.0, 1.0)
+    return np.where(values <= 0, 100, np.rint(99.0 * (1.0 - d))).astype(np.int8)
+
+
+_TILE = 64  # cells: a table in another dtype is converted in tiles of _TILE x _TILE
+
+
+class _TileTable:
+    """A CPU copy of a field's float32 table in another dtype, converted tile by tile as queries
+    reach them (memory the queries never reach stays untouched)."""
+
+    def __init__(self, source: torch.Tensor, dtype: torch.dtype):
+        self.source, self.table = source, torch.empty(source.shape, dtype=dtype)
+        h, w = source.shape
+        self._done = np.zeros((-(-h // _TILE), -(-w // _TILE)), bool)
+        self._all = False
+
+    def ensure(self, g: Optional[torch.Tensor]) -> None:
+        """Convert the tiles ``grid_sample`` reads for the normalised points ``g`` (None: every tile)."""
+        if self._all:
+            return
+        need = np.ones_like(self._done) if g is None else self._needed(g)
+        need &= ~self._done
+        if need.sum() * 2 > need.size:  # most of it: in one go
+            self.table.copy_(self.source)
+            self._all = True
+            return
+        for ty, tx in np.argwhere(need):
+            rows, cols = slice(ty * _TILE, (ty + 1) * _TILE), slice(tx * _TILE, (tx + 1) * _TILE)
+            self.table[rows, cols] = self.source[rows, cols]
+        self._done |= need
+
+    def _needed(self, g: torch.Tensor) -> np.ndarray:
+        """The tiles holding the four cells around each point (one more on each side for rounding),
+        at the coordinates grid_sample reads (align_corners, clamped at the border)."""
+        h, w = self.source.shape
+        ny, nx = self._done.shape
+        pts = g.detach().reshape(-1, 2).to(device="cpu", dtype=torch.float64).numpy()
+        x = np.clip((pts[:, 0] + 1.0) * 0.5 * (w - 1), 0.0, w - 1)
+        y = np.clip((pts[:, 1] + 1.0) * 0.5 * (h - 1), 0.0, h - 1)
+        ok = np.isfinite(x) & np.isfinite(y)  # a NaN point reads no cell
+        x, y = np.floor(x[ok]), np.floor(y[ok])
+        cols = [np.clip((x + d) // _TILE, 0, nx - 1).astype(np.int64) for d in (-1, 2)]
+        rows = [np.clip((y + d) // _TILE, 0, ny - 1).astype(np.int64) for d in (-1, 2)]
+        need = np.zeros_like(self._done)
+        for r in rows:
+            for c in cols:
+                need[r, c] = True
+        return need
+
+
+def _changed_box(a: np.ndarray, b: np.ndarray) -> Optional[tuple]:
+    """``(r0, r1, c0, c1)``: the smallest window holding every cell where the (height, width)
+    int8 arrays ``a`` and ``b`` differ; None where they are equal.  Compared 8 cells at a time
+    where the rows allow it, then column by column within the rows that differ."""
+    if a is b or (a.__array_interface__["data"][0] == b.__array_interface__["data"][0] and a.strides == b.strides):
+        return None
+    h, w = a.shape
+    if w % 8 == 0 and a.flags.c_contiguous and b.flags.c_contiguous and a.itemsize == 1:
+        words = np.flatnonzero(a.view(np.uint64) != b.view(np.uint64))
+        if not len(words):
+            return None
+        rows, blocks = np.divmod(words, w // 8)
+        r0, r1, b0, b1 = int(rows[0]), int(rows[-1]) + 1, int(blocks.min()) * 8, int(blocks.max()) * 8 + 8
+        cols = np.flatnonzero((a[r0:r1, b0:b1] != b[r0:r1, b0:b1]).any(0))
+        return r0, r1, b0 + int(cols[0]), b0 + int(cols[-1]) + 1
+    diff = a != b
+    rows, cols = np.flatnonzero(diff.any(1)), np.flatnonzero(diff.any(0))
+    if not len(rows):
+        return None
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
 SDF_RANGE = 5.0  # metres: distances are exact up to this and clipped beyond (nothing reads farther)

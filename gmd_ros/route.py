@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Optional, Sequence
 import numpy as np
 
 from . import frames
+from .cow import Versioned
 from .types import PlanningError, Status
 
 if TYPE_CHECKING:
@@ -59,7 +60,8 @@ class RouteGraph:
     direction (the selection still checks the plan on the full-resolution SDF).  Every cell keeps
     its 8 neighbour slots (the grid padded by a ring of blocked cells), a step into or out of a
     cell that is not free weighing infinity, so a newer map changes weights only
-    (:meth:`updated`)."""
+    (:meth:`updated`); the weights and cost factors of a large map are versions
+    (:class:`~gmd_ros.cow.Versioned`) that an updated graph shares except where it changed."""
 
     def __init__(self, sdf: DistanceMap, cost_weight: float = 10.0, cost_decay: float = 0.15):
         from scipy.sparse import csr_matrix
@@ -80,8 +82,18 @@ class RouteGraph:
         cols = np.clip(nodes[:, None] + offsets[None], 0, n - 1).astype(np.int32)  # the ring's slots point inward
         self.graph = csr_matrix((self._weights.reshape(-1), cols.reshape(-1),
                                  np.arange(0, n * len(_NEIGHBOURS) + 1, len(_NEIGHBOURS))), shape=(n, n))
-        self._weights = self.graph.data.reshape(n, len(_NEIGHBOURS))  # the matrix's own storage
+        self._pen_store = Versioned.of(self._pen)
+        self._pen = self._pen_store.array
+        self._adopt_weights(Versioned.of(self.graph.data.reshape(self.h + 2, self.w + 2, len(_NEIGHBOURS))))
         self._labels = None
+
+    def _adopt_weights(self, store: Versioned) -> None:
+        """Make ``store``'s array the matrix's weights (its own storage, which _set_weights writes)."""
+        self.graph.data = store.array.reshape(-1)
+        self._weights = self.graph.data.reshape(-1, len(_NEIGHBOURS))
+        if not np.shares_memory(self._weights, store.array):  # pragma: no cover -- a reshape that copies
+            store = Versioned(self._weights.reshape(store.array.shape))
+        self._w_store = store
 
     def _set_pen(self, v: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> None:
         """The cost factors of the (subsampled) cells r0:r1, c0:c1 from their values ``v``."""
@@ -107,14 +119,19 @@ class RouteGraph:
         from scipy.sparse import csr_matrix
 
         g = copy.copy(self)
-        old = self.graph  # the steps stay: a copy of the weights on the same structure
-        g.sdf, g._pen, g._labels = sdf, self._pen.copy(), None
-        g.graph = csr_matrix((old.data.copy(), old.indices, old.indptr), shape=old.shape)
-        g._weights = g.graph.data.reshape(self._weights.shape)
         r0, r1, c0, c1 = (int(x) for x in window)
         s = self.step
         r0, c0 = r0 // s, c0 // s
         r1, c1 = min(-(-r1 // s), self.h), min(-(-c1 // s), self.w)
+        # the steps stay: new versions of the cost factors and weights on the same structure, which
+        # this graph keeps as they are (a plan may be searching it)
+        g.sdf, g._labels = sdf, None
+        g._pen_store = self._pen_store.derive((r0 + 1, r1 + 1, c0 + 1, c1 + 1))
+        g._pen = g._pen_store.array
+        old = self.graph
+        g.graph = csr_matrix((old.data, old.indices, old.indptr), shape=old.shape)  # its data replaced next
+        g._adopt_weights(self._w_store.derive((max(r0, 1), min(r1 + 2, self.h + 1),
+                                               max(c0, 1), min(c1 + 2, self.w + 1))))
         v = sdf.values[r0 * s:r1 * s:s, c0 * s:c1 * s:s]
         g.free = self.free.copy()
         g.free[r0:r1, c0:c1] = v > 0.0

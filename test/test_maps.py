@@ -271,3 +271,97 @@ def test_sdf_from_grid_applies_every_map_setting():
     unknown = np.array([[3.25, 1.25]])
     assert sdf_from_grid(grid, MapSettings(unknown="obstacle")).query_np(unknown)[0] < 0
     assert sdf_from_grid(grid, MapSettings(unknown="free")).query_np(unknown)[0] > 0
+
+
+def _box_map(rng, shape=(260, 220)):
+    a = np.zeros(shape, np.int8)
+    for _ in range(25):
+        i, j = rng.integers(0, shape[0] - 20), rng.integers(0, shape[1] - 20)
+        a[i:i + rng.integers(2, 20), j:j + rng.integers(2, 20)] = 100
+    a[:6, :6] = -1
+    return a
+
+
+@pytest.mark.parametrize("rebase", [0.0, 1e9], ids=["own-files", "one-file"])  # rebased at every update / never
+def test_an_update_leaves_every_older_field_as_it_was(monkeypatch, rebase):
+    """Versions share memory (gmd_ros.cow, forced on for a small map here): after a chain of
+    updates each field still has its own values, display cells, route graph and unknown cells, and
+    each equals the whole conversion of its own grid, bit for bit."""
+    from gmd_ros import cow
+    from gmd_ros.route import RouteGraph, route_graph
+
+    monkeypatch.setattr(cow, "MIN_BYTES", 0)
+    monkeypatch.setattr(cow, "REBASE_SHARE", rebase)
+    rng = np.random.default_rng(7)
+    a = _box_map(rng)
+    settings = MapSettings(65, "obstacle", 0.25)
+    origin = Pose2D(1.0, -2.0, 0.4)
+    fields, grids, kept = [], [], []
+    field = sdf_from_grid(OccupancyGrid.from_array(a, 0.05, origin), settings)
+    assert field._store.shared  # a mapping of a file: what the updates share
+    pts = np.stack([rng.uniform(0.0, 12.0, 400), rng.uniform(-2.5, 12.0, 400)], -1)
+    for k in range(8):
+        if k:
+            b = grids[-1].as_array().copy()
+            i, j = rng.integers(0, 240), rng.integers(0, 200)
+            b[i:i + 12, j:j + 16] = (100, 0, -1)[k % 3]  # an obstacle dropped, one taken away, unknown
+            field = sdf_from_grid(OccupancyGrid.from_array(b, 0.05, origin), settings, previous=fields[-1])
+            assert field.previous() is fields[-1] and field._store.shared
+        grids.append(OccupancyGrid.from_array(field._cells, 0.05, origin))
+        fields.append(field)
+        kept.append((field.values.copy(), field.to_grid().data.copy(), route_graph(field).graph.data.copy(),
+                     field.query_np(pts)))
+    for field, grid, (values, vis, weights, q) in zip(fields, grids, kept):
+        whole = sdf_from_grid(grid, settings)
+        assert np.array_equal(field.values, values) and np.array_equal(field.values, whole.values)
+        assert np.array_equal(field.to_grid().data, vis) and np.array_equal(vis, whole.to_grid().data)
+        assert np.array_equal(route_graph(field).graph.data, weights)
+        assert np.array_equal(weights, RouteGraph(whole).graph.data)
+        assert np.array_equal(field.query_np(pts), q) and np.array_equal(q, whole.query_np(pts))
+        assert np.array_equal(field.on_unknown_cell(pts), whole.on_unknown_cell(pts))
+        assert np.array_equal(field.obstacles, whole.obstacles)
+        assert (field.unknown_cells is None) == (whole.unknown_cells is None)
+
+
+def test_a_float64_query_converts_only_the_tiles_it_reads():
+    """The float64 table fills the tiles around the points asked (the rest stays unconverted), and
+    every answer is the one of the table converted whole, bit for bit, gradients included."""
+    rng = np.random.default_rng(3)
+    a = _box_map(rng, (300, 420))
+    grid = OccupancyGrid.from_array(a, 0.05, Pose2D(-3.0, 2.0, 0.3))
+    lazy, whole = SignedDistanceField.from_grid(grid, inflation=0.2), SignedDistanceField.from_grid(grid, inflation=0.2)
+    whole._table("cpu", torch.float64)  # without points: converted whole
+    assert whole._cache[("cpu", torch.float64)]._all
+    corner = frames.local_to_map(np.array([[0.02, 0.03]]), -3.0, 2.0, 0.3)
+    first = corner + rng.normal(0.0, 0.3, (20, 2))
+    assert np.array_equal(lazy.query_np(first), whole.query_np(first))
+    done = lazy._cache[("cpu", torch.float64)]._done
+    assert 0 < done.sum() <= 4 and done[0, 0]  # the corner's tiles only
+    for _ in range(30):  # anywhere, inside and outside the map, on tile edges and borders
+        xy = frames.local_to_map(np.stack([rng.uniform(-1.0, 22.0, 15), rng.uniform(-1.0, 16.0, 15)], -1),
+                                 -3.0, 2.0, 0.3)
+        xy[0] = frames.local_to_map(np.array([64 * 0.05 - 0.025, 128 * 0.05 + 0.025]), -3.0, 2.0, 0.3)
+        assert np.array_equal(lazy.query_np(xy), whole.query_np(xy))
+    odd = np.array([[np.nan, 1.0], [1e9, -1e9], [np.inf, 0.0]])
+    np.testing.assert_array_equal(lazy.query_np(odd), whole.query_np(odd))
+    p1 = torch.tensor(first, dtype=torch.float64, requires_grad=True)
+    p2 = torch.tensor(first, dtype=torch.float64, requires_grad=True)
+    lazy.query(p1).sum().backward()
+    whole.query(p2).sum().backward()
+    assert torch.equal(p1.grad, p2.grad)
+
+
+def test_the_changed_box_is_the_smallest_window_of_every_changed_cell():
+    from gmd_ros.maps import _changed_box
+
+    rng = np.random.default_rng(5)
+    for shape in ((40, 64), (37, 61), (8, 8), (1, 16), (50, 3)):
+        a = rng.integers(-1, 101, shape).astype(np.int8)
+        assert _changed_box(a, a) is None and _changed_box(a, a.copy()) is None
+        for _ in range(20):
+            b = a.copy()
+            n = rng.integers(1, 4)
+            b[rng.integers(0, shape[0], n), rng.integers(0, shape[1], n)] += 1
+            rows, cols = np.nonzero(a != b)
+            want = None if not len(rows) else (rows.min(), rows.max() + 1, cols.min(), cols.max() + 1)
+            assert _changed_box(a, b) == want

@@ -115,8 +115,11 @@ def grid_to_msg(grid: OccupancyGrid, stamp: Time) -> OccupancyGridMsg:
     msg.info.map_load_time = stamp
     msg.info.width, msg.info.height, msg.info.resolution = grid.width, grid.height, float(grid.resolution)
     msg.info.origin = pose_from_2d(grid.origin)
-    # array.array('b') goes into the message as one copy; .tolist() took seconds for big maps.
-    msg.data = array.array("b", np.ascontiguousarray(grid.data, dtype=np.int8).tobytes())
+    # array.array('b') goes into the message as it is (one copy of the cells, here); .tolist() took
+    # seconds for big maps.
+    data = array.array("b")
+    data.frombytes(np.ascontiguousarray(grid.data, dtype=np.int8))
+    msg.data = data
     return msg
 
 

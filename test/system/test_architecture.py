@@ -14,7 +14,7 @@ PKG = ROOT / "gmd_ros"
 
 # Lower layers never import higher ones (docs/ARCHITECTURE.md, "Layers").
 LAYERS = (
-    ("gmd_ros.types", "gmd_ros.frames", "gmd_ros.text_checks"),
+    ("gmd_ros.types", "gmd_ros.frames", "gmd_ros.text_checks", "gmd_ros.cow"),
     ("gmd_ros.maps", "gmd_ros.route", "gmd_ros.motion"),
     ("gmd_ros.goals", "gmd_ros.plan_checks", "gmd_ros.diffusion"),
     ("gmd_ros.models",),
