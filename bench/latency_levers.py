@@ -63,7 +63,7 @@ def _before(settings):
     outputs of that code, exactly)."""
     settings.stage2.cfg_min_t, settings.stage1.shared_route = 0, False
     settings.stage2.steps, settings.stage1.route_steps = 7, 6  # that code's chains, whatever the defaults now
-    settings.stage2.spacing = "even"
+    settings.stage2.spacing, settings.stage2.averaging = "even", X0Averaging(copies=2, below_t=600)
     return settings
 
 
@@ -90,6 +90,7 @@ LEVERS = {
     "s2_4_rquad": ("after + stage 2: 4 steps dense at high noise", _attr("stage2", steps=4, spacing="rquad")),
     "s2_3_rquad": ("after + stage 2: 3 steps dense at high noise", _attr("stage2", steps=3, spacing="rquad")),
     "s2_avg_off": ("after + stage 2: no averaged x0", _attr("stage2", averaging=X0Averaging())),
+    "s2_avg_t0": ("after + stage 2: the averaged x0 at t = 0 too", _attr("stage2", averaging=X0Averaging(copies=2, below_t=600))),
     "s1_4": ("after + stage 1: a goal its route leads at most 4 steps instead of 6", _attr("stage1", route_steps=4)),
 }
 BASE = "before"

@@ -71,28 +71,30 @@ class GuidanceSettings:
 class X0Averaging:
     """The x0 prediction of the low-noise steps as a mean (:func:`averaged_x0`; not in the paper).
 
-    At a step whose original t is below ``below_t`` (and after the first step), x0 is the mean of
-    ``copies`` predictions made in one batched forward: one from the chain's ``x_t``, the others
-    from the previous step's x0 (with the values imputed into x_t) noised afresh to level t.  A
-    single prediction carries part of its input's noise into x0 as a shake that the later steps
-    keep; the copies' noise is independent, so for a linear
-    denoiser 2 copies halve that part's variance.  ``copies = 1``: the plain prediction (as
-    published).
+    At a step whose original t is below ``below_t`` and at least ``min_t`` (and after the first
+    step), x0 is the mean of ``copies`` predictions made in one batched forward: one from the
+    chain's ``x_t``, the others from the previous step's x0 (with the values imputed into x_t)
+    noised afresh to level t.  A single prediction carries part of its input's noise into x0 as a
+    shake that the later steps keep; the copies' noise is independent, so for a linear
+    denoiser 2 copies halve that part's variance.  At t = 0 the input holds almost no noise
+    (``min_t = 1`` leaves that step out).  ``copies = 1``: the plain prediction (as published).
     """
 
     copies: int = 1
     below_t: int = 600
+    min_t: int = 0
 
     def __post_init__(self):
-        for key in ("copies", "below_t"):
+        for key in ("copies", "below_t", "min_t"):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool):
                 raise ValueError(f"x0_average.{key} must be an integer, got {v!r}")
-        if self.copies < 1 or self.below_t < 0:
-            raise ValueError(f"x0_average needs copies >= 1 and below_t >= 0, got {self.copies}, {self.below_t}")
+        if self.copies < 1 or self.below_t < 0 or self.min_t < 0:
+            raise ValueError(f"x0_average needs copies >= 1, below_t >= 0 and min_t >= 0, got "
+                             f"{self.copies}, {self.below_t}, {self.min_t}")
 
     def applies(self, t: int) -> bool:
-        return self.copies > 1 and t < self.below_t
+        return self.copies > 1 and self.min_t <= t < self.below_t
 
 
 # ----------------------------------------------------------------------------------------------

@@ -113,8 +113,9 @@ def leaves(settings, prefix: str = "") -> Iterator[tuple[str, Any, Rule]]:
 ROUTE_STEPS = 6
 LINE_STEPS = 5
 LINE_BELOW = (20, 22)
-# Stage 2's x0 below t = 600 is the mean of two predictions (gmd_ros.diffusion.sampling.X0Averaging).
-STAGE2_X0_AVERAGE = X0Averaging(copies=2, below_t=600)
+# Stage 2's x0 below t = 600 is the mean of two predictions (gmd_ros.diffusion.sampling.X0Averaging),
+# except at t = 0, whose input holds almost no noise.
+STAGE2_X0_AVERAGE = X0Averaging(copies=2, below_t=600, min_t=1)
 # Stage 2's classifier-free guidance runs at original t >= 600 only; below it the conditional
 # prediction alone (one half of the rows; sampling.Denoiser's cfg_min_t).  A batch planned again
 # (PlanProblem.quick false) has it at every step.

@@ -269,6 +269,10 @@ def test_averaging_runs_one_batch_of_copies_at_each_step_below_t_after_the_first
     den.calls.clear()  # the first step has no previous x0: never averaged
     guided_sample(den, torch.randn(2, 4, T, generator=g), chain, generator=g, averaging=X0Averaging(copies=2, below_t=1000))
     assert den.calls[0] == (999, 2) and all(rows == 4 for _, rows in den.calls[1:])
+    den.calls.clear()  # min_t: the steps below it are not averaged (the planner's stage 2 leaves out t = 0)
+    guided_sample(den, torch.randn(2, 4, T, generator=g), chain, generator=g,
+                  averaging=X0Averaging(copies=2, below_t=450, min_t=1))
+    assert den.calls[-4:] == [(428, 4), (285, 4), (143, 4), (0, 2)]
 
 
 class InputsDenoiser(Denoiser):
@@ -342,7 +346,7 @@ def test_two_copies_halve_the_noise_a_linear_denoiser_carries_into_x0(traj):
     assert torch.allclose(two.mean(0), one.mean(0), atol=0.05)
 
 
-@pytest.mark.parametrize("bad", [{"copies": 0}, {"copies": True}, {"copies": 1.5}, {"below_t": -1}])
+@pytest.mark.parametrize("bad", [{"copies": 0}, {"copies": True}, {"copies": 1.5}, {"below_t": -1}, {"min_t": -1}])
 def test_x0_averaging_rejects_bad_settings(bad):
     with pytest.raises(ValueError, match="x0_average"):
         X0Averaging(**bad)
