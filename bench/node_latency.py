@@ -9,9 +9,11 @@ in the requested 6 s (120 frames, one piece); ``config/planner.yaml``; the node'
 (``default_text``, 4 candidates, goal heading); the inflated SDF the node builds.  Per thread count: median and p90 of the whole ``Planner.plan`` (repairs
 included) with 4 candidates and with 1.  Then, on the first ``--published`` of those requests with 1
 candidate, the published schedule (1000 + 1000 steps, everything else equal) with the default on
-the same requests: seconds, ratio, status, goal error, collisions on the raw grid.  Last, the first
-request after loading (each in a fresh process, after ``Planner.warmup()`` as the node does before
-it says ready) over the median of the next four.  Prints markdown; ``--doc`` also writes it.
+the same requests: seconds, ratio, status, goal error, collisions on the raw grid.  Then ``--long``
+of the suite's long pairs (10-30 m, several 6 s segments; the most threads): seconds per 6 s of
+motion.  Last, in a fresh process: the start-up (loading the models and ``Planner.warmup()``, as
+the node does before it says ready) and the first request after it over the median of the next
+four.  Prints markdown; ``--doc`` also writes it.
 """
 from __future__ import annotations
 
@@ -113,8 +115,30 @@ def published_rows(planner: Planner, published: Planner, reqs, threads: int) -> 
     return rows
 
 
+def long_rows(planner: Planner, n: int, threads: int, seed: int = 0) -> list:
+    """``n`` long pairs (10-30 m) over the suite's maps in turn, the node's default request: seconds
+    per 6 s (120 frames) of the motion delivered."""
+    torch.set_num_threads(threads)
+    worlds = list(map_suite.suite_maps(os.path.join(HERE, "maps"), 0, 0))
+    drawn = [[(name, grid, p) for p in map_suite.draw_pairs(grid, n, 10.0, 30.0, seed=seed + 31 * k)]
+             for k, (name, grid) in enumerate(worlds)]  # a map too small for such pairs has none
+    in_turn = [x for i in range(n) for per_map in drawn if i < len(per_map) for x in per_map[i:i + 1]][:n]
+    sdfs = {name: SignedDistanceField.from_grid(grid, inflation=BODY_RADIUS) for name, grid in worlds}
+    rows = []
+    for k, (name, grid, (a, b)) in enumerate(in_turn):
+        sdf = sdfs[name]
+        req = MotionRequest(text=TEXT, start=a, goal=b, duration=6.0, num_candidates=4, use_goal_heading=True, seed=k)
+        dt, r = timed_plan(planner, req, sdf)
+        frames = len(r.root) if r.ok else 0
+        rows.append(dict(map=name, seconds=dt, ok=r.ok, frames=frames,
+                         per_segment=dt / max(frames / 120.0, 1.0) if r.ok else float("nan")))
+        print(f"  long {name}: {dt:.2f} s for {frames} frames ({Status(r.status).name})", flush=True)
+    return rows
+
+
 CHILD = r"""
 import json, statistics, sys, time
+t0 = time.perf_counter()
 sys.path[:0] = [{root!r}, {here!r}]
 import torch
 torch.set_num_threads({threads})
@@ -122,10 +146,12 @@ import node_latency as nl
 from gmd_ros.planner import Planner
 from gmd_ros.planning.settings import default_config_path, load_settings
 planner = Planner.from_default(settings=load_settings(default_config_path()))
+t1 = time.perf_counter()
 planner.warmup(num_candidates=4)
+t2 = time.perf_counter()
 reqs = nl.requests(planner, 5)
 ts = [nl.timed_plan(planner, req, sdf)[0] for _, _, sdf, req in reqs]
-print(json.dumps(dict(first=ts[0], steady=statistics.median(ts[1:]))))
+print(json.dumps(dict(first=ts[0], steady=statistics.median(ts[1:]), startup=t2 - t0, warmup=t2 - t1)))
 """
 
 
@@ -139,7 +165,7 @@ def first_request(threads: int) -> dict:
     return d
 
 
-def markdown(machine: str, lat, pub, first, threads) -> str:
+def markdown(machine: str, lat, pub, first, threads, long=()) -> str:
     lines = [f"# Latency at the node's defaults ({machine})", "",
              "`PYTHONPATH=. HF_HUB_OFFLINE=1 python bench/node_latency.py` (bench/node_latency.py says what "
              "it runs).", "", "| threads | candidates | plans | OK | median (s) | p90 (s) |", "|---|---|---|---|---|---|"]
@@ -155,7 +181,14 @@ def markdown(machine: str, lat, pub, first, threads) -> str:
         lines += [f"| {r['map']} | {r['setting']} | {r['seconds']:.2f} | {r['status']} | {r['goal_error']:.3f} | "
                   f"{r['body_hits']} |" for r in pub]
         lines += ["", f"Published / default (medians): **{ratio:.0f}x**."]
-    lines += ["", f"First request after `Planner.warmup()` in a fresh process ({threads} threads): "
+    if long:
+        per = [r["per_segment"] for r in long if r["ok"]]
+        lines += ["", f"Long pairs (10-30 m), 4 candidates, {threads} threads: {sum(r['ok'] for r in long)} of "
+                  f"{len(long)} OK; seconds per 6 s of motion median **{pct(per, 50):.3f}**, p90 **{pct(per, 90):.3f}** "
+                  f"(whole requests median {pct([r['seconds'] for r in long], 50):.2f} s)."]
+    lines += ["", f"Start-up in a fresh process ({threads} threads; the imports, the models and `Planner.warmup()`): "
+              f"**{first['startup']:.2f} s** (the warm-up {first['warmup']:.2f} s).",
+              "", f"First request after `Planner.warmup()` in a fresh process ({threads} threads): "
               f"{first['first']:.3f} s against a steady {first['steady']:.3f} s: **{first['ratio']:.2f}x**."]
     return "\n".join(lines) + "\n"
 
@@ -165,6 +198,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pairs", type=int, default=12)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--published", type=int, default=2, help="requests planned with the published schedule")
+    ap.add_argument("--long", type=int, default=6, help="long multi-segment requests timed")
     ap.add_argument("--doc", help="also write the markdown here")
     args = ap.parse_args(argv)
     settings = load_settings(default_config_path())
@@ -179,10 +213,11 @@ def main(argv=None) -> int:
     if args.published:
         published = Planner(planner.traj_model, planner.motion_model, settings.updated(PUBLISHED))
         pub = published_rows(planner, published, reqs[:args.published], best)
+    long = long_rows(planner, args.long, best) if args.long else []
     first = first_request(best)
     machine = (f"{describe()}, torch {torch.__version__}, "
                f"load average {load:.2f} before and {os.getloadavg()[0]:.2f} after")
-    doc = markdown(machine, lat, pub, first, best)
+    doc = markdown(machine, lat, pub, first, best, long)
     print(doc)
     if args.doc:
         with open(args.doc, "w") as f:

@@ -370,8 +370,34 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     return out
 
 
+# A control ticker in a process of its own: it sleeps one frame period in a loop and prints the wall
+# time and length of every wake-up later than two periods; a late playback frame the ticker shares
+# is the machine's stall (the VM or the host), not the node's.
+TICKER = """
+import sys, time
+period = 1.0 / {fps}
+prev = time.monotonic()
+while True:
+    time.sleep(period)
+    now = time.monotonic()
+    if now - prev > 2.0 * period + 1e-3:
+        print(f"{{time.time():.3f}} {{now - prev:.3f}}", flush=True)
+    prev = now
+"""
+
+
+def late_frames(stamps: np.ndarray, ticker_wakes: np.ndarray, near: float = 0.25) -> tuple:
+    """``(late, shared)``: the playback frames whose stamp follows the one before by more than two
+    frame periods, and how many of them the control ticker's late wake-ups (wall times) come within
+    ``near`` seconds of."""
+    late = np.flatnonzero(np.diff(stamps) > 2.0 / FPS + 1e-3) + 1
+    shared = sum(bool(len(ticker_wakes)) and bool(np.min(np.abs(ticker_wakes - stamps[i])) <= near) for i in late)
+    return len(late), int(shared)
+
+
 def sustained(client, proc, grid, rng, minutes: float) -> dict:
-    """replan_rate 1 Hz for ``minutes``, a new goal every 10 s: replan latency, playback, memory."""
+    """replan_rate 1 Hz for ``minutes``, a new goal every 10 s: replan latency, playback, memory,
+    and a control ticker's late wake-ups beside the playback's."""
     import psutil
 
     from gmd_ros.maps import sdf_from_grid
@@ -395,18 +421,25 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
     t_end = client.now() + 60.0 * minutes
     rss = []
     next_goal = client.now() + 10.0
-    while client.now() < t_end:
-        if client.now() >= next_goal:
-            cur, goal = next_goal_from(cur)
-            client.goal(goal)
-            next_goal += 10.0
-        rss.append((client.now(), psutil.Process(proc.pid).memory_info().rss / 2 ** 20))
-        time.sleep(1.0)
+    ticker = subprocess.Popen([sys.executable, "-c", TICKER.format(fps=FPS)], stdout=subprocess.PIPE, text=True)
+    try:
+        while client.now() < t_end:
+            if client.now() >= next_goal:
+                cur, goal = next_goal_from(cur)
+                client.goal(goal)
+                next_goal += 10.0
+            rss.append((client.now(), psutil.Process(proc.pid).memory_info().rss / 2 ** 20))
+            time.sleep(1.0)
+    finally:
+        ticker.kill()
+    ticks = np.array([[float(x) for x in line.split()] for line in ticker.communicate()[0].splitlines()
+                      if line.strip()]).reshape(-1, 2)  # (wall time of the late wake-up, its gap s)
     plans = list(client.plans)
     joints, root, times, switches = played(plans)
     pb = np.array(client.playback)
     gaps = np.diff(pb[:, 1]) if len(pb) > 1 else np.zeros(0)  # between the frames' own stamps: the node's ticks
     gaps = gaps[gaps > 0]  # a motion's last frame held (same stamp rule) or a switch back in time: not a tick gap
+    _, shared = late_frames(pb[:, 1] if len(pb) else np.zeros(0), ticks[:, 0])
     t_rss = np.array(rss)
     base = t_rss[t_rss[:, 0] >= t_rss[0, 0] + 60.0] if (t_rss[:, 0] >= t_rss[0, 0] + 60.0).any() else t_rss
     periodic = [s for _, s in client.status]
@@ -417,6 +450,8 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
             "planning_time_p90": float(np.percentile([p["planning_time"] for p in first], 90)),
             "playback_messages": int(len(pb)), "playback_frame_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
             "playback_frames_late": int((gaps > 2.0 / FPS + 1e-3).sum()),
+            "late_frames_the_ticker_shares": shared, "ticker_late_wakeups": int(len(ticks)),
+            "ticker_gap_max_s": float(ticks[:, 1].max()) if len(ticks) else 0.0,
             "playback_receive_lag_p99_s": float(np.percentile(pb[:, 0] - pb[:, 1], 99)) if len(pb) else float("nan"),
             "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
             "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
