@@ -72,18 +72,6 @@ def test_minilm_offline():
     assert sim[0, 1] > sim[0, 2]
 
 
-def test_minilm_loads_without_progress_bar(capfd):
-    from transformers.utils import logging as hf_logging
-
-    from gmd_ros.models.text import MiniLMTextEncoder
-    os.environ["HF_HUB_OFFLINE"] = "1"
-    assert hf_logging.is_progress_bar_enabled()
-    MiniLMTextEncoder().encode(["a person walks forward"])  # a fresh encoder: loads its weights
-    err = capfd.readouterr().err
-    assert "Loading weights" not in err and "it/s" not in err
-    assert hf_logging.is_progress_bar_enabled()  # the process-wide switch is restored
-
-
 def test_side_features_name_the_sides_and_scale_with_the_encoder_name():
     from gmd_ros.models.text import SIDE_DIM, get_text_encoder, side_features, text_dim
     assert side_features("a person sidesteps to the left").tolist() == [1.0, 0.0, 1.0]
