@@ -370,34 +370,82 @@ def drop_obstacle(client, grid, rng, wall=False) -> dict:
     return out
 
 
-# A control ticker in a process of its own: it sleeps one frame period in a loop and prints the wall
-# time and length of every wake-up later than two periods; a late playback frame the ticker shares
-# is the machine's stall (the VM or the host), not the node's.
-TICKER = """
+# A playback listener in a process of its own, doing nothing else: it writes the receive time and
+# stamp of every gmd/playback frame, and the wall time and length of every wake-up of its own
+# frame-period timer later than two periods.  Its frames are the node's publishing, free of the
+# bench client's own pauses (the node's writer keeps 10 frames: a reader away longer misses some);
+# a late frame its own late wake-ups share is the machine's stall (the VM or the host).
+LISTENER = """
 import sys, time
-period = 1.0 / {fps}
-prev = time.monotonic()
-while True:
-    time.sleep(period)
+import rclpy
+import rclpy.executors
+from visualization_msgs.msg import MarkerArray
+ns, path, period = sys.argv[1], sys.argv[2], 1.0 / float(sys.argv[3])
+rclpy.init()
+node = rclpy.create_node("playback_listener", namespace=ns)
+clock, out, prev = node.get_clock(), open(path, "w", buffering=1), [time.monotonic()]
+
+def on_frame(msg):
+    st = msg.markers[0].header.stamp
+    out.write(f"frame {clock.now().nanoseconds * 1e-9:.4f} {st.sec + st.nanosec * 1e-9:.4f}\\n")
+
+def tick():
     now = time.monotonic()
-    if now - prev > 2.0 * period + 1e-3:
-        print(f"{{time.time():.3f}} {{now - prev:.3f}}", flush=True)
-    prev = now
+    if now - prev[0] > 2.0 * period + 1e-3:
+        out.write(f"tick {time.time():.4f} {now - prev[0]:.4f}\\n")
+    prev[0] = now
+
+node.create_subscription(MarkerArray, "gmd/playback", on_frame, 50)
+node.create_timer(period, tick)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):  # terminated: the record is written
+    pass
 """
 
 
-def late_frames(stamps: np.ndarray, ticker_wakes: np.ndarray, near: float = 0.25) -> tuple:
-    """``(late, shared)``: the playback frames whose stamp follows the one before by more than two
-    frame periods, and how many of them the control ticker's late wake-ups (wall times) come within
-    ``near`` seconds of."""
-    late = np.flatnonzero(np.diff(stamps) > 2.0 / FPS + 1e-3) + 1
-    shared = sum(bool(len(ticker_wakes)) and bool(np.min(np.abs(ticker_wakes - stamps[i])) <= near) for i in late)
-    return len(late), int(shared)
+def listen(ns: str):
+    """Start the playback listener for namespace ``ns``: ``(process, path of its record)``."""
+    fd, path = tempfile.mkstemp(prefix="gmd_playback_", suffix=".txt")
+    os.close(fd)
+    return subprocess.Popen([sys.executable, "-c", LISTENER, ns, path, str(FPS)]), path
+
+
+def listened(proc, path: str) -> tuple:
+    """Stop the listener: ``(frames (N, 2): receive time, stamp; late wake-ups (M, 2): wall time, gap)``."""
+    proc.terminate()
+    proc.wait(10.0)
+    with open(path) as f:
+        rows = [line.split() for line in f if line.strip()]
+    os.unlink(path)
+    pick = lambda kind: np.array([[float(a), float(b)] for k, a, b in rows if k == kind]).reshape(-1, 2)  # noqa: E731
+    return pick("frame"), pick("tick")
+
+
+def late_frames(playback: np.ndarray, events: dict, near: float = 0.25) -> dict:
+    """The playback frames (rows of receive time, stamp) whose stamp follows the one before by more
+    than two frame periods: how many; for each event kind (``events``: name -> times, e.g. the
+    listener's late wake-ups, whose stall is the machine's, and the plans' arrivals) how many
+    gaps (from the frame before, widened by ``near`` s each side) hold one; and per late frame its
+    stamp, gap and the signed time from its gap's start to the nearest event of each kind."""
+    if len(playback) < 2:
+        return {"late": 0, **{f"holding_{k}": 0 for k in events}, "frames": []}
+    late = np.flatnonzero(np.diff(playback[:, 1]) > 2.0 / FPS + 1e-3) + 1
+    out = {"late": int(len(late))}
+    for k, ts in events.items():
+        ts = np.asarray(ts, float)
+        out[f"holding_{k}"] = int(sum(bool(((ts >= playback[i - 1, 1] - near) & (ts <= playback[i, 1] + near)).any())
+                                      for i in late))
+    out["frames"] = [{"stamp": round(float(playback[i, 1]), 3), "gap_s": round(float(playback[i, 1] - playback[i - 1, 1]), 3),
+                      **{f"to_{k}_s": (round(float(np.asarray(ts)[np.argmin(np.abs(np.asarray(ts) - playback[i - 1, 1]))]
+                                                   - playback[i - 1, 1]), 3) if len(ts) else None)
+                         for k, ts in events.items()}} for i in late]
+    return out
 
 
 def sustained(client, proc, grid, rng, minutes: float) -> dict:
-    """replan_rate 1 Hz for ``minutes``, a new goal every 10 s: replan latency, playback, memory,
-    and a control ticker's late wake-ups beside the playback's."""
+    """replan_rate 1 Hz for ``minutes``, a new goal every 10 s: replan latency, playback (as the
+    listener process hears it, and as the client does), memory."""
     import psutil
 
     from gmd_ros.maps import sdf_from_grid
@@ -419,27 +467,27 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
     res = client.plan(Pose2D(float(start[0]), float(start[1]), 0.0), goal)
     assert res.success, res.error_msg
     t_end = client.now() + 60.0 * minutes
-    rss = []
+    rss, goal_times = [], []
     next_goal = client.now() + 10.0
-    ticker = subprocess.Popen([sys.executable, "-c", TICKER.format(fps=FPS)], stdout=subprocess.PIPE, text=True)
+    listener, record = listen(client.node.get_namespace())
     try:
         while client.now() < t_end:
             if client.now() >= next_goal:
                 cur, goal = next_goal_from(cur)
-                client.goal(goal)
+                goal_times.append(client.goal(goal))
                 next_goal += 10.0
             rss.append((client.now(), psutil.Process(proc.pid).memory_info().rss / 2 ** 20))
             time.sleep(1.0)
     finally:
-        ticker.kill()
-    ticks = np.array([[float(x) for x in line.split()] for line in ticker.communicate()[0].splitlines()
-                      if line.strip()]).reshape(-1, 2)  # (wall time of the late wake-up, its gap s)
+        heard, ticks = listened(listener, record)
     plans = list(client.plans)
     joints, root, times, switches = played(plans)
-    pb = np.array(client.playback)
-    gaps = np.diff(pb[:, 1]) if len(pb) > 1 else np.zeros(0)  # between the frames' own stamps: the node's ticks
-    gaps = gaps[gaps > 0]  # a motion's last frame held (same stamp rule) or a switch back in time: not a tick gap
-    _, shared = late_frames(pb[:, 1] if len(pb) else np.zeros(0), ticks[:, 0])
+    pb = np.array(client.playback).reshape(-1, 2)
+    gap_max = lambda rows: float(np.diff(rows[:, 1]).max()) if len(rows) > 1 else float("nan")  # noqa: E731
+    lag_p99 = lambda rows: float(np.percentile(rows[:, 0] - rows[:, 1], 99)) if len(rows) else float("nan")  # noqa: E731
+    late = late_frames(heard, {"listener": ticks[:, 0], "plan": [p["received"] for p in plans],
+                               "switch": [p["t0"] for p in plans], "goal": goal_times})
+    late_here = late_frames(pb, {})["late"]
     t_rss = np.array(rss)
     base = t_rss[t_rss[:, 0] >= t_rss[0, 0] + 60.0] if (t_rss[:, 0] >= t_rss[0, 0] + 60.0).any() else t_rss
     periodic = [s for _, s in client.status]
@@ -448,11 +496,15 @@ def sustained(client, proc, grid, rng, minutes: float) -> dict:
     return {"minutes": minutes, "plans": len(first), "messages": len(plans),
             "planning_time_p50": float(np.percentile([p["planning_time"] for p in first], 50)),
             "planning_time_p90": float(np.percentile([p["planning_time"] for p in first], 90)),
-            "playback_messages": int(len(pb)), "playback_frame_gap_max_s": float(gaps.max()) if len(gaps) else float("nan"),
-            "playback_frames_late": int((gaps > 2.0 / FPS + 1e-3).sum()),
-            "late_frames_the_ticker_shares": shared, "ticker_late_wakeups": int(len(ticks)),
-            "ticker_gap_max_s": float(ticks[:, 1].max()) if len(ticks) else 0.0,
-            "playback_receive_lag_p99_s": float(np.percentile(pb[:, 0] - pb[:, 1], 99)) if len(pb) else float("nan"),
+            "playback_frames_heard": int(len(heard)), "playback_frame_gap_max_s": gap_max(heard),
+            "playback_frames_late": late["late"],
+            "late_frames_the_listener_shares": late["holding_listener"], "late_frames_at_a_plan": late["holding_plan"],
+            "late_frames_at_a_switch": late["holding_switch"], "late_frames_at_a_goal": late["holding_goal"],
+            "late_frame_list": late["frames"][:20], "listener_late_wakeups": int(len(ticks)),
+            "listener_gap_max_s": float(ticks[:, 1].max()) if len(ticks) else 0.0,
+            "playback_frames_at_the_client": int(len(pb)), "playback_frames_late_at_the_client": late_here,
+            "playback_frame_gap_max_at_the_client_s": gap_max(pb),
+            "playback_receive_lag_p99_s": lag_p99(heard), "playback_receive_lag_p99_at_the_client_s": lag_p99(pb),
             "rss_after_1_min_mb": float(base[0, 1]), "rss_end_mb": float(t_rss[-1, 1]),
             "rss_growth_mb": float(t_rss[-1, 1] - base[0, 1]), **switch_table(joints, switches),
             "collisions": collisions(joints, root, sdf), "status_messages": len(periodic),
