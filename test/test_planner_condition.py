@@ -29,11 +29,12 @@ def test_stage2_gives_the_model_stage1s_path_and_single_stage_gives_none():
     assert r.ok and len(seen) == 3
     want = trajectory_condition(motion, paths[0].xz, torch.ones(paths[0].xz.shape[:2], dtype=torch.bool))
     # the steps at t = 999, 500, 0: both classifier-free halves at t >= STAGE2_CFG_MIN_T, the
-    # conditional one alone below; averaged copies after the first step below below_t
+    # conditional one alone below; averaged copies after the first step where the averaging applies
+    # (below below_t, not at t = 0)
     av = STAGE2_X0_AVERAGE
-    rows = [(2 if t >= STAGE2_CFG_MIN_T else 1, av.copies if k and t < av.below_t else 1)
+    rows = [(2 if t >= STAGE2_CFG_MIN_T else 1, av.copies if k and av.applies(t) else 1)
             for k, t in enumerate((999, 500, 0))]
-    assert rows == [(2, 1), (1, 2), (1, 2)]
+    assert rows == [(2, 1), (1, 2), (1, 1)]
     assert [c.shape[0] for c in seen] == [h * k * want.shape[0] for h, k in rows]
     for c, (h, k) in zip(seen, rows):  # every half and every copy get it: guidance drops the text only
         assert torch.allclose(c[:, :, :want.shape[-1]], torch.cat([want] * (h * k)))
