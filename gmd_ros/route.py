@@ -173,12 +173,14 @@ class RouteGraph:
             return None
         sa, sb = self.cell(a_xy), self.cell(b_xy)
         ia, ib = self.node(sa), self.node(sb)
-        # the search stops at a cost bound first (SEARCH_BOUND x the straight line; the same path if
-        # the goal lies within it), and searches the whole map only when it does not
+        # the search stops at a cost bound (SEARCH_BOUND x the straight line; the same path if the
+        # goal lies within it), widened SEARCH_BOUND-fold while it does not, twice, before the whole
+        # map: scipy's search holds the GIL (the playback timer waits), so it covers what it needs
         bound = SEARCH_BOUND * float(np.hypot(sa[0] - sb[0], sa[1] - sb[1]) + 2.0) * self.cell_size
-        _, pred = dijkstra(self.graph, indices=ia, return_predecessors=True, limit=bound)
-        if pred[ib] < 0 and ia != ib:
-            _, pred = dijkstra(self.graph, indices=ia, return_predecessors=True)
+        for limit in (bound, bound * SEARCH_BOUND, bound * SEARCH_BOUND ** 2, np.inf):
+            _, pred = dijkstra(self.graph, indices=ia, return_predecessors=True, limit=limit)
+            if pred[ib] >= 0 or ia == ib:
+                break
         node, path = ib, []
         while node >= 0:
             path.append(node)

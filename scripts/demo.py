@@ -59,15 +59,15 @@ def make_request(args):
 def plan_through_node(args):
     """Start map publisher + planner node + client in this process; return (response, seconds)."""
     import rclpy
-    from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
 
+    from gmd_ros.ros.executor import PoolExecutor
     from gmd_ros.ros.map_publisher import MapPublisher
     from gmd_ros.ros.node import GmdPlannerNode
     from gmd_ros.srv import GenerateMotion
 
     rclpy.init()
-    executor = MultiThreadedExecutor(num_threads=4)
+    executor = PoolExecutor(num_threads=4)
     nodes = []
     try:
         nodes.append(MapPublisher(parameter_overrides=[Parameter("yaml_filename", value=args.map)]))

@@ -2,7 +2,7 @@
 
 * :class:`RecordingNode`: the real GmdPlannerNode whose ROS callbacks are wrapped so that an
   exception escaping one is recorded (and re-raised) -- the tests assert the list stays empty.
-* :class:`NodeHarness`: that node plus client nodes on one MultiThreadedExecutor in a thread;
+* :class:`NodeHarness`: that node plus client nodes on one PoolExecutor (the node's) in a thread;
   :func:`tiny_planner` / :func:`node_planner` the tiny-model planners it serves.
 * messages (:func:`pose`, :func:`motion_request`, :func:`walk_request`, :func:`grid_msg`, ...) and
   what a test reads back from them (:func:`path_xy`, :func:`frame_of`, ...).
@@ -134,14 +134,15 @@ def make_recording_node_class():
 
 
 class NodeHarness:
-    """A RecordingNode and a client node spinning on a MultiThreadedExecutor in a thread."""
+    """A RecordingNode and a client node spinning on the node's executor (PoolExecutor) in a thread."""
 
     _count = 0
 
     def __init__(self, ctx, planner, params=None, threads=6, namespace=None):
         import rclpy
-        from rclpy.executors import MultiThreadedExecutor
         from rclpy.parameter import Parameter
+
+        from gmd_ros.ros.executor import PoolExecutor
 
         overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
         NodeHarness._count += 1
@@ -151,7 +152,7 @@ class NodeHarness:
         self.node = make_recording_node_class()(planner=planner, context=ctx, parameter_overrides=overrides,
                                                 namespace=self.namespace)
         self.client = rclpy.create_node("gmd_reliability_client", context=ctx, namespace=self.namespace)
-        self.executor = MultiThreadedExecutor(num_threads=threads, context=ctx)
+        self.executor = PoolExecutor(num_threads=threads, context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(self.client)
         self.spin_error: list = []

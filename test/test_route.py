@@ -60,6 +60,17 @@ def test_the_bounded_search_finds_the_whole_maps_shortest_path(rack, a, b):
     assert np.allclose(path[1:-1], centres[1:-1])
 
 
+def test_a_detour_beyond_the_first_bound_widens_the_bound_instead_of_searching_the_whole_map(rack, monkeypatch):
+    import scipy.sparse.csgraph as csgraph
+
+    from gmd_ros.route import route_graph
+
+    g, limits, search = route_graph(rack), [], csgraph.dijkstra
+    monkeypatch.setattr(csgraph, "dijkstra", lambda *a, **kw: (limits.append(kw.get("limit", np.inf)), search(*a, **kw))[1])
+    assert g.shortest((1.5, 1.2), (1.5, 3.8)) is not None  # around the rack: beyond the first bound
+    assert len(limits) == 2 and np.isfinite(limits[-1]) and limits[1] > limits[0], limits
+
+
 def test_route_goes_around_the_rack(rack):
     a, b = (1.5, 1.2), (1.5, 3.8)  # 2.6 m apart in a straight line, through the rack
     r = plan_route(rack, [a, b])

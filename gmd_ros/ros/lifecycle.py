@@ -13,9 +13,10 @@ import time
 os.environ.setdefault("ONEDNN_PRIMITIVE_CACHE_CAPACITY", "64")
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from gmd_ros.ros.executor import PoolExecutor
 from gmd_ros.ros.node import GmdPlannerNode
 
 
@@ -48,7 +49,7 @@ def main(args=None) -> int:
         rclpy.try_shutdown()
         return 1
     gc.freeze()  # what start-up built (models, modules) is never scanned again: no long collector pauses
-    executor = MultiThreadedExecutor(num_threads=int(node.p("max_queue")) + 4)
+    executor = PoolExecutor(num_threads=int(node.p("max_queue")) + 4)
     executor.add_node(node)
     try:
         spin_until_signal(node, executor)
