@@ -69,7 +69,13 @@ def ros_context():
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
+    # rmw_fastrtps makes a context's DDS participant with its first node and destroys it with its
+    # last; Fast DDS 3.2 can deadlock destroying a participant while discovery data arrives, as
+    # it does just after the participant was made.  This node keeps one participant for the whole
+    # test, so a test that builds nodes that fail at start-up does not make and destroy several.
+    keeper = rclpy.create_node("test_context_keeper", context=ctx)
     yield ctx
+    keeper.destroy_node()
     ctx.try_shutdown()
 
 

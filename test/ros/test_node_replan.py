@@ -46,6 +46,19 @@ class Plans:
         h.client.create_subscription(MotionPlan, "gmd/plan", self.msgs.append, LATCHED)
 
 
+def _wholes(msgs) -> list:
+    """The plans as they end up playing: a plan in segments whose first segments took over before
+    the rest was ready (a slow machine) is published again whole with the same stamp; the last
+    message of each stamp."""
+    out = []
+    for m in msgs:
+        if out and _seconds(out[-1].header.stamp) == _seconds(m.header.stamp):
+            out[-1] = m
+        else:
+            out.append(m)
+    return out
+
+
 def _check_switch(old, new):
     """``new`` (a MotionPlan) takes over ``old`` at a frame of it: its stamp is that frame's time and
     its first frame that frame's body and root."""
@@ -145,10 +158,12 @@ def test_a_goal_pose_while_the_body_moves_continues_its_motion(ros_context):
         goal_pub = h.client.create_publisher(PoseStamped, "goal_pose", 10)
         assert h.wait_for(lambda: goal_pub.get_subscription_count() > 0)
         goal_pub.publish(pose(2.0, 1.5, 1.0))
-        assert h.wait_for(lambda: len(plans.msgs) == 2), "no plan for the goal_pose"
-        _check_switch(first.plan, plans.msgs[1])
-        end = path_xy(plans.msgs[1].path)[-1]
-        assert np.linalg.norm(end - [2.0, 1.5]) < 0.5  # goes to the new goal
+        at_goal = lambda: np.linalg.norm(path_xy(plans.msgs[-1].path)[-1] - [2.0, 1.5]) < 0.5  # noqa: E731
+        # the goal_pose's plan: whole (one stamp after the first plan's), going to the new goal
+        assert h.wait_for(lambda: len(_wholes(plans.msgs)) == 2 and at_goal(), 20.0), \
+            f"no whole plan to the goal_pose: {[path_xy(m.path)[-1].round(2).tolist() for m in plans.msgs]}"
+        assert len(_wholes(plans.msgs)) == 2
+        _check_switch(first.plan, plans.msgs[-1])
     finally:
         h.close()
 
@@ -239,8 +254,10 @@ def test_replan_rate_replans_toward_the_goal_while_the_body_moves(ros_context):
         plans = Plans(h)
         first = h.call(walk_request(goal=(4.0, 0.0), duration=6.0))
         assert first.success
-        assert h.wait_for(lambda: len(plans.msgs) >= 3, 10.0), "no periodic replans"
-        for old, new in zip(plans.msgs[:2], plans.msgs[1:3]):
+        # a fourth stamp: the third plan is published whole
+        assert h.wait_for(lambda: len(_wholes(plans.msgs)) >= 4, 20.0), "no periodic replans"
+        wholes = _wholes(plans.msgs)
+        for old, new in zip(wholes[:2], wholes[1:3]):
             _check_switch(old, new)
             assert np.linalg.norm(path_xy(new.path)[-1] - [4.0, 0.0]) < 0.5  # the same goal
         h.node.set_parameters([Parameter("replan_rate", value=0.0)])
