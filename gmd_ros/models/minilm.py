@@ -20,9 +20,10 @@ __all__ = ["SentenceBert"]
 
 
 class SentenceBert:
-    """``encode(texts) -> (B, dim)`` float32, L2-normalised, of the model in folder ``path``."""
+    """``encode(texts) -> (B, dim)`` float32, L2-normalised, of the model in folder ``path``, run on
+    ``device``."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str, device: str = "cpu"):
         from safetensors.torch import load_file
         from tokenizers import Tokenizer
 
@@ -49,7 +50,8 @@ class SentenceBert:
         self.tokenizer.no_padding()  # the file's fixed padding: sentence-transformers pads to the longest
         self.tokenizer.enable_truncation(int(st["max_seq_length"]))
         self.tokenizer.enable_padding(pad_id=int(cfg.get("pad_token_id", 0)), pad_token="[PAD]")
-        self.w = load_file(os.path.join(path, "model.safetensors"))
+        self.device = torch.device(device)
+        self.w = load_file(os.path.join(path, "model.safetensors"), device=str(self.device))
 
     def _norm(self, x, name):
         return F.layer_norm(x, (self.dim,), self.w[name + ".weight"], self.w[name + ".bias"], self.eps)
@@ -60,9 +62,8 @@ class SentenceBert:
     @torch.no_grad()
     def encode(self, texts: List[str]) -> torch.Tensor:
         enc = self.tokenizer.encode_batch(list(texts))
-        ids = torch.tensor([e.ids for e in enc])
-        mask = torch.tensor([e.attention_mask for e in enc])
-        types = torch.tensor([e.type_ids for e in enc])
+        ids, mask, types = (torch.tensor(rows, device=self.device) for rows in
+                            ([e.ids for e in enc], [e.attention_mask for e in enc], [e.type_ids for e in enc]))
         b, n = ids.shape
         w = self.w
         x = w["embeddings.word_embeddings.weight"][ids] + w["embeddings.position_embeddings.weight"][:n] + \

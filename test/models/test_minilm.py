@@ -57,3 +57,15 @@ def test_a_folder_that_is_not_mean_pooled_bert_is_refused(tmp_path):
     pooling.write_text(json.dumps(cfg))
     with pytest.raises(ValueError, match="mean pooling"):
         SentenceBert(str(tmp_path / "m"))
+
+
+def test_the_encoder_runs_on_the_device_it_is_given():
+    """The device reaches the weights (a device torch does not know is refused, not ignored)."""
+    from gmd_ros.models.minilm import SentenceBert
+    from gmd_ros.models.text import MiniLMTextEncoder
+
+    enc = MiniLMTextEncoder(device="cpu")
+    assert enc.encode(TEXTS[:1]).shape == (1, 384)
+    assert all(w.device == torch.device("cpu") for w in enc._load().w.values())
+    with pytest.raises(RuntimeError):
+        SentenceBert(_path(), device="no_such_device")
